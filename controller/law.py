@@ -1,0 +1,58 @@
+"""What both sliding-mode laws share: estimation of the unmeasured signals from the samples.
+
+A law's ``step`` takes the sampled position and angle and the reference at sample k and
+returns the force command u[k]; it leaves its internals in attributes, for recording.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from controller.estimator import FilteredDifference
+from controller.params import ControllerParams
+from controller.surface import sliding_terms
+
+
+@dataclass
+class Sample:
+    """The internals of one step, kept for recording (SI units)."""
+
+    x_dot: float = 0.0
+    phi_dot: float = 0.0
+    sigma: float = 0.0
+    sigma_dot: float = 0.0
+    qr_ddot: float = 0.0
+    switching_n: float = 0.0
+    w_n: float = 0.0
+    force_n: float = 0.0
+
+
+class SlidingModeLaw:
+    """Base class: velocity, sigma and sigma_dot estimation at the control period."""
+
+    def __init__(self, params: ControllerParams):
+        self.params = params
+        est = params.estimator
+        self._x_dot = FilteredDifference(params.period_s, est.velocity_tau_s)
+        self._phi_dot = FilteredDifference(params.period_s, est.velocity_tau_s)
+        self._sigma_dot = FilteredDifference(params.period_s, est.sigma_dot_tau_s)
+        self.last = Sample()
+
+    def reset(self) -> None:
+        for f in (self._x_dot, self._phi_dot, self._sigma_dot):
+            f.reset()
+        self.last = Sample()
+
+    def _estimate(self, x_m: float, phi_rad: float, x_d: float, x_d_dot: float,
+                  x_d_ddot: float) -> Sample:
+        s = Sample()
+        s.x_dot = self._x_dot.update(x_m)
+        s.phi_dot = self._phi_dot.update(phi_rad)
+        s.sigma, s.qr_ddot = sliding_terms(self.params.surface, x_m, phi_rad, s.x_dot, s.phi_dot,
+                                           x_d, x_d_dot, x_d_ddot)
+        s.sigma_dot = self._sigma_dot.update(s.sigma)
+        return s
+
+    def step(self, x_m: float, phi_rad: float, x_d: float, x_d_dot: float,
+             x_d_ddot: float) -> float:
+        raise NotImplementedError

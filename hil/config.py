@@ -1,0 +1,193 @@
+"""YAML into frozen dataclasses, with every problem reported at once.
+
+``load_dataclass(cls, data)`` walks the dataclass fields: unknown keys are rejected, types are
+checked, the rules declared in field metadata (``controller.params.rule``) are applied, and a
+dataclass may add cross-field rules with a ``check() -> list[str]`` method. Each problem names
+its YAML path and the violated rule, e.g. ``controller.mu_per_s (=-3) must be > 0``; they are
+all raised together in one ``ConfigError``.
+
+A field whose metadata holds ``variants`` ({kind name: dataclass}) takes a mapping with a
+``kind`` key that selects the dataclass (see ``variant``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from hil.errors import ConfigError
+
+_MISSING = object()
+
+
+def variant(choices: dict[str, type], default: str | None) -> Any:
+    """A field holding one of several dataclasses, picked by the YAML ``kind`` key."""
+    if default is None:
+        return dataclasses.field(default=None, metadata={"variants": choices})
+    return dataclasses.field(default_factory=choices[default], metadata={"variants": choices})
+
+
+def variant_list(choices: dict[str, type]) -> Any:
+    """A field holding a list of such dataclasses."""
+    return dataclasses.field(default=(), metadata={"variants": choices, "list": True})
+
+
+def kind_of(obj: Any, choices: dict[str, type]) -> str:
+    """The ``kind`` name under which a variant object's class is registered."""
+    return next(k for k, c in choices.items() if isinstance(obj, c))
+
+
+def _fmt(value: Any) -> str:
+    return repr(value) if isinstance(value, str) else str(value)
+
+
+def _check_rule(path: str, value: Any, rule: tuple[str, Any], problems: list[str]) -> None:
+    op, bound = rule
+    ok = {
+        ">": lambda: value > bound,
+        ">=": lambda: value >= bound,
+        "<": lambda: value < bound,
+        "<=": lambda: value <= bound,
+        "in": lambda: value in bound,
+    }[op]()
+    if not ok:
+        what = f"be one of {', '.join(map(str, bound))}" if op == "in" else f"be {op} {bound}"
+        problems.append(f"{path} (={_fmt(value)}) must {what}")
+
+
+def _convert(path: str, value: Any, tp: Any, meta: Any, problems: list[str]) -> Any:
+    """Converts one YAML value to type ``tp``; appends problems and returns _MISSING on error."""
+    if meta and "variants" in meta:
+        if meta.get("list"):
+            if not isinstance(value, list):
+                problems.append(f"{path} must be a list")
+                return _MISSING
+            items = [_convert(f"{path}[{i}]", v, None, {"variants": meta["variants"]}, problems)
+                     for i, v in enumerate(value)]
+            return _MISSING if any(i is _MISSING for i in items) else tuple(items)
+        choices = meta["variants"]
+        if not isinstance(value, dict) or "kind" not in value:
+            problems.append(f"{path} must be a mapping with a 'kind' key "
+                            f"(one of: {', '.join(choices)})")
+            return _MISSING
+        kind = value["kind"]
+        if kind not in choices:
+            problems.append(f"{path}.kind (={_fmt(kind)}) must be one of {', '.join(choices)}")
+            return _MISSING
+        rest = {k: v for k, v in value.items() if k != "kind"}
+        return _load(choices[kind], rest, path, problems)
+
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _convert(path, value, inner[0], None, problems)
+    if dataclasses.is_dataclass(tp):
+        return _load(tp, value, path, problems)
+    if origin in (tuple, list):
+        if not isinstance(value, list | tuple):
+            problems.append(f"{path} must be a list")
+            return _MISSING
+        if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+            elem = [args[0]] * len(value)
+        elif origin is tuple:
+            if len(value) != len(args):
+                problems.append(f"{path} must have {len(args)} elements, not {len(value)}")
+                return _MISSING
+            elem = list(args)
+        else:
+            elem = [args[0]] * len(value)
+        items = [_convert(f"{path}[{i}]", v, t, None, problems)
+                 for i, (v, t) in enumerate(zip(value, elem))]
+        return _MISSING if any(i is _MISSING for i in items) else tuple(items)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            problems.append(f"{path} (={_fmt(value)}) must be a number")
+            return _MISSING
+        if not math.isfinite(value):
+            problems.append(f"{path} (={_fmt(value)}) must be finite")
+            return _MISSING
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            problems.append(f"{path} (={_fmt(value)}) must be an integer")
+            return _MISSING
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            problems.append(f"{path} (={_fmt(value)}) must be true or false")
+            return _MISSING
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            problems.append(f"{path} (={_fmt(value)}) must be a string")
+            return _MISSING
+        return value
+    raise TypeError(f"unsupported config type {tp!r} at {path}")
+
+
+def _load(cls: type, data: Any, path: str, problems: list[str]) -> Any:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        problems.append(f"{path or '<top>'} must be a mapping")
+        return _MISSING
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    prefix = f"{path}." if path else ""
+    for key in data:
+        if key not in fields:
+            problems.append(f"{prefix}{key}: unknown key (expected one of: {', '.join(fields)})")
+    values = {}
+    n_before = len(problems)
+    for name, f in fields.items():
+        if name not in data:
+            continue
+        p = f"{prefix}{name}"
+        v = _convert(p, data[name], hints[name], f.metadata, problems)
+        if v is _MISSING:
+            continue
+        if "rule" in f.metadata and v is not None:
+            _check_rule(p, v, f.metadata["rule"], problems)
+        values[name] = v
+    if len(problems) > n_before:
+        return _MISSING
+    try:
+        obj = cls(**values)
+    except (ValueError, TypeError) as exc:
+        problems.append(f"{path or '<top>'}: {exc}")
+        return _MISSING
+    if hasattr(obj, "check"):
+        problems.extend(f"{prefix}{msg}" for msg in obj.check())
+    return obj
+
+
+def load_dataclass(cls: type, data: Any, source: str = "<config>") -> Any:
+    """Builds ``cls`` from parsed YAML ``data``; raises ConfigError listing every problem."""
+    problems: list[str] = []
+    obj = _load(cls, data, "", problems)
+    if problems:
+        raise ConfigError(source, problems)
+    return obj
+
+
+def load_yaml(cls: type, path: str | Path) -> Any:
+    """Reads a YAML file with ``yaml.safe_load`` and builds ``cls`` from it."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(str(path), [f"cannot read file: {exc.strerror}"]) from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(str(path), [f"not valid YAML: {exc}"]) from exc
+    return load_dataclass(cls, data, str(path))

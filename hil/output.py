@@ -1,0 +1,56 @@
+"""Writing a run directory: summary.json, signals.csv, and the summary table on the terminal."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hil.mil import SIGNAL_COLUMNS
+
+
+def write_run(out_dir: str | Path, signals: np.ndarray, summary: dict) -> Path:
+    """Writes DIR/signals.csv (full float precision) and DIR/summary.json; returns DIR."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    np.savetxt(out / "signals.csv", signals, delimiter=",", fmt="%.17g",
+               header=",".join(SIGNAL_COLUMNS), comments="")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n")
+    return out
+
+
+def read_signals(path: str | Path) -> dict[str, np.ndarray]:
+    """signals.csv back as {column: array}."""
+    data = np.genfromtxt(path, delimiter=",", names=True)
+    return {name: np.asarray(data[name]) for name in data.dtype.names}
+
+
+_ROWS = (
+    ("tracking RMS error", "control", "rms_error_m", "mm", 1e3),
+    ("final error", "control", "final_error_m", "mm", 1e3),
+    ("max error after settle", "control", "max_abs_error_after_settle_m", "mm", 1e3),
+    ("max sway after settle", "control", "max_abs_sway_after_settle_rad", "mrad", 1e3),
+    ("peak force (applied)", "control", "peak_force_n", "N", 1.0),
+    ("peak force (command)", "control", "peak_command_n", "N", 1.0),
+    ("chattering", "control", "chattering_n_per_s", "N/s", 1.0),
+    ("drive energy", "control", "energy_j", "J", 1.0),
+    ("cycles", "run", "cycles", "", 1.0),
+    ("wall time", "run", "wall_s", "s", 1.0),
+    ("cost per cycle", "run", "us_per_cycle", "us", 1.0),
+    ("real-time factor", "run", "realtime_factor", "x", 1.0),
+)
+
+
+def summary_table(summary: dict) -> str:
+    """A short human-readable table of the summary."""
+    head = (f"{summary.get('scenario', '?')}  controller={summary.get('controller', '?')}  "
+            f"mode={summary['run']['mode']}  bus={summary['run']['bus']}")
+    lines = [head, "-" * len(head)]
+    for label, section, key, unit, scale in _ROWS:
+        if key not in summary.get(section, {}):
+            continue
+        v = summary[section][key]
+        text = f"{v:d}" if isinstance(v, int) else f"{v * scale:.4g}"
+        lines.append(f"  {label:<26} {text:>12} {unit}")
+    return "\n".join(lines)
