@@ -10,7 +10,7 @@ OUT    ?= runs/$(SCENARIO)
 .PHONY: run test setup clean
 
 run: $(STAMP)
-	$(BIN)/crane-hil mil configs/$(SCENARIO).yaml --out $(OUT)
+	$(BIN)/crane-hil run configs/$(SCENARIO).yaml --out $(OUT)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest $(PYTEST_ARGS)

@@ -40,19 +40,24 @@ def _cmd_fmu_build(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_mil(args: argparse.Namespace) -> int:
+def _load_scenario(args: argparse.Namespace):
+    from dataclasses import replace
+
     from hil.scenario import load_scenario
 
-    scenario = load_scenario(args.config)  # validate before anything is built or run
+    scenario = load_scenario(args.config)
+    if getattr(args, "controller", None):
+        scenario = replace(scenario, controller=replace(scenario.controller,
+                                                        kind=args.controller))
+    return scenario
+
+
+def _cmd_mil(args: argparse.Namespace) -> int:
+    scenario = _load_scenario(args)  # validate before anything is built or run
     from hil.fmu_build import fmu_path
     from hil.mil import run_mil
     from hil.output import summary_table, write_run
 
-    if args.controller:
-        from dataclasses import replace
-
-        scenario = replace(scenario, controller=replace(scenario.controller,
-                                                        kind=args.controller))
     fmu = fmu_path()
     result = run_mil(scenario, fmu, progress=ProgressBar(f"mil {scenario.name}"))
     out = write_run(args.out, result.signals, result.summary)
@@ -61,11 +66,51 @@ def _cmd_mil(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from hil.orchestrator import run_hil
+    from hil.output import summary_table
+    from hil.transport import resolve_bus
+
+    scenario = _load_scenario(args)
+    bus = resolve_bus(args.bus)
+    print(f"bus: {bus.name}" + (" (in a private network namespace)" if bus.private_netns else "")
+          + f", mode: {args.mode}", file=sys.stderr)
+    result = run_hil(scenario, bus, args.mode, args.out,
+                     progress=ProgressBar(f"{args.mode} {scenario.name}"))
+    print(summary_table(result.summary))
+    print(f"wrote {result.out}/summary.json, signals.csv, frames.blf")
+    return 0
+
+
+def _cmd_drive(args: argparse.Namespace) -> int:
+    from hil.nodes import drive_main
+    from hil.transport import resolve_bus
+
+    return drive_main(_load_scenario(args), resolve_bus(args.bus), args.mode, args.out,
+                      exit_on_disable=not args.keep_running)
+
+
+def _cmd_controller(args: argparse.Namespace) -> int:
+    from hil.nodes import controller_main
+    from hil.transport import resolve_bus
+
+    return controller_main(_load_scenario(args), resolve_bus(args.bus), args.mode, args.out)
+
+
+def _cmd_log(args: argparse.Namespace) -> int:
+    from hil.nodes import logger_main
+    from hil.transport import resolve_bus
+
+    return logger_main(resolve_bus(args.bus), args.out)
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from hil import bench
 
     out = args.out or Path("bench") / f"{args.which}.json"
-    {"mil": bench.bench_mil}[args.which](out)
+    from hil.bench_codec import bench_codec
+
+    {"mil": bench.bench_mil, "hil": bench.bench_hil, "codec": bench_codec}[args.which](out)
     return 0
 
 
@@ -87,8 +132,43 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override controller.kind of the config")
     mil.set_defaults(func=_cmd_mil)
 
+    bus_help = ("bus: a name in configs/bus (virtual, udp_multicast, socketcan, can0) or a YAML "
+                "path; default vcan0 if it exists, else udp_multicast in a private namespace")
+    run = sub.add_parser("run", help="HIL run over CAN: drive and controller processes")
+    run.add_argument("config", type=Path, help="scenario YAML")
+    run.add_argument("--out", type=Path, required=True, help="run directory to write")
+    run.add_argument("--bus", help=bus_help)
+    run.add_argument("--mode", choices=("lockstep", "realtime"), default="realtime",
+                     help="realtime: SYNC every period of wall time (default); lockstep: "
+                          "deterministic, as fast as the bus allows")
+    run.add_argument("--controller", choices=("afsmc", "smc"),
+                     help="override controller.kind of the config")
+    run.set_defaults(func=_cmd_run)
+
+    for name, func, what in (("drive", _cmd_drive, "the simulated drive and encoder alone"),
+                             ("controller", _cmd_controller, "the controller (master) alone")):
+        node = sub.add_parser(name, help=f"{what}, on a bus (standalone)")
+        node.add_argument("config", type=Path, help="scenario YAML")
+        node.add_argument("--bus", help=bus_help)
+        node.add_argument("--mode", choices=("lockstep", "realtime"), default="realtime")
+        node.add_argument("--out", type=Path, default=Path("."),
+                          help=f"directory for {name}.npz and its events (default .)")
+        if name == "drive":
+            node.add_argument("--keep-running", action="store_true",
+                              help="do not exit when the master disables the drive")
+        else:
+            node.add_argument("--controller", choices=("afsmc", "smc"))
+        node.set_defaults(func=func)
+
+    log = sub.add_parser("log", help="log every frame on a bus to a BLF file until SIGINT")
+    log.add_argument("--bus", help=bus_help)
+    log.add_argument("--out", type=Path, required=True, help="BLF file")
+    log.set_defaults(func=_cmd_log)
+
     bench = sub.add_parser("bench", help="benchmarks: print a table, write JSON")
-    bench.add_argument("which", choices=("mil",), help="mil: MIL cost per cycle vs the plant")
+    bench.add_argument("which", choices=("mil", "hil", "codec"),
+                       help="mil: MIL cost per cycle vs the plant; hil: real-time 60 s and "
+                            "lockstep over the UDP bus; codec: frame codec vs cantools")
     bench.add_argument("--out", type=Path, help="JSON file (default bench/WHICH.json)")
     bench.set_defaults(func=_cmd_bench)
     return p

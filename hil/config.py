@@ -191,3 +191,29 @@ def load_yaml(cls: type, path: str | Path) -> Any:
     except yaml.YAMLError as exc:
         raise ConfigError(str(path), [f"not valid YAML: {exc}"]) from exc
     return load_dataclass(cls, data, str(path))
+
+
+def to_data(obj: Any) -> Any:
+    """The inverse of ``load_dataclass``: plain YAML-able data, with ``kind`` for variants."""
+    if dataclasses.is_dataclass(obj):
+        out = {}
+        for f in dataclasses.fields(obj):
+            if not f.init:
+                continue
+            value = getattr(obj, f.name)
+            choices = f.metadata.get("variants")
+            if choices and f.metadata.get("list"):
+                out[f.name] = [{"kind": kind_of(v, choices), **to_data(v)} for v in value]
+            elif choices and value is not None:
+                out[f.name] = {"kind": kind_of(value, choices), **to_data(value)}
+            else:
+                out[f.name] = to_data(value)
+        return out
+    if isinstance(obj, list | tuple):
+        return [to_data(v) for v in obj]
+    return obj
+
+
+def dump_yaml(obj: Any, path: str | Path) -> None:
+    """Writes a config dataclass as YAML that ``load_yaml`` reads back to an equal object."""
+    Path(path).write_text(yaml.safe_dump(to_data(obj), sort_keys=False))

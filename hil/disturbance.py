@@ -107,7 +107,8 @@ class DisturbanceSignal:
     def __init__(self, channel: DisturbanceChannel, period_s: float, duration_s: float):
         self.channel = channel
         self.period_s = period_s
-        n = int(math.ceil(duration_s / period_s)) + 2
+        n = int(math.ceil(duration_s / period_s)) + 2  # the scale depends on n: callers
+        # that must agree (MIL and the drive) pass the same duration
         self.noise = np.zeros(n)
         for c in channel.components:
             if isinstance(c, NoiseComponent) and c.std > 0:

@@ -25,3 +25,20 @@ class FmuBuildError(CraneHilError):
 
 class FmuError(CraneHilError):
     """An FMI call on the plant FMU failed."""
+
+
+class FrameError(CraneHilError):
+    """A CAN frame could not be encoded or decoded, or a DBC cannot be compiled into a codec.
+
+    ``message_name`` and ``signal_name`` name the frame and the signal when known, ``value`` is
+    the offending value and ``allowed`` the allowed range or length as text.
+    """
+
+    def __init__(self, text: str, *, message_name: str | None = None,
+                 signal_name: str | None = None, value: object = None,
+                 allowed: str | None = None):
+        super().__init__(text)
+        self.message_name = message_name
+        self.signal_name = signal_name
+        self.value = value
+        self.allowed = allowed

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +17,19 @@ def write_run(out_dir: str | Path, signals: np.ndarray, summary: dict) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     np.savetxt(out / "signals.csv", signals, delimiter=",", fmt="%.17g",
                header=",".join(SIGNAL_COLUMNS), comments="")
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n")
+    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
     return out
+
+
+def _json_safe(value):
+    """NaN and infinities are not JSON: they become null (a figure that was not measured)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
 
 
 def read_signals(path: str | Path) -> dict[str, np.ndarray]:

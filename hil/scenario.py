@@ -74,6 +74,13 @@ class DriveParams:
     position_resolution_m: float = rule(">", 0, default=1e-6)
     angle_resolution_rad: float = rule(">", 0, default=1e-6)
     force_resolution_n: float = rule(">", 0, default=1e-3)
+    # HIL only. Watchdog: no SYNC, or no RPDO in time, for this many cycles -> fault reaction.
+    watchdog_cycles: int = rule(">=", 1, default=3)
+    # Lockstep time is virtual: the no-SYNC watchdog then waits this long in wall time.
+    lockstep_sync_timeout_s: float = rule(">", 0, default=2.0)
+    # zero_force: quick stop with F = 0; brake: the drive damps the trolley, F = -gain x_dot.
+    fault_reaction: str = rule("in", ("zero_force", "brake"), default="zero_force")
+    brake_gain_n_s_per_m: float = rule(">=", 0, default=50.0)
 
 
 @dataclass(frozen=True)

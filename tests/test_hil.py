@@ -1,0 +1,212 @@
+"""The HIL bench over CAN: the same integration tests on every transport available here.
+
+virtual (threads, one process) and the private-namespace UDP multicast bus run on this
+machine; socketcan runs where vcan0 exists (the ``socketcan`` tier, natively or in the QEMU
+guest). The lockstep run must reproduce the MIL run of the same scenario bit for bit.
+"""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hil.bus_effects import quantise
+from hil.canlog import read_log
+from hil.codec import FrameCodec
+from hil.mil import SIGNAL_COLUMNS, run_mil
+from hil.netns import list_namespaces
+from hil.orchestrator import run_hil
+from hil.scenario import load_scenario
+from hil.transport import BusConfig, resolve_bus
+
+ROOT = Path(__file__).resolve().parents[1]
+CODEC = FrameCodec.from_dbc()
+CYCLE_IDS = [CODEC.message(n).frame_id
+             for n in ("SYNC", "DRIVE_TPDO1", "ENCODER_TPDO1", "DRIVE_RPDO1")]
+
+
+def udp_usable() -> bool:
+    return os.geteuid() == 0 and shutil.which("ip") is not None
+
+
+def vcan0_usable() -> bool:
+    import socket
+
+    try:
+        socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
+    except (AttributeError, OSError):
+        return False
+    return Path("/sys/class/net/vcan0").exists()
+
+
+TRANSPORTS = [
+    pytest.param("virtual", id="virtual"),
+    pytest.param("udp_multicast", id="udp_multicast",
+                 marks=pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2 "
+                                          "for the private network namespace")),
+    pytest.param("socketcan", id="socketcan", marks=[
+        pytest.mark.socketcan,
+        pytest.mark.skipif(not vcan0_usable(), reason="no SocketCAN vcan0 on this kernel: "
+                           "the socketcan tier runs these in a QEMU guest")]),
+]
+
+
+def _children() -> set[int]:
+    me, kids = os.getpid(), set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == me and fields[0] != "Z":
+            kids.add(int(stat.parent.name))
+    return kids
+
+
+@pytest.fixture(autouse=True)
+def no_leaks():
+    """Fails a test that leaves a network namespace or a child process behind."""
+    ns_before, kids_before = set(list_namespaces()), _children()
+    yield
+    assert set(list_namespaces()) == ns_before, "a network namespace was leaked"
+    deadline = time.monotonic() + 5
+    while (_children() - kids_before) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not (_children() - kids_before), "a child process was leaked"
+
+
+def scenario(name="paper_fig4", duration_s=2.0):
+    s = load_scenario(ROOT / "configs" / f"{name}.yaml")
+    return replace(s, run=replace(s.run, duration_s=duration_s,
+                                  settle_time_s=min(s.run.settle_time_s, duration_s / 2)))
+
+
+@pytest.mark.parametrize("transport", TRANSPORTS)
+def test_lockstep_reproduces_mil_and_logs_every_frame(transport, crane_fmu, tmp_path):
+    bus = resolve_bus(transport)
+    sc = scenario()
+    mil = run_mil(sc, crane_fmu)
+    hil = run_hil(sc, bus, "lockstep", tmp_path)
+    assert hil.signals.shape == mil.signals.shape
+    for i, name in enumerate(SIGNAL_COLUMNS):
+        assert np.array_equal(hil.signals[:, i], mil.signals[:, i]), name
+    s = hil.summary
+    assert s["run"]["mode"] == "lockstep" and s["run"]["bus"] == bus.name
+    assert s["timing"]["deadline_misses"] == 0 and s["timing"]["stale_frames"] == 0
+    assert s["faults"]["watchdog_trips"] == 0
+    assert s["control"] == mil.summary["control"]
+
+    frames = read_log(tmp_path / "frames.blf")
+    ids = [f.arbitration_id for f in frames]
+    n = len(mil.signals)
+    first = ids.index(CYCLE_IDS[0])  # before it: the start-up controlword exchange
+    cyclic = frames[first:first + 4 * n]
+    assert [f.arbitration_id for f in cyclic] == CYCLE_IDS * n
+    tpdo, enc, rpdo = (CODEC.message(m) for m in ("DRIVE_TPDO1", "ENCODER_TPDO1",
+                                                   "DRIVE_RPDO1"))
+    x, phi, cmd = (mil.signals[:, SIGNAL_COLUMNS.index(c)] for c in ("x", "phi", "force_cmd"))
+    for k in (0, 1, n // 2, n - 1):
+        sync_f, t_f, e_f, r_f = cyclic[4 * k: 4 * k + 4]
+        assert sync_f.data[0] == k % 256
+        assert tpdo.decode(t_f.data)[1] == quantise(x[k], 1e-6)
+        assert enc.decode(e_f.data) == (quantise(phi[k], 1e-6), k % 256)
+        assert rpdo.decode(r_f.data)[1:] == (quantise(cmd[k], 1e-3), k % 256)
+
+
+@pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2")
+def test_realtime_run_over_udp_measures_its_timing(tmp_path):
+    sc = scenario("paper_fig3", duration_s=5.0)
+    r = run_hil(sc, resolve_bus("udp_multicast"), "realtime", tmp_path)
+    s, t = r.summary, r.summary["timing"]
+    cycles = s["run"]["cycles"]
+    assert cycles + t["skipped_ticks"] == 5000
+    for key in ("sync_lateness_us", "rtt_us", "compute_us", "slack_us"):
+        p = t[key]
+        assert p["n"] > 0 and 0.0 <= p["p50"] <= p["p99"] <= p["max"], key
+    assert t["compute_us"]["p50"] > 0.5  # the law was really timed
+    assert t["rtt_us"]["n"] == cycles - int(np.count_nonzero(
+        np.load(tmp_path / "controller.npz")["rows"][:, -1]))  # rtt for every complete cycle
+    # the drive saw the SYNCs at the period the master's clock kept
+    assert t["sync_period_at_drive_us"]["p50"] == pytest.approx(1000.0, rel=0.1)
+    assert 0 <= t["deadline_misses"] <= cycles
+    assert "SCHED_" in s["run"]["realtime"]["controller"]
+    sig = r.signals
+    dt = np.diff(sig[:, SIGNAL_COLUMNS.index("t")])
+    assert np.all(dt > 0)
+    assert np.all(np.isfinite(sig[:, 1:5]))
+    summary = json.loads((tmp_path / "summary.json").read_text())  # valid JSON, NaN-free
+    assert summary["run"]["mode"] == "realtime"
+
+
+@pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2")
+def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded(tmp_path):
+    """SIGKILL the controller mid-run: the drive's watchdog trips, the drive runs the crane
+    on its own timer to the end, the run exits non-zero and still writes its results."""
+    cfg = tmp_path / "sc.yaml"
+    cfg.write_text("name: kill\nrun: {duration_s: 3.0, settle_time_s: 1.0}\n")
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", str(cfg), "--out",
+                             str(out), "--bus", "udp_multicast", "--mode", "realtime"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    victim = None
+    deadline = time.monotonic() + 60
+    while victim is None and time.monotonic() < deadline:
+        for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+            try:
+                args = cmdline.read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if b"hil.cli" in args and b"controller" in args and str(out).encode() in args:
+                victim = int(cmdline.parent.name)
+        time.sleep(0.05)
+    assert victim is not None, "the controller process never started"
+    time.sleep(1.5)  # about a second into the run
+    os.kill(victim, signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 1
+    assert stderr.strip().splitlines()[-1].startswith("error: controller exited with -9")
+    s = json.loads((out / "summary.json").read_text())
+    assert s["faults"]["watchdog_trips"] == 1
+    assert "no SYNC" in s["faults"]["drive_events"][0]["text"]
+    drive = np.load(out / "drive.npz")["rows"]
+    own = drive[:, list(np.load(out / "drive.npz")["columns"]).index("own_timer")]
+    assert own.any() and own[-1] == 1
+    t = drive[:, 1]
+    assert t[-1] == pytest.approx(2.999, abs=2e-3)  # recorded to the scenario's end
+
+
+def test_a_failing_bus_gives_one_error_line_and_a_nonzero_exit(tmp_path):
+    bad = tmp_path / "bus.yaml"
+    bad.write_text("interface: socketcan\nchannel: nosuchcan0\n")
+    cfg = tmp_path / "sc.yaml"
+    cfg.write_text("run: {duration_s: 0.5, settle_time_s: 0.1}\n")
+    proc = subprocess.run([sys.executable, "-m", "hil.cli", "run", str(cfg), "--out",
+                           str(tmp_path / "o"), "--bus", str(bad), "--mode", "lockstep"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: ") and ("AF_CAN" in last or "nosuchcan0" in last)
+
+
+def test_default_bus_is_vcan0_if_present_else_private_udp():
+    bus = resolve_bus(None)
+    if Path("/sys/class/net/vcan0").exists():
+        assert (bus.interface, bus.channel) == ("socketcan", "vcan0")
+    else:
+        assert bus.interface == "udp_multicast" and bus.private_netns
+
+
+def test_udp_bus_refuses_to_run_outside_a_private_namespace():
+    from hil.transport import BusError, NodeBus
+
+    with pytest.raises(BusError, match="outside a private network namespace"):
+        NodeBus(BusConfig(interface="udp_multicast", channel="239.74.163.2",
+                          private_netns=True))
