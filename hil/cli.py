@@ -61,9 +61,23 @@ def _cmd_mil(args: argparse.Namespace) -> int:
     fmu = fmu_path()
     result = run_mil(scenario, fmu, progress=ProgressBar(f"mil {scenario.name}"))
     out = write_run(args.out, result.signals, result.summary)
+    write_mil_recording_for(out, result, scenario)
     print(summary_table(result.summary))
-    print(f"wrote {out / 'summary.json'} and {out / 'signals.csv'}")
+    print(f"wrote {out / 'summary.json'}, {out / 'signals.csv'} and {out / 'recording.rrd'}")
     return 0
+
+
+def write_mil_recording_for(out: Path, result, scenario) -> Path:
+    from hil.mil import CONTROLLER_COLUMNS, SIGNAL_COLUMNS
+    from hil.nodes import new_recording_id
+    from hil.recording import THETAS, write_mil_recording
+
+    cols = CONTROLLER_COLUMNS + (tuple(THETAS) if result.controller.shape[1] > len(
+        CONTROLLER_COLUMNS) else ())
+    path = out / "recording.rrd"
+    write_mil_recording(path, new_recording_id(), result.signals, SIGNAL_COLUMNS,
+                        result.controller, cols, scenario.controller.period_s)
+    return path
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -87,14 +101,15 @@ def _cmd_drive(args: argparse.Namespace) -> int:
     from hil.transport import resolve_bus
 
     return drive_main(_load_scenario(args), resolve_bus(args.bus), args.mode, args.out,
-                      exit_on_disable=not args.keep_running)
+                      exit_on_disable=not args.keep_running, recording_id=args.recording_id)
 
 
 def _cmd_controller(args: argparse.Namespace) -> int:
     from hil.nodes import controller_main
     from hil.transport import resolve_bus
 
-    return controller_main(_load_scenario(args), resolve_bus(args.bus), args.mode, args.out)
+    return controller_main(_load_scenario(args), resolve_bus(args.bus), args.mode, args.out,
+                           recording_id=args.recording_id)
 
 
 def _cmd_log(args: argparse.Namespace) -> int:
@@ -102,6 +117,19 @@ def _cmd_log(args: argparse.Namespace) -> int:
     from hil.transport import resolve_bus
 
     return logger_main(resolve_bus(args.bus), args.out)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from hil.report import write_report
+
+    write_report(args.dirs, args.out)
+    return 0
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from hil.recording import view
+
+    return view(args.dir, web=args.web, web_port=args.port)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -153,6 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
         node.add_argument("--mode", choices=("lockstep", "realtime"), default="realtime")
         node.add_argument("--out", type=Path, default=Path("."),
                           help=f"directory for {name}.npz and its events (default .)")
+        node.add_argument("--recording-id", help="Rerun recording id to share with the other "
+                          "side (default: a new one); writes DIR/" + name + ".rrd")
         if name == "drive":
             node.add_argument("--keep-running", action="store_true",
                               help="do not exit when the master disables the drive")
@@ -164,6 +194,21 @@ def build_parser() -> argparse.ArgumentParser:
     log.add_argument("--bus", help=bus_help)
     log.add_argument("--out", type=Path, required=True, help="BLF file")
     log.set_defaults(func=_cmd_log)
+
+    report = sub.add_parser("report", help="PNG figures (paper Fig. 3-5, timing, controller "
+                                           "comparison) of run directories")
+    report.add_argument("dirs", nargs="+", type=Path, help="run directories")
+    report.add_argument("--out", type=Path,
+                        help="directory for the figures (default: FIRST_DIR/report)")
+    report.set_defaults(func=_cmd_report)
+
+    view = sub.add_parser("view", help="open DIR/recording.rrd in the Rerun viewer")
+    view.add_argument("dir", type=Path, help="run directory")
+    view.add_argument("--web", action="store_true",
+                      help="serve the web viewer on 127.0.0.1 and print its address "
+                           "(the default where there is no display)")
+    view.add_argument("--port", type=int, default=9090, help="web viewer port (default 9090)")
+    view.set_defaults(func=_cmd_view)
 
     bench = sub.add_parser("bench", help="benchmarks: print a table, write JSON")
     bench.add_argument("which", choices=("mil", "hil", "codec"),

@@ -89,6 +89,7 @@ class DriveNode:
         self.own_ids = frozenset({self.m_tpdo.frame_id, self.m_enc.frame_id,
                                   self.m_emcy.frame_id})
         self.report = DriveReport()
+        self.recorder = None  # a hil.recording.BlockRecorder, set by whoever runs the node
         self.stop_event = threading.Event()
         # cyclic state
         self.started = False
@@ -119,6 +120,8 @@ class DriveNode:
 
     def _event(self, kind: str, text: str) -> None:
         self.report.events.append((self.clock.now(), self.t, kind, text))
+        if self.recorder is not None:
+            self.recorder.event(self.t, max(self.seq, 0), kind, text)
 
     def _transitions(self, transitions) -> None:
         for tr in transitions:
@@ -195,8 +198,11 @@ class DriveNode:
 
     def _record(self, x, phi, x_dot, phi_dot, dt, on_time, now) -> None:
         ex, ep, m = self.inputs
-        self.report.rows.append((self.seq, self.t, x, phi, x_dot, phi_dot, self.applied, ex, ep,
-                                 m, self.sm.statusword, dt, on_time, self.own_timer, now))
+        row = (self.seq, self.t, x, phi, x_dot, phi_dot, self.applied, ex, ep, m,
+               self.sm.statusword, dt, on_time, self.own_timer, now)
+        self.report.rows.append(row)
+        if self.recorder is not None:
+            self.recorder.record(row)
 
     def _trip(self) -> None:
         self.report.watchdog_trips += 1

@@ -34,7 +34,7 @@ from hil.scenario import Scenario
 MASTER_COLUMNS = ("seq", "t", "x_meas", "phi_meas", "x_ref", "x_ref_dot", "x_ref_ddot",
                   "force_cmd", "sigma", "sigma_dot", "x_dot_est", "phi_dot_est", "w",
                   "switching", "statusword", "sync_lateness_us", "rtt_us", "compute_us",
-                  "slack_us", "stale", "missing")
+                  "slack_us", "stale", "missing", "wall")
 
 
 class MasterError(CraneHilError):
@@ -76,6 +76,7 @@ class MasterNode:
         self.report = MasterReport()
         self.statusword = 0
         self.t = 0.0
+        self.recorder = None  # a hil.recording.BlockRecorder, set by whoever runs the node
 
     def _send(self, message, *values) -> float:
         self.bus.send(can.Message(arbitration_id=message.frame_id, data=message.encode(*values),
@@ -84,6 +85,8 @@ class MasterNode:
 
     def _event(self, kind: str, text: str) -> None:
         self.report.events.append((self.clock.now(), self.t, kind, text))
+        if self.recorder is not None:
+            self.recorder.event(self.t, int(round(self.t / self.period)), kind, text)
 
     # -- state machine of the drive, seen from the master -------------------------------
     def _command(self, controlword: int) -> State | None:
@@ -145,6 +148,7 @@ class MasterNode:
         tpdo_id, enc_id = m_tpdo.frame_id, m_enc.frame_id
         recv, now_fn = self.bus.recv, self.clock.now
         has_theta = hasattr(law, "theta_f")
+        recorder = self.recorder
         x_m = phi_m = 0.0
         gc.collect()
         gc.freeze()
@@ -208,13 +212,17 @@ class MasterNode:
                 t_tx = self._send(m_rpdo, ENABLE_OPERATION, u, counter)
                 slack = (timer.t0 + (k + 1) * period - t_tx) if realtime else float("nan")
                 s = law.last
-                rep.rows.append((k, t, x_m, phi_m, x_d, x_d_dot, x_d_ddot, u, s.sigma,
-                                 s.sigma_dot, s.x_dot, s.phi_dot, s.w_n, s.switching_n,
-                                 self.statusword, lateness * 1e6,
-                                 (t_rx - t_sync) * 1e6 if not missing else float("nan"),
-                                 compute * 1e6, slack * 1e6, stale, missing))
+                row = (k, t, x_m, phi_m, x_d, x_d_dot, x_d_ddot, u, s.sigma, s.sigma_dot,
+                       s.x_dot, s.phi_dot, s.w_n, s.switching_n, self.statusword,
+                       lateness * 1e6, (t_rx - t_sync) * 1e6 if not missing else float("nan"),
+                       compute * 1e6, slack * 1e6, stale, missing, t_sync)
+                rep.rows.append(row)
                 if has_theta:
-                    rep.thetas.append((*law.theta_f, *law.theta_g))
+                    thetas = (*law.theta_f, *law.theta_g)
+                    rep.thetas.append(thetas)
+                    row += thetas
+                if recorder is not None:
+                    recorder.record(row)
                 if self.progress is not None and k % 250 == 0:
                     self.progress(k, self.n_cycles)
                 k += 1

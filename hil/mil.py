@@ -37,6 +37,11 @@ class RunResult:
 
     signals: np.ndarray
     summary: dict
+    controller: np.ndarray | None = None  # rows of CONTROLLER_COLUMNS (+ thetas for AFSMC)
+
+
+CONTROLLER_COLUMNS = ("seq", "t", "x_ref", "x_ref_dot", "x_ref_ddot", "force_cmd", "sigma",
+                      "sigma_dot", "x_dot_est", "phi_dot_est", "w", "switching")
 
 
 def n_cycles(scenario: Scenario) -> int:
@@ -60,6 +65,11 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
     force_res, limit = drive.force_resolution_n, drive.force_limit_n
     rows = []
     append = rows.append
+    ctrl_rows = []  # the controller's internals, for the recording (as the HIL master's)
+    ctrl_append = ctrl_rows.append
+    has_theta = hasattr(law, "theta_f")
+    thetas = []
+    theta_append = thetas.append
     with CranePlant(fmu_path, scenario.plant.fmu_start_values(), inputs[0][2]) as plant:
         wall0 = time.perf_counter()
         for k in range(n):
@@ -69,7 +79,12 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
             u = law.step(quantise(x, pos_res), quantise(phi, ang_res), x_d, x_d_dot, x_d_ddot)
             applied = clip(quantise(delay.push(u), force_res), limit)
             ex, ep, m = inputs[k]
-            append((t, x, phi, x_dot, phi_dot, x_d, u, applied, law.last.sigma, ex, ep, m))
+            s = law.last
+            append((t, x, phi, x_dot, phi_dot, x_d, u, applied, s.sigma, ex, ep, m))
+            ctrl_append((k, t, x_d, x_d_dot, x_d_ddot, u, s.sigma, s.sigma_dot, s.x_dot,
+                         s.phi_dot, s.w_n, s.switching_n))
+            if has_theta:  # adapt() returns new lists every step: keeping references is safe
+                theta_append((law.theta_f, law.theta_g))
             plant.step(period, applied, ex, ep, m)
             if progress is not None and k % 1000 == 0:
                 progress(k, n)
@@ -77,7 +92,11 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
     if progress is not None:
         progress(n, n)
     signals = np.array(rows, dtype=float)
-    return RunResult(signals, build_summary(scenario, signals, wall, mode="mil", bus="none"))
+    ctrl = np.array(ctrl_rows, dtype=float)
+    if has_theta:
+        ctrl = np.hstack([ctrl, np.array([f + g for f, g in thetas], dtype=float)])
+    return RunResult(signals, build_summary(scenario, signals, wall, mode="mil", bus="none"),
+                     ctrl)
 
 
 def build_summary(scenario: Scenario, signals: np.ndarray, wall_s: float, *, mode: str,

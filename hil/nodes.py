@@ -70,7 +70,43 @@ def _counters(report) -> dict:
     return {k: v for k, v in d.items() if not isinstance(v, list)}
 
 
-def drive_main(scenario, bus_cfg, mode: str, out: Path, exit_on_disable: bool = True) -> int:
+def new_recording_id() -> str:
+    import uuid
+
+    return str(uuid.uuid4())
+
+
+def drive_recorder(out: Path, recording_id: str):
+    from hil.drive import DRIVE_COLUMNS
+    from hil.recording import DRIVE_LAYOUT, BlockRecorder
+
+    return BlockRecorder(out / "drive.rrd", recording_id, DRIVE_COLUMNS, DRIVE_LAYOUT,
+                         node="drive")
+
+
+def controller_recorder(out: Path, recording_id: str, with_theta: bool):
+    from hil.master import MASTER_COLUMNS
+    from hil.recording import THETAS, MASTER_LAYOUT, BlockRecorder, default_blueprint
+
+    columns = MASTER_COLUMNS + (tuple(THETAS) if with_theta else ())
+    layout = [e for e in MASTER_LAYOUT if all(c in columns for c in e[1])]
+    return BlockRecorder(out / "controller.rrd", recording_id, columns, layout,
+                         node="controller", blueprint=default_blueprint())
+
+
+def close_controller_recorder(recorder, report) -> None:
+    from hil.master import MASTER_COLUMNS
+    from hil.recording import log_lateness_histogram
+
+    if report.rows:
+        lateness = np.array(report.rows)[:, MASTER_COLUMNS.index("sync_lateness_us")]
+        recorder.flush_now()
+        log_lateness_histogram(recorder.rec, lateness)
+    recorder.close()
+
+
+def drive_main(scenario, bus_cfg, mode: str, out: Path, exit_on_disable: bool = True,
+               recording_id: str | None = None) -> int:
     from hil.codec import FrameCodec
     from hil.cycle import try_realtime
     from hil.drive import DRIVE_COLUMNS, DriveNode
@@ -84,16 +120,21 @@ def drive_main(scenario, bus_cfg, mode: str, out: Path, exit_on_disable: bool = 
     with NodeBus(bus_cfg) as bus:
         node = DriveNode(scenario, fmu, codec, bus, mode, exit_on_disable=exit_on_disable)
         bus.own_ids = node.own_ids
+        node.recorder = drive_recorder(out, recording_id or new_recording_id())
         _stop_on_signals(node.stop_event)
         emit(ready="drive", bus=bus_cfg.name, realtime=rt)
-        rep = node.run()
+        try:
+            rep = node.run()
+        finally:
+            node.recorder.close()
     counters = _counters(rep) | {"realtime": rt}
     save_node_output(out, "drive", DRIVE_COLUMNS, rep.rows, rep.events, counters)
     emit(done="drive", syncs=rep.syncs, watchdog_trips=rep.watchdog_trips)
     return 0
 
 
-def controller_main(scenario, bus_cfg, mode: str, out: Path) -> int:
+def controller_main(scenario, bus_cfg, mode: str, out: Path,
+                    recording_id: str | None = None) -> int:
     from hil.codec import FrameCodec
     from hil.cycle import try_realtime
     from hil.master import MASTER_COLUMNS, MasterNode
@@ -106,10 +147,13 @@ def controller_main(scenario, bus_cfg, mode: str, out: Path) -> int:
                           progress=lambda k, n: emit(progress=[k, n]))
         bus.own_ids = node.own_ids
         node.report.realtime = rt
+        node.recorder = controller_recorder(out, recording_id or new_recording_id(),
+                                            hasattr(node.law, "theta_f"))
         emit(ready="controller", bus=bus_cfg.name, realtime=rt)
         try:
             rep = node.run()
         finally:
+            close_controller_recorder(node.recorder, node.report)
             r = node.report
             extra = {"thetas": np.array(r.thetas)} if r.thetas else {}
             save_node_output(out, "controller", MASTER_COLUMNS, r.rows, r.events,

@@ -104,7 +104,7 @@ def _node_cmd(prefix: list[str], *args: str) -> list[str]:
 
 
 def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
-                   progress: Callable[[int, int], None] | None) -> list[str]:
+                   progress: Callable[[int, int], None] | None, recording_id: str) -> list[str]:
     from hil.fmu_build import fmu_path
     from hil.netns import PrivateNetns
 
@@ -121,11 +121,13 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             children.append(logger)
             logger.wait_for("ready", 30)
             drive = _Child("drive", _node_cmd(prefix, "drive", scen, "--bus", busf, "--mode",
-                                              mode, "--out", str(out)), out)
+                                              mode, "--out", str(out), "--recording-id",
+                                              recording_id), out)
             children.append(drive)
             drive.wait_for("ready", 60)
             ctrl = _Child("controller", _node_cmd(prefix, "controller", scen, "--bus", busf,
-                                                  "--mode", mode, "--out", str(out)), out)
+                                                  "--mode", mode, "--out", str(out),
+                                                  "--recording-id", recording_id), out)
             children.append(ctrl)
             ctrl.wait_for("ready", 60)
             limit = time.monotonic() + 120 + 20 * duration
@@ -157,14 +159,15 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
 
 
 def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
-                 progress: Callable[[int, int], None] | None) -> list[str]:
+                 progress: Callable[[int, int], None] | None, recording_id: str) -> list[str]:
     """The virtual bus: all three nodes in this process, one thread each."""
     from hil.canlog import FrameLogger
     from hil.codec import FrameCodec
     from hil.drive import DRIVE_COLUMNS, DriveNode
     from hil.fmu_build import fmu_path
     from hil.master import MASTER_COLUMNS, MasterNode
-    from hil.nodes import _counters, save_node_output
+    from hil.nodes import (_counters, close_controller_recorder, controller_recorder,
+                           drive_recorder, save_node_output)
     from hil.transport import NodeBus
 
     import numpy as np
@@ -178,6 +181,8 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
         b_drive.own_ids = drive.own_ids
         master = MasterNode(scenario, codec, b_ctrl, mode, progress=progress)
         b_ctrl.own_ids = master.own_ids
+        drive.recorder = drive_recorder(out, recording_id)
+        master.recorder = controller_recorder(out, recording_id, hasattr(master.law, "theta_f"))
         results: dict = {}
 
         def guarded(name, fn):
@@ -197,6 +202,8 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             threads[1].join(5)
         logger.stop.set()
         threads[0].join(5)
+        drive.recorder.close()
+        close_controller_recorder(master.recorder, master.report)
     save_node_output(out, "drive", DRIVE_COLUMNS, drive.report.rows, drive.report.events,
                      _counters(drive.report) | {"realtime": "threads (virtual bus)"})
     r = master.report
@@ -213,14 +220,22 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
         raise RunError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("drive.npz", "controller.npz", "signals.csv", "summary.json"):
+    for stale in ("drive.npz", "controller.npz", "signals.csv", "summary.json", "drive.rrd",
+                  "controller.rrd", "recording.rrd"):
         (out / stale).unlink(missing_ok=True)
     dump_yaml(scenario, out / "scenario.yaml")
     dump_yaml(bus, out / "bus.yaml")
     wall0 = time.monotonic()
     runner = _run_threads if bus.interface == "virtual" else _run_processes
-    failures = runner(scenario, bus, mode, out, progress)
+    from hil.nodes import new_recording_id
+    from hil.recording import merge_recordings
+
+    failures = runner(scenario, bus, mode, out, progress, new_recording_id())
     wall = time.monotonic() - wall0
+    try:  # one recording of both sides; also repairs a file cut short by SIGKILL
+        merge_recordings([out / "drive.rrd", out / "controller.rrd"], out / "recording.rrd")
+    except (OSError, subprocess.SubprocessError) as exc:
+        failures.append(f"recording: cannot merge the nodes' recordings: {exc}")
     signals, summary = collect(out, scenario, mode=mode, bus=bus.name, wall_s=wall,
                                failures=failures)
     write_run(out, signals, summary)

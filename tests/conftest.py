@@ -28,3 +28,28 @@ def crane_fmu() -> Path:
     from hil.fmu_build import fmu_path
 
     return fmu_path()
+
+
+# --- socketcan tier (tests/vm.py, tests/test_socketcan_tier.py) ---
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers", "socketcan: runs on a real SocketCAN vcan0 (natively or in a QEMU guest)")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Skip ``socketcan`` tests where there is no SocketCAN, unless this is the guest.
+
+    They are not lost: tests/test_socketcan_tier.py boots a QEMU guest and runs every
+    ``-m socketcan`` test of tests/ there. In the guest (CRANE_HIL_IN_GUEST=1) they run as
+    they are, so a missing vcan0 there fails instead of hiding behind a skip."""
+    from vm import in_guest, socketcan_available
+
+    marked = [item for item in items if item.get_closest_marker("socketcan")]
+    if not marked or in_guest() or socketcan_available():
+        return
+    skip = pytest.mark.skip(reason="no SocketCAN on this kernel: runs in the QEMU guest via "
+                                   "tests/test_socketcan_tier.py")
+    for item in marked:
+        item.add_marker(skip)

@@ -133,7 +133,7 @@ def test_realtime_run_over_udp_measures_its_timing(tmp_path):
         assert p["n"] > 0 and 0.0 <= p["p50"] <= p["p99"] <= p["max"], key
     assert t["compute_us"]["p50"] > 0.5  # the law was really timed
     assert t["rtt_us"]["n"] == cycles - int(np.count_nonzero(
-        np.load(tmp_path / "controller.npz")["rows"][:, -1]))  # rtt for every complete cycle
+        np.load(tmp_path / "controller.npz")["rows"][:, 20]))  # column "missing"  # rtt for every complete cycle
     # the drive saw the SYNCs at the period the master's clock kept
     assert t["sync_period_at_drive_us"]["p50"] == pytest.approx(1000.0, rel=0.1)
     assert 0 <= t["deadline_misses"] <= cycles
@@ -181,6 +181,14 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
     assert own.any() and own[-1] == 1
     t = drive[:, 1]
     assert t[-1] == pytest.approx(2.999, abs=2e-3)  # recorded to the scenario's end
+    # the recording: the controller's part up to the kill, the drive's to the end
+    from hil.recording import read_recording
+
+    rec = read_recording(out / "recording.rrd")
+    n_ctrl = len(rec["/controller/force_cmd"]["cycle"])
+    assert 200 <= n_ctrl < 3000
+    assert rec["/plant/x"]["sim_time"][-1] == pytest.approx(2.999, abs=2e-3)
+    assert any("watchdog" in text for text in rec["/events/drive"]["text"])
 
 
 def test_a_failing_bus_gives_one_error_line_and_a_nonzero_exit(tmp_path):

@@ -1,0 +1,136 @@
+"""Rerun recordings: every entity with one sample per cycle, figures equal to the summary."""
+
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hil.mil import SIGNAL_COLUMNS, run_mil
+from hil.orchestrator import run_hil
+from hil.recording import (DRIVE_LAYOUT, MASTER_LAYOUT, BlockRecorder, read_recording,
+                           rerun_env)
+from hil.scenario import load_scenario
+from hil.transport import resolve_bus
+
+ROOT = Path(__file__).resolve().parents[1]
+DRIVE_ENTITIES = {"/" + e for e, _ in DRIVE_LAYOUT}
+MASTER_ENTITIES = {"/" + e for e, _ in MASTER_LAYOUT}
+
+
+def short(name, seconds):
+    s = load_scenario(ROOT / "configs" / f"{name}.yaml")
+    return replace(s, run=replace(s.run, duration_s=seconds, settle_time_s=seconds / 2))
+
+
+def test_mil_recording_has_every_cycle_and_matches_the_summary(tmp_path):
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text((ROOT / "configs" / "paper_fig5.yaml").read_text()
+                   .replace("duration_s: 10.0", "duration_s: 3.0")
+                   .replace("settle_time_s: 6.0", "settle_time_s: 1.5"))
+    out = tmp_path / "run"
+    subprocess.run([sys.executable, "-m", "hil.cli", "mil", str(cfg), "--out", str(out)],
+                   cwd=ROOT, check=True, capture_output=True)
+    rec = read_recording(out / "recording.rrd")
+    for entity in DRIVE_ENTITIES | (MASTER_ENTITIES - {e for e in MASTER_ENTITIES
+                                                       if "timing" in e or "received" in e
+                                                       or "statusword" in e}):
+        assert len(rec[entity]["cycle"]) == 3000, entity
+        assert np.array_equal(rec[entity]["cycle"], np.arange(3000)), entity
+    assert rec["/controller/theta_f"]["values"].shape == (3000, 12)
+    import json
+
+    summary = json.loads((out / "summary.json").read_text())
+    phi = rec["/plant/phi"]["values"][:, 0]
+    t = rec["/plant/phi"]["sim_time"]
+    assert np.abs(phi[t >= 1.5 - 1e-12]).max() == summary["control"]["max_abs_sway_after_settle_rad"]
+    m = rec["/plant/payload_mass"]["values"][:, 0]
+    assert m.min() == pytest.approx(0.5) and m.max() == pytest.approx(2.0)
+
+
+def test_hil_recording_merges_both_processes(tmp_path):
+    r = run_hil(short("paper_fig4", 1.0), resolve_bus("virtual"), "lockstep", tmp_path)
+    rec = read_recording(tmp_path / "recording.rrd")
+    for entity in DRIVE_ENTITIES | MASTER_ENTITIES:
+        assert np.array_equal(rec[entity]["cycle"], np.arange(1000)), entity
+    x = rec["/plant/x"]["values"][:, 0]
+    assert np.array_equal(x, r.signals[:, SIGNAL_COLUMNS.index("x")])
+    sent = rec["/controller/force_cmd"]["values"][:, 0]
+    assert np.array_equal(sent, r.signals[:, SIGNAL_COLUMNS.index("force_cmd")])
+    assert any("OPERATION_ENABLED" in t for t in rec["/events/drive"]["text"])
+    import rerun.chunk as rrc
+
+    reader = rrc.RrdReader(str(tmp_path / "recording.rrd"))
+    (store,) = reader.recordings()
+    assert store.application_id == "crane-hil"
+    assert reader.blueprints(), "the default blueprint is in the recording"
+
+
+def test_recording_costs_the_loop_no_rerun_call(tmp_path, monkeypatch):
+    """record() only copies into the block: a broken Rerun would show only in the writer."""
+    from hil.drive import DRIVE_COLUMNS
+
+    r = BlockRecorder(tmp_path / "d.rrd", "rid", DRIVE_COLUMNS, DRIVE_LAYOUT, node="drive",
+                      block_rows=50)
+    import rerun as rr
+
+    calls = []
+    monkeypatch.setattr(rr.RecordingStream, "send_columns",
+                        lambda self, *a, **k: calls.append(threading.current_thread().name))
+    row = (0.0,) * len(DRIVE_COLUMNS)
+    for _ in range(49):
+        r.record(row)
+    assert calls == []  # nothing sent from the loop thread
+    r.record(row)
+    r.close()
+    assert calls and all(name == "rerun-drive" for name in calls)
+
+
+import threading  # noqa: E402  (used by the test above)
+
+
+def test_rerun_cli_runs_with_analytics_disabled():
+    env = rerun_env()
+    out = subprocess.run(["rerun", "analytics", "config"], env=env, capture_output=True,
+                         text=True, timeout=60,
+                         executable=str(Path(sys.executable).with_name("rerun")))
+    assert '"analytics_enabled": false' in out.stdout
+    assert str(ROOT / ".cache") in out.stdout  # the bench's own config, not the user's
+
+
+def test_view_web_serves_on_loopback_only(tmp_path):
+    import socket
+    import time
+
+    r = run_mil(short("paper_fig3", 0.2), __import__("hil.fmu_build").fmu_build.fmu_path())
+    from hil.cli import write_mil_recording_for
+    from hil.output import write_run
+
+    write_run(tmp_path, r.signals, r.summary)
+    write_mil_recording_for(tmp_path, r, short("paper_fig3", 0.2))
+    port = 19000 + os.getpid() % 500
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "view", str(tmp_path), "--web",
+                             "--port", str(port)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, start_new_session=True)
+    try:
+        assert proc.stdout.readline().startswith(f"web viewer: http://127.0.0.1:{port}/")
+        deadline = time.monotonic() + 30
+        listening = ""
+        while time.monotonic() < deadline:
+            listening = subprocess.run(["ss", "-ltnH"], capture_output=True, text=True).stdout
+            if f":{port} " in listening:
+                break
+            time.sleep(0.2)
+        lines = [ln for ln in listening.splitlines() if f":{port} " in ln]
+        assert lines and all("127.0.0.1:" in ln for ln in lines)
+        with socket.create_connection(("127.0.0.1", port), timeout=5) as s:
+            s.sendall(b"GET / HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n")
+            assert s.recv(12).startswith(b"HTTP/1.")
+    finally:
+        os.killpg(proc.pid, 9)
+        proc.wait()
+
+
+import os  # noqa: E402

@@ -1,0 +1,222 @@
+"""Run pytest on a real SocketCAN vcan0: natively if this kernel has one, else in a QEMU guest.
+
+Some CI/dev kernels have no SocketCAN at all (no ``can``/``vcan`` modules, ``AF_CAN``
+sockets fail with EAFNOSUPPORT), so the ``socketcan``-marked tests could never run there.
+virtme-ng (``vng``) boots the Debian kernel from ``/boot`` in QEMU with the host's root
+filesystem shared over 9p, so the guest runs the same venv python, the same repo and the
+same tests at the same paths, on a kernel that does have ``vcan``.
+
+What the guest sees (checked on Debian 12, virtme-ng 1.42, no virtiofsd so 9p):
+
+- ``/`` is the host's root, **read-only**. vng puts guest-local overlays on ``/etc``,
+  ``/usr``, ``/var``, ``/tmp`` ...: host files there are readable, but guest writes
+  vanish, so ``/tmp`` is *not* a way back to the host (nor is ``/dev/shm``, a fresh tmpfs).
+- so the repo gets ``--overlay-rwdir`` (tests may write ``fmu/build``, ``runs/``,
+  ``.hypothesis`` ...; the host tree is never touched) and the results come back through
+  one ``--rwdir``: a fresh host temp directory, shared read-write at the same path.
+- the guest's environment is vng's, not ours: the script sets what pytest needs.
+
+KVM hangs at boot on this machine, so the guest always runs emulated (``--disable-kvm``):
+boot takes ~20-40 s and everything in the guest is several times slower than on the host.
+"""
+
+from __future__ import annotations
+
+import functools
+import glob
+import os
+import shlex
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+IN_GUEST_ENV = "CRANE_HIL_IN_GUEST"
+CHANNEL_ENV = "CRANE_HIL_SOCKETCAN_CHANNEL"
+
+
+def in_guest() -> bool:
+    """True inside the QEMU guest that :func:`run_in_guest` started."""
+    return os.environ.get(IN_GUEST_ENV) == "1"
+
+
+def _iface_up(name: str) -> bool:
+    try:
+        return bool(int(Path(f"/sys/class/net/{name}/flags").read_text(), 16) & 1)  # IFF_UP
+    except (OSError, ValueError):
+        return False
+
+
+def _can_bind(name: str) -> bool:
+    """A CAN_RAW socket binds to ``name``: python's AF_CAN constant alone proves nothing,
+    the kernel may still refuse the address family."""
+    try:
+        with socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW) as s:
+            s.bind((name,))
+        return True
+    except (AttributeError, OSError):
+        return False
+
+
+@functools.cache
+def socketcan_available() -> bool:
+    """SocketCAN usable natively on the test channel ($CRANE_HIL_SOCKETCAN_CHANNEL, default
+    vcan0): up and bindable, or, for a ``vcan*`` name as root, created here with
+    ``modprobe vcan`` + ``ip link add`` + ``ip link set up``. Cached: it may run commands."""
+    channel = os.environ.get(CHANNEL_ENV, "vcan0")
+    if not hasattr(socket, "AF_CAN"):
+        return False
+    if not _iface_up(channel) and channel.startswith("vcan") and os.geteuid() == 0:
+        for cmd in (["modprobe", "vcan"], ["ip", "link", "add", "dev", channel, "type", "vcan"],
+                    ["ip", "link", "set", "up", channel]):
+            try:  # failures are fine (e.g. the link exists but is down): checked below
+                subprocess.run(cmd, capture_output=True, timeout=30, check=False)
+            except (OSError, subprocess.TimeoutExpired):
+                break
+    return _iface_up(channel) and _can_bind(channel)
+
+
+def _venv_bin() -> Path:
+    return Path(sys.executable).parent
+
+
+def _search_path() -> str:
+    """PATH with the venv's bin first: vng runs ``virtme-run`` from PATH."""
+    return os.pathsep.join([str(_venv_bin()), os.environ.get("PATH", "/usr/sbin:/usr/bin")])
+
+
+def _kernel() -> str | None:
+    kernels = sorted(glob.glob("/boot/vmlinuz-*"))
+    return kernels[-1] if kernels else None
+
+
+def guest_available() -> tuple[bool, str]:
+    """(True, "") if a guest can be booted, else (False, what is missing and how to get it)."""
+    path = _search_path()
+    need = {
+        "vng": "vng (pip install virtme-ng into the venv)",
+        "qemu-system-x86_64": "qemu-system-x86_64 (apt-get install qemu-system-x86)",
+        "busybox": "busybox for vng's initramfs (apt-get install busybox-static)",
+        "modprobe": "modprobe for 'modprobe vcan' in the guest (apt-get install kmod)",
+        "ip": "ip for 'ip link add vcan0' in the guest (apt-get install iproute2)",
+    }
+    missing = [why for tool, why in need.items() if shutil.which(tool, path=path) is None]
+    if _kernel() is None:
+        missing.append("a kernel /boot/vmlinuz-* (apt-get install linux-image-amd64)")
+    if missing:
+        return False, "missing: " + "; ".join(missing) + " (or run .ci/install-vm.sh)"
+    return True, ""
+
+
+@dataclass
+class GuestResult:
+    """Outcome of one guest run. ``error`` is set when the guest or its vcan0 never got as
+    far as pytest (then the counts are 0); otherwise ``exit_code`` is pytest's."""
+
+    exit_code: int
+    stdout: str
+    stderr: str
+    error: str | None = None
+    boot_s: float | None = None  # vng start -> guest script running
+    total_s: float = 0.0
+    tests: int = 0
+    failures: int = 0
+    errors: int = 0
+    skipped: int = 0
+    cases: list[tuple[str, str]] = field(default_factory=list)  # (classname::name, outcome)
+
+    @property
+    def executed(self) -> int:
+        return self.tests - self.skipped
+
+    def summary(self) -> str:
+        """Everything a failing assertion should show."""
+        cases = "\n".join(f"  {outcome:8} {name}" for name, outcome in self.cases)
+        return (f"exit={self.exit_code} error={self.error} boot={self.boot_s} s "
+                f"total={self.total_s:.1f} s tests={self.tests} failures={self.failures} "
+                f"errors={self.errors} skipped={self.skipped}\n{cases}\n"
+                f"--- guest stdout (tail) ---\n{self.stdout[-6000:]}\n"
+                f"--- guest stderr (tail) ---\n{self.stderr[-3000:]}")
+
+
+def _parse_junit(path: Path, result: GuestResult) -> None:
+    root = ET.parse(path).getroot()
+    for suite in root.iter("testsuite"):
+        for attr in ("tests", "failures", "errors", "skipped"):
+            setattr(result, attr, getattr(result, attr) + int(suite.get(attr, 0)))
+    for case in root.iter("testcase"):
+        kinds = [c.tag for c in case if c.tag in ("failure", "error", "skipped")]
+        result.cases.append((f"{case.get('classname')}::{case.get('name')}",
+                             kinds[0] if kinds else "passed"))
+
+
+_GUEST_SCRIPT = """\
+echo up > {out}/booted
+cd {repo} || {{ echo "guest: repo {repo} not visible" >&2; exit 90; }}
+[ -x {python} ] || {{ echo "guest: python {python} not visible" >&2; exit 91; }}
+modprobe vcan && ip link add dev vcan0 type vcan && ip link set up vcan0 \\
+  || {{ echo "guest: could not create vcan0" >&2; exit 92; }}
+echo up > {out}/vcan
+export {env} PYTHONDONTWRITEBYTECODE=1 HOME=/root
+exec {python} -m pytest {args} --junitxml={out}/junit.xml
+"""
+_SETUP_ERRORS = {90: "the repo is not visible in the guest",
+                 91: "the venv python is not visible in the guest",
+                 92: "vcan0 could not be created in the guest"}
+
+
+def run_in_guest(pytest_args: list[str], timeout_s: int = 600) -> GuestResult:
+    """Boot a vng guest (emulated), create vcan0, run ``<venv python> -m pytest <args>`` in
+    the repo with CRANE_HIL_IN_GUEST=1, and return its exit code, output and junit counts.
+
+    The guest is killed (whole process group) after ``timeout_s``."""
+    ok, missing = guest_available()
+    if not ok:
+        return GuestResult(-1, "", "", error=f"no guest: {missing}")
+    out = Path(tempfile.mkdtemp(prefix="crane-vm-"))
+    env_pass = [f"{IN_GUEST_ENV}=1"] + [f"{k}={shlex.quote(os.environ[k])}"
+                                         for k in (CHANNEL_ENV,) if k in os.environ]
+    script = _GUEST_SCRIPT.format(out=shlex.quote(str(out)), repo=shlex.quote(str(REPO)),
+                                  python=shlex.quote(sys.executable), env=" ".join(env_pass),
+                                  args=shlex.join(pytest_args))
+    (out / "guest.sh").write_text(script)
+    cmd = [shutil.which("vng", path=_search_path()), "--run", _kernel(), "--disable-kvm",
+           "--memory", "2G", "--cpus", "2", f"--rwdir={out}", f"--overlay-rwdir={REPO}",
+           "--cwd", str(REPO), "--exec", f"sh {shlex.quote(str(out / 'guest.sh'))}"]
+    t0 = time.monotonic()
+    with open(out / "stdout", "wb") as so, open(out / "stderr", "wb") as se:
+        # stdin must not be a terminal: vng then leaves it in raw mode
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=so, stderr=se,
+                                env={**os.environ, "PATH": _search_path()},
+                                start_new_session=True)
+        boot_s, timed_out = None, False
+        while proc.poll() is None:
+            if boot_s is None and (out / "booted").exists():
+                boot_s = time.monotonic() - t0
+            if time.monotonic() - t0 > timeout_s:
+                os.killpg(proc.pid, 9)  # vng + its qemu
+                proc.wait()
+                timed_out = True
+                break
+            time.sleep(0.1)
+    if boot_s is None and (out / "booted").exists():
+        boot_s = time.monotonic() - t0  # booted and finished within one poll
+    result = GuestResult(proc.returncode, (out / "stdout").read_text(errors="replace"),
+                         (out / "stderr").read_text(errors="replace"), boot_s=boot_s,
+                         total_s=time.monotonic() - t0)
+    if timed_out:
+        result.error = f"guest killed after {timeout_s} s" + ("" if boot_s else " (never booted)")
+    elif boot_s is None:
+        result.error = f"guest failed to boot (vng exit {proc.returncode})"
+    elif not (out / "vcan").exists():
+        result.error = _SETUP_ERRORS.get(proc.returncode, "guest setup failed")
+    if (out / "junit.xml").exists():
+        _parse_junit(out / "junit.xml", result)
+    shutil.rmtree(out, ignore_errors=True)
+    return result
