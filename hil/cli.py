@@ -129,7 +129,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_view(args: argparse.Namespace) -> int:
     from hil.recording import view
 
-    return view(args.dir, web=args.web, web_port=args.port)
+    return view(args.dir, web=args.web, web_port=args.port, grpc_port=args.grpc_port)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -138,7 +138,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     out = args.out or Path("bench") / f"{args.which}.json"
     from hil.bench_codec import bench_codec
 
-    {"mil": bench.bench_mil, "hil": bench.bench_hil, "codec": bench_codec}[args.which](out)
+    {"mil": bench.bench_mil, "hil": bench.bench_hil, "codec": bench_codec,
+     "recording": bench.bench_recording}[args.which](out)
     return 0
 
 
@@ -208,12 +209,16 @@ def build_parser() -> argparse.ArgumentParser:
                       help="serve the web viewer on 127.0.0.1 and print its address "
                            "(the default where there is no display)")
     view.add_argument("--port", type=int, default=9090, help="web viewer port (default 9090)")
+    view.add_argument("--grpc-port", type=int, default=9876,
+                      help="port of the gRPC server the web viewer reads the recording from "
+                           "(default 9876)")
     view.set_defaults(func=_cmd_view)
 
     bench = sub.add_parser("bench", help="benchmarks: print a table, write JSON")
-    bench.add_argument("which", choices=("mil", "hil", "codec"),
+    bench.add_argument("which", choices=("mil", "hil", "codec", "recording"),
                        help="mil: MIL cost per cycle vs the plant; hil: real-time 60 s and "
-                            "lockstep over the UDP bus; codec: frame codec vs cantools")
+                            "lockstep over the UDP bus; codec: frame codec vs cantools; "
+                            "recording: cost of recording on the loop thread")
     bench.add_argument("--out", type=Path, help="JSON file (default bench/WHICH.json)")
     bench.set_defaults(func=_cmd_bench)
     return p

@@ -63,13 +63,11 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
     delay = CommandDelay(drive.delay_cycles)
     pos_res, ang_res = drive.position_resolution_m, drive.angle_resolution_rad
     force_res, limit = drive.force_resolution_n, drive.force_limit_n
+    # One append of references per cycle (the law makes a new Sample and new theta lists
+    # every step, so keeping them is safe); the arrays are built after the loop.
     rows = []
     append = rows.append
-    ctrl_rows = []  # the controller's internals, for the recording (as the HIL master's)
-    ctrl_append = ctrl_rows.append
     has_theta = hasattr(law, "theta_f")
-    thetas = []
-    theta_append = thetas.append
     with CranePlant(fmu_path, scenario.plant.fmu_start_values(), inputs[0][2]) as plant:
         wall0 = time.perf_counter()
         for k in range(n):
@@ -79,22 +77,19 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
             u = law.step(quantise(x, pos_res), quantise(phi, ang_res), x_d, x_d_dot, x_d_ddot)
             applied = clip(quantise(delay.push(u), force_res), limit)
             ex, ep, m = inputs[k]
-            s = law.last
-            append((t, x, phi, x_dot, phi_dot, x_d, u, applied, s.sigma, ex, ep, m))
-            ctrl_append((k, t, x_d, x_d_dot, x_d_ddot, u, s.sigma, s.sigma_dot, s.x_dot,
-                         s.phi_dot, s.w_n, s.switching_n))
-            if has_theta:  # adapt() returns new lists every step: keeping references is safe
-                theta_append((law.theta_f, law.theta_g))
+            append((t, x, phi, x_dot, phi_dot, x_d, u, applied, ex, ep, m, x_d_dot, x_d_ddot,
+                    law.last, law.theta_f if has_theta else None,
+                    law.theta_g if has_theta else None))
             plant.step(period, applied, ex, ep, m)
             if progress is not None and k % 1000 == 0:
                 progress(k, n)
         wall = time.perf_counter() - wall0
     if progress is not None:
         progress(n, n)
-    signals = np.array(rows, dtype=float)
-    ctrl = np.array(ctrl_rows, dtype=float)
-    if has_theta:
-        ctrl = np.hstack([ctrl, np.array([f + g for f, g in thetas], dtype=float)])
+    signals = np.array([(*r[:8], r[13].sigma, *r[8:11]) for r in rows], dtype=float)
+    ctrl = np.array([(k, r[0], r[5], r[11], r[12], r[6], s.sigma, s.sigma_dot, s.x_dot,
+                      s.phi_dot, s.w_n, s.switching_n, *((*r[14], *r[15]) if has_theta else ()))
+                     for k, r in enumerate(rows) for s in (r[13],)], dtype=float)
     return RunResult(signals, build_summary(scenario, signals, wall, mode="mil", bus="none"),
                      ctrl)
 

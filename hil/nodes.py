@@ -78,31 +78,21 @@ def new_recording_id() -> str:
 
 def drive_recorder(out: Path, recording_id: str):
     from hil.drive import DRIVE_COLUMNS
-    from hil.recording import DRIVE_LAYOUT, BlockRecorder
+    from hil.recorder import Recorder
+    from hil.recording import DRIVE_LAYOUT
 
-    return BlockRecorder(out / "drive.rrd", recording_id, DRIVE_COLUMNS, DRIVE_LAYOUT,
-                         node="drive")
+    return Recorder(out / "drive.rrd", recording_id, DRIVE_COLUMNS, DRIVE_LAYOUT, node="drive")
 
 
 def controller_recorder(out: Path, recording_id: str, with_theta: bool):
     from hil.master import MASTER_COLUMNS
-    from hil.recording import THETAS, MASTER_LAYOUT, BlockRecorder, default_blueprint
+    from hil.recorder import Recorder
+    from hil.recording import MASTER_LAYOUT, THETAS
 
     columns = MASTER_COLUMNS + (tuple(THETAS) if with_theta else ())
     layout = [e for e in MASTER_LAYOUT if all(c in columns for c in e[1])]
-    return BlockRecorder(out / "controller.rrd", recording_id, columns, layout,
-                         node="controller", blueprint=default_blueprint())
-
-
-def close_controller_recorder(recorder, report) -> None:
-    from hil.master import MASTER_COLUMNS
-    from hil.recording import log_lateness_histogram
-
-    if report.rows:
-        lateness = np.array(report.rows)[:, MASTER_COLUMNS.index("sync_lateness_us")]
-        recorder.flush_now()
-        log_lateness_histogram(recorder.rec, lateness)
-    recorder.close()
+    return Recorder(out / "controller.rrd", recording_id, columns, layout, node="controller",
+                    blueprint=True, histogram_col="sync_lateness_us")
 
 
 def drive_main(scenario, bus_cfg, mode: str, out: Path, exit_on_disable: bool = True,
@@ -153,7 +143,7 @@ def controller_main(scenario, bus_cfg, mode: str, out: Path,
         try:
             rep = node.run()
         finally:
-            close_controller_recorder(node.recorder, node.report)
+            node.recorder.close()
             r = node.report
             extra = {"thetas": np.array(r.thetas)} if r.thetas else {}
             save_node_output(out, "controller", MASTER_COLUMNS, r.rows, r.events,

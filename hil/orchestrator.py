@@ -166,8 +166,7 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     from hil.drive import DRIVE_COLUMNS, DriveNode
     from hil.fmu_build import fmu_path
     from hil.master import MASTER_COLUMNS, MasterNode
-    from hil.nodes import (_counters, close_controller_recorder, controller_recorder,
-                           drive_recorder, save_node_output)
+    from hil.nodes import _counters, controller_recorder, drive_recorder, save_node_output
     from hil.transport import NodeBus
 
     import numpy as np
@@ -203,7 +202,7 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
         logger.stop.set()
         threads[0].join(5)
         drive.recorder.close()
-        close_controller_recorder(master.recorder, master.report)
+        master.recorder.close()
     save_node_output(out, "drive", DRIVE_COLUMNS, drive.report.rows, drive.report.events,
                      _counters(drive.report) | {"realtime": "threads (virtual bus)"})
     r = master.report

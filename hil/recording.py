@@ -1,9 +1,9 @@
 """Rerun recording of every cycle, without disturbing the loop.
 
-One ``rr.log`` call costs 24-32 us here, so the loop thread never calls Rerun: ``record(row)``
-copies the cycle's numbers into a preallocated block (about 1 us), and a writer thread sends
-full blocks with ``rr.send_columns`` (one call per entity per block). Events are queued the
-same way and logged as text by the writer.
+One ``rr.log`` call costs 24-32 us here, so the loop never calls Rerun: it copies each
+cycle's numbers into a shared-memory ring, and a recorder process sends them in blocks with
+``rr.send_columns`` (hil/recorder.py). This module holds what is recorded (the layouts), how
+a block is sent, the default blueprint, merging, reading back, and the viewer.
 
 Both processes of a HIL run use the same application id and recording id and write their own
 file (``drive.rrd``, ``controller.rrd``); the orchestrator merges them with ``rerun rrd merge``
@@ -17,10 +17,8 @@ from __future__ import annotations
 
 import json
 import os
-import queue
 import shutil
 import subprocess
-import threading
 import time
 from pathlib import Path
 
@@ -97,77 +95,6 @@ def send_block(rec, resolved, block: np.ndarray, t_col: int, seq_col: int,
         if scale != 1.0:
             values = values * scale
         rec.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=values))
-
-
-class BlockRecorder:
-    """Per-process recorder: ``record(row)`` on the loop thread, Rerun calls on a writer."""
-
-    def __init__(self, path: str | Path, recording_id: str, columns: tuple[str, ...], layout,
-                 *, node: str, wall_col: str | None = "wall", block_rows: int = 200,
-                 blueprint=None):
-        import rerun as rr
-
-        warm_up()
-        self.columns = columns
-        self.node = node
-        self.rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
-        self.rec.save(str(path), default_blueprint=blueprint)
-        self._resolved = _resolve(layout, columns)
-        self._t = columns.index("t")
-        self._seq = columns.index("seq")
-        self._wall = columns.index(wall_col) if wall_col else None
-        self._wall0 = time.monotonic()
-        self.block_rows = block_rows
-        self._block = np.empty((block_rows, len(columns)))
-        self._n = 0
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._writer = threading.Thread(target=self._write, name=f"rerun-{node}", daemon=True)
-        self._writer.start()
-
-    def record(self, row) -> None:
-        """Copies one cycle's numbers (in ``columns`` order) into the block: no Rerun call."""
-        self._block[self._n] = row
-        self._n += 1
-        if self._n == self.block_rows:
-            self._queue.put(("block", self._block, self._n))
-            self._block = np.empty_like(self._block)
-            self._n = 0
-
-    def event(self, t: float, cycle: int, kind: str, text: str) -> None:
-        self._queue.put(("event", t, cycle, kind, text))
-
-    def _write(self) -> None:
-        import rerun as rr
-
-        while True:
-            item = self._queue.get()
-            if item is None:
-                break
-            if item[0] == "block":
-                _, block, n = item
-                send_block(self.rec, self._resolved, block[:n], self._t, self._seq,
-                           self._wall, self._wall0)
-            else:
-                _, t, cycle, kind, text = item
-                self.rec.set_time("sim_time", duration=t)
-                self.rec.set_time("cycle", sequence=int(cycle))
-                level = "WARN" if kind in ("deadline_miss", "stale", "missing") else (
-                    "ERROR" if kind in ("watchdog", "emcy", "own_timer") else "INFO")
-                self.rec.log(f"events/{self.node}", rr.TextLog(f"[{kind}] {text}", level=level))
-        self.rec.flush()
-
-    def flush_now(self) -> None:
-        """Hands the partial block to the writer (used on clean shutdown)."""
-        if self._n:
-            self._queue.put(("block", self._block[: self._n].copy(), self._n))
-            self._n = 0
-
-    def close(self) -> None:
-        self.flush_now()
-        self._queue.put(None)
-        self._writer.join()
-        self.rec.flush()
-        self.rec.disconnect()
 
 
 # -- the rerun CLI, for the project's own invocations ------------------------------------
@@ -317,7 +244,14 @@ def read_recording(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
 def view(run_dir: Path, web: bool, web_port: int = 9090, grpc_port: int = 9876) -> int:
     """Opens DIR/recording.rrd in the Rerun viewer: native where a display exists, else (or
     with ``web``) the web viewer served on 127.0.0.1 only (Rerun's default is every
-    interface). Blocks until Ctrl-C."""
+    interface). Blocks until Ctrl-C.
+
+    The web viewer page shows the recording only when told where the gRPC server is
+    (``?url=rerun+http://127.0.0.1:GRPC/proxy``): the printed address carries it. Rerun
+    itself prints and opens the same address with ``localhost`` in it; 127.0.0.1 is what the
+    server binds, and works where ``localhost`` resolves to ::1 first."""
+    from urllib.parse import quote
+
     path = Path(run_dir) / "recording.rrd"
     if not path.exists():
         from hil.errors import CraneHilError
@@ -329,8 +263,9 @@ def view(run_dir: Path, web: bool, web_port: int = 9090, grpc_port: int = 9876) 
     if web or not has_display:
         cmd += ["--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port),
                 "--port", str(grpc_port)]
-        print(f"web viewer: http://127.0.0.1:{web_port}/  (serving {path}; Ctrl-C to stop)",
-              flush=True)
+        source = quote(f"rerun+http://127.0.0.1:{grpc_port}/proxy", safe="")
+        print(f"web viewer: http://127.0.0.1:{web_port}/?url={source}\n"
+              f"  (serving {path}, gRPC on 127.0.0.1:{grpc_port}; Ctrl-C to stop)", flush=True)
     proc = subprocess.Popen(cmd, env=rerun_env())
     try:
         return proc.wait()

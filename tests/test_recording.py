@@ -10,8 +10,7 @@ import pytest
 
 from hil.mil import SIGNAL_COLUMNS, run_mil
 from hil.orchestrator import run_hil
-from hil.recording import (DRIVE_LAYOUT, MASTER_LAYOUT, BlockRecorder, read_recording,
-                           rerun_env)
+from hil.recording import DRIVE_LAYOUT, MASTER_LAYOUT, read_recording, rerun_env
 from hil.scenario import load_scenario
 from hil.transport import resolve_bus
 
@@ -60,6 +59,16 @@ def test_hil_recording_merges_both_processes(tmp_path):
     sent = rec["/controller/force_cmd"]["values"][:, 0]
     assert np.array_equal(sent, r.signals[:, SIGNAL_COLUMNS.index("force_cmd")])
     assert any("OPERATION_ENABLED" in t for t in rec["/events/drive"]["text"])
+    # figures recomputed from the recording equal the summary's
+    c = r.summary["control"]
+    t_rec = rec["/plant/phi"]["sim_time"]
+    phi = rec["/plant/phi"]["values"][:, 0]
+    assert np.abs(phi[t_rec >= 0.5 - 1e-12]).max() == c["max_abs_sway_after_settle_rad"]
+    assert np.abs(rec["/drive/force_applied"]["values"]).max() == c["peak_force_n"]
+    err = x - rec["/reference/x_ref"]["values"][:, 0]
+    assert abs(err[-1]) == c["final_error_m"]
+    lateness = rec["/timing/controller/sync_lateness_us"]["values"][:, 0]
+    assert np.percentile(lateness, 99) == r.summary["timing"]["sync_lateness_us"]["p99"]
     import rerun.chunk as rrc
 
     reader = rrc.RrdReader(str(tmp_path / "recording.rrd"))
@@ -68,27 +77,60 @@ def test_hil_recording_merges_both_processes(tmp_path):
     assert reader.blueprints(), "the default blueprint is in the recording"
 
 
-def test_recording_costs_the_loop_no_rerun_call(tmp_path, monkeypatch):
-    """record() only copies into the block: a broken Rerun would show only in the writer."""
-    from hil.drive import DRIVE_COLUMNS
-
-    r = BlockRecorder(tmp_path / "d.rrd", "rid", DRIVE_COLUMNS, DRIVE_LAYOUT, node="drive",
-                      block_rows=50)
-    import rerun as rr
-
-    calls = []
-    monkeypatch.setattr(rr.RecordingStream, "send_columns",
-                        lambda self, *a, **k: calls.append(threading.current_thread().name))
-    row = (0.0,) * len(DRIVE_COLUMNS)
-    for _ in range(49):
-        r.record(row)
-    assert calls == []  # nothing sent from the loop thread
+NODE = """
+import os, sys, time
+from hil.drive import DRIVE_COLUMNS
+from hil.recorder import Recorder
+from hil.recording import DRIVE_LAYOUT
+r = Recorder(sys.argv[1], "rid-test", DRIVE_COLUMNS, DRIVE_LAYOUT, node="drive")
+row = [0.0] * len(DRIVE_COLUMNS)
+for k in range(int(sys.argv[2])):
+    row[0], row[1], row[2] = k, k * 1e-3, 0.5 * k
     r.record(row)
+    if k == 10:
+        r.event(k * 1e-3, k, "watchdog", "test event")
+assert "rerun" not in sys.modules, "the loop process must not load Rerun"
+print("recorded", flush=True)
+if sys.argv[3] == "close":
     r.close()
-    assert calls and all(name == "rerun-drive" for name in calls)
+else:
+    time.sleep(60)  # to be killed
+"""
 
 
-import threading  # noqa: E402  (used by the test above)
+def test_recorder_process_keeps_rerun_out_of_the_loop(tmp_path):
+    path = tmp_path / "d.rrd"
+    subprocess.run([sys.executable, "-c", NODE, str(path), "1234", "close"], cwd=ROOT,
+                   check=True, timeout=120)
+    rec = read_recording(path)
+    assert np.array_equal(rec["/plant/x"]["cycle"], np.arange(1234))
+    assert np.array_equal(rec["/plant/x"]["values"][:, 0], 0.5 * np.arange(1234))
+    assert rec["/events/drive"]["text"] == ["[watchdog] test event"]
+
+
+def test_recorder_finishes_the_file_when_its_node_is_killed(tmp_path):
+    import signal
+    import time
+
+    path = tmp_path / "d.rrd"
+    node = subprocess.Popen([sys.executable, "-c", NODE, str(path), "777", "sleep"],
+                            cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    assert node.stdout.readline().strip() == "recorded"
+    node.send_signal(signal.SIGKILL)
+    node.wait()
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:  # the recorder notices and closes the file
+        try:
+            rec = read_recording(path)
+            if len(rec.get("/plant/x", {}).get("cycle", [])) == 777:
+                break
+        except Exception:  # noqa: BLE001 - still being written
+            pass
+        time.sleep(0.2)
+    assert np.array_equal(rec["/plant/x"]["cycle"], np.arange(777))
+    import rerun.chunk as rrc
+
+    assert rrc.RrdReader(str(path)).recordings()[0].recording_id == "rid-test"
 
 
 def test_rerun_cli_runs_with_analytics_disabled():
@@ -112,7 +154,8 @@ def test_view_web_serves_on_loopback_only(tmp_path):
     write_mil_recording_for(tmp_path, r, short("paper_fig3", 0.2))
     port = 19000 + os.getpid() % 500
     proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "view", str(tmp_path), "--web",
-                             "--port", str(port)], cwd=ROOT, stdout=subprocess.PIPE,
+                             "--port", str(port), "--grpc-port", str(port + 1)],
+                            cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True, start_new_session=True)
     try:
         assert proc.stdout.readline().startswith(f"web viewer: http://127.0.0.1:{port}/")
@@ -120,11 +163,12 @@ def test_view_web_serves_on_loopback_only(tmp_path):
         listening = ""
         while time.monotonic() < deadline:
             listening = subprocess.run(["ss", "-ltnH"], capture_output=True, text=True).stdout
-            if f":{port} " in listening:
+            if f":{port} " in listening and f":{port + 1} " in listening:
                 break
             time.sleep(0.2)
-        lines = [ln for ln in listening.splitlines() if f":{port} " in ln]
-        assert lines and all("127.0.0.1:" in ln for ln in lines)
+        for p in (port, port + 1):  # the web server and the gRPC server
+            lines = [ln for ln in listening.splitlines() if f":{p} " in ln]
+            assert lines and all("127.0.0.1:" in ln for ln in lines), (p, listening)
         with socket.create_connection(("127.0.0.1", port), timeout=5) as s:
             s.sendall(b"GET / HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n")
             assert s.recv(12).startswith(b"HTTP/1.")
