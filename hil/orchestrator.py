@@ -99,6 +99,11 @@ class _Child:
         return code
 
 
+def _note(text: str) -> None:
+    """What the user should know while the run starts (scheduling got or refused)."""
+    print(text, file=sys.stderr, flush=True)
+
+
 def _node_cmd(prefix: list[str], *args: str) -> list[str]:
     return [*prefix, sys.executable, "-m", "hil.cli", *args]
 
@@ -124,12 +129,14 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                                               mode, "--out", str(out), "--recording-id",
                                               recording_id), out)
             children.append(drive)
-            drive.wait_for("ready", 60)
+            ready = drive.wait_for("ready", 60)
+            _note(f"drive: {ready.get('realtime')}")
             ctrl = _Child("controller", _node_cmd(prefix, "controller", scen, "--bus", busf,
                                                   "--mode", mode, "--out", str(out),
                                                   "--recording-id", recording_id), out)
             children.append(ctrl)
-            ctrl.wait_for("ready", 60)
+            ready = ctrl.wait_for("ready", 60)
+            _note(f"controller: {ready.get('realtime')}")
             limit = time.monotonic() + 120 + 20 * duration
             while True:
                 try:

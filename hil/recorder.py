@@ -106,7 +106,18 @@ class Recorder:
 
 
 # -- the recorder process ------------------------------------------------------------------
+def _normal_priority() -> None:
+    """A child inherits SCHED_FIFO and the CPU pinning of a real-time node: drop both, so the
+    recorder only ever runs when the loops leave the CPU to it."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+    except (OSError, AttributeError):
+        pass
+
+
 def _serve(cfg: dict) -> None:
+    _normal_priority()
     import rerun as rr
 
     from hil.recording import (APP_ID, _resolve, default_blueprint, log_lateness_histogram,

@@ -247,9 +247,11 @@ def view(run_dir: Path, web: bool, web_port: int = 9090, grpc_port: int = 9876) 
     interface). Blocks until Ctrl-C.
 
     The web viewer page shows the recording only when told where the gRPC server is
-    (``?url=rerun+http://127.0.0.1:GRPC/proxy``): the printed address carries it. Rerun
-    itself prints and opens the same address with ``localhost`` in it; 127.0.0.1 is what the
-    server binds, and works where ``localhost`` resolves to ::1 first."""
+    (``?url=rerun+http://127.0.0.1:GRPC/proxy``; without it, Rerun's welcome page): the
+    printed address carries it. Rerun's own address says ``localhost``, which fails in a
+    browser that only lets 127.0.0.1 through (tests/test_viewer_browser.py). Without a
+    display, ``--serve-web`` instead of ``--web-viewer``: Rerun would otherwise run
+    xdg-open, i.e. whatever browser is installed (a text browser, or Chromium as root)."""
     from urllib.parse import quote
 
     path = Path(run_dir) / "recording.rrd"
@@ -261,15 +263,16 @@ def view(run_dir: Path, web: bool, web_port: int = 9090, grpc_port: int = 9876) 
     has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     cmd = [rerun_cli(), str(path)]
     if web or not has_display:
-        cmd += ["--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port),
-                "--port", str(grpc_port)]
+        cmd += ["--web-viewer" if has_display else "--serve-web", "--bind", "127.0.0.1",
+                "--web-viewer-port", str(web_port), "--port", str(grpc_port)]
         source = quote(f"rerun+http://127.0.0.1:{grpc_port}/proxy", safe="")
         print(f"web viewer: http://127.0.0.1:{web_port}/?url={source}\n"
               f"  (serving {path}, gRPC on 127.0.0.1:{grpc_port}; Ctrl-C to stop)", flush=True)
-    proc = subprocess.Popen(cmd, env=rerun_env())
+    # `rerun` is a Python wrapper around the real binary: stop the whole process group
+    proc = subprocess.Popen(cmd, env=rerun_env(), start_new_session=True)
     try:
         return proc.wait()
     except KeyboardInterrupt:
-        proc.kill()
+        os.killpg(proc.pid, 9)
         proc.wait()
         return 0

@@ -6,9 +6,16 @@ virtme-ng (``vng``) boots the Debian kernel from ``/boot`` in QEMU with the host
 filesystem shared over 9p, so the guest runs the same venv python, the same repo and the
 same tests at the same paths, on a kernel that does have ``vcan``.
 
-What the guest sees (checked on Debian 12, virtme-ng 1.42, no virtiofsd so 9p):
+What the guest sees (checked on Debian 12, virtme-ng 1.42):
 
-- ``/`` is the host's root, **read-only**. vng puts guest-local overlays on ``/etc``,
+- ``/`` is the host's root over virtiofs, **read-only**. vng only drives the Rust
+  virtiofsd; Debian 12 has only qemu 7.2's C one (``/usr/lib/qemu/virtiofsd``), so vng
+  would fall back to 9p, whose every stat/open costs ~10 ms in an emulated guest (python
+  starts in 5 s, ``import scipy`` takes a minute). :data:`_VIRTIOFSD_SHIM` translates
+  vng's flags for the C daemon: ~50x faster file access. It runs as root with no
+  host-side read-only switch; the guest mounts ``/`` read-only and runs only our own
+  tests, which on a SocketCAN host would run as root natively anyway.
+- vng puts guest-local overlays on ``/etc``, vng puts guest-local overlays on ``/etc``,
   ``/usr``, ``/var``, ``/tmp`` ...: host files there are readable, but guest writes
   vanish, so ``/tmp`` is *not* a way back to the host (nor is ``/dev/shm``, a fresh tmpfs).
 - so the repo gets ``--overlay-rwdir`` (tests may write ``fmu/build``, ``runs/``,
@@ -89,6 +96,33 @@ def _venv_bin() -> Path:
 def _search_path() -> str:
     """PATH with the venv's bin first: vng runs ``virtme-run`` from PATH."""
     return os.pathsep.join([str(_venv_bin()), os.environ.get("PATH", "/usr/sbin:/usr/bin")])
+
+
+C_VIRTIOFSD = "/usr/lib/qemu/virtiofsd"
+# vng runs "virtiofsd --socket-path S --shared-dir D --cache C ..." (Rust flags) and waits
+# for S.pid; this speaks them to the C daemon and writes S.pid once the socket is there.
+_VIRTIOFSD_SHIM = f"""#!/bin/sh
+case "$1" in --version) exec {C_VIRTIOFSD} --version;; --help) exit 0;; esac
+cache=auto
+while [ $# -gt 0 ]; do
+  case "$1" in --socket-path) sock=$2; shift;; --shared-dir) dir=$2; shift;;
+               --cache) cache=$2; shift;; esac
+  shift
+done
+{C_VIRTIOFSD} --socket-path="$sock" -o source="$dir",cache="$cache",sandbox=chroot,log_level=err &
+pid=$!
+while [ ! -S "$sock" ] && kill -0 $pid 2>/dev/null; do sleep 0.05; done
+echo $pid > "$sock.pid"
+wait $pid
+"""
+
+
+def _needs_virtiofsd_shim() -> bool:
+    """True when the only virtiofsd is qemu's C one (its help has ``-o source=``)."""
+    if shutil.which("virtiofsd") or not os.access(C_VIRTIOFSD, os.X_OK):
+        return False
+    help_text = subprocess.run([C_VIRTIOFSD, "--help"], capture_output=True, text=True).stdout
+    return "-o source=" in help_text
 
 
 def _kernel() -> str | None:
@@ -186,14 +220,20 @@ def run_in_guest(pytest_args: list[str], timeout_s: int = 600) -> GuestResult:
                                   python=shlex.quote(sys.executable), env=" ".join(env_pass),
                                   args=shlex.join(pytest_args))
     (out / "guest.sh").write_text(script)
-    cmd = [shutil.which("vng", path=_search_path()), "--run", _kernel(), "--disable-kvm",
+    path = _search_path()
+    if _needs_virtiofsd_shim():
+        (out / "bin").mkdir()
+        (out / "bin" / "virtiofsd").write_text(_VIRTIOFSD_SHIM)
+        (out / "bin" / "virtiofsd").chmod(0o755)
+        path = os.pathsep.join([str(out / "bin"), path])
+    cmd = [shutil.which("vng", path=path), "--run", _kernel(), "--disable-kvm",
            "--memory", "2G", "--cpus", "2", f"--rwdir={out}", f"--overlay-rwdir={REPO}",
            "--cwd", str(REPO), "--exec", f"sh {shlex.quote(str(out / 'guest.sh'))}"]
     t0 = time.monotonic()
     with open(out / "stdout", "wb") as so, open(out / "stderr", "wb") as se:
         # stdin must not be a terminal: vng then leaves it in raw mode
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=so, stderr=se,
-                                env={**os.environ, "PATH": _search_path()},
+                                env={**os.environ, "PATH": path},
                                 start_new_session=True)
         boot_s, timed_out = None, False
         while proc.poll() is None:
