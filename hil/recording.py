@@ -268,11 +268,12 @@ def view(run_dir: Path, web: bool, web_port: int = 9090, grpc_port: int = 9876) 
         source = quote(f"rerun+http://127.0.0.1:{grpc_port}/proxy", safe="")
         print(f"web viewer: http://127.0.0.1:{web_port}/?url={source}\n"
               f"  (serving {path}, gRPC on 127.0.0.1:{grpc_port}; Ctrl-C to stop)", flush=True)
-    # `rerun` is a Python wrapper around the real binary: stop the whole process group
-    proc = subprocess.Popen(cmd, env=rerun_env(), start_new_session=True)
+    # `rerun` is a Python wrapper around the real binary. Both stay in our process group, so
+    # Ctrl-C (SIGINT to the group) or a kill of the group stops the binary as well.
+    proc = subprocess.Popen(cmd, env=rerun_env())
     try:
         return proc.wait()
     except KeyboardInterrupt:
-        os.killpg(proc.pid, 9)
+        proc.terminate()
         proc.wait()
         return 0

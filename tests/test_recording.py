@@ -175,6 +175,17 @@ def test_view_web_serves_on_loopback_only(tmp_path):
     finally:
         os.killpg(proc.pid, 9)
         proc.wait()
+    time.sleep(0.5)
+    left = [p for p in Path("/proc").glob("[0-9]*/cmdline")
+            if str(tmp_path).encode() in _read(p)]
+    assert not left, "the viewer left a process running"
+
+
+def _read(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except OSError:
+        return b""
 
 
 import os  # noqa: E402
