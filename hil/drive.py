@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import can
 
 from hil.bus_effects import clip
-from hil.cia402 import Cia402, State
+from hil.cia402 import Cia402, Command, State, command_from_controlword
 from hil.codec import FrameCodec
 from hil.cycle import MonotonicClock
 from hil.disturbance import DisturbanceSignal
@@ -102,6 +102,7 @@ class DriveNode:
         self.target_force = 0.0  # last valid target received
         self.rpdo_counter: int | None = None  # SYNC counter of the last RPDO received
         self.rpdo_fresh = False  # an RPDO arrived since the last SYNC
+        self._last_controlword: int | None = None
         self.applied = 0.0
         self.inputs = (0.0, 0.0, scenario.payload(0.0))
         self._next_own_tick = math.inf
@@ -131,19 +132,23 @@ class DriveNode:
     def on_rpdo(self, data: bytes) -> None:
         controlword, target, counter = self.m_rpdo.decode(data)
         before = self.sm.state
+        new_command = controlword != self._last_controlword
+        self._last_controlword = controlword
         self._transitions(self.sm.apply_controlword(controlword))
         self.target_force = target
         self.rpdo_counter = counter
         self.rpdo_fresh = True
-        if self.sm.state is not before or not self.started:
-            # event-driven TPDO1: on a state change, and as the reply to every command
-            # before the cyclic phase (how the master reads the state during start-up)
+        if self.sm.state is not before or new_command or not self.started:
+            # event-driven TPDO1: on a state change or a new command (so a master always
+            # learns the state it asked about, also of a faulted drive), and as the reply to
+            # every command before the cyclic phase (how the master reads it at start-up)
             if not self.sm.force_enabled:
                 self.applied = self._reaction_force()
             self._send_tpdo1(self.plant.outputs()[0])  # the encoder only answers SYNCs
-            if (self.exit_on_disable and self.started
-                    and self.sm.state is State.SWITCH_ON_DISABLED):
-                self.ended = True
+        # the master's stop sequence ends with Disable voltage: the run is over
+        if (self.exit_on_disable and self.started and new_command
+                and command_from_controlword(controlword) is Command.DISABLE_VOLTAGE):
+            self.ended = True
 
     def on_sync(self, counter: int, now: float) -> None:
         rep = self.report

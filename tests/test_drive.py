@@ -112,6 +112,9 @@ def test_missing_rpdos_are_deadline_misses_and_trip_the_watchdog(make_drive):
     kinds = [e[2] for e in node.report.events]
     assert kinds.count("deadline_miss") == 3 and "watchdog" in kinds
     assert state_from_statusword(bus.sent_decoded("DRIVE_TPDO1")[-1][0]) is State.FAULT
+    # a faulted drive still answers a new command with its state (the master's stop sequence)
+    assert command(node, bus, QUICK_STOP) is State.FAULT
+    assert not node.ended
     # fault reset (rising edge of bit 7), then the drive can be enabled again
     assert command(node, bus, FAULT_RESET) is State.SWITCH_ON_DISABLED
 
@@ -172,6 +175,25 @@ def test_quick_stop_and_disable_end_the_run(make_drive):
     assert not node.ended
     assert command(node, bus, DISABLE_VOLTAGE) is State.SWITCH_ON_DISABLED
     assert node.ended and node._finished()
+
+
+def test_disable_voltage_ends_the_run_of_a_faulted_drive(make_drive):
+    node, bus, clock = make_drive(watchdog_cycles=1)
+    enable(node, bus)
+    sync(node, bus, clock, 0)
+    sync(node, bus, clock, 1)  # no RPDO: the watchdog trips
+    assert node.sm.state is State.FAULT
+    assert command(node, bus, DISABLE_VOLTAGE) is State.FAULT
+    assert node.ended
+
+
+def test_the_same_command_again_is_not_answered_in_the_cyclic_phase(make_drive):
+    node, bus, clock = make_drive()
+    enable(node, bus)
+    sync(node, bus, clock, 0)
+    bus.clear()
+    node.on_rpdo(bus.frame("DRIVE_RPDO1", ENABLE_OPERATION, 1.0, 0).data)
+    assert bus.sent == []  # only SYNCs make TPDOs while the loop runs
 
 
 def test_a_malformed_frame_is_counted_not_fatal(make_drive):

@@ -218,3 +218,44 @@ def test_udp_bus_refuses_to_run_outside_a_private_namespace():
     with pytest.raises(BusError, match="outside a private network namespace"):
         NodeBus(BusConfig(interface="udp_multicast", channel="239.74.163.2",
                           private_netns=True))
+
+
+def _cyclic_frames(path: Path) -> list[tuple[int, bytes]]:
+    """(id, payload) of every frame from the first SYNC on (the start-up exchange before it
+    may include retries, which depend on how fast each process came up)."""
+    frames = [(f.arbitration_id, bytes(f.data)) for f in read_log(path)]
+    first = next(i for i, (fid, _) in enumerate(frames) if fid == CYCLE_IDS[0])
+    return frames[first:]
+
+
+def _same_log_on_two_buses(bus_a: str, bus_b: str, tmp_path: Path) -> None:
+    sc = scenario("paper_fig4", duration_s=2.0)
+    run_hil(sc, resolve_bus(bus_a), "lockstep", tmp_path / "a")
+    run_hil(sc, resolve_bus(bus_b), "lockstep", tmp_path / "b")
+    a, b = _cyclic_frames(tmp_path / "a" / "frames.blf"), _cyclic_frames(tmp_path / "b" / "frames.blf")
+    assert len(a) >= 4 * 2000
+    assert a == b  # the same frames, in the same order, with the same payloads
+
+
+@pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2")
+def test_the_udp_log_equals_the_virtual_bus_log(tmp_path):
+    _same_log_on_two_buses("virtual", "udp_multicast", tmp_path)
+
+
+@pytest.mark.socketcan
+@pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2")
+def test_the_vcan0_log_equals_the_udp_log(tmp_path):
+    _same_log_on_two_buses("socketcan", "udp_multicast", tmp_path)
+
+
+@pytest.mark.socketcan
+def test_a_short_realtime_run_completes_on_vcan0(tmp_path):
+    """The guest is emulated and slow: no timing thresholds, only that it completes and
+    measures."""
+    r = run_hil(scenario("paper_fig3", duration_s=0.4), resolve_bus("socketcan"), "realtime",
+                tmp_path)
+    s = r.summary
+    assert s["run"]["bus"] == "socketcan:vcan0" and s["run"]["mode"] == "realtime"
+    assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 400
+    assert s["timing"]["sync_lateness_us"]["n"] == s["run"]["cycles"]
+    assert (tmp_path / "recording.rrd").exists() and (tmp_path / "frames.blf").exists()
