@@ -12,7 +12,10 @@ OUT    ?= runs/$(SCENARIO)
 run: $(STAMP)
 	$(BIN)/crane-hil run configs/$(SCENARIO).yaml --out $(OUT)
 
+# As root, also what the browser test and the SocketCAN tier (a QEMU guest) need; both
+# scripts do nothing once it is installed. Without root those tests skip and say why.
 test: $(STAMP)
+	@if [ "$$(id -u)" = 0 ]; then .ci/install-browser.sh && .ci/install-vm.sh $(VENV); fi
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 setup: $(STAMP)
