@@ -226,7 +226,7 @@ class MasterNode:
                 if self.progress is not None and k % 250 == 0:
                     self.progress(k, self.n_cycles)
                 k += 1
-            rep.skipped_ticks = timer.skipped
+            rep.skipped_ticks = self.n_cycles - len(rep.rows)  # ticks of the run with no SYNC
         finally:
             gc.enable()
             gc.unfreeze()

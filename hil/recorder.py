@@ -69,11 +69,11 @@ class Recorder:
                   "wall_col": wall_col, "blueprint": blueprint, "histogram_col": histogram_col,
                   "ring": str(self.ring_path), "capacity": capacity, "parent": os.getpid()}
         self._proc = subprocess.Popen([sys.executable, "-m", "hil.recorder", json.dumps(config)],
-                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                                      start_new_session=True)
-        ready = self._proc.stdout.readline()  # the recorder has imported Rerun and opened the file
-        if not ready.startswith("ready"):
-            raise RuntimeError(f"the {node} recorder did not start: {ready!r}")
+                                      stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                      text=True, start_new_session=True)
+        # Not waiting for its "ready": importing Rerun takes ~0.5 s here (15 s in an emulated
+        # guest), and the ring holds the rows meanwhile. close() reports a failed start.
+        self.node = node
         self._count = 0
 
     def record(self, row) -> None:
@@ -102,6 +102,8 @@ class Recorder:
             self._proc.kill()
             code = self._proc.wait()
         self.ring_path.unlink(missing_ok=True)
+        if code != 0:
+            raise RuntimeError(f"the {self.node} recorder failed (exit code {code})")
         return code
 
 
@@ -143,8 +145,6 @@ def _serve(cfg: dict) -> None:
 
     reader = threading.Thread(target=read_events, daemon=True)
     reader.start()
-    sys.stdout.write("ready\n")
-    sys.stdout.flush()
     done, lost, wall0, hist = 0, 0, None, []
     while True:
         closed = bool(header[1]) or os.getppid() != cfg["parent"]

@@ -90,8 +90,28 @@ class NodeBus:
             self.bus = can.Bus(**kwargs)
         except (OSError, can.CanError, ValueError) as exc:
             raise BusError(f"cannot open CAN bus {cfg.name}: {exc}") from exc
+        self._grow_receive_buffer()
         self._recv = self.bus.recv
         self.send = self.bus.send
+
+    RECEIVE_BUFFER_BYTES = 8 << 20
+
+    def _grow_receive_buffer(self) -> None:
+        """A node that falls behind for a moment (the logger, a loaded machine) must not lose
+        frames in the kernel: the default socket buffer holds ~200 KB, under 0.3 s of a
+        lockstep run. The sockets are python-can internals of the pinned version."""
+        import socket
+
+        sock = (getattr(getattr(self.bus, "_multicast", None), "_socket", None)
+                or getattr(self.bus, "socket", None))
+        if not isinstance(sock, socket.socket):
+            return  # the virtual bus has no socket
+        force = getattr(socket, "SO_RCVBUFFORCE", None)
+        try:  # root may exceed net.core.rmem_max
+            sock.setsockopt(socket.SOL_SOCKET, force if force and os.geteuid() == 0
+                            else socket.SO_RCVBUF, self.RECEIVE_BUFFER_BYTES)
+        except OSError:
+            pass
 
     @staticmethod
     def _check_socketcan(channel: str) -> None:

@@ -89,12 +89,25 @@ def scenario(name="paper_fig4", duration_s=2.0):
                                   settle_time_s=min(s.run.settle_time_s, duration_s / 2)))
 
 
+REFERENCE_LOG_ENV = "CRANE_HIL_REFERENCE_LOG"  # a UDP lockstep log made outside the guest
+_LOCKSTEP: dict[str, tuple] = {}
+
+
+def lockstep_run(transport: str, tmp_path_factory):
+    """The lockstep run of ``scenario()`` on a transport, made once per session (the guest is
+    slow: the MIL check and the log comparison share the vcan0 run)."""
+    if transport not in _LOCKSTEP:
+        out = tmp_path_factory.mktemp(f"lockstep-{transport}")
+        _LOCKSTEP[transport] = (run_hil(scenario(), resolve_bus(transport), "lockstep", out), out)
+    return _LOCKSTEP[transport]
+
+
 @pytest.mark.parametrize("transport", TRANSPORTS)
-def test_lockstep_reproduces_mil_and_logs_every_frame(transport, crane_fmu, tmp_path):
+def test_lockstep_reproduces_mil_and_logs_every_frame(transport, crane_fmu, tmp_path_factory):
     bus = resolve_bus(transport)
     sc = scenario()
     mil = run_mil(sc, crane_fmu)
-    hil = run_hil(sc, bus, "lockstep", tmp_path)
+    hil, tmp_path = lockstep_run(transport, tmp_path_factory)
     assert hil.signals.shape == mil.signals.shape
     for i, name in enumerate(SIGNAL_COLUMNS):
         assert np.array_equal(hil.signals[:, i], mil.signals[:, i]), name
@@ -228,24 +241,36 @@ def _cyclic_frames(path: Path) -> list[tuple[int, bytes]]:
     return frames[first:]
 
 
-def _same_log_on_two_buses(bus_a: str, bus_b: str, tmp_path: Path) -> None:
-    sc = scenario("paper_fig4", duration_s=2.0)
-    run_hil(sc, resolve_bus(bus_a), "lockstep", tmp_path / "a")
-    run_hil(sc, resolve_bus(bus_b), "lockstep", tmp_path / "b")
-    a, b = _cyclic_frames(tmp_path / "a" / "frames.blf"), _cyclic_frames(tmp_path / "b" / "frames.blf")
+def _log_of(transport: str, tmp_path_factory) -> Path:
+    reference = os.environ.get(REFERENCE_LOG_ENV)
+    if transport == "udp_multicast" and reference and Path(reference).exists():
+        return Path(reference)
+    return lockstep_run(transport, tmp_path_factory)[1] / "frames.blf"
+
+
+def _same_log_on_two_buses(bus_a: str, bus_b: str, tmp_path_factory) -> None:
+    a = _cyclic_frames(_log_of(bus_a, tmp_path_factory))
+    b = _cyclic_frames(_log_of(bus_b, tmp_path_factory))
     assert len(a) >= 4 * 2000
     assert a == b  # the same frames, in the same order, with the same payloads
 
 
+def make_reference_log(out: Path) -> Path:
+    """The UDP lockstep log the guest compares its vcan0 log with (tests/test_socketcan_tier.py
+    makes it on the host, where it is fast, and passes it in $CRANE_HIL_REFERENCE_LOG)."""
+    run_hil(scenario(), resolve_bus("udp_multicast"), "lockstep", out)
+    return out / "frames.blf"
+
+
 @pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2")
-def test_the_udp_log_equals_the_virtual_bus_log(tmp_path):
-    _same_log_on_two_buses("virtual", "udp_multicast", tmp_path)
+def test_the_udp_log_equals_the_virtual_bus_log(tmp_path_factory):
+    _same_log_on_two_buses("virtual", "udp_multicast", tmp_path_factory)
 
 
 @pytest.mark.socketcan
 @pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2")
-def test_the_vcan0_log_equals_the_udp_log(tmp_path):
-    _same_log_on_two_buses("socketcan", "udp_multicast", tmp_path)
+def test_the_vcan0_log_equals_the_udp_log(tmp_path_factory):
+    _same_log_on_two_buses("socketcan", "udp_multicast", tmp_path_factory)
 
 
 @pytest.mark.socketcan

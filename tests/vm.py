@@ -3,28 +3,28 @@
 Some CI/dev kernels have no SocketCAN at all (no ``can``/``vcan`` modules, ``AF_CAN``
 sockets fail with EAFNOSUPPORT), so the ``socketcan``-marked tests could never run there.
 virtme-ng (``vng``) boots the Debian kernel from ``/boot`` in QEMU with the host's root
-filesystem shared over 9p, so the guest runs the same venv python, the same repo and the
-same tests at the same paths, on a kernel that does have ``vcan``.
+filesystem shared into the guest, so the guest runs the same venv python, the same repo
+and the same tests at the same paths, on a kernel that does have ``vcan``.
 
-What the guest sees (checked on Debian 12, virtme-ng 1.42):
+What the guest sees (checked on Debian 12, qemu 7.2, virtme-ng 1.42):
 
 - ``/`` is the host's root over virtiofs, **read-only**. vng only drives the Rust
   virtiofsd; Debian 12 has only qemu 7.2's C one (``/usr/lib/qemu/virtiofsd``), so vng
   would fall back to 9p, whose every stat/open costs ~10 ms in an emulated guest (python
   starts in 5 s, ``import scipy`` takes a minute). :data:`_VIRTIOFSD_SHIM` translates
-  vng's flags for the C daemon: ~50x faster file access. It runs as root with no
-  host-side read-only switch; the guest mounts ``/`` read-only and runs only our own
-  tests, which on a SocketCAN host would run as root natively anyway.
-- vng puts guest-local overlays on ``/etc``, vng puts guest-local overlays on ``/etc``,
-  ``/usr``, ``/var``, ``/tmp`` ...: host files there are readable, but guest writes
-  vanish, so ``/tmp`` is *not* a way back to the host (nor is ``/dev/shm``, a fresh tmpfs).
+  vng's flags for the C daemon: file access ~50x faster, boot ~15 s instead of ~35 s. The
+  daemon runs as root with no host-side read-only switch; the guest mounts ``/`` read-only
+  and runs only our own tests, which on a SocketCAN host would run as root natively anyway.
+- vng puts guest-local overlays on ``/etc``, ``/usr``, ``/var``, ``/tmp`` ...: host files
+  there are readable, but guest writes vanish, so ``/tmp`` is *not* a way back to the host
+  (nor is ``/dev/shm``, a fresh tmpfs).
 - so the repo gets ``--overlay-rwdir`` (tests may write ``fmu/build``, ``runs/``,
-  ``.hypothesis`` ...; the host tree is never touched) and the results come back through
+  ``__pycache__`` ...; the host tree is never touched) and the results come back through
   one ``--rwdir``: a fresh host temp directory, shared read-write at the same path.
-- the guest's environment is vng's, not ours: the script sets what pytest needs.
+- the guest's environment is vng's, not ours: the guest script sets what pytest needs.
 
 KVM hangs at boot on this machine, so the guest always runs emulated (``--disable-kvm``):
-boot takes ~20-40 s and everything in the guest is several times slower than on the host.
+its CPU is ~12-15x slower than the host's.
 """
 
 from __future__ import annotations
@@ -34,10 +34,12 @@ import glob
 import os
 import shlex
 import shutil
+import signal
 import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -197,12 +199,24 @@ cd {repo} || {{ echo "guest: repo {repo} not visible" >&2; exit 90; }}
 modprobe vcan && ip link add dev vcan0 type vcan && ip link set up vcan0 \\
   || {{ echo "guest: could not create vcan0" >&2; exit 92; }}
 echo up > {out}/vcan
-export {env} PYTHONDONTWRITEBYTECODE=1 HOME=/root
+# bytecode goes to the repo's overlay (never the host), so each of the bench's child
+# processes does not compile the repo's modules again under emulation
+unset PYTHONDONTWRITEBYTECODE
+{python} -m compileall -q -x '/[.]' {repo} >/dev/null
+export {env} HOME=/root
 exec {python} -m pytest {args} --junitxml={out}/junit.xml
 """
 _SETUP_ERRORS = {90: "the repo is not visible in the guest",
                  91: "the venv python is not visible in the guest",
                  92: "vcan0 could not be created in the guest"}
+
+
+def _watch(proc: subprocess.Popen, marker: Path, t0: float, booted: list[float]) -> None:
+    """Boot time: until the guest script's first line has written ``marker``."""
+    while proc.poll() is None and not marker.exists():
+        time.sleep(0.1)
+    if marker.exists():
+        booted.append(time.monotonic() - t0)
 
 
 def run_in_guest(pytest_args: list[str], timeout_s: int = 600) -> GuestResult:
@@ -215,7 +229,8 @@ def run_in_guest(pytest_args: list[str], timeout_s: int = 600) -> GuestResult:
         return GuestResult(-1, "", "", error=f"no guest: {missing}")
     out = Path(tempfile.mkdtemp(prefix="crane-vm-"))
     env_pass = [f"{IN_GUEST_ENV}=1"] + [f"{k}={shlex.quote(os.environ[k])}"
-                                         for k in (CHANNEL_ENV,) if k in os.environ]
+                                         for k in (CHANNEL_ENV, "CRANE_HIL_REFERENCE_LOG")
+                                         if k in os.environ]
     script = _GUEST_SCRIPT.format(out=shlex.quote(str(out)), repo=shlex.quote(str(REPO)),
                                   python=shlex.quote(sys.executable), env=" ".join(env_pass),
                                   args=shlex.join(pytest_args))
@@ -229,26 +244,26 @@ def run_in_guest(pytest_args: list[str], timeout_s: int = 600) -> GuestResult:
     cmd = [shutil.which("vng", path=path), "--run", _kernel(), "--disable-kvm",
            "--memory", "2G", "--cpus", "2", f"--rwdir={out}", f"--overlay-rwdir={REPO}",
            "--cwd", str(REPO), "--exec", f"sh {shlex.quote(str(out / 'guest.sh'))}"]
+    # Pipes, not files: vng hands QEMU /proc/self/fd/1 and /2, which QEMU reopens (twice
+    # each); regular files would get one offset per open and overwrite each other.
+    # stdin must not be a terminal either: vng would leave it in raw mode.
     t0 = time.monotonic()
-    with open(out / "stdout", "wb") as so, open(out / "stderr", "wb") as se:
-        # stdin must not be a terminal: vng then leaves it in raw mode
-        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=so, stderr=se,
-                                env={**os.environ, "PATH": path},
-                                start_new_session=True)
-        boot_s, timed_out = None, False
-        while proc.poll() is None:
-            if boot_s is None and (out / "booted").exists():
-                boot_s = time.monotonic() - t0
-            if time.monotonic() - t0 > timeout_s:
-                os.killpg(proc.pid, 9)  # vng + its qemu
-                proc.wait()
-                timed_out = True
-                break
-            time.sleep(0.1)
-    if boot_s is None and (out / "booted").exists():
-        boot_s = time.monotonic() - t0  # booted and finished within one poll
-    result = GuestResult(proc.returncode, (out / "stdout").read_text(errors="replace"),
-                         (out / "stderr").read_text(errors="replace"), boot_s=boot_s,
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, errors="replace",
+                            env={**os.environ, "PATH": path}, start_new_session=True)
+    booted: list[float] = []
+    watcher = threading.Thread(target=_watch, args=(proc, out / "booted", t0, booted))
+    watcher.start()
+    timed_out = False
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)  # vng, its qemu and virtiofsd daemons
+        stdout, stderr = proc.communicate()
+        timed_out = True
+    watcher.join()
+    boot_s = booted[0] if booted else None
+    result = GuestResult(proc.returncode, stdout, stderr, boot_s=boot_s,
                          total_s=time.monotonic() - t0)
     if timed_out:
         result.error = f"guest killed after {timeout_s} s" + ("" if boot_s else " (never booted)")
