@@ -85,15 +85,20 @@ def bench_hil(out: Path, realtime_s: float = 60.0, lockstep_s: float = 10.0) -> 
     base = load_scenario(ROOT / "configs" / "paper_fig4.yaml")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for bus_name, mode, seconds in (("udp_multicast", "realtime", realtime_s),
-                                        ("udp_multicast", "lockstep", lockstep_s),
-                                        ("virtual", "lockstep", lockstep_s)):
+        for bus_name, mode, seconds, record in (
+                ("udp_multicast", "realtime", realtime_s, True),
+                ("udp_multicast", "lockstep", lockstep_s, True),
+                ("udp_multicast", "realtime", realtime_s / 4, False),
+                ("udp_multicast", "lockstep", lockstep_s, False),
+                ("virtual", "lockstep", lockstep_s, True)):
             sc = replace(base, run=replace(base.run, duration_s=seconds,
                                            settle_time_s=min(6.0, seconds / 2)))
-            r = run_hil(sc, resolve_bus(bus_name), mode, Path(tmp) / f"{bus_name}-{mode}")
+            r = run_hil(sc, resolve_bus(bus_name), mode,
+                        Path(tmp) / f"{bus_name}-{mode}-{record}", record=record)
             t, run = r.summary["timing"], r.summary["run"]
             rows.append({
-                "bus": bus_name, "mode": mode, "sim_s": seconds, "cycles": run["cycles"],
+                "bus": bus_name, "mode": mode, "recording": record, "sim_s": seconds,
+                "cycles": run["cycles"],
                 "loop_cycles_per_s": run["loop_cycles_per_s"],
                 "deadline_misses": t["deadline_misses"],
                 "deadline_miss_pct": 100.0 * t["deadline_misses"] / max(run["cycles"], 1),
@@ -120,11 +125,12 @@ def bench_hil(out: Path, realtime_s: float = 60.0, lockstep_s: float = 10.0) -> 
             "lockstep_cycles_per_s": ls["loop_cycles_per_s"] >= 3000.0,
         },
     }
-    head = (f"{'bus':<14} {'mode':<9} {'cycles':>7} {'cyc/s':>8} {'miss %':>7} "
+    head = (f"{'bus':<14} {'mode':<9} {'rec':<4} {'cycles':>7} {'cyc/s':>8} {'miss %':>7} "
             f"{'late p99':>9} {'late max':>9} {'rtt p50':>8} {'rtt p99':>8} {'stale':>6}")
     print(head)
     for r in rows:
-        print(f"{r['bus']:<14} {r['mode']:<9} {r['cycles']:>7} {r['loop_cycles_per_s']:>8.0f} "
+        print(f"{r['bus']:<14} {r['mode']:<9} {'yes' if r['recording'] else 'no':<4} "
+              f"{r['cycles']:>7} {r['loop_cycles_per_s']:>8.0f} "
               f"{r['deadline_miss_pct']:>7.3f} {r['sync_lateness_p99_us']:>9.1f} "
               f"{r['sync_lateness_max_us']:>9.1f} {r['rtt_p50_us']:>8.1f} "
               f"{r['rtt_p99_us']:>8.1f} {r['stale_frames']:>6}")

@@ -90,9 +90,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"bus: {bus.name}" + (" (in a private network namespace)" if bus.private_netns else "")
           + f", mode: {args.mode}", file=sys.stderr)
     result = run_hil(scenario, bus, args.mode, args.out,
-                     progress=ProgressBar(f"{args.mode} {scenario.name}"))
+                     progress=ProgressBar(f"{args.mode} {scenario.name}"),
+                     record=not args.no_recording)
     print(summary_table(result.summary))
-    print(f"wrote {result.out}/summary.json, signals.csv, frames.blf")
+    extra = "" if args.no_recording else ", recording.rrd"
+    print(f"wrote {result.out}/summary.json, signals.csv, frames.blf{extra}")
     return 0
 
 
@@ -101,7 +103,8 @@ def _cmd_drive(args: argparse.Namespace) -> int:
     from hil.transport import resolve_bus
 
     return drive_main(_load_scenario(args), resolve_bus(args.bus), args.mode, args.out,
-                      exit_on_disable=not args.keep_running, recording_id=args.recording_id)
+                      exit_on_disable=not args.keep_running, recording_id=args.recording_id,
+                      record=not args.no_recording)
 
 
 def _cmd_controller(args: argparse.Namespace) -> int:
@@ -109,7 +112,7 @@ def _cmd_controller(args: argparse.Namespace) -> int:
     from hil.transport import resolve_bus
 
     return controller_main(_load_scenario(args), resolve_bus(args.bus), args.mode, args.out,
-                           recording_id=args.recording_id)
+                           recording_id=args.recording_id, record=not args.no_recording)
 
 
 def _cmd_log(args: argparse.Namespace) -> int:
@@ -172,6 +175,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "deterministic, as fast as the bus allows")
     run.add_argument("--controller", choices=("afsmc", "smc"),
                      help="override controller.kind of the config")
+    run.add_argument("--no-recording", action="store_true",
+                     help="write no Rerun recording (to measure what recording costs)")
     run.set_defaults(func=_cmd_run)
 
     for name, func, what in (("drive", _cmd_drive, "the simulated drive and encoder alone"),
@@ -184,6 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
                           help=f"directory for {name}.npz and its events (default .)")
         node.add_argument("--recording-id", help="Rerun recording id to share with the other "
                           "side (default: a new one); writes DIR/" + name + ".rrd")
+        node.add_argument("--no-recording", action="store_true", help="write no Rerun file")
         if name == "drive":
             node.add_argument("--keep-running", action="store_true",
                               help="do not exit when the master disables the drive")

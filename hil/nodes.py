@@ -96,7 +96,7 @@ def controller_recorder(out: Path, recording_id: str, with_theta: bool):
 
 
 def drive_main(scenario, bus_cfg, mode: str, out: Path, exit_on_disable: bool = True,
-               recording_id: str | None = None) -> int:
+               recording_id: str | None = None, record: bool = True) -> int:
     from hil.codec import FrameCodec
     from hil.cycle import try_realtime
     from hil.drive import DRIVE_COLUMNS, DriveNode
@@ -110,13 +110,15 @@ def drive_main(scenario, bus_cfg, mode: str, out: Path, exit_on_disable: bool = 
     with NodeBus(bus_cfg) as bus:
         node = DriveNode(scenario, fmu, codec, bus, mode, exit_on_disable=exit_on_disable)
         bus.own_ids = node.own_ids
-        node.recorder = drive_recorder(out, recording_id or new_recording_id())
+        if record:
+            node.recorder = drive_recorder(out, recording_id or new_recording_id())
         _stop_on_signals(node.stop_event)
         emit(ready="drive", bus=bus_cfg.name, realtime=rt)
         try:
             rep = node.run()
         finally:
-            node.recorder.close()
+            if node.recorder is not None:
+                node.recorder.close()
     counters = _counters(rep) | {"realtime": rt}
     save_node_output(out, "drive", DRIVE_COLUMNS, rep.rows, rep.events, counters)
     emit(done="drive", syncs=rep.syncs, watchdog_trips=rep.watchdog_trips)
@@ -124,7 +126,7 @@ def drive_main(scenario, bus_cfg, mode: str, out: Path, exit_on_disable: bool = 
 
 
 def controller_main(scenario, bus_cfg, mode: str, out: Path,
-                    recording_id: str | None = None) -> int:
+                    recording_id: str | None = None, record: bool = True) -> int:
     from hil.codec import FrameCodec
     from hil.cycle import try_realtime
     from hil.master import MASTER_COLUMNS, MasterNode
@@ -137,13 +139,15 @@ def controller_main(scenario, bus_cfg, mode: str, out: Path,
                           progress=lambda k, n: emit(progress=[k, n]))
         bus.own_ids = node.own_ids
         node.report.realtime = rt
-        node.recorder = controller_recorder(out, recording_id or new_recording_id(),
-                                            hasattr(node.law, "theta_f"))
+        if record:
+            node.recorder = controller_recorder(out, recording_id or new_recording_id(),
+                                                hasattr(node.law, "theta_f"))
         emit(ready="controller", bus=bus_cfg.name, realtime=rt)
         try:
             rep = node.run()
         finally:
-            node.recorder.close()
+            if node.recorder is not None:
+                node.recorder.close()
             r = node.report
             extra = {"thetas": np.array(r.thetas)} if r.thetas else {}
             save_node_output(out, "controller", MASTER_COLUMNS, r.rows, r.events,

@@ -109,13 +109,15 @@ def _node_cmd(prefix: list[str], *args: str) -> list[str]:
 
 
 def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
-                   progress: Callable[[int, int], None] | None, recording_id: str) -> list[str]:
+                   progress: Callable[[int, int], None] | None,
+                   recording_id: str | None) -> list[str]:
     from hil.fmu_build import fmu_path
     from hil.netns import PrivateNetns
 
     fmu_path()  # build once here, not in the drive process while the clock runs
     failures = []
     scen, busf = str(out / "scenario.yaml"), str(out / "bus.yaml")
+    rec_args = ["--recording-id", recording_id] if recording_id else ["--no-recording"]
     duration = scenario.run.duration_s
     with ExitStack() as stack:
         prefix = stack.enter_context(PrivateNetns()).prefix if bus.private_netns else []
@@ -126,14 +128,13 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             children.append(logger)
             logger.wait_for("ready", 30)
             drive = _Child("drive", _node_cmd(prefix, "drive", scen, "--bus", busf, "--mode",
-                                              mode, "--out", str(out), "--recording-id",
-                                              recording_id), out)
+                                              mode, "--out", str(out), *rec_args), out)
             children.append(drive)
             ready = drive.wait_for("ready", 60)
             _note(f"drive: {ready.get('realtime')}")
             ctrl = _Child("controller", _node_cmd(prefix, "controller", scen, "--bus", busf,
                                                   "--mode", mode, "--out", str(out),
-                                                  "--recording-id", recording_id), out)
+                                                  *rec_args), out)
             children.append(ctrl)
             ready = ctrl.wait_for("ready", 60)
             _note(f"controller: {ready.get('realtime')}")
@@ -166,7 +167,8 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
 
 
 def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
-                 progress: Callable[[int, int], None] | None, recording_id: str) -> list[str]:
+                 progress: Callable[[int, int], None] | None,
+                 recording_id: str | None) -> list[str]:
     """The virtual bus: all three nodes in this process, one thread each."""
     from hil.canlog import FrameLogger
     from hil.codec import FrameCodec
@@ -187,8 +189,10 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
         b_drive.own_ids = drive.own_ids
         master = MasterNode(scenario, codec, b_ctrl, mode, progress=progress)
         b_ctrl.own_ids = master.own_ids
-        drive.recorder = drive_recorder(out, recording_id)
-        master.recorder = controller_recorder(out, recording_id, hasattr(master.law, "theta_f"))
+        if recording_id:
+            drive.recorder = drive_recorder(out, recording_id)
+            master.recorder = controller_recorder(out, recording_id,
+                                                  hasattr(master.law, "theta_f"))
         results: dict = {}
 
         def guarded(name, fn):
@@ -208,8 +212,9 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             threads[1].join(5)
         logger.stop.set()
         threads[0].join(5)
-        drive.recorder.close()
-        master.recorder.close()
+        for node in (drive, master):
+            if node.recorder is not None:
+                node.recorder.close()
     save_node_output(out, "drive", DRIVE_COLUMNS, drive.report.rows, drive.report.events,
                      _counters(drive.report) | {"realtime": "threads (virtual bus)"})
     r = master.report
@@ -220,7 +225,8 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
 
 
 def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
-            progress: Callable[[int, int], None] | None = None) -> HilResult:
+            progress: Callable[[int, int], None] | None = None,
+            record: bool = True) -> HilResult:
     """Runs the scenario over CAN; raises RunError (after writing what it has) on failure."""
     if mode not in MODES:
         raise RunError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
@@ -236,12 +242,15 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     from hil.nodes import new_recording_id
     from hil.recording import merge_recordings
 
-    failures = runner(scenario, bus, mode, out, progress, new_recording_id())
+    failures = runner(scenario, bus, mode, out, progress,
+                      new_recording_id() if record else None)
     wall = time.monotonic() - wall0
-    try:  # one recording of both sides; also repairs a file cut short by SIGKILL
-        merge_recordings([out / "drive.rrd", out / "controller.rrd"], out / "recording.rrd")
-    except (OSError, subprocess.SubprocessError) as exc:
-        failures.append(f"recording: cannot merge the nodes' recordings: {exc}")
+    if record:
+        try:  # one recording of both sides; also repairs a file cut short by SIGKILL
+            merge_recordings([out / "drive.rrd", out / "controller.rrd"],
+                             out / "recording.rrd")
+        except (OSError, subprocess.SubprocessError) as exc:
+            failures.append(f"recording: cannot merge the nodes' recordings: {exc}")
     signals, summary = collect(out, scenario, mode=mode, bus=bus.name, wall_s=wall,
                                failures=failures)
     write_run(out, signals, summary)
