@@ -263,8 +263,13 @@ class DriveNode:
         self.report.frames_in += 1
         try:
             if msg.arbitration_id == self.m_sync.frame_id:
+                counter = self.m_sync.decode(msg.data)[0]
                 if not self.own_timer:
-                    self.on_sync(self.m_sync.decode(msg.data)[0], now)
+                    self.on_sync(counter, now)
+                else:  # the own timer steps the crane; a SYNC still gets the state reported
+                    self.counter = counter
+                    x, phi, _, _ = self.plant.outputs()
+                    self._send_tpdos(x, phi)
             elif msg.arbitration_id == self.m_rpdo.frame_id:
                 self.on_rpdo(msg.data)
         except FrameError as exc:  # a malformed frame is counted, not fatal

@@ -150,6 +150,7 @@ class MasterNode:
         has_theta = hasattr(law, "theta_f")
         recorder = self.recorder
         x_m = phi_m = 0.0
+        enabled_sw = last_sw = self.statusword  # as bring_up left it: operation enabled
         gc.collect()
         gc.freeze()
         gc.disable()
@@ -198,6 +199,10 @@ class MasterNode:
                     else:
                         self._maybe_emcy(msg)
                 t_rx = now_fn()
+                if got_pos and self.statusword != enabled_sw and self.statusword != last_sw:
+                    self._event("drive_state", "drive left OPERATION_ENABLED: now "
+                                f"{state_from_statusword(self.statusword).name}")
+                last_sw = self.statusword if got_pos else last_sw
                 missing = (not got_pos) + (not got_ang)
                 if missing:
                     rep.missing_tpdos += missing

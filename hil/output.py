@@ -54,8 +54,23 @@ _ROWS = (
 )
 
 
+_TIMING = (
+    ("SYNC lateness", "sync_lateness_us"),
+    ("TPDO round trip", "rtt_us"),
+    ("law compute time", "compute_us"),
+)
+_COUNTS = (
+    ("deadline misses", "timing", "deadline_misses"),
+    ("stale TPDOs", "timing", "stale_frames"),
+    ("missing TPDOs", "timing", "missing_tpdos"),
+    ("skipped ticks", "timing", "skipped_ticks"),
+    ("watchdog trips", "faults", "watchdog_trips"),
+)
+
+
 def summary_table(summary: dict) -> str:
-    """A short human-readable table of the summary."""
+    """A short human-readable table: tracking, sway, effort, cost; for HIL runs also the
+    timing percentiles, misses and faults, and a warning line when the drive faulted."""
     head = (f"{summary.get('scenario', '?')}  controller={summary.get('controller', '?')}  "
             f"mode={summary['run']['mode']}  bus={summary['run']['bus']}")
     lines = [head, "-" * len(head)]
@@ -65,4 +80,16 @@ def summary_table(summary: dict) -> str:
         v = summary[section][key]
         text = f"{v:d}" if isinstance(v, int) else f"{v * scale:.4g}"
         lines.append(f"  {label:<26} {text:>12} {unit}")
+    timing = summary.get("timing")
+    if timing:
+        for label, key in _TIMING:
+            p = timing[key]
+            if p["n"]:
+                lines.append(f"  {label + ' p50/p99/max':<26} {p['p50']:6.0f} /{p['p99']:6.0f} "
+                             f"/{p['max']:7.0f} us")
+        for label, section, key in _COUNTS:
+            lines.append(f"  {label:<26} {summary[section][key]:>12d}")
+    faults = summary.get("faults", {})
+    for event in faults.get("drive_events", []):
+        lines.append(f"  WARNING at t = {event['t']:.3f} s: {event['text']}")
     return "\n".join(lines)

@@ -141,6 +141,12 @@ def test_lost_sync_stops_the_force_and_the_drive_runs_on_its_own_timer(make_driv
     own = [r for r in rows if r[COL["own_timer"]]]
     assert len(own) == 19 - 1 and all(r[COL["force_applied"]] == 0.0 for r in own)
     assert [e[2] for e in node.report.events].count("own_timer") == 1
+    # a SYNC that comes back is answered with the state (FAULT), without stepping the crane
+    n_rows = len(rows)
+    bus.clear()
+    node.on_frame(bus.frame("SYNC", 42), clock.now())
+    (sw, *_), = bus.sent_decoded("DRIVE_TPDO1")
+    assert state_from_statusword(sw) is State.FAULT and len(node.report.rows) == n_rows
 
 
 def test_realtime_steps_by_wall_time_and_lockstep_by_the_period(make_drive):
