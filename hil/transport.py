@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from controller.params import rule
-from hil.config import load_dataclass, load_yaml
+from hil.config import load_yaml
 from hil.errors import CraneHilError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,10 +58,6 @@ def resolve_bus(name_or_path: str | None) -> BusConfig:
             known = ", ".join(sorted(p.stem for p in BUS_DIR.glob("*.yaml")))
             raise BusError(f"unknown bus {name_or_path!r} (known: {known}, or a YAML path)")
     return load_yaml(BusConfig, path)
-
-
-def bus_from_dict(data: dict) -> BusConfig:
-    return load_dataclass(BusConfig, data, "<bus>")
 
 
 class NodeBus:
@@ -149,7 +145,3 @@ class NodeBus:
 
     def __exit__(self, *exc) -> None:
         self.shutdown()
-
-
-def is_root() -> bool:
-    return os.geteuid() == 0
