@@ -4,7 +4,7 @@
     u = w - (mu / g_) sigma - K sign(sigma)                                      eq. (22)
     theta_f' = proj(gamma_f sigma xi_f),  theta_g' = proj(gamma_g sigma xi_g w)  eq. (18)
 
-Eq. (26) of the paper divides by theta_f^T xi_f: a printing error (NOTES.md item 1); we
+Eq. (26) of the paper divides by theta_f^T xi_f: a printing error (docs/paper.md, printed error 1); we
 implement eq. (22). Both fuzzy systems use the same 12 rules on (sigma, sigma_dot), so
 xi_f = xi_g = xi. theta_g stays within [theta_g_min, theta_g_max] with theta_g_min > 0 and xi
 sums to 1, so the denominator of eq. (19) is at least theta_g_min: w is always finite.
@@ -22,6 +22,10 @@ from controller.switching import switching_term
 class Afsmc(SlidingModeLaw):
     """AFSMC for the gantry crane; ``step`` is called once per control period."""
 
+    # the centroids of the two fuzzy systems, rule by rule
+    adaptive_names = (tuple(f"theta_f_{i}" for i in range(N_RULES))
+                      + tuple(f"theta_g_{i}" for i in range(N_RULES)))
+
     def __init__(self, params: ControllerParams = ControllerParams()):
         super().__init__(params)
         self.regressor = FuzzyRegressor(params.fuzzy)
@@ -34,6 +38,9 @@ class Afsmc(SlidingModeLaw):
         self.theta_f = [a.theta_f0] * N_RULES
         self.theta_g = [a.theta_g0] * N_RULES
         self.xi = [1.0 / N_RULES] * N_RULES
+
+    def adaptive_values(self) -> tuple[float, ...]:
+        return (*self.theta_f, *self.theta_g)
 
     def step(self, x_m: float, phi_rad: float, x_d: float, x_d_dot: float,
              x_d_ddot: float) -> float:

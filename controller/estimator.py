@@ -6,9 +6,9 @@ the discrete form (matched pole) of the "dirty derivative" s / (tau s + 1):
     d[k] = a d[k-1] + (1 - a) (y[k] - y[k-1]) / T,   a = exp(-T / tau)
 
 tau = 0 gives the plain backward difference (half a sample of lag; with 1 um quantisation at
-1 kHz its noise is 1 mm/s). The first sample yields 0: the crane starts at rest (NOTES.md).
-The velocities use it on x and phi; sigma_dot uses it on sigma (NOTES.md: "filtered
-difference of sigma").
+1 kHz its noise is 1 mm/s). The first sample yields 0: the crane starts at rest (docs/paper.md).
+The velocities use it on x and phi; sigma_dot uses it on sigma (docs/paper.md,
+"sigma_dot").
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The fuzzy system of eqs. (5)-(6): 2 sets on sigma x 6 sets on sigma_dot = 12 rules.
 
 The paper shows the sets only in Fig. 2, which the text does not reproduce; this is our
-choice (NOTES.md, "Left open by the paper"):
+choice (docs/paper.md, "What the paper leaves open"):
 
 - on sigma, two sets N and P: N is 1 for sigma <= -R_s, 0 for sigma >= +R_s, linear between;
   P = 1 - N;

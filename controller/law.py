@@ -28,7 +28,13 @@ class Sample:
 
 
 class SlidingModeLaw:
-    """Base class: velocity, sigma and sigma_dot estimation at the control period."""
+    """Base class: velocity, sigma and sigma_dot estimation at the control period.
+
+    ``adaptive_names`` and ``adaptive_values()`` are the law's adaptive parameters (none for
+    a fixed law), so whoever records a law needs to know nothing of its kind.
+    """
+
+    adaptive_names: tuple[str, ...] = ()
 
     def __init__(self, params: ControllerParams):
         self.params = params
@@ -52,6 +58,10 @@ class SlidingModeLaw:
                                            x_d, x_d_dot, x_d_ddot)
         s.sigma_dot = self._sigma_dot.update(s.sigma)
         return s
+
+    def adaptive_values(self) -> tuple[float, ...]:
+        """The current adaptive parameters, in the order of ``adaptive_names``."""
+        return ()
 
     def step(self, x_m: float, phi_rad: float, x_d: float, x_d_dot: float,
              x_d_ddot: float) -> float:

@@ -108,7 +108,7 @@ class ControllerParams:
     period_s: float = rule(">", 0, default=1e-3)
     mu_per_s: float = rule(">", 0, default=250.0)
     switching_gain_n: float = rule(">=", 0, default=100.0)
-    # g_ of eq. (22); None means 1/(M+m) of the nominal model (NOTES.md item 3).
+    # g_ of eq. (22); None means 1/(M+m) of the nominal model (docs/paper.md, printed error 3).
     g_lower_per_kg: float | None = None
     surface: SurfaceParams = nested(SurfaceParams)
     fuzzy: FuzzyParams = nested(FuzzyParams)

@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 
 from controller.law import SlidingModeLaw
-from controller.params import ControllerParams
 from controller.switching import switching_term
 
 

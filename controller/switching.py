@@ -1,7 +1,7 @@
 """The switching term of eqs. (12) and (22).
 
 ``sign``: the paper's K sign(sigma). In discrete time it flips every cycle once sigma is
-near zero, so it chatters with amplitude K (NOTES.md): the paper's "chattering eliminated"
+near zero, so it chatters with amplitude K (docs/paper.md): the paper's "chattering eliminated"
 holds only with a smooth term.
 ``sat``: a boundary layer, K sat(sigma / Phi), linear inside |sigma| < Phi.
 """

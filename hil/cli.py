@@ -34,7 +34,7 @@ class ProgressBar:
 
 
 def _cmd_fmu_build(args: argparse.Namespace) -> int:
-    from hil.fmu_build import build_fmu
+    from hil.plant.build import build_fmu
 
     print(build_fmu(force=args.force))
     return 0
@@ -43,7 +43,7 @@ def _cmd_fmu_build(args: argparse.Namespace) -> int:
 def _load_scenario(args: argparse.Namespace):
     from dataclasses import replace
 
-    from hil.scenario import load_scenario
+    from hil.config.scenario import load_scenario
 
     scenario = load_scenario(args.config)
     if getattr(args, "controller", None):
@@ -54,36 +54,22 @@ def _load_scenario(args: argparse.Namespace):
 
 def _cmd_mil(args: argparse.Namespace) -> int:
     scenario = _load_scenario(args)  # validate before anything is built or run
-    from hil.fmu_build import fmu_path
-    from hil.mil import run_mil
-    from hil.output import summary_table, write_run
+    from hil.plant.build import fmu_path
+    from hil.rundir.summary import summary_table
+    from hil.runs.mil import run_mil, write_mil
 
     fmu = fmu_path()
     result = run_mil(scenario, fmu, progress=ProgressBar(f"mil {scenario.name}"))
-    out = write_run(args.out, result.signals, result.summary)
-    write_mil_recording_for(out, result, scenario)
+    rd = write_mil(args.out, result)
     print(summary_table(result.summary))
-    print(f"wrote {out / 'summary.json'}, {out / 'signals.csv'} and {out / 'recording.rrd'}")
+    print(f"wrote {rd.summary}, {rd.signals} and {rd.recording}")
     return 0
 
 
-def write_mil_recording_for(out: Path, result, scenario) -> Path:
-    from hil.mil import CONTROLLER_COLUMNS, SIGNAL_COLUMNS
-    from hil.nodes import new_recording_id
-    from hil.recording import THETAS, write_mil_recording
-
-    cols = CONTROLLER_COLUMNS + (tuple(THETAS) if result.controller.shape[1] > len(
-        CONTROLLER_COLUMNS) else ())
-    path = out / "recording.rrd"
-    write_mil_recording(path, new_recording_id(), result.signals, SIGNAL_COLUMNS,
-                        result.controller, cols, scenario.controller.period_s)
-    return path
-
-
 def _cmd_run(args: argparse.Namespace) -> int:
-    from hil.orchestrator import run_hil
-    from hil.output import summary_table
-    from hil.transport import resolve_bus
+    from hil.bus.transport import resolve_bus
+    from hil.rundir.summary import summary_table
+    from hil.runs.orchestrator import run_hil
 
     scenario = _load_scenario(args)
     bus = resolve_bus(args.bus)
@@ -99,8 +85,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_drive(args: argparse.Namespace) -> int:
-    from hil.nodes import drive_main
-    from hil.transport import resolve_bus
+    from hil.runs.processes import drive_main
+    from hil.bus.transport import resolve_bus
 
     return drive_main(_load_scenario(args), resolve_bus(args.bus), args.mode, args.out,
                       exit_on_disable=not args.keep_running, recording_id=args.recording_id,
@@ -108,41 +94,39 @@ def _cmd_drive(args: argparse.Namespace) -> int:
 
 
 def _cmd_controller(args: argparse.Namespace) -> int:
-    from hil.nodes import controller_main
-    from hil.transport import resolve_bus
+    from hil.runs.processes import controller_main
+    from hil.bus.transport import resolve_bus
 
     return controller_main(_load_scenario(args), resolve_bus(args.bus), args.mode, args.out,
                            recording_id=args.recording_id, record=not args.no_recording)
 
 
 def _cmd_log(args: argparse.Namespace) -> int:
-    from hil.nodes import logger_main
-    from hil.transport import resolve_bus
+    from hil.runs.processes import logger_main
+    from hil.bus.transport import resolve_bus
 
     return logger_main(resolve_bus(args.bus), args.out)
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from hil.report import write_report
+    from hil.report.write import write_report
 
     write_report(args.dirs, args.out)
     return 0
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from hil.recording import view
+    from hil.recording.viewer import view
 
     return view(args.dir, web=args.web, web_port=args.port, grpc_port=args.grpc_port)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from hil import bench
+    import importlib
 
     out = args.out or Path("bench") / f"{args.which}.json"
-    from hil.bench_codec import bench_codec
-
-    {"mil": bench.bench_mil, "hil": bench.bench_hil, "codec": bench_codec,
-     "recording": bench.bench_recording}[args.which](out)
+    module = importlib.import_module(f"hil.bench.{args.which}")
+    getattr(module, f"bench_{args.which}")(out)
     return 0
 
 

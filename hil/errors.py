@@ -1,7 +1,8 @@
 """The project's exceptions: one base class, a few specific ones under it.
 
 The CLI turns any ``CraneHilError`` into one ``error: ...`` line and exit code 2 (config) or 1
-(everything else); the traceback is shown only with ``--debug``.
+(everything else); the traceback is shown only with ``--debug``. Library errors (fmpy,
+python-can, rerun, OS errors) are wrapped in one of these with ``raise ... from``.
 """
 
 
@@ -42,3 +43,38 @@ class FrameError(CraneHilError):
         self.signal_name = signal_name
         self.value = value
         self.allowed = allowed
+
+
+class BusError(CraneHilError):
+    """A CAN bus could not be opened or used."""
+
+
+class NetnsError(CraneHilError):
+    """A private network namespace could not be created."""
+
+
+class LibraryError(CraneHilError):
+    """A library no longer has an internal the bench depends on (see ``internal``)."""
+
+
+class NodeError(CraneHilError):
+    """A node (the drive or the controller) could not bring up or run its peer."""
+
+
+class RecordingError(CraneHilError):
+    """A Rerun recording could not be written, merged, read or shown."""
+
+
+class RunDirError(CraneHilError):
+    """A run directory is missing, incomplete or unreadable."""
+
+
+class RunError(CraneHilError):
+    """A process of the bench failed during a run."""
+
+
+def internal(library: str, installed_version: str, what: str) -> LibraryError:
+    """The error for a missing library internal: names the library, its installed version
+    and the internal, so the fix (install the pinned version, or adapt the bench) is obvious."""
+    return LibraryError(f"{library} {installed_version} has no {what}, which the bench "
+                        "depends on: install the version pinned in pyproject.toml")

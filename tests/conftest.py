@@ -25,7 +25,7 @@ def regen_golden(request: pytest.FixtureRequest) -> bool:
 @pytest.fixture(scope="session")
 def crane_fmu() -> Path:
     """The plant FMU for the current sources (built once if the sources changed)."""
-    from hil.fmu_build import fmu_path
+    from hil.plant.build import fmu_path
 
     return fmu_path()
 

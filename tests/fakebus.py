@@ -4,7 +4,7 @@ from collections import deque
 
 import can
 
-from hil.codec import FrameCodec
+from hil.bus.codec import FrameCodec
 
 CODEC = FrameCodec.from_dbc()
 

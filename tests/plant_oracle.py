@@ -9,7 +9,7 @@ equations of motion are derived here from the Lagrangian ingredients, the mass m
 with the Coriolis/centripetal vector from the Christoffel symbols of ``M(q)``,
 ``c_i = sum_jk Gamma_ijk q_d_j q_d_k``, ``Gamma_ijk = (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) / 2``.
 For this mass matrix that gives ``c = [-m l sin(phi) phi_d^2, 0]``, the Euler-Lagrange term
-(NOTES.md item 2). ``coriolis_form=1`` replaces the first entry by the term printed in
+(docs/paper.md, printed error 2). ``coriolis_form=1`` replaces the first entry by the term printed in
 eq. (25), ``-m l sin(phi) x_d phi_d``. The acceleration is then a generic 2x2 linear solve.
 
 Coulomb friction ``P sign(v)`` is smoothed to ``P tanh(v / v_eps)`` exactly as in the FMU:

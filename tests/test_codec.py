@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil.bus_effects import quantise
-from hil.codec import DEFAULT_DBC, FrameCodec, SignalLayout
+from hil.plant.effects import quantise
+from hil.bus.codec import DEFAULT_DBC, FrameCodec, SignalLayout
 from hil.errors import FrameError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -345,7 +345,7 @@ def test_missing_dbc_raises_frame_error(tmp_path):
 
 
 def test_codec_imports_neither_python_can_nor_cantools():
-    code = "import sys, hil.codec; print('can' in sys.modules, 'cantools' in sys.modules)"
+    code = "import sys, hil.bus.codec; print('can' in sys.modules, 'cantools' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, check=True).stdout.split()
     assert out == ["False", "False"]

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from hil.config import load_dataclass
+from hil.config.loader import load_dataclass
 from hil.errors import ConfigError
-from hil.scenario import Scenario, load_scenario
+from hil.config.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ["paper_fig3", "paper_fig4", "paper_fig5"]

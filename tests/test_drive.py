@@ -5,15 +5,16 @@ from dataclasses import replace
 import pytest
 
 from fakebus import FakeBus, CODEC
-from hil.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, FAULT_RESET, QUICK_STOP, SHUTDOWN,
+from hil.nodes.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, FAULT_RESET, QUICK_STOP, SHUTDOWN,
                         SWITCH_ON, State, state_from_statusword)
-from hil.bus_effects import quantise
+from hil.plant.effects import quantise
 from hil.cycle import FakeClock
-from hil.drive import DRIVE_COLUMNS, DriveNode
-from hil.scenario import Scenario, RunParams
+from hil.nodes.drive import DriveNode
+from hil.config.scenario import Scenario, RunParams
+from hil.rundir.schema import DRIVE
 
 T = 1e-3
-COL = {n: i for i, n in enumerate(DRIVE_COLUMNS)}
+COL = {n: i for i, n in enumerate(DRIVE.columns)}
 
 
 @pytest.fixture

@@ -7,7 +7,7 @@ four inputs, ``doStep``, read the four outputs. It is checked against
 - an independent model (tests/plant_oracle.py: Lagrangian derivation, scipy DOP853 at
   rtol 1e-11), with the same zero-order-hold inputs, to 1e-6 in x and phi over 10 s;
 - energy conservation without friction, which also shows why the Euler-Lagrange
-  Coriolis term is the default and the term printed in eq. (25) is not (NOTES.md item 2);
+  Coriolis term is the default and the term printed in eq. (25) is not (docs/paper.md, printed error 2);
 - its substep rule, error handling and a golden run (fmu/golden/crane_ref.csv,
   rewritten only by ``pytest --regen-golden``).
 """
@@ -37,7 +37,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.validation import validate_fmu
 
-from hil import fmu_build
+from hil.plant import build as fmu_build
 from hil.errors import FmuBuildError
 from plant_oracle import PlantParams, simulate_zoh
 
@@ -47,7 +47,7 @@ GOLDEN_COLUMNS = ("time", "x", "phi", "x_dot", "phi_dot")
 
 INPUTS = ("force", "eta_x", "eta_phi", "payload_mass")
 OUTPUTS = ("x", "phi", "x_dot", "phi_dot")
-Y0 = (0.0, 0.2, 0.0, 0.0)  # NOTES.md: (x0, phi0) = (0 m, 0.2 rad), at rest
+Y0 = (0.0, 0.2, 0.0, 0.0)  # docs/paper.md: (x0, phi0) = (0 m, 0.2 rad), at rest
 M_PAYLOAD_KG = 2.24
 NO_FRICTION = {"B_x": 0.0, "B_phi": 0.0, "P_x": 0.0, "P_phi": 0.0}
 
@@ -210,7 +210,7 @@ def eta_phi_pulse_sine(t):
 
 
 def payload_changes(t):
-    """Payload [kg]: 2.24, 0.5 from 3 s, 2.0 from 6 s (NOTES.md: between 0.5 and 2.0 kg)."""
+    """Payload [kg]: 2.24, 0.5 from 3 s, 2.0 from 6 s (docs/paper.md: between 0.5 and 2.0 kg)."""
     return 2.24 - 1.74 * window(t, 3.0, 6.0) - 0.24 * window(t, 6.0, 1e9)
 
 

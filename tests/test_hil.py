@@ -18,14 +18,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.bus_effects import quantise
-from hil.canlog import read_log
-from hil.codec import FrameCodec
-from hil.mil import SIGNAL_COLUMNS, run_mil
-from hil.netns import list_namespaces
-from hil.orchestrator import run_hil
-from hil.scenario import load_scenario
-from hil.transport import BusConfig, resolve_bus
+from hil.plant.effects import quantise
+from hil.bus.canlog import read_log
+from hil.bus.codec import FrameCodec
+from hil.runs.mil import run_mil
+from hil.rundir.files import read_node
+from hil.rundir.schema import SIGNALS
+from hil.bus.netns import list_namespaces
+from hil.runs.orchestrator import run_hil
+from hil.config.scenario import load_scenario
+from hil.bus.transport import BusConfig, resolve_bus
 
 ROOT = Path(__file__).resolve().parents[1]
 CODEC = FrameCodec.from_dbc()
@@ -108,9 +110,10 @@ def test_lockstep_reproduces_mil_and_logs_every_frame(transport, crane_fmu, tmp_
     sc = scenario()
     mil = run_mil(sc, crane_fmu)
     hil, tmp_path = lockstep_run(transport, tmp_path_factory)
-    assert hil.signals.shape == mil.signals.shape
-    for i, name in enumerate(SIGNAL_COLUMNS):
-        assert np.array_equal(hil.signals[:, i], mil.signals[:, i]), name
+    assert hil.signals.array.shape == mil.signals.array.shape
+    assert hil.signals.columns == mil.signals.columns == SIGNALS.columns
+    for name in SIGNALS.columns:
+        assert np.array_equal(hil.signals[name], mil.signals[name]), name
     s = hil.summary
     assert s["run"]["mode"] == "lockstep" and s["run"]["bus"] == bus.name
     assert s["timing"]["deadline_misses"] == 0 and s["timing"]["stale_frames"] == 0
@@ -125,7 +128,7 @@ def test_lockstep_reproduces_mil_and_logs_every_frame(transport, crane_fmu, tmp_
     assert [f.arbitration_id for f in cyclic] == CYCLE_IDS * n
     tpdo, enc, rpdo = (CODEC.message(m) for m in ("DRIVE_TPDO1", "ENCODER_TPDO1",
                                                    "DRIVE_RPDO1"))
-    x, phi, cmd = (mil.signals[:, SIGNAL_COLUMNS.index(c)] for c in ("x", "phi", "force_cmd"))
+    x, phi, cmd = (mil.signals[c] for c in ("x", "phi", "force_cmd"))
     for k in (0, 1, n // 2, n - 1):
         sync_f, t_f, e_f, r_f = cyclic[4 * k: 4 * k + 4]
         assert sync_f.data[0] == k % 256
@@ -145,16 +148,17 @@ def test_realtime_run_over_udp_measures_its_timing(tmp_path):
         p = t[key]
         assert p["n"] > 0 and 0.0 <= p["p50"] <= p["p99"] <= p["max"], key
     assert t["compute_us"]["p50"] > 0.5  # the law was really timed
-    assert t["rtt_us"]["n"] == cycles - int(np.count_nonzero(
-        np.load(tmp_path / "controller.npz")["rows"][:, 20]))  # column "missing"  # rtt for every complete cycle
+    # an RTT for every complete cycle
+    missing = read_node(tmp_path, "controller").table["missing"]
+    assert t["rtt_us"]["n"] == cycles - int(np.count_nonzero(missing))
     # the drive saw the SYNCs at the period the master's clock kept
     assert t["sync_period_at_drive_us"]["p50"] == pytest.approx(1000.0, rel=0.1)
     assert 0 <= t["deadline_misses"] <= cycles
     assert "SCHED_" in s["run"]["realtime"]["controller"]
     sig = r.signals
-    dt = np.diff(sig[:, SIGNAL_COLUMNS.index("t")])
+    dt = np.diff(sig["t"])
     assert np.all(dt > 0)
-    assert np.all(np.isfinite(sig[:, 1:5]))
+    assert all(np.all(np.isfinite(sig[c])) for c in ("x", "phi", "x_dot", "phi_dot"))
     summary = json.loads((tmp_path / "summary.json").read_text())  # valid JSON, NaN-free
     assert summary["run"]["mode"] == "realtime"
 
@@ -189,13 +193,13 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
     s = json.loads((out / "summary.json").read_text())
     assert s["faults"]["watchdog_trips"] == 1
     assert "no SYNC" in s["faults"]["drive_events"][0]["text"]
-    drive = np.load(out / "drive.npz")["rows"]
-    own = drive[:, list(np.load(out / "drive.npz")["columns"]).index("own_timer")]
+    drive = read_node(out, "drive").table
+    own = drive["own_timer"]
     assert own.any() and own[-1] == 1
-    t = drive[:, 1]
+    t = drive["t"]
     assert t[-1] == pytest.approx(2.999, abs=2e-3)  # recorded to the scenario's end
     # the recording: the controller's part up to the kill, the drive's to the end
-    from hil.recording import read_recording
+    from hil.recording.rrd import read_recording
 
     rec = read_recording(out / "recording.rrd")
     n_ctrl = len(rec["/controller/force_cmd"]["cycle"])
@@ -226,7 +230,7 @@ def test_default_bus_is_vcan0_if_present_else_private_udp():
 
 
 def test_udp_bus_refuses_to_run_outside_a_private_namespace():
-    from hil.transport import BusError, NodeBus
+    from hil.bus.transport import BusError, NodeBus
 
     with pytest.raises(BusError, match="outside a private network namespace"):
         NodeBus(BusConfig(interface="udp_multicast", channel="239.74.163.2",

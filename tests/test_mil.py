@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.bus_effects import clip, quantise
-from hil.mil import SIGNAL_COLUMNS, run_mil
-from hil.output import read_signals, write_run
-from hil.scenario import RunParams, load_scenario
+from hil.plant.effects import clip, quantise
+from hil.runs.mil import run_mil
+from hil.rundir.schema import SIGNALS
+from hil.rundir.files import read_signals, write_run
+from hil.config.scenario import RunParams, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,21 +39,21 @@ def test_fig3_meets_targets(fig_runs):
 @pytest.mark.parametrize("name", ["paper_fig4", "paper_fig5"])
 def test_disturbed_runs_stay_finite_and_track(fig_runs, name):
     r = fig_runs[name]
-    assert np.all(np.isfinite(r.signals))
+    assert np.all(np.isfinite(r.signals.array))
     assert r.summary["control"]["all_finite"] is True
     assert r.summary["control"]["rms_error_m"] <= 0.05
 
 
 def test_fig5_sees_the_payload_schedule(fig_runs):
     sig = fig_runs["paper_fig5"].signals
-    m = sig[:, SIGNAL_COLUMNS.index("payload_mass")]
+    m = sig["payload_mass"]
     assert m.min() == pytest.approx(0.5) and m.max() == pytest.approx(2.0)
 
 
 def test_one_row_per_cycle_on_the_grid(fig_runs):
     sig = fig_runs["paper_fig3"].signals
-    assert sig.shape == (10000, len(SIGNAL_COLUMNS))
-    assert np.array_equal(sig[:, 0], np.arange(10000) * 1e-3)
+    assert sig.array.shape == (10000, len(SIGNALS.columns))
+    assert np.array_equal(sig["t"], np.arange(10000) * 1e-3)
     assert fig_runs["paper_fig3"].summary["run"]["cycles"] == 10000
     assert fig_runs["paper_fig3"].summary["run"]["us_per_cycle"] > 0
 
@@ -63,7 +64,7 @@ def test_command_delay_quantisation_and_limit(crane_fmu, delay):
     s = replace(s, drive=replace(s.drive, delay_cycles=delay, force_limit_n=150.0,
                                  force_resolution_n=0.01))
     sig = run_mil(s, crane_fmu).signals
-    cmd, applied = sig[:, 6], sig[:, 7]
+    cmd, applied = sig["force_cmd"], sig["force_applied"]
     expected = np.array([0.0] * delay + [clip(quantise(u, 0.01), 150.0) for u in cmd])
     assert np.array_equal(applied, expected[: len(applied)])
     assert np.abs(applied).max() == 150.0  # the start-up transient hits the limit
@@ -75,7 +76,7 @@ def test_controller_sees_quantised_position(crane_fmu):
     fine = run_mil(s, crane_fmu).signals
     coarse = run_mil(replace(s, drive=replace(s.drive, position_resolution_m=1e-3)),
                      crane_fmu).signals
-    assert not np.array_equal(fine[:, 6], coarse[:, 6])
+    assert not np.array_equal(fine["force_cmd"], coarse["force_cmd"])
 
 
 def test_smc_baseline_is_one_config_field(crane_fmu):
@@ -83,8 +84,8 @@ def test_smc_baseline_is_one_config_field(crane_fmu):
     smc = run_mil(replace(s, controller=replace(s.controller, kind="smc")), crane_fmu)
     afsmc = run_mil(s, crane_fmu)
     assert smc.summary["controller"] == "smc"
-    assert not np.array_equal(smc.signals[:, 6], afsmc.signals[:, 6])
-    assert np.all(np.isfinite(smc.signals))
+    assert not np.array_equal(smc.signals["force_cmd"], afsmc.signals["force_cmd"])
+    assert np.all(np.isfinite(smc.signals.array))
 
 
 def test_summary_and_signals_written(tmp_path, fig_runs):
@@ -98,14 +99,14 @@ def test_summary_and_signals_written(tmp_path, fig_runs):
     for key in ("cycles", "wall_s", "us_per_cycle"):
         assert summary["run"][key] > 0
     back = read_signals(tmp_path / "signals.csv")
-    assert list(back)[:9] == ["t", "x", "phi", "x_dot", "phi_dot", "x_ref", "force_cmd",
-                              "force_applied", "sigma"]
-    assert np.array_equal(back["x"], r.signals[:, 1])  # written at full precision
+    assert back.columns[:9] == ("t", "x", "phi", "x_dot", "phi_dot", "x_ref", "force_cmd",
+                                "force_applied", "sigma")
+    assert np.array_equal(back["x"], r.signals["x"])  # written at full precision
 
 
 def test_metrics_recomputed_from_signals(fig_runs):
     r = fig_runs["paper_fig3"]
-    sig = {n: r.signals[:, i] for i, n in enumerate(SIGNAL_COLUMNS)}
+    sig = r.signals
     settled = sig["t"] >= 6.0
     c = r.summary["control"]
     assert c["max_abs_sway_after_settle_rad"] == np.abs(sig["phi"][settled]).max()

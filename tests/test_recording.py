@@ -8,15 +8,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.mil import SIGNAL_COLUMNS, run_mil
-from hil.orchestrator import run_hil
-from hil.recording import DRIVE_LAYOUT, MASTER_LAYOUT, read_recording, rerun_env
-from hil.scenario import load_scenario
-from hil.transport import resolve_bus
+from hil.runs.mil import run_mil, write_mil
+from hil.runs.orchestrator import run_hil
+from hil.recording.layout import CONTROLLER_LAYOUT, DRIVE_LAYOUT
+from hil.recording.rrd import read_recording, rerun_env
+from hil.config.scenario import load_scenario
+from hil.bus.transport import resolve_bus
 
 ROOT = Path(__file__).resolve().parents[1]
 DRIVE_ENTITIES = {"/" + e for e, _ in DRIVE_LAYOUT}
-MASTER_ENTITIES = {"/" + e for e, _ in MASTER_LAYOUT}
+MASTER_ENTITIES = {"/" + e for e, _ in CONTROLLER_LAYOUT}
 
 
 def short(name, seconds):
@@ -55,9 +56,9 @@ def test_hil_recording_merges_both_processes(tmp_path):
     for entity in DRIVE_ENTITIES | MASTER_ENTITIES:
         assert np.array_equal(rec[entity]["cycle"], np.arange(1000)), entity
     x = rec["/plant/x"]["values"][:, 0]
-    assert np.array_equal(x, r.signals[:, SIGNAL_COLUMNS.index("x")])
+    assert np.array_equal(x, r.signals["x"])
     sent = rec["/controller/force_cmd"]["values"][:, 0]
-    assert np.array_equal(sent, r.signals[:, SIGNAL_COLUMNS.index("force_cmd")])
+    assert np.array_equal(sent, r.signals["force_cmd"])
     assert any("OPERATION_ENABLED" in t for t in rec["/events/drive"]["text"])
     # figures recomputed from the recording equal the summary's
     c = r.summary["control"]
@@ -79,11 +80,10 @@ def test_hil_recording_merges_both_processes(tmp_path):
 
 NODE = """
 import os, sys, time
-from hil.drive import DRIVE_COLUMNS
-from hil.recorder import Recorder
-from hil.recording import DRIVE_LAYOUT
-r = Recorder(sys.argv[1], "rid-test", DRIVE_COLUMNS, DRIVE_LAYOUT, node="drive")
-row = [0.0] * len(DRIVE_COLUMNS)
+from hil.recording.recorder import Recorder
+from hil.rundir.schema import DRIVE
+r = Recorder(sys.argv[1], "rid-test", DRIVE.columns, "drive")
+row = [0.0] * len(DRIVE.columns)
 for k in range(int(sys.argv[2])):
     row[0], row[1], row[2] = k, k * 1e-3, 0.5 * k
     r.record(row)
@@ -146,12 +146,9 @@ def test_view_web_serves_on_loopback_only(tmp_path):
     import socket
     import time
 
-    r = run_mil(short("paper_fig3", 0.2), __import__("hil.fmu_build").fmu_build.fmu_path())
-    from hil.cli import write_mil_recording_for
-    from hil.output import write_run
+    from hil.plant.build import fmu_path
 
-    write_run(tmp_path, r.signals, r.summary)
-    write_mil_recording_for(tmp_path, r, short("paper_fig3", 0.2))
+    write_mil(tmp_path, run_mil(short("paper_fig3", 0.2), fmu_path()))
     port = 19000 + os.getpid() % 500
     proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "view", str(tmp_path), "--web",
                              "--port", str(port), "--grpc-port", str(port + 1)],

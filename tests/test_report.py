@@ -16,16 +16,17 @@ matplotlib = pytest.importorskip("matplotlib")
 from matplotlib.image import imread  # noqa: E402
 
 from hil.errors import CraneHilError  # noqa: E402
-from hil.mil import SIGNAL_COLUMNS, run_mil  # noqa: E402
-from hil.output import read_signals, write_run  # noqa: E402
-from hil.report import (  # noqa: E402
+from hil.runs.mil import run_mil  # noqa: E402
+from hil.rundir.files import read_signals, write_run  # noqa: E402
+from hil.report.comparison import (  # noqa: E402
     COMPARISON_METRICS,
     comparison_rows,
     comparison_table,
-    load_run,
-    write_report,
 )
-from hil.scenario import load_scenario  # noqa: E402
+from hil.report.run import load_run  # noqa: E402
+from hil.report.write import write_report  # noqa: E402
+from hil.rundir.schema import SIGNALS  # noqa: E402
+from hil.config.scenario import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -138,7 +139,7 @@ def test_comparison_table_matches_summaries(runs, report):
 
 def test_payload_panel_only_when_mass_varies_and_missing_column(runs, tmp_path):
     const = _copy_run(runs["afsmc"], tmp_path / "const")
-    sig = read_signals(const / "signals.csv")
+    sig = read_signals(const / "signals.csv").as_dict()
     sig["payload_mass"] = np.full_like(sig["t"], 2.0)
     _write_signals(const / "signals.csv", sig)
     missing = _copy_run(runs["afsmc"], tmp_path / "nomass")
@@ -157,7 +158,7 @@ def test_payload_panel_only_when_mass_varies_and_missing_column(runs, tmp_path):
 def _fabricate_hil(src: Path, dst: Path, *, mode: str = "realtime") -> Path:
     """A HIL run dir: signals with lost cycles (NaN), controller.npz and drive.npz."""
     _copy_run(src, dst)
-    sig = read_signals(dst / "signals.csv")
+    sig = read_signals(dst / "signals.csv").as_dict()
     n = len(sig["t"])
     rng = np.random.default_rng(0)
     lost_master = rng.choice(n, 40, replace=False)  # the controller missed these SYNCs
@@ -205,7 +206,7 @@ def test_hil_run_gives_timing_figure_and_handles_nan(runs, tmp_path):
 
 
 def test_lockstep_timing_with_constant_values(runs, tmp_path):
-    from hil.report import plot_timing
+    from hil.report.timing import plot_timing
 
     hil = _fabricate_hil(runs["afsmc"], tmp_path / "lock", mode="lockstep")
     with np.load(hil / "controller.npz") as z:
@@ -241,6 +242,6 @@ def test_cli_report(runs, tmp_path, capsys):
 
 
 def test_signal_columns_are_the_documented_ones():
-    # the report reads these names; a rename in hil.mil must not go unnoticed
+    # the report reads these names; a rename in the schema must not go unnoticed
     for name in ("t", "x", "phi", "x_ref", "force_cmd", "force_applied", "payload_mass"):
-        assert name in SIGNAL_COLUMNS
+        assert name in SIGNALS.columns

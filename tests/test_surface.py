@@ -8,7 +8,7 @@ from controller.switching import switching_term
 
 
 def test_sigma_at_start_is_lambda_u_phi0():
-    # NOTES.md: sigma(0) = -lambda_u * phi0 ... with lambda_u = -10, phi0 = 0.2: sigma = -2
+    # docs/paper.md: sigma(0) = lambda_u * phi0 with lambda_u = -10, phi0 = 0.2: sigma = -2
     sigma, qr_ddot = sliding_terms(SurfaceParams(), 0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0)
     assert sigma == pytest.approx(-2.0)
     assert qr_ddot == 0.0

@@ -31,7 +31,7 @@ void crane_default_inputs(CraneInputs *u)
     u->payload_mass_kg = 2.24;
 }
 
-/* NOTES.md: (x0, phi0) = (0 m, 0.2 rad), velocities zero. */
+/* docs/paper.md: (x0, phi0) = (0 m, 0.2 rad), velocities zero. */
 void crane_default_state(CraneState *s)
 {
     s->v[CRANE_X] = 0.0;
@@ -54,7 +54,7 @@ void crane_derivative(const CraneParams *p, const CraneInputs *u,
 
     /* eq. (25), first row of the velocity terms: Coriolis/centripetal term C.
        Lagrangian by default; the printed x_d phi_d form does not conserve energy
-       (tests/test_fmu.py measures it), NOTES.md item 2. */
+       (tests/test_fmu.py measures it), docs/paper.md, printed error 2. */
     const double C = (p->coriolis_form == CRANE_CORIOLIS_PRINTED)
                          ? -m * l * sin_phi * x_d * phi_d
                          : -m * l * sin_phi * phi_d * phi_d;

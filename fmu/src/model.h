@@ -9,7 +9,7 @@
  *   [ M+m         m l cos(phi) ] [ x_dd   ]   [ C + B_x x_d + P_x sgn(x_d)                     ]   [ eta_x   ]   [ u ]
  *   [ m l cos(phi)  m l^2      ] [ phi_dd ] + [ m g0 l sin(phi) + B_phi phi_d + P_phi sgn(phi_d) ] + [ eta_phi ] = [ 0 ]
  *
- * Departures from the paper (see /work/shared/paper/NOTES.md, item 2):
+ * Departures from the paper (docs/paper.md, printed error 2):
  *  - C = -m l sin(phi) phi_d^2 (Euler-Lagrange) by default; the printed
  *    C = -m l sin(phi) x_d phi_d is available as CRANE_CORIOLIS_PRINTED.
  *  - sgn(v) is smoothed to tanh(v / v_eps) so the right-hand side is Lipschitz

@@ -1,0 +1,110 @@
+"""A scenario file: the plant, the payload, disturbances, reference, controller and drive.
+
+Defaults are the paper's (Sec. IV); see configs/*.yaml and the README's config reference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from controller.params import ControllerParams, nested, rule
+from controller.reference import PROFILES
+from hil.config.loader import load_yaml, variant
+from hil.plant.disturbance import DisturbanceChannel, PayloadSchedule
+
+
+@dataclass(frozen=True)
+class RunParams:
+    duration_s: float = rule(">", 0, default=10.0)
+    # Metrics "after settling" look at t >= settle_time_s.
+    settle_time_s: float = rule(">=", 0, default=6.0)
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """The FMU's parameters (eq. 25); names map to FMU variables in ``fmu_start_values``."""
+
+    M_kg: float = rule(">", 0, default=2.70)
+    l_m: float = rule(">", 0, default=0.795)
+    g0_m_per_s2: float = rule(">", 0, default=9.8065)
+    B_x_n_s_per_m: float = rule(">=", 0, default=0.17)
+    B_phi_n_m_s_per_rad: float = rule(">=", 0, default=0.04)
+    P_x_n: float = rule(">=", 0, default=0.90)
+    P_phi_n_m: float = rule(">=", 0, default=0.45)
+    v_eps: float = rule(">", 0, default=1e-3)
+    coriolis_form: str = rule("in", ("lagrangian", "printed"), default="lagrangian")
+    h_max_s: float = rule(">", 0, default=1e-4)
+    x0_m: float = 0.0
+    phi0_rad: float = 0.2
+    x_dot0_m_per_s: float = 0.0
+    phi_dot0_rad_per_s: float = 0.0
+
+    def fmu_start_values(self) -> dict[str, float | int]:
+        return {
+            "M": self.M_kg, "l": self.l_m, "g0": self.g0_m_per_s2,
+            "B_x": self.B_x_n_s_per_m, "B_phi": self.B_phi_n_m_s_per_rad,
+            "P_x": self.P_x_n, "P_phi": self.P_phi_n_m, "v_eps": self.v_eps,
+            "coriolis_form": 0 if self.coriolis_form == "lagrangian" else 1,
+            "h_max": self.h_max_s, "x0": self.x0_m, "phi0": self.phi0_rad,
+            "x_dot0": self.x_dot0_m_per_s, "phi_dot0": self.phi_dot0_rad_per_s,
+        }
+
+
+@dataclass(frozen=True)
+class DisturbanceParams:
+    eta_x: DisturbanceChannel = field(default_factory=lambda: DisturbanceChannel(bound=10.0))
+    eta_phi: DisturbanceChannel = field(default_factory=lambda: DisturbanceChannel(bound=20.0))
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    """What the drive and the bus do to the loop (the MIL run models the same).
+
+    force_limit_n: the drive clips the applied force to +-limit. Default 200 N: about 40 m/s^2
+    on the 4.94 kg trolley and payload, far above what the 1 m move needs (~25 N), so it
+    only clips the start-up transient (sigma(0) = -2 asks for ~2.6 kN, docs/paper.md).
+    delay_cycles: the command computed at sample k acts from sample k + delay_cycles on
+    (1 = a CiA 402 drive applying the target at the next SYNC).
+    The resolutions are those of the CAN frames (configs/crane.dbc).
+    """
+
+    force_limit_n: float = rule(">", 0, default=200.0)
+    delay_cycles: int = rule(">=", 0, default=1)
+    position_resolution_m: float = rule(">", 0, default=1e-6)
+    angle_resolution_rad: float = rule(">", 0, default=1e-6)
+    force_resolution_n: float = rule(">", 0, default=1e-3)
+    # HIL only. Watchdog: no SYNC, or no RPDO in time, for this many cycles -> fault reaction.
+    watchdog_cycles: int = rule(">=", 1, default=3)
+    # Lockstep time is virtual: the no-SYNC watchdog then waits this long in wall time.
+    lockstep_sync_timeout_s: float = rule(">", 0, default=2.0)
+    # zero_force: quick stop with F = 0; brake: the drive damps the trolley, F = -gain x_dot.
+    fault_reaction: str = rule("in", ("zero_force", "brake"), default="zero_force")
+    brake_gain_n_s_per_m: float = rule(">=", 0, default=50.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str = "unnamed"
+    description: str = ""
+    run: RunParams = nested(RunParams)
+    plant: PlantParams = nested(PlantParams)
+    payload: PayloadSchedule = nested(PayloadSchedule)
+    disturbance: DisturbanceParams = nested(DisturbanceParams)
+    reference: object = variant(PROFILES, "quintic")
+    controller: ControllerParams = nested(ControllerParams)
+    drive: DriveParams = nested(DriveParams)
+
+    def check(self) -> list[str]:
+        problems = []
+        if self.run.settle_time_s >= self.run.duration_s:
+            problems.append(f"run.settle_time_s (={self.run.settle_time_s}) must be < "
+                            f"run.duration_s (={self.run.duration_s})")
+        if self.controller.period_s > self.run.duration_s:
+            problems.append("controller.period_s must be <= run.duration_s")
+        return problems
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Reads and validates a scenario YAML file (raises ConfigError listing every problem)."""
+    return load_yaml(Scenario, path)

@@ -1,0 +1,10 @@
+"""Rerun recordings of every cycle, without disturbing the loop.
+
+- ``recorder``: ``Recorder`` (the node's side: a shared-memory ring) and the recorder process
+  that sends the ring to a ``.rrd`` file in blocks;
+- ``layout``: which column goes to which entity, the default blueprint;
+- ``rrd``: sending blocks, recordings of finished runs, merging, reading back, the CLI env;
+- ``viewer``: ``crane-hil view``.
+
+May import: ``hil.errors``, ``hil.paths``, ``hil.rundir``; rerun-sdk, numpy.
+"""

@@ -1,0 +1,51 @@
+"""Control metrics of a run, computed from its per-cycle signals.
+
+- rms_error_m: RMS of x - x_ref over the whole run;
+- final_error_m: |x - x_ref| at the last sample;
+- max_abs_error_after_settle_m, max_abs_sway_after_settle_rad: over t >= settle_time_s;
+- peak_force_n: max |force applied by the drive|; peak_command_n: max |force command|;
+- chattering_n_per_s: total variation of the force command, sum |u[k] - u[k-1]|, per second;
+- energy_j: mechanical work delivered by the drive, integral of |F_applied * x_dot| dt (a drive
+  without regeneration spends energy on braking too).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hil.rundir.schema import Table
+
+
+def control_metrics(signals: Table, period_s: float, settle_time_s: float) -> dict[str, float]:
+    """The metrics above, of a table with the columns of ``SIGNALS``."""
+    t, x, phi, x_dot, x_ref, force_cmd, force_applied = (
+        signals[c] for c in ("t", "x", "phi", "x_dot", "x_ref", "force_cmd", "force_applied"))
+    err = x - x_ref
+    settled = t >= settle_time_s - 1e-12
+    duration = len(t) * period_s
+    finite = bool(np.all(np.isfinite(np.stack([x, phi, x_dot, force_cmd, force_applied]))))
+    return {
+        "rms_error_m": float(np.sqrt(np.mean(err ** 2))),
+        "final_error_m": float(abs(err[-1])),
+        "max_abs_error_after_settle_m": float(np.max(np.abs(err[settled]))),
+        "max_abs_sway_after_settle_rad": float(np.max(np.abs(phi[settled]))),
+        "peak_force_n": float(np.max(np.abs(force_applied))),
+        "peak_command_n": float(np.max(np.abs(force_cmd))),
+        "chattering_n_per_s": float(np.sum(np.abs(np.diff(force_cmd))) / duration),
+        "energy_j": float(np.sum(np.abs(force_applied * x_dot)) * period_s),
+        "all_finite": finite,
+    }
+
+
+def percentiles(values: np.ndarray, points: tuple[float, ...] = (50, 99)) -> dict[str, float]:
+    """{"p50": ..., "p99": ..., "max": ..., "n": ...} of the finite values (NaN when none):
+    the one percentile helper of the bench (summaries, figures, benchmarks)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    keys = [f"p{p:g}" for p in points]
+    if len(v) == 0:
+        return {**{k: math.nan for k in keys}, "max": math.nan, "n": 0}
+    return {**{k: float(x) for k, x in zip(keys, np.percentile(v, points))},
+            "max": float(v.max()), "n": int(len(v))}

@@ -1,0 +1,179 @@
+"""The schema of a run directory: every table's columns and every file's name, defined once.
+
+A *table* is one row per control cycle with named float columns:
+
+- ``SIGNALS``: ``signals.csv``, what a user reads: the plant's true state at t, the reference,
+  the command computed at t and the force the drive applies over [t, t + period);
+- ``DRIVE``: the drive node's rows (``drive.npz``): plant truth, applied force, disturbances,
+  payload, statusword and the drive's view of the timing;
+- ``CONTROLLER``: the controller node's rows (``controller.npz``): what it received, the
+  reference, the law's internals and the timing; followed by the law's adaptive parameters
+  (``CONTROLLER.extended(law.adaptive_names)``).
+
+On the 1 kHz path a node builds each row as a plain tuple in its schema's column order (a
+record type would cost a microsecond a row); everything that reads rows reads them by name,
+through ``Table``. The order is tested where each row is built.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Schema:
+    """The columns of one table, in row order."""
+
+    name: str
+    columns: tuple[str, ...]
+
+    def index(self, column: str) -> int:
+        return self.columns.index(column)
+
+    def extended(self, extra: Iterable[str]) -> Schema:
+        """This schema followed by ``extra`` columns (the law's adaptive parameters)."""
+        extra = tuple(extra)
+        return self if not extra else Schema(self.name, self.columns + extra)
+
+    def table(self, rows: Sequence[Sequence[float]]) -> Table:
+        """Rows (tuples in column order) as a table."""
+        array = np.array(rows, dtype=float).reshape(-1, len(self.columns))
+        return Table(self, array)
+
+    def from_columns(self, columns: Mapping[str, np.ndarray], n: int) -> Table:
+        """A table of ``n`` rows from ``{column: values}``; absent columns are NaN."""
+        array = np.full((n, len(self.columns)), np.nan)
+        for i, c in enumerate(self.columns):
+            if c in columns:
+                array[:, i] = columns[c]
+        return Table(self, array)
+
+
+class Table:
+    """Rows of one schema: a float array (rows x columns) with columns read by name."""
+
+    __slots__ = ("schema", "array")
+
+    def __init__(self, schema: Schema, array: np.ndarray):
+        if array.ndim != 2 or array.shape[1] != len(schema.columns):
+            raise ValueError(f"{schema.name}: an array of shape {array.shape} does not hold "
+                             f"{len(schema.columns)} columns")
+        self.schema = schema
+        self.array = array
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return self.schema.columns
+
+    def __getitem__(self, column: str) -> np.ndarray:
+        return self.array[:, self.schema.index(column)]
+
+    def __contains__(self, column: str) -> bool:
+        return column in self.schema.columns
+
+    def get(self, column: str, default: np.ndarray | None = None) -> np.ndarray | None:
+        return self[column] if column in self.schema.columns else default
+
+    def __len__(self) -> int:
+        return len(self.array)
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {c: self.array[:, i] for i, c in enumerate(self.schema.columns)}
+
+    def where(self, mask: np.ndarray) -> Table:
+        """The rows where ``mask`` is true."""
+        return Table(self.schema, self.array[mask])
+
+
+SIGNALS = Schema("signals", (
+    "t", "x", "phi", "x_dot", "phi_dot", "x_ref", "force_cmd", "force_applied", "sigma",
+    "eta_x", "eta_phi", "payload_mass"))
+
+# seq: the SYNC slot (tick index); dt: the time the plant advanced to reach this row;
+# rpdo_on_time: the RPDO of the previous SYNC came in time; own_timer: no SYNC any more,
+# the drive steps the crane by itself; wall: the drive's clock at the row.
+DRIVE = Schema("drive", (
+    "seq", "t", "x", "phi", "x_dot", "phi_dot", "force_applied", "eta_x", "eta_phi",
+    "payload_mass", "statusword", "dt", "rpdo_on_time", "own_timer", "wall"))
+
+# x_meas, phi_meas: as received in the frames; *_est: the law's estimates; w, switching: the
+# terms of eq. (22); the timing columns in microseconds; stale, missing: TPDO counts of the
+# cycle; wall: the controller's clock when it sent the SYNC.
+CONTROLLER = Schema("controller", (
+    "seq", "t", "x_meas", "phi_meas", "x_ref", "x_ref_dot", "x_ref_ddot", "force_cmd",
+    "sigma", "sigma_dot", "x_dot_est", "phi_dot_est", "w", "switching", "statusword",
+    "sync_lateness_us", "rtt_us", "compute_us", "slack_us", "stale", "missing", "wall"))
+
+NODES = ("drive", "controller")
+
+
+class RunDir:
+    """The files of one run directory; no other module spells out their names.
+
+    ``scenario.yaml`` and ``bus.yaml``: exactly what ran; ``signals.csv`` and
+    ``summary.json``: the results; ``frames.blf``: every CAN frame; ``recording.rrd``: the
+    Rerun recording; per node ``NODE.npz`` (its table), ``NODE_events.jsonl``, ``NODE.json``
+    (counters), ``NODE.rrd`` (its part of the recording) and ``NODE.stderr`` (a process's
+    messages).
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+
+    def __repr__(self) -> str:
+        return f"RunDir({str(self.path)!r})"
+
+    def __truediv__(self, name: str) -> Path:
+        return self.path / name
+
+    @property
+    def signals(self) -> Path:
+        return self.path / "signals.csv"
+
+    @property
+    def summary(self) -> Path:
+        return self.path / "summary.json"
+
+    @property
+    def frames(self) -> Path:
+        return self.path / "frames.blf"
+
+    @property
+    def recording(self) -> Path:
+        return self.path / "recording.rrd"
+
+    @property
+    def scenario(self) -> Path:
+        return self.path / "scenario.yaml"
+
+    @property
+    def bus(self) -> Path:
+        return self.path / "bus.yaml"
+
+    @property
+    def report(self) -> Path:
+        return self.path / "report"
+
+    def node_table(self, node: str) -> Path:
+        return self.path / f"{node}.npz"
+
+    def node_events(self, node: str) -> Path:
+        return self.path / f"{node}_events.jsonl"
+
+    def node_counters(self, node: str) -> Path:
+        return self.path / f"{node}.json"
+
+    def node_recording(self, node: str) -> Path:
+        return self.path / f"{node}.rrd"
+
+    def stderr(self, process: str) -> Path:
+        return self.path / f"{process}.stderr"
+
+    def results(self) -> list[Path]:
+        """What one run writes and a new run into the same directory must not inherit."""
+        per_node = [f(n) for n in NODES for f in (self.node_table, self.node_recording)]
+        return [*per_node, self.signals, self.summary, self.recording]

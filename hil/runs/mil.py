@@ -1,0 +1,137 @@
+"""Model-in-the-loop: the crane FMU and the controller in one process, one step per cycle.
+
+Cycle k, at t_k = k T:
+  1. read the plant state at t_k; quantise position and angle as the encoder frames do;
+  2. the law computes u[k] from them and the reference at t_k;
+  3. the drive applies, over [t_k, t_k+1), the command u[k - delay_cycles] quantised to the
+     frame's force resolution and clipped to the force limit;
+  4. the FMU advances by T with that force and the disturbances and payload at t_k.
+This is the timing a CiA 402 drive in a cyclic synchronous mode gives the CAN bench.
+
+The run yields the same tables as a HIL run (the drive's and the controller's, columns as in
+``hil.rundir.schema``; the columns only a bus has are NaN) and joins them into the signals
+the same way.
+"""
+
+from __future__ import annotations
+
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from controller import make_law
+from hil.config.scenario import Scenario
+from hil.nodes.cia402 import ENABLE_OPERATION, SHUTDOWN, Cia402
+from hil.plant.disturbance import DisturbanceSignal
+from hil.plant.effects import CommandDelay, clip, quantise
+from hil.plant.fmu import CranePlant
+from hil.recording.rrd import write_recording
+from hil.rundir.files import write_run
+from hil.rundir.schema import CONTROLLER, DRIVE, RunDir, Table
+from hil.rundir.summary import join_signals, mil_summary
+
+Progress = Callable[[int, int], None]
+
+# What the loop keeps of cycle k, in this order; the tables are built from it by name.
+_LOOP_ROW = ("t", "x", "phi", "x_dot", "phi_dot", "x_meas", "phi_meas", "x_ref", "x_ref_dot",
+             "x_ref_ddot", "force_cmd", "force_applied", "eta_x", "eta_phi", "payload_mass")
+# The law's internals (controller.law.Sample) that the controller's table holds.
+_SAMPLE = {"sigma": "sigma", "sigma_dot": "sigma_dot", "x_dot_est": "x_dot",
+           "phi_dot_est": "phi_dot", "w": "w_n", "switching": "switching_n"}
+
+
+@dataclass
+class RunResult:
+    """The signals (``SIGNALS``), the summary, and the drive's and controller's tables."""
+
+    signals: Table
+    summary: dict
+    drive: Table
+    controller: Table
+
+
+def n_cycles(scenario: Scenario) -> int:
+    return int(round(scenario.run.duration_s / scenario.controller.period_s))
+
+
+def _operation_enabled_statusword() -> int:
+    """What a drive enabled throughout reports: a CiA 402 drive after Shutdown, Enable."""
+    sm = Cia402()
+    sm.apply_controlword(SHUTDOWN)
+    sm.apply_controlword(ENABLE_OPERATION)
+    return sm.statusword
+
+
+def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> RunResult:
+    """Runs the scenario in-process; ``progress(k, n)`` is called about every 1000 cycles."""
+    period = scenario.controller.period_s
+    n = n_cycles(scenario)
+    law = make_law(scenario.controller)
+    ref = scenario.reference
+    drive = scenario.drive
+    # Plant-side inputs are pure functions of t_k: evaluate them on the grid up front.
+    eta_x = DisturbanceSignal(scenario.disturbance.eta_x, period, scenario.run.duration_s)
+    eta_phi = DisturbanceSignal(scenario.disturbance.eta_phi, period, scenario.run.duration_s)
+    inputs = list(zip(eta_x.on_grid(n), eta_phi.on_grid(n),
+                      [scenario.payload(k * period) for k in range(n)]))
+    delay = CommandDelay(drive.delay_cycles)
+    pos_res, ang_res = drive.position_resolution_m, drive.angle_resolution_rad
+    force_res, limit = drive.force_resolution_n, drive.force_limit_n
+    # One append per cycle; the law makes a new Sample every step, so keeping it is safe.
+    rows, samples, adaptive = [], [], []
+    append, keep_sample, keep_adaptive = rows.append, samples.append, adaptive.append
+    adaptive_values = law.adaptive_values
+    with CranePlant(fmu_path, scenario.plant.fmu_start_values(), inputs[0][2]) as plant:
+        wall0 = time.perf_counter()
+        for k in range(n):
+            t = k * period
+            x, phi, x_dot, phi_dot = plant.outputs()
+            x_d, x_d_dot, x_d_ddot = ref(t)
+            x_q, phi_q = quantise(x, pos_res), quantise(phi, ang_res)
+            u = law.step(x_q, phi_q, x_d, x_d_dot, x_d_ddot)
+            applied = clip(quantise(delay.push(u), force_res), limit)
+            ex, ep, m = inputs[k]
+            append((t, x, phi, x_dot, phi_dot, x_q, phi_q, x_d, x_d_dot, x_d_ddot, u, applied,
+                    ex, ep, m))
+            keep_sample(law.last)
+            keep_adaptive(adaptive_values())
+            plant.step(period, applied, ex, ep, m)
+            if progress is not None and k % 1000 == 0:
+                progress(k, n)
+        wall = time.perf_counter() - wall0
+    if progress is not None:
+        progress(n, n)
+    drive_table, controller_table = _tables(rows, samples, adaptive, law.adaptive_names,
+                                            period)
+    signals = join_signals(drive_table, controller_table)
+    return RunResult(signals, mil_summary(scenario, signals, wall), drive_table,
+                     controller_table)
+
+
+def _tables(rows, samples, adaptive, adaptive_names, period) -> tuple[Table, Table]:
+    n = len(rows)
+    loop = dict(zip(_LOOP_ROW, np.array(rows, dtype=float).reshape(n, len(_LOOP_ROW)).T))
+    seq = np.arange(n, dtype=float)
+    drive = DRIVE.from_columns({
+        **loop, "seq": seq, "statusword": np.full(n, float(_operation_enabled_statusword())),
+        "dt": np.full(n, period), "rpdo_on_time": np.ones(n), "own_timer": np.zeros(n),
+    }, n)
+    schema = CONTROLLER.extended(adaptive_names)
+    columns = {**loop, "seq": seq,
+               **{c: np.array([getattr(s, a) for s in samples]) for c, a in _SAMPLE.items()}}
+    if adaptive_names:
+        columns.update(zip(adaptive_names, np.array(adaptive, dtype=float).T))
+    return drive, schema.from_columns(columns, n)
+
+
+def write_mil(out: str | Path, result: RunResult, record: bool = True) -> RunDir:
+    """Writes a MIL run's signals.csv, summary.json and (``record``) recording.rrd."""
+    rd = RunDir(write_run(out, result.signals, result.summary))
+    if record:
+        write_recording(rd.recording, str(uuid.uuid4()),
+                        {"drive": result.drive, "controller": result.controller})
+    return rd
