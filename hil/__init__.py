@@ -8,6 +8,7 @@ inside functions):
     plant/                 the crane FMU: build, runner, disturbances, what the drive does
     config/                YAML into frozen dataclasses; the scenario
     bus/                   CAN: frame codec from the DBC, transports, namespace, CAN log
+    canopen/               CiA 301/402/406: network file, EDS, PDOs, slave and master services
     rundir/                the run directory: table schemas, files, metrics, summaries
     nodes/                 the CAN nodes: drive (with CiA 402 and watchdog), controller
     recording/             Rerun: the recorder process, layouts, merge, read back, viewer

@@ -45,10 +45,15 @@ def _load_scenario(args: argparse.Namespace):
 
     from hil.config.scenario import load_scenario
 
+    from hil.canopen.network import load_network
+
     scenario = load_scenario(args.config)
     if getattr(args, "controller", None):
         scenario = replace(scenario, controller=replace(scenario.controller,
                                                         kind=args.controller))
+    if getattr(args, "network", None):
+        scenario = replace(scenario, network=str(Path(args.network).resolve()))
+    load_network(scenario.network)  # checked before anything runs
     return scenario
 
 
@@ -108,6 +113,32 @@ def _cmd_log(args: argparse.Namespace) -> int:
     return logger_main(resolve_bus(args.bus), args.out)
 
 
+def _cmd_probe(args: argparse.Namespace) -> int:
+    from hil.bus.echo import EchoFreeBus
+    from hil.bus.transport import NodeBus, resolve_bus
+    from hil.canopen.probe import probe, table
+
+    cfg = resolve_bus(args.bus)
+    with NodeBus(cfg) as bus:
+        raw = EchoFreeBus(bus.bus) if cfg.interface == "udp_multicast" else bus.bus
+        infos = probe(raw, only=args.node, listen_s=args.listen)
+    print(table(infos, cfg.name))
+    return 0 if infos else 1
+
+
+def _cmd_dbc(args: argparse.Namespace) -> int:
+    from hil.canopen.dbc import dbc_text
+    from hil.canopen.network import load_network
+
+    text = dbc_text(load_network(args.network))
+    if args.out:
+        Path(args.out).write_text(text)
+        print(f"wrote {args.out}")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from hil.report.write import write_report
 
@@ -144,6 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
     mil = sub.add_parser("mil", help="model-in-the-loop run: FMU and controller in one process")
     mil.add_argument("config", type=Path, help="scenario YAML, e.g. configs/paper_fig4.yaml")
     mil.add_argument("--out", type=Path, required=True, help="run directory to write")
+    mil.add_argument("--network", help="CANopen network file (default: the scenario's network, configs/canopen/crane.yaml)")
     mil.add_argument("--controller", choices=("afsmc", "smc"),
                      help="override controller.kind of the config")
     mil.set_defaults(func=_cmd_mil)
@@ -157,6 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--mode", choices=("lockstep", "realtime"), default="realtime",
                      help="realtime: SYNC every period of wall time (default); lockstep: "
                           "deterministic, as fast as the bus allows")
+    run.add_argument("--network", help="CANopen network file (default: the scenario's network, configs/canopen/crane.yaml)")
     run.add_argument("--controller", choices=("afsmc", "smc"),
                      help="override controller.kind of the config")
     run.add_argument("--no-recording", action="store_true",
@@ -174,12 +207,28 @@ def build_parser() -> argparse.ArgumentParser:
         node.add_argument("--recording-id", help="Rerun recording id to share with the other "
                           "side (default: a new one); writes DIR/" + name + ".rrd")
         node.add_argument("--no-recording", action="store_true", help="write no Rerun file")
+        node.add_argument("--network", help="CANopen network file (default: the scenario's network, configs/canopen/crane.yaml)")
         if name == "drive":
             node.add_argument("--keep-running", action="store_true",
                               help="do not exit when the master disables the drive")
         else:
             node.add_argument("--controller", choices=("afsmc", "smc"))
         node.set_defaults(func=func)
+
+    probe = sub.add_parser("probe", help="the CANopen nodes on a bus: identity, device type, "
+                                         "drive modes, PDO mapping (run it first)")
+    probe.add_argument("--bus", help=bus_help)
+    probe.add_argument("--node", type=int, help="only this node id")
+    probe.add_argument("--listen", type=float, default=1.0,
+                       help="seconds to wait for answers (default 1)")
+    probe.set_defaults(func=_cmd_probe)
+
+    dbc = sub.add_parser("dbc", help="the DBC of a network file (configs/crane.dbc is the "
+                                     "default network's)")
+    dbc.add_argument("--network", default="canopen/crane.yaml",
+                     help="network file (default configs/canopen/crane.yaml)")
+    dbc.add_argument("--out", type=Path, help="file to write (default: standard output)")
+    dbc.set_defaults(func=_cmd_dbc)
 
     log = sub.add_parser("log", help="log every frame on a bus to a BLF file until SIGINT")
     log.add_argument("--bus", help=bus_help)

@@ -53,3 +53,23 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
                                    "tests/test_socketcan_tier.py")
     for item in marked:
         item.add_marker(skip)
+
+
+def network_variant(directory: Path, heartbeat_ms: int | None = None,
+                    **sdo: list[tuple[int, int, int]]) -> Path:
+    """A copy of the default network file with extra SDO writes per node name (e.g.
+    ``drive=[(0x6076, 0, 10000)]``) and, if given, another heartbeat producer time, written
+    into ``directory``; returns its path."""
+    import yaml
+
+    root = Path(__file__).resolve().parents[1] / "configs" / "canopen"
+    net = yaml.safe_load((root / "crane.yaml").read_text())
+    for name, node in net["nodes"].items():
+        node["dcf"] = str(root / node["dcf"])
+        if heartbeat_ms is not None:
+            node["heartbeat_producer"] = heartbeat_ms
+        node.setdefault("sdo", []).extend({"index": i, "sub_index": s, "value": v}
+                                          for i, s, v in sdo.get(name, ()))
+    path = directory / "network.yaml"
+    path.write_text(yaml.safe_dump(net))
+    return path

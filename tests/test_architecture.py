@@ -23,10 +23,11 @@ ALLOWED = {
     "config": {"errors", "plant"},
     "bus": {"errors", "paths", "config"},
     "rundir": {"errors", "config"},
-    "nodes": {"errors", "cycle", "plant", "config", "bus", "rundir"},
+    "canopen": {"errors", "paths", "config", "bus"},
+    "nodes": {"errors", "cycle", "plant", "config", "bus", "canopen", "rundir"},
     "recording": {"errors", "paths", "rundir"},
     "report": {"errors", "rundir"},
-    "runs": {"errors", "paths", "cycle", "plant", "config", "bus", "rundir", "nodes",
+    "runs": {"errors", "paths", "cycle", "plant", "config", "bus", "canopen", "rundir", "nodes",
              "recording"},
 }
 ALLOWED["bench"] = set(ALLOWED) - {"bench"}

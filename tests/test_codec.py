@@ -1,4 +1,10 @@
-"""The compiled frame codec against cantools (the oracle) and against MIL's ``quantise``."""
+"""The compiled frame codec against cantools (the oracle) and against MIL's ``quantise``.
+
+The codec is exercised on a fixture DBC (``tests/data/codec_fixture.dbc``: the frames of an
+earlier bench, with signals of 12 and 4 bits across byte boundaries, which the bit-packing
+path needs) and on a synthetic one; ``configs/crane.dbc`` itself is generated from the
+CANopen network file and tested in ``test_canopen.py``.
+"""
 
 from __future__ import annotations
 
@@ -16,7 +22,7 @@ from hil.bus.codec import DEFAULT_DBC, FrameCodec, SignalLayout
 from hil.errors import FrameError
 
 ROOT = Path(__file__).resolve().parents[1]
-DBC = ROOT / "configs" / "crane.dbc"
+DBC = ROOT / "tests" / "data" / "codec_fixture.dbc"
 CODEC = FrameCodec.from_dbc(DBC)
 DB = cantools.database.load_file(str(DBC))
 NAMES = CODEC.names
@@ -87,7 +93,7 @@ def _check_against_cantools(codec, db, name, data):
 
 # --- the DBC ---
 
-def test_dbc_has_exactly_the_canopen_ids():
+def test_fixture_dbc_has_exactly_its_messages():
     assert {m.name: m.frame_id for m in DB.messages} == {n: e[0] for n, e in EXPECTED.items()}
     for name, (frame_id, dlc, sender, signals) in EXPECTED.items():
         m = DB.get_message_by_name(name)
@@ -116,7 +122,7 @@ def test_drive_tpdo1_layout():
 
 
 def test_default_dbc_is_the_crane_dbc():
-    assert DEFAULT_DBC == DBC
+    assert DEFAULT_DBC == ROOT / "configs" / "crane.dbc"
 
 
 # --- against cantools ---

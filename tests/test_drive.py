@@ -1,32 +1,38 @@
-"""The simulated drive, frame by frame (a fake bus and a fake clock, the real FMU)."""
+"""The simulated drive and encoder, frame by frame, as CANopen slaves: a fake bus and a fake
+clock, the real FMU, the frames a master would send built by hand from CiA 301."""
 
+import struct
 from dataclasses import replace
 
 import pytest
 
-from fakebus import FakeBus, CODEC
-from hil.nodes.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, FAULT_RESET, QUICK_STOP, SHUTDOWN,
-                        SWITCH_ON, State, state_from_statusword)
-from hil.plant.effects import quantise
+from fakebus import (NMT_PRE_OP, NMT_RESET_COMM, NMT_START, NMT_STOP, FakeBus, drive_tpdo,
+                     encoder_tpdo, frame, nmt, rpdo, sdo_download, sdo_reply, sdo_upload, sync)
+from hil.canopen.network import load_network
+from hil.config.scenario import RunParams, Scenario
 from hil.cycle import FakeClock
+from hil.nodes.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, FAULT_RESET, QUICK_STOP,
+                              SHUTDOWN, State, state_from_statusword)
 from hil.nodes.drive import DriveNode
-from hil.config.scenario import Scenario, RunParams
 from hil.rundir.schema import DRIVE
 
 T = 1e-3
 COL = {n: i for i, n in enumerate(DRIVE.columns)}
+DRIVE_ID, ENCODER_ID = 1, 2
+NETWORK = load_network()
 
 
 @pytest.fixture
 def make_drive(crane_fmu):
     nodes = []
 
-    def make(mode="lockstep", duration_s=0.02, **drive):
+    def make(mode="lockstep", duration_s=0.05, **drive):
         sc = Scenario(run=RunParams(duration_s=duration_s, settle_time_s=0.0))
         if drive:
             sc = replace(sc, drive=replace(sc.drive, **drive))
         bus, clock = FakeBus(), FakeClock(100.0)
-        node = DriveNode(sc, crane_fmu, CODEC, bus, mode, clock=clock)
+        node = DriveNode(sc, crane_fmu, NETWORK, bus, mode, clock=clock)
+        node.devices.power_on()
         nodes.append(node)
         return node, bus, clock
 
@@ -35,97 +41,129 @@ def make_drive(crane_fmu):
         n.plant.close()
 
 
-def command(node, bus, controlword, force=0.0, counter=0):
-    bus.clear()
-    node.on_rpdo(bus.frame("DRIVE_RPDO1", controlword, force, counter).data)
-    replies = bus.sent_decoded("DRIVE_TPDO1")
-    return state_from_statusword(replies[-1][0]) if replies else None
+def put(node, bus, clock, msg):
+    node.on_frame(msg, clock.now())
 
 
-def enable(node, bus):
-    for cw in (SHUTDOWN, SWITCH_ON, ENABLE_OPERATION):
-        command(node, bus, cw)
-    assert node.sm.state is State.OPERATION_ENABLED
+def configure(node, bus, clock, overflow=240, mode=10):
+    """What a master does before NMT start: the mode, the SYNC counter overflow, and
+    synchronous PDOs (transmission type 1; the EDS default is 255, event-driven)."""
+    for node_id, index, sub, value, size in ((DRIVE_ID, 0x6060, 0, mode, 1),
+                                             (DRIVE_ID, 0x1019, 0, overflow, 1),
+                                             (DRIVE_ID, 0x1400, 2, 1, 1),
+                                             (DRIVE_ID, 0x1800, 2, 1, 1),
+                                             (ENCODER_ID, 0x1800, 2, 1, 1)):
+        put(node, bus, clock, sdo_download(node_id, index, sub, value, size))
+        assert sdo_reply(bus, node_id) == ("ok", 0)
+    put(node, bus, clock, nmt(NMT_START))
 
 
-def sync(node, bus, clock, counter, dt=T):
+def tick(node, bus, clock, counter=None, dt=T):
     clock.advance(dt)
     bus.clear()
-    node.on_sync(counter, clock.now())
+    put(node, bus, clock, sync(counter))
 
 
-def test_bring_up_is_answered_with_the_statusword(make_drive):
-    node, bus, _ = make_drive()
-    assert command(node, bus, SHUTDOWN) is State.READY_TO_SWITCH_ON
-    assert command(node, bus, SWITCH_ON) is State.SWITCHED_ON
-    assert command(node, bus, ENABLE_OPERATION) is State.OPERATION_ENABLED
-    assert bus.sent_decoded("ENCODER_TPDO1") == []  # the encoder only answers SYNCs
-    assert [e[2] for e in node.report.events] == ["state"] * 3
+def state(bus):
+    return state_from_statusword(drive_tpdo(bus.frames(0x181)[-1])[0])
 
 
-def test_sync_sends_the_state_and_the_command_acts_one_cycle_later(make_drive):
+def enable(node, bus, clock, counter=1):
+    """Shutdown, Enable operation by RPDO, each acting at the next SYNC."""
+    for cw in (SHUTDOWN, ENABLE_OPERATION):
+        put(node, bus, clock, rpdo(cw, 0))
+        tick(node, bus, clock, counter)
+        counter += 1
+    assert state(bus) is State.OPERATION_ENABLED and node.started
+    return counter
+
+
+def test_boot_up_pre_operational_and_no_pdo_before_nmt_start(make_drive):
     node, bus, clock = make_drive()
-    enable(node, bus)
-    sync(node, bus, clock, 0)
-    (sw, pos, force, c4), = bus.sent_decoded("DRIVE_TPDO1")
-    (angle, c8), = bus.sent_decoded("ENCODER_TPDO1")
-    assert (pos, angle, c4, c8) == (0.0, quantise(0.2, 1e-6), 0, 0)
-    assert state_from_statusword(sw) is State.OPERATION_ENABLED
-    node.on_rpdo(bus.frame("DRIVE_RPDO1", ENABLE_OPERATION, 50.0, 0).data)
+    assert bus.frames(0x700 + DRIVE_ID) == [b"\x00"] and bus.frames(0x700 + ENCODER_ID) == [b"\x00"]
+    assert node.servo.nmt_state == node.encoder.nmt_state == 0x7F
+    tick(node, bus, clock, 1)
+    assert bus.sent == []  # no PDO in PRE-OPERATIONAL
+    put(node, bus, clock, nmt(NMT_START))
+    # the EDS's TPDOs are event-driven (255): sent at once, then on change or event timer
+    assert [m.arbitration_id for m in bus.sent] == [0x181, 0x182]
+    tick(node, bus, clock, 2)
+    assert bus.sent == []  # nothing changed: the crane waits for an enabled drive
+    clock.advance(0.05)
+    node.devices.poll(clock.now())
+    assert [m.arbitration_id for m in bus.sent] == [0x181, 0x182]  # the 50 ms event timer
+    sw, pos, _ = drive_tpdo(bus.frames(0x181)[0])
+    assert state_from_statusword(sw) is State.SWITCH_ON_DISABLED and pos == 0
+    units = encoder_tpdo(bus.frames(0x182)[0])
+    assert units == round(0.2 / (2 * 3.141592653589793 / 2 ** 22))
+    assert node.report.rows == []  # the crane waits for an enabled drive
+
+
+def test_time_zero_is_the_first_enabled_sync_and_a_command_acts_one_cycle_later(make_drive):
+    node, bus, clock = make_drive()
+    configure(node, bus, clock)
+    c = enable(node, bus, clock)
+    assert [r[COL["seq"]] for r in node.report.rows] == [0]
+    assert node.report.rows[0][COL["t"]] == 0.0
+    put(node, bus, clock, rpdo(ENABLE_OPERATION, 500))  # 50 N: 500 per mille of 100 N
     assert node.applied == 0.0  # not before the next SYNC
-    sync(node, bus, clock, 1)
+    tick(node, bus, clock, c)
     rows = node.report.rows
     assert rows[0][COL["force_applied"]] == 0.0
     assert rows[1][COL["force_applied"]] == 50.0  # in effect over [T, 2T)
     assert rows[1][COL["t"]] == T and rows[1][COL["rpdo_on_time"]]
+    assert drive_tpdo(bus.frames(0x181)[-1])[2] == 500  # torque actual value
     assert node.report.deadline_misses == 0
 
 
-def test_force_is_clipped_and_only_applied_when_enabled(make_drive):
+def test_no_mode_no_force_and_the_force_is_clipped_to_the_max_torque(make_drive):
     node, bus, clock = make_drive(force_limit_n=150.0)
-    command(node, bus, SHUTDOWN)
-    command(node, bus, SWITCH_ON)
-    sync(node, bus, clock, 0)
-    node.on_rpdo(bus.frame("DRIVE_RPDO1", SWITCH_ON, 80.0, 0).data)
-    sync(node, bus, clock, 1)
-    assert node.applied == 0.0  # switched on, not operation-enabled
-    node.on_rpdo(bus.frame("DRIVE_RPDO1", ENABLE_OPERATION, 1000.0, 1).data)
-    sync(node, bus, clock, 2)
-    assert node.applied == 150.0
+    configure(node, bus, clock, mode=0)  # no mode of operation
+    for cw in (SHUTDOWN, ENABLE_OPERATION):
+        put(node, bus, clock, rpdo(cw, 800))
+        tick(node, bus, clock)
+    assert state(bus) is State.OPERATION_ENABLED
+    assert node.applied == 0.0 and not node.started  # enabled, but in no mode of operation
+    put(node, bus, clock, sdo_download(DRIVE_ID, 0x6060, 0, 10, 1))
+    put(node, bus, clock, sdo_download(DRIVE_ID, 0x6072, 0, 1500, 2))  # 150 N
+    put(node, bus, clock, rpdo(ENABLE_OPERATION, 10000))
+    tick(node, bus, clock)
+    assert node.started and node.applied == 150.0
 
 
 def test_missing_rpdos_are_deadline_misses_and_trip_the_watchdog(make_drive):
     node, bus, clock = make_drive(watchdog_cycles=3)
-    enable(node, bus)
-    sync(node, bus, clock, 0)
-    node.on_rpdo(bus.frame("DRIVE_RPDO1", ENABLE_OPERATION, 30.0, 0).data)
-    sync(node, bus, clock, 1)
+    configure(node, bus, clock)
+    c = enable(node, bus, clock)
+    put(node, bus, clock, rpdo(ENABLE_OPERATION, 300))
+    tick(node, bus, clock, c)
     assert node.applied == 30.0
-    for k in (2, 3):
-        sync(node, bus, clock, k)
-        assert node.sm.state is State.OPERATION_ENABLED
+    for k in (1, 2):
+        tick(node, bus, clock, c + k)
+        assert node.servo.sm.state is State.OPERATION_ENABLED
         assert node.applied == 30.0  # the last valid target stays in effect
-    sync(node, bus, clock, 4)  # third SYNC in a row without an RPDO
-    assert node.report.deadline_misses == 3
-    assert node.report.watchdog_trips == 1
-    assert node.sm.state is State.FAULT and node.applied == 0.0
-    assert bus.sent_decoded("DRIVE_EMCY")[0][0] == 0x8130
+    tick(node, bus, clock, c + 3)  # the third SYNC in a row without an RPDO
+    assert node.report.deadline_misses == 3 and node.report.watchdog_trips == 1
+    assert node.servo.sm.state is State.FAULT and node.applied == 0.0
+    code, register, _ = struct.unpack("<HB5s", bus.frames(0x080 + DRIVE_ID)[0])
+    assert (code, register & 1) == (0x8130, 1)  # EMCY: heartbeat/life guard error
+    assert state(bus) is State.FAULT
+    put(node, bus, clock, sdo_upload(DRIVE_ID, 0x603F, 0))
+    assert sdo_reply(bus, DRIVE_ID) == ("ok", 0x8130)
     kinds = [e[2] for e in node.report.events]
     assert kinds.count("deadline_miss") == 3 and "watchdog" in kinds
-    assert state_from_statusword(bus.sent_decoded("DRIVE_TPDO1")[-1][0]) is State.FAULT
-    # a faulted drive still answers a new command with its state (the master's stop sequence)
-    assert command(node, bus, QUICK_STOP) is State.FAULT
-    assert not node.ended
-    # fault reset (rising edge of bit 7), then the drive can be enabled again
-    assert command(node, bus, FAULT_RESET) is State.SWITCH_ON_DISABLED
+    put(node, bus, clock, rpdo(FAULT_RESET, 0))  # rising edge of bit 7, at the next SYNC
+    tick(node, bus, clock, c + 4)
+    assert state(bus) is State.SWITCH_ON_DISABLED
+    assert struct.unpack("<HB5s", bus.frames(0x080 + DRIVE_ID)[-1])[0] == 0  # error reset
 
 
 def test_lost_sync_stops_the_force_and_the_drive_runs_on_its_own_timer(make_drive):
     node, bus, clock = make_drive(mode="realtime", duration_s=0.02, watchdog_cycles=3)
-    enable(node, bus)
-    sync(node, bus, clock, 0, dt=0.0)
-    node.on_rpdo(bus.frame("DRIVE_RPDO1", ENABLE_OPERATION, 40.0, 0).data)
-    sync(node, bus, clock, 1)
+    configure(node, bus, clock)
+    c = enable(node, bus, clock)
+    put(node, bus, clock, rpdo(ENABLE_OPERATION, 400))
+    tick(node, bus, clock, c)
     assert node.applied == 40.0
     clock.advance(0.0029)
     node.on_idle(clock.now())
@@ -133,81 +171,157 @@ def test_lost_sync_stops_the_force_and_the_drive_runs_on_its_own_timer(make_driv
     clock.advance(0.0002)  # 3.1 ms without SYNC
     node.on_idle(clock.now())
     assert node.watchdog.tripped and node.own_timer
-    assert node.sm.state is State.FAULT and node.applied == 0.0
+    assert node.servo.sm.state is State.FAULT and node.applied == 0.0
     while not node._finished():
         clock.advance(T)
         node.on_idle(clock.now())
     rows = node.report.rows
-    assert rows[-1][COL["t"]] == pytest.approx(0.019)  # kept running to the scenario's end
+    assert rows[-1][COL["t"]] == pytest.approx(0.019, abs=1e-6)  # ran to the scenario's end
     own = [r for r in rows if r[COL["own_timer"]]]
     assert len(own) == 19 - 1 and all(r[COL["force_applied"]] == 0.0 for r in own)
     assert [e[2] for e in node.report.events].count("own_timer") == 1
     # a SYNC that comes back is answered with the state (FAULT), without stepping the crane
-    n_rows = len(rows)
-    bus.clear()
-    node.on_frame(bus.frame("SYNC", 42), clock.now())
-    (sw, *_), = bus.sent_decoded("DRIVE_TPDO1")
-    assert state_from_statusword(sw) is State.FAULT and len(node.report.rows) == n_rows
+    n_rows, t = len(rows), node.t
+    tick(node, bus, clock, c + 1)
+    assert state(bus) is State.FAULT and len(node.report.rows) == n_rows and node.t == t
 
 
 def test_realtime_steps_by_wall_time_and_lockstep_by_the_period(make_drive):
     for mode, expected in (("realtime", 0.0013), ("lockstep", T)):
         node, bus, clock = make_drive(mode=mode)
-        enable(node, bus)
-        sync(node, bus, clock, 0)
-        sync(node, bus, clock, 1, dt=0.0013)
+        configure(node, bus, clock)
+        c = enable(node, bus, clock)
+        put(node, bus, clock, rpdo(ENABLE_OPERATION, 0))
+        tick(node, bus, clock, c, dt=0.0013)
         assert node.report.rows[1][COL["dt"]] == pytest.approx(expected)
         assert node.t == pytest.approx(expected)
 
 
-def test_a_lost_sync_keeps_its_slot(make_drive):
+def test_the_sync_counter_counts_lost_slots_modulo_0x1019_and_drops_repeats(make_drive):
     node, bus, clock = make_drive()
-    enable(node, bus)
-    sync(node, bus, clock, 255)
-    sync(node, bus, clock, 1)  # 0 was lost; the counter wraps at 256
-    assert [r[COL["seq"]] for r in node.report.rows] == [0, 2]
+    configure(node, bus, clock, overflow=240)
+    enable(node, bus, clock, counter=238)   # time zero at counter 239
+    tick(node, bus, clock, 240)
+    tick(node, bus, clock, 2)               # 1 was lost: the counter runs 1..240
+    tick(node, bus, clock, 2)               # the same SYNC again
+    assert [r[COL["seq"]] for r in node.report.rows] == [0, 1, 3]
+    assert node.report.lost_syncs == 1 and node.report.repeated_syncs == 1
+    assert node.t == pytest.approx(3 * T)  # lockstep: a lost slot still advances the plant
+
+
+def test_sync_without_counter_is_accepted(make_drive):
+    node, bus, clock = make_drive()
+    configure(node, bus, clock)
+    for cw in (SHUTDOWN, ENABLE_OPERATION):
+        put(node, bus, clock, rpdo(cw, 0))
+        tick(node, bus, clock, None)   # canopen's SyncProducer: no data byte
+    tick(node, bus, clock, None)
+    assert [r[COL["seq"]] for r in node.report.rows] == [0, 1]
 
 
 def test_quick_stop_and_disable_end_the_run(make_drive):
     node, bus, clock = make_drive(fault_reaction="brake", brake_gain_n_s_per_m=100.0)
-    enable(node, bus)
-    sync(node, bus, clock, 0)
-    node.on_rpdo(bus.frame("DRIVE_RPDO1", ENABLE_OPERATION, 100.0, 0).data)
-    for k in range(1, 20):
-        sync(node, bus, clock, k)
-        node.on_rpdo(bus.frame("DRIVE_RPDO1", ENABLE_OPERATION, 100.0, k).data)
+    configure(node, bus, clock)
+    c = enable(node, bus, clock)
+    for k in range(20):
+        put(node, bus, clock, rpdo(ENABLE_OPERATION, 1000))
+        tick(node, bus, clock, c + k)
     x_dot = node.plant.outputs()[2]
-    assert command(node, bus, QUICK_STOP) is State.QUICK_STOP_ACTIVE
-    assert node.applied == pytest.approx(-100.0 * x_dot)  # the brake reaction
+    put(node, bus, clock, rpdo(QUICK_STOP, 0))
+    tick(node, bus, clock, c + 20)
+    assert state(bus) is State.QUICK_STOP_ACTIVE
+    assert node.applied == pytest.approx(-100.0 * node.plant.outputs()[2], rel=1e-9) \
+        and x_dot > 0  # the brake reaction
     assert not node.ended
-    assert command(node, bus, DISABLE_VOLTAGE) is State.SWITCH_ON_DISABLED
+    put(node, bus, clock, rpdo(DISABLE_VOLTAGE, 0))
+    tick(node, bus, clock, c + 21)
+    assert state(bus) is State.SWITCH_ON_DISABLED
     assert node.ended and node._finished()
 
 
-def test_disable_voltage_ends_the_run_of_a_faulted_drive(make_drive):
-    node, bus, clock = make_drive(watchdog_cycles=1)
-    enable(node, bus)
-    sync(node, bus, clock, 0)
-    sync(node, bus, clock, 1)  # no RPDO: the watchdog trips
-    assert node.sm.state is State.FAULT
-    assert command(node, bus, DISABLE_VOLTAGE) is State.FAULT
-    assert node.ended
-
-
-def test_the_same_command_again_is_not_answered_in_the_cyclic_phase(make_drive):
+def test_sdo_abort_codes(make_drive):
     node, bus, clock = make_drive()
-    enable(node, bus)
-    sync(node, bus, clock, 0)
+    cases = [(sdo_upload(DRIVE_ID, 0x2100, 0), 0x06020000),           # no such object
+             (sdo_upload(DRIVE_ID, 0x1018, 9), 0x06090011),           # no such sub-index
+             (sdo_download(DRIVE_ID, 0x6041, 0, 1, 2), 0x06010002),   # read-only
+             (sdo_download(DRIVE_ID, 0x6040, 0, 6, 4), 0x06070010),   # 4 bytes to a U16
+             (sdo_download(DRIVE_ID, 0x6060, 0, 7, 1), 0x06090030),   # mode 7 unsupported
+             (sdo_download(DRIVE_ID, 0x605A, 0, 2, 2), 0x06090030),   # quick stop option
+             (sdo_download(DRIVE_ID, 0x6076, 0, 0, 4), 0x06090032),   # a rated force of 0
+             (sdo_download(DRIVE_ID, 0x1600, 1, 0x60410010, 4), 0x06010000),  # PDO valid
+             (sdo_download(ENCODER_ID, 0x6001, 0, 2 ** 23, 4), 0x06090031)]   # > 0x6501
+    for msg, code in cases:
+        put(node, bus, clock, msg)
+        node_id = msg.arbitration_id - 0x600
+        assert sdo_reply(bus, node_id) == ("abort", code), hex(code)
+    put(node, bus, clock, sdo_upload(DRIVE_ID, 0x1000, 0))
+    assert sdo_reply(bus, DRIVE_ID) == ("ok", 0x00020192)
+    put(node, bus, clock, nmt(NMT_STOP))
     bus.clear()
-    node.on_rpdo(bus.frame("DRIVE_RPDO1", ENABLE_OPERATION, 1.0, 0).data)
-    assert bus.sent == []  # only SYNCs make TPDOs while the loop runs
+    put(node, bus, clock, sdo_upload(DRIVE_ID, 0x1000, 0))
+    assert bus.frames(0x580 + DRIVE_ID) == []  # a stopped device does not answer SDO
 
 
-def test_a_malformed_frame_is_counted_not_fatal(make_drive):
+def test_a_remap_in_cia_301_order_changes_the_frames(make_drive):
+    node, bus, clock = make_drive()
+    writes = [(0x1800, 1, 0x80000000 | 0x181, 4), (0x1800, 2, 1, 1), (0x1A00, 0, 0, 1),
+              (0x1A00, 1, 0x60640020, 4), (0x1A00, 2, 0x20000008, 4), (0x1A00, 0, 2, 1),
+              (0x1800, 1, 0x181, 4)]
+    for index, sub, value, size in writes:
+        put(node, bus, clock, sdo_download(DRIVE_ID, index, sub, value, size))
+        assert sdo_reply(bus, DRIVE_ID) == ("ok", 0), (hex(index), sub)
+    put(node, bus, clock, nmt(NMT_START))
+    tick(node, bus, clock, 7)
+    (data,) = bus.frames(0x181)
+    assert struct.unpack("<iB", data) == (0, 7)  # position, then the SYNC counter echo
+    bus.clear()
+    put(node, bus, clock, nmt(NMT_RESET_COMM))  # back to the EDS: the default mapping
+    put(node, bus, clock, nmt(NMT_START))
+    assert len(bus.frames(0x181)[0]) == 8
+
+
+def test_heartbeat_reports_the_nmt_state(make_drive):
+    node, bus, clock = make_drive()
+    put(node, bus, clock, sdo_download(DRIVE_ID, 0x1017, 0, 100, 2))
+    bus.clear()
+    for _ in range(3):
+        node.devices.poll(clock.now())
+        clock.advance(0.05)
+    assert bus.frames(0x700 + DRIVE_ID) == [b"\x7f", b"\x7f"]  # at 0 and 100 ms
+    put(node, bus, clock, nmt(NMT_START, DRIVE_ID))
+    assert node.encoder.nmt_state == 0x7F  # addressed to the drive only
+    clock.advance(0.1)
+    node.devices.poll(clock.now())
+    assert bus.frames(0x700 + DRIVE_ID)[-1] == b"\x05"
+
+
+def test_leaving_operational_while_enabled_faults_the_drive(make_drive):
+    node, bus, clock = make_drive()
+    configure(node, bus, clock)
+    enable(node, bus, clock)
+    bus.clear()
+    put(node, bus, clock, nmt(NMT_PRE_OP))  # 0x6007 = 1 in the EDS: fault
+    assert node.servo.sm.state is State.FAULT
+    assert struct.unpack("<HB5s", bus.frames(0x080 + DRIVE_ID)[0])[0] == 0x8130
+
+
+def test_bad_frames_are_counted_by_kind_never_fatal(make_drive):
+    node, bus, clock = make_drive()
+    configure(node, bus, clock)
+    bad = [frame(0x201, b"\x01\x02"),                                  # RPDO too short
+           frame(0x080, b"\x01\x02"),                                  # SYNC with 2 bytes
+           can_message(0x201, b"\x0f\x00\xe8\x03", is_extended_id=True),   # extended id
+           can_message(0x201, b"", is_remote_frame=True),                  # remote frame
+           frame(0x123, b"\x00")]                                      # nobody's id
+    for msg in bad:
+        put(node, bus, clock, msg)
+    assert node.report.rejected_frames == {"malformed": 2, "extended": 1, "remote": 1,
+                                           "unknown_id": 1}
+    assert node.servo.target_permille == 0  # the extended-id frame was not taken as an RPDO
+
+
+def can_message(cob_id, data, **kw):
     import can
 
-    node, bus, clock = make_drive()
-    rpdo = CODEC.message("DRIVE_RPDO1")
-    node.on_frame(can.Message(arbitration_id=rpdo.frame_id, data=b"\x01\x02"), clock.now())
-    assert node.report.decode_errors == 1
-    assert node.sm.state is State.SWITCH_ON_DISABLED
+    kw.setdefault("is_extended_id", False)
+    return can.Message(arbitration_id=cob_id, data=data, **kw)

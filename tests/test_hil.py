@@ -28,6 +28,8 @@ from hil.bus.netns import list_namespaces
 from hil.runs.orchestrator import run_hil
 from hil.config.scenario import load_scenario
 from hil.bus.transport import BusConfig, resolve_bus
+from conftest import network_variant
+from vm import in_guest
 
 ROOT = Path(__file__).resolve().parents[1]
 CODEC = FrameCodec.from_dbc()
@@ -73,12 +75,21 @@ def _children() -> set[int]:
     return kids
 
 
+def _ours(namespace: str) -> bool:
+    """A bench namespace ``crane-hil-PID-N`` made by this process or by a process that is
+    gone (a run of ours that ended); one whose creator still runs is someone else's (a
+    test session running in parallel)."""
+    pid = int(namespace.split("-")[2])
+    return pid == os.getpid() or not Path(f"/proc/{pid}").exists()
+
+
 @pytest.fixture(autouse=True)
 def no_leaks():
     """Fails a test that leaves a network namespace or a child process behind."""
     ns_before, kids_before = set(list_namespaces()), _children()
     yield
-    assert set(list_namespaces()) == ns_before, "a network namespace was leaked"
+    leaked = {n for n in set(list_namespaces()) - ns_before if _ours(n)}
+    assert not leaked, f"a network namespace was leaked: {leaked}"
     deadline = time.monotonic() + 5
     while (_children() - kids_before) and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -95,21 +106,30 @@ REFERENCE_LOG_ENV = "CRANE_HIL_REFERENCE_LOG"  # a UDP lockstep log made outside
 _LOCKSTEP: dict[str, tuple] = {}
 
 
-def lockstep_run(transport: str, tmp_path_factory):
-    """The lockstep run of ``scenario()`` on a transport, made once per session (the guest is
-    slow: the MIL check and the log comparison share the vcan0 run)."""
-    if transport not in _LOCKSTEP:
-        out = tmp_path_factory.mktemp(f"lockstep-{transport}")
-        _LOCKSTEP[transport] = (run_hil(scenario(), resolve_bus(transport), "lockstep", out), out)
-    return _LOCKSTEP[transport]
+# the paper scenarios, cut short (fig5 past its first payload change at 2 s), shorter in
+# the emulated guest; paper_fig4 stays 2 s: its vcan0 log is compared with the host's
+PAPER = ({"paper_fig3": 0.5, "paper_fig4": 2.0, "paper_fig5": 2.2} if in_guest() else
+         {"paper_fig3": 1.0, "paper_fig4": 2.0, "paper_fig5": 2.6})
 
 
+def lockstep_run(transport: str, tmp_path_factory, name: str = "paper_fig4"):
+    """The lockstep run of a paper scenario on a transport, made once per session (the guest
+    is slow: the MIL check and the log comparison share the vcan0 run)."""
+    if (transport, name) not in _LOCKSTEP:
+        out = tmp_path_factory.mktemp(f"lockstep-{transport}-{name}")
+        run = run_hil(scenario(name, PAPER[name]), resolve_bus(transport), "lockstep", out)
+        _LOCKSTEP[transport, name] = (run, out)
+    return _LOCKSTEP[transport, name]
+
+
+@pytest.mark.parametrize("name", PAPER)
 @pytest.mark.parametrize("transport", TRANSPORTS)
-def test_lockstep_reproduces_mil_and_logs_every_frame(transport, crane_fmu, tmp_path_factory):
+def test_lockstep_reproduces_mil_and_logs_every_frame(transport, name, crane_fmu,
+                                                      tmp_path_factory):
     bus = resolve_bus(transport)
-    sc = scenario()
+    sc = scenario(name, PAPER[name])
     mil = run_mil(sc, crane_fmu)
-    hil, tmp_path = lockstep_run(transport, tmp_path_factory)
+    hil, tmp_path = lockstep_run(transport, tmp_path_factory, name)
     assert hil.signals.array.shape == mil.signals.array.shape
     assert hil.signals.columns == mil.signals.columns == SIGNALS.columns
     for name in SIGNALS.columns:
@@ -120,21 +140,23 @@ def test_lockstep_reproduces_mil_and_logs_every_frame(transport, crane_fmu, tmp_
     assert s["faults"]["watchdog_trips"] == 0
     assert s["control"] == mil.summary["control"]
 
-    frames = read_log(tmp_path / "frames.blf")
-    ids = [f.arbitration_id for f in frames]
+    # the cycles in the CAN log: SYNC, drive TPDO, encoder TPDO, RPDO, from time zero on
+    cyclic = _cyclic_frames(tmp_path / "frames.blf")
     n = len(mil.signals)
-    first = ids.index(CYCLE_IDS[0])  # before it: the start-up controlword exchange
-    cyclic = frames[first:first + 4 * n]
-    assert [f.arbitration_id for f in cyclic] == CYCLE_IDS * n
-    tpdo, enc, rpdo = (CODEC.message(m) for m in ("DRIVE_TPDO1", "ENCODER_TPDO1",
-                                                   "DRIVE_RPDO1"))
+    assert [fid for fid, _ in cyclic[:4 * n]] == CYCLE_IDS * n
+    sync, tpdo, enc, rpdo = (CODEC.message(m) for m in ("SYNC", "DRIVE_TPDO1",
+                                                         "ENCODER_TPDO1", "DRIVE_RPDO1"))
     x, phi, cmd = (mil.signals[c] for c in ("x", "phi", "force_cmd"))
+    unit = 2 * np.pi / 2 ** 22
+    counters = [sync.decode(d)[0] for fid, d in cyclic[:4 * n:4]]
+    assert all(b == a % 240 + 1 for a, b in zip(counters, counters[1:]))  # 1..240
     for k in (0, 1, n // 2, n - 1):
-        sync_f, t_f, e_f, r_f = cyclic[4 * k: 4 * k + 4]
-        assert sync_f.data[0] == k % 256
-        assert tpdo.decode(t_f.data)[1] == quantise(x[k], 1e-6)
-        assert enc.decode(e_f.data) == (quantise(phi[k], 1e-6), k % 256)
-        assert rpdo.decode(r_f.data)[1:] == (quantise(cmd[k], 1e-3), k % 256)
+        _, (_, t_f), (_, e_f), (_, r_f) = cyclic[4 * k: 4 * k + 4]
+        assert tpdo.decode_values(t_f)["position_actual_value"] == quantise(x[k], 1e-6)
+        assert enc.decode_values(e_f)["position_value"] == \
+            (round(phi[k] / unit) % 2 ** 22) * unit
+        assert rpdo.decode_values(r_f)["target_torque"] == quantise(cmd[k], 0.1)
+        assert rpdo.decode_values(r_f)["controlword"] == 0x0F
 
 
 @pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2")
@@ -168,7 +190,7 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
     """SIGKILL the controller mid-run: the drive's watchdog trips, the drive runs the crane
     on its own timer to the end, the run exits non-zero and still writes its results."""
     cfg = tmp_path / "sc.yaml"
-    cfg.write_text("name: kill\nrun: {duration_s: 3.0, settle_time_s: 1.0}\n")
+    cfg.write_text("name: kill\nrun: {duration_s: 6.0, settle_time_s: 1.0}\n")
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", str(cfg), "--out",
                              str(out), "--bus", "udp_multicast", "--mode", "realtime"],
@@ -185,7 +207,7 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
                 victim = int(cmdline.parent.name)
         time.sleep(0.05)
     assert victim is not None, "the controller process never started"
-    time.sleep(1.5)  # about a second into the run
+    time.sleep(3.0)  # into the run, after the start-up (process start, CANopen set-up)
     os.kill(victim, signal.SIGKILL)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 1
@@ -197,14 +219,14 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
     own = drive["own_timer"]
     assert own.any() and own[-1] == 1
     t = drive["t"]
-    assert t[-1] == pytest.approx(2.999, abs=2e-3)  # recorded to the scenario's end
+    assert t[-1] == pytest.approx(5.999, abs=2e-3)  # recorded to the scenario's end
     # the recording: the controller's part up to the kill, the drive's to the end
     from hil.recording.rrd import read_recording
 
     rec = read_recording(out / "recording.rrd")
     n_ctrl = len(rec["/controller/force_cmd"]["cycle"])
-    assert 200 <= n_ctrl < 3000
-    assert rec["/plant/x"]["sim_time"][-1] == pytest.approx(2.999, abs=2e-3)
+    assert 200 <= n_ctrl < 6000
+    assert rec["/plant/x"]["sim_time"][-1] == pytest.approx(5.999, abs=2e-3)
     assert any("watchdog" in text for text in rec["/events/drive"]["text"])
 
 
@@ -238,11 +260,17 @@ def test_udp_bus_refuses_to_run_outside_a_private_namespace():
 
 
 def _cyclic_frames(path: Path) -> list[tuple[int, bytes]]:
-    """(id, payload) of every frame from the first SYNC on (the start-up exchange before it
-    may include retries, which depend on how fast each process came up)."""
-    frames = [(f.arbitration_id, bytes(f.data)) for f in read_log(path)]
-    first = next(i for i, (fid, _) in enumerate(frames) if fid == CYCLE_IDS[0])
-    return frames[first:]
+    """(id, payload) of the SYNC, PDO frames from the SYNC of time zero on: the first SYNC
+    whose drive TPDO reports OPERATION ENABLED (heartbeats, which follow the wall clock, and
+    the start-up before, whose retries depend on how fast each process came up, are left
+    out)."""
+    frames = [(f.arbitration_id, bytes(f.data)) for f in read_log(path)
+              if f.arbitration_id in CYCLE_IDS]
+    tpdo = CODEC.message("DRIVE_TPDO1")
+    for i, (fid, data) in enumerate(frames):
+        if fid == CYCLE_IDS[1] and tpdo.decode_values(data)["statusword"] & 0x6F == 0x27:
+            return frames[i - 1:]
+    raise AssertionError("the drive never reported OPERATION ENABLED")
 
 
 def _log_of(transport: str, tmp_path_factory) -> Path:
@@ -281,10 +309,13 @@ def test_the_vcan0_log_equals_the_udp_log(tmp_path_factory):
 def test_a_short_realtime_run_completes_on_vcan0(tmp_path):
     """The guest is emulated and slow: no timing thresholds, only that it completes and
     measures."""
-    r = run_hil(scenario("paper_fig3", duration_s=0.4), resolve_bus("socketcan"), "realtime",
-                tmp_path)
+    # the emulated guest stalls for longer than the default 300 ms heartbeat consumer time
+    sc = replace(scenario("paper_fig3", duration_s=0.4),
+                 network=str(network_variant(tmp_path, heartbeat_ms=2000)))
+    r = run_hil(sc, resolve_bus("socketcan"), "realtime", tmp_path / "run")
     s = r.summary
     assert s["run"]["bus"] == "socketcan:vcan0" and s["run"]["mode"] == "realtime"
     assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 400
     assert s["timing"]["sync_lateness_us"]["n"] == s["run"]["cycles"]
-    assert (tmp_path / "recording.rrd").exists() and (tmp_path / "frames.blf").exists()
+    assert (tmp_path / "run" / "recording.rrd").exists()
+    assert (tmp_path / "run" / "frames.blf").exists()

@@ -10,11 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import network_variant
 from hil.plant.effects import clip, quantise
 from hil.runs.mil import run_mil
 from hil.rundir.schema import SIGNALS
 from hil.rundir.files import read_signals, write_run
-from hil.config.scenario import RunParams, load_scenario
+from hil.config.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -59,10 +60,11 @@ def test_one_row_per_cycle_on_the_grid(fig_runs):
 
 
 @pytest.mark.parametrize("delay", [0, 1, 3])
-def test_command_delay_quantisation_and_limit(crane_fmu, delay):
+def test_command_delay_quantisation_and_limit(crane_fmu, delay, tmp_path):
+    # 0x6076 = 10 N rated: one per mille of the target torque is 0.01 N
     s = scenario("paper_fig3", duration_s=0.5, settle_time_s=0.1)
-    s = replace(s, drive=replace(s.drive, delay_cycles=delay, force_limit_n=150.0,
-                                 force_resolution_n=0.01))
+    s = replace(s, drive=replace(s.drive, delay_cycles=delay, force_limit_n=150.0),
+                network=str(network_variant(tmp_path, drive=[(0x6076, 0, 10000)])))
     sig = run_mil(s, crane_fmu).signals
     cmd, applied = sig["force_cmd"], sig["force_applied"]
     expected = np.array([0.0] * delay + [clip(quantise(u, 0.01), 150.0) for u in cmd])
@@ -70,12 +72,13 @@ def test_command_delay_quantisation_and_limit(crane_fmu, delay):
     assert np.abs(applied).max() == 150.0  # the start-up transient hits the limit
 
 
-def test_controller_sees_quantised_position(crane_fmu):
-    # with a coarse encoder (1 mm) the command differs from a run with the default 1 um
+def test_controller_sees_quantised_position(crane_fmu, tmp_path):
+    # with a coarse encoder (10 increments per 10 mm revolution: 1 mm) the command differs
+    # from a run with the default 1 um
     s = scenario("paper_fig3", duration_s=0.3, settle_time_s=0.1)
     fine = run_mil(s, crane_fmu).signals
-    coarse = run_mil(replace(s, drive=replace(s.drive, position_resolution_m=1e-3)),
-                     crane_fmu).signals
+    net = network_variant(tmp_path, drive=[(0x608F, 1, 10)])
+    coarse = run_mil(replace(s, network=str(net)), crane_fmu).signals
     assert not np.array_equal(fine["force_cmd"], coarse["force_cmd"])
 
 

@@ -164,3 +164,4 @@ class NodeBus:
 
     def __exit__(self, *exc) -> None:
         self.shutdown()
+

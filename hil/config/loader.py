@@ -89,9 +89,26 @@ def _convert(path: str, value: Any, tp: Any, meta: Any, problems: list[str]) -> 
         if value is None and type(None) in args:
             return None
         inner = [a for a in args if a is not type(None)]
+        for alternative in inner[1:]:  # the first type that takes the value
+            scratch: list[str] = []
+            converted = _convert(path, value, alternative, None, scratch)
+            if not scratch and type(value) is alternative:
+                return converted
         return _convert(path, value, inner[0], None, problems)
     if dataclasses.is_dataclass(tp):
         return _load(tp, value, path, problems)
+    if origin is dict:
+        if not isinstance(value, dict):
+            problems.append(f"{path} must be a mapping")
+            return _MISSING
+        key_type, value_type = args
+        out = {}
+        for k, v in value.items():
+            key = _convert(f"{path} key {_fmt(k)}", k, key_type, None, problems)
+            item = _convert(f"{path}.{k}", v, value_type, None, problems)
+            if key is not _MISSING and item is not _MISSING:
+                out[key] = item
+        return out if len(out) == len(value) else _MISSING
     if origin in (tuple, list):
         if not isinstance(value, list | tuple):
             problems.append(f"{path} must be a list")
@@ -211,6 +228,8 @@ def to_data(obj: Any) -> Any:
         return out
     if isinstance(obj, list | tuple):
         return [to_data(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: to_data(v) for k, v in obj.items()}
     return obj
 
 

@@ -64,16 +64,15 @@ class DriveParams:
     force_limit_n: the drive clips the applied force to +-limit. Default 200 N: about 40 m/s^2
     on the 4.94 kg trolley and payload, far above what the 1 m move needs (~25 N), so it
     only clips the start-up transient (sigma(0) = -2 asks for ~2.6 kN, docs/paper.md).
-    delay_cycles: the command computed at sample k acts from sample k + delay_cycles on
-    (1 = a CiA 402 drive applying the target at the next SYNC).
-    The resolutions are those of the CAN frames (configs/crane.dbc).
+    The master writes it to the drive as its max torque 0x6072, in per mille of the rated
+    force 0x6076. delay_cycles (MIL only): the command computed at sample k acts from sample
+    k + delay_cycles on (1 = a CiA 402 drive applying the target at the next SYNC).
+    The resolutions of position, angle and force are those of the objects the frames carry,
+    defined in the network file's object dictionaries (``hil.canopen.od``).
     """
 
     force_limit_n: float = rule(">", 0, default=200.0)
     delay_cycles: int = rule(">=", 0, default=1)
-    position_resolution_m: float = rule(">", 0, default=1e-6)
-    angle_resolution_rad: float = rule(">", 0, default=1e-6)
-    force_resolution_n: float = rule(">", 0, default=1e-3)
     # HIL only. Watchdog: no SYNC, or no RPDO in time, for this many cycles -> fault reaction.
     watchdog_cycles: int = rule(">=", 1, default=3)
     # Lockstep time is virtual: the no-SYNC watchdog then waits this long in wall time.
@@ -94,6 +93,8 @@ class Scenario:
     reference: object = variant(PROFILES, "quintic")
     controller: ControllerParams = nested(ControllerParams)
     drive: DriveParams = nested(DriveParams)
+    # the CANopen network (master, nodes, EDS, PDO mappings): a path, else in configs/
+    network: str = "canopen/crane.yaml"
 
     def check(self) -> list[str]:
         problems = []

@@ -1,17 +1,21 @@
-"""The controller node: the drive's CANopen master, running the AFSMC (or SMC) law.
+"""The controller node: the plant's CANopen master, running the AFSMC (or SMC) law.
 
-Start-up: it brings the drive to operation-enabled through the CiA 402 controlword sequence,
-checking the statusword of each reply. Then, every cycle k:
+Start-up (``hil.canopen.master``): NMT reset communication, the boot-ups, the network file
+applied by SDO (mode of operation, 0x1006, 0x1019, PDO mappings, heartbeats, the force limit
+as 0x6072), the units read back, NMT start. Then everything runs on one tick grid t0 + i T
+(real time) or as fast as the replies come (lockstep), one SYNC per tick:
 
-1. wait for tick k (real-time: t0 + k * period; lockstep: at once) and send SYNC k;
-2. read both TPDOs of SYNC k (drive: statusword, position; encoder: angle); a TPDO whose
-   SYNC counter does not match is stale and counted; in real-time mode it waits only until
-   ``rx_deadline_fraction`` of the period, then computes with the last values it has;
-3. run the law on the received position and angle (it estimates the velocities) and send
-   the RPDO with the target force before the next SYNC.
+1. enable: an RPDO with the next CiA 402 controlword (Shutdown, Switch on, Enable operation,
+   a fault reset if needed) at each SYNC, until the drive's TPDO reports OPERATION ENABLED.
+   That SYNC is time zero, cycle k = 0;
+2. control, cycle k: send SYNC, read the TPDOs of this SYNC (drive: statusword, position;
+   encoder: angle) — in real time only until ``rx_deadline_fraction`` of the period, then
+   with the last values it has —, run the law, send the RPDO with the target force;
+3. stop, within one period of the last cycle: Quick stop, then Disable voltage (by RPDO, at
+   SYNCs), then NMT pre-operational.
 
-On stop it puts the drive into quick stop, then disables it. The law itself is the pure
-``controller`` package; this module only wraps it with the bus and the clock.
+Heartbeats and EMCYs of the nodes are consumed all along: a node whose heartbeat is overdue
+ends the run with a ``NodeError``. The law itself is the pure ``controller`` package.
 """
 
 from __future__ import annotations
@@ -24,14 +28,21 @@ from dataclasses import dataclass, field
 import can
 
 from controller import make_law
-from hil.bus.codec import FrameCodec
+from hil.canopen.master import Master
+from hil.canopen.network import Network
+from hil.canopen.slave import NMT_PRE_OPERATIONAL
 from hil.config.scenario import Scenario
 from hil.cycle import CycleTimer, MonotonicClock
 from hil.errors import NodeError
 from hil.nodes.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, QUICK_STOP, State,
                               next_controlword_towards_operation_enabled,
                               state_from_statusword)
+from hil.nodes.link import PlantLink, Watch
+from hil.nodes.servo import MODE_CST
 from hil.rundir.schema import CONTROLLER
+
+ENABLE_TIMEOUT_S = 5.0
+STOP_CYCLES = 20  # SYNCs the stop sequence may take before it is given up
 
 
 @dataclass
@@ -41,10 +52,12 @@ class ControllerReport:
     stale_frames: int = 0
     missing_tpdos: int = 0
     skipped_ticks: int = 0
+    enable_cycles: int = 0
+    emcy: int = 0
 
 
 class ControllerNode:
-    """The controller on one bus; ``run()`` brings the drive up, runs the scenario, stops it.
+    """The controller on one bus; ``run()`` brings the plant up, runs the scenario, stops it.
 
     ``law``: the control law (default: the one ``scenario.controller`` names); ``recorder``:
     a ``hil.recording.recorder.Recorder`` of ``self.schema`` rows, or None.
@@ -52,11 +65,11 @@ class ControllerNode:
 
     role = "controller"
 
-    def __init__(self, scenario: Scenario, codec: FrameCodec, bus, mode: str, clock=None,
+    def __init__(self, scenario: Scenario, network: Network, bus, mode: str, clock=None,
                  progress: Callable[[int, int], None] | None = None,
-                 rx_deadline_fraction: float = 0.6, reply_timeout_s: float = 0.25,
-                 law=None, recorder=None):
+                 rx_deadline_fraction: float = 0.6, law=None, recorder=None):
         self.sc = scenario
+        self.network = network
         self.mode = mode
         self.bus = bus
         self.clock = clock if clock is not None else MonotonicClock()
@@ -64,146 +77,169 @@ class ControllerNode:
         self.period = scenario.controller.period_s
         self.n_cycles = int(round(scenario.run.duration_s / self.period))
         self.rx_deadline = rx_deadline_fraction * self.period
-        self.reply_timeout_s = reply_timeout_s
         self.law = law if law is not None else make_law(scenario.controller)
         # the law's adaptive parameters follow the fixed columns
         self.schema = CONTROLLER.extended(self.law.adaptive_names)
-        self.m_sync = codec.message("SYNC")
-        # a command beyond the frame's +-2.1 MN saturates (the drive clips far below that)
-        self.m_rpdo = codec.message("DRIVE_RPDO1", saturate=["target_force"])
-        self.m_tpdo = codec.message("DRIVE_TPDO1")
-        self.m_enc = codec.message("ENCODER_TPDO1")
-        self.m_emcy = codec.message("DRIVE_EMCY")
-        self.own_ids = frozenset({self.m_sync.frame_id, self.m_rpdo.frame_id})
+        self.recorder = recorder
         self.report = ControllerReport()
         self.statusword = 0
+        self.x_m = self.phi_m = 0.0  # the last values received
         self.t = 0.0
-        self.recorder = recorder
+        self.tick = -1
+        self.t_sync = self.t_rx = 0.0
+        self.got_ang = False
+        self.link: PlantLink | None = None
+        self.watch: Watch | None = None
 
-    def _send(self, message, *values) -> float:
-        self.bus.send(can.Message(arbitration_id=message.frame_id, data=message.encode(*values),
-                                  is_extended_id=False))
+    def _send(self, cob_id: int, data: bytes) -> float:
+        self.bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
         return self.clock.now()
 
     def _event(self, kind: str, text: str) -> None:
         self.report.events.append((self.clock.now(), self.t, kind, text))
         if self.recorder is not None:
-            self.recorder.event(self.t, int(round(self.t / self.period)), kind, text)
+            self.recorder.event(self.t, max(self.tick, 0), kind, text)
 
-    # -- state machine of the drive, seen from the master -------------------------------
-    def _command(self, controlword: int) -> State | None:
-        """Sends a controlword (target force 0) and returns the state the drive replies with."""
-        self._send(self.m_rpdo, controlword, 0.0, 0)
-        deadline = self.clock.now() + self.reply_timeout_s
-        tpdo_id = self.m_tpdo.frame_id
-        while (remaining := deadline - self.clock.now()) > 0:
-            msg = self.bus.recv(remaining)
-            if msg is not None and msg.arbitration_id == tpdo_id:
-                self.statusword = self.m_tpdo.decode(bytes(msg.data))[0]
-                return state_from_statusword(self.statusword)
-            self._maybe_emcy(msg)
-        return None
+    # -- start-up ----------------------------------------------------------------------
+    def configure(self) -> PlantLink:
+        raw = getattr(self.bus, "bus", self.bus)  # canopen reads the python-can bus itself
+        with Master(raw, self.network, self._event) as master:
+            cfg = master.configure(self.period, self.sc.drive.force_limit_n)
+        if cfg.mode_display != MODE_CST:
+            raise NodeError(f"{cfg.drive.name} reports mode of operation {cfg.mode_display} "
+                            f"(0x6061), not {MODE_CST} (cyclic synchronous torque): set it "
+                            "with an SDO write of 0x6060 in the network file")
+        self.link = PlantLink(cfg, self.network.master.sync_overflow)
+        self.bus.own_ids = frozenset({0x000, 0x080, self.link.rpdo_id,
+                                      *(0x600 + n for n in self.link.nodes)})
+        self.watch = Watch(self.link, self.network, self.clock.now(), self._event)
+        return self.link
 
-    def bring_up(self, timeout_s: float = 20.0) -> None:
-        """Controlword sequence to operation-enabled (with fault reset if needed)."""
-        deadline = self.clock.now() + timeout_s
-        state = None
-        controlword = DISABLE_VOLTAGE  # a harmless first command that asks for the state
+    def _next_tick(self, timer: CycleTimer, realtime: bool) -> tuple[float | None, float]:
+        """Waits for the next tick (real time); returns (receive deadline, lateness)."""
+        if not realtime:
+            self.tick += 1
+            return None, 0.0
+        tick = timer.wait()
+        self.tick = tick.index
+        return tick.due + self.rx_deadline, tick.lateness_s
+
+    def _receive(self, deadline: float | None, counter: int) -> tuple[bool, bool, int]:
+        """The TPDOs of the SYNC just sent, until both came or ``deadline`` (lockstep:
+        1 s, then ``NodeError``); other frames go to the heartbeat/EMCY consumer. Returns
+        (drive TPDO, encoder TPDO, stale TPDOs) and keeps the values in ``self.x_m``,
+        ``self.phi_m`` and ``self.statusword``."""
+        link, watch, recv, now_fn = self.link, self.watch, self.bus.recv, self.clock.now
+        tpdo_id, enc_id = link.tpdo_id, link.enc_id
+        got_pos = got_ang = False
+        stale = 0
+        limit = now_fn() + 1.0 if deadline is None else deadline
+        while not (got_pos and got_ang):
+            remaining = limit - now_fn()
+            msg = recv(remaining) if remaining > 0 else None
+            if msg is None:
+                if deadline is None:
+                    raise NodeError(f"no TPDO from the plant for SYNC tick {self.tick} "
+                                    "within 1 s")
+                break
+            if msg.is_extended_id or msg.is_remote_frame:
+                continue
+            mid = msg.arbitration_id
+            if mid == tpdo_id:
+                sw, x, fresh = link.drive_values(bytes(msg.data), counter)
+                if fresh:
+                    got_pos, self.x_m, self.statusword = True, x, sw
+                else:
+                    stale += 1
+            elif mid == enc_id:
+                phi, fresh = link.angle(bytes(msg.data), counter)
+                if fresh:
+                    got_ang, self.phi_m = True, phi
+                else:
+                    stale += 1
+            else:
+                watch.on_frame(mid, bytes(msg.data), now_fn())
+            if deadline is not None and now_fn() >= deadline:
+                break
+        watch.check(now_fn())
+        return got_pos, got_ang, stale
+
+    def _exchange(self, timer: CycleTimer, realtime: bool) -> bool:
+        """One tick outside the control cycles: SYNC and the TPDOs. True when the drive's
+        TPDO came."""
+        deadline, _ = self._next_tick(timer, realtime)
+        self.t_sync = self._send(0x080, self.link.sync_data(self.tick))
+        got_pos, self.got_ang, _ = self._receive(deadline, self.link.counter(self.tick))
+        self.t_rx = self.clock.now()
+        return got_pos
+
+    def enable(self, timer: CycleTimer, realtime: bool) -> None:
+        """CiA 402 enable at SYNCs, until a TPDO reports OPERATION ENABLED; that SYNC's
+        tick stays ``self.tick`` (time zero), its values the first cycle's."""
+        controlword, state = DISABLE_VOLTAGE, None
+        deadline = self.clock.now() + ENABLE_TIMEOUT_S
         while self.clock.now() < deadline:
-            state = self._command(controlword)
-            if state is None:
-                continue  # drive not up yet: ask again
-            self._event("state", f"drive reports {state.name} (statusword 0x{self.statusword:04x})")
-            if state is State.OPERATION_ENABLED:
-                return
-            controlword = next_controlword_towards_operation_enabled(state, controlword)
-        raise NodeError(f"the drive did not reach OPERATION_ENABLED within {timeout_s} s "
-                          f"(last state: {state.name if state else 'no reply'})")
+            self.report.enable_cycles += 1
+            if self._exchange(timer, realtime):
+                new = state_from_statusword(self.statusword)
+                if new is not state:
+                    state = new
+                    self._event("state", f"drive reports {state.name} "
+                                         f"(statusword 0x{self.statusword:04x})")
+                if state is State.OPERATION_ENABLED and self.got_ang:
+                    return
+                controlword = next_controlword_towards_operation_enabled(state, controlword)
+            self._send(self.link.rpdo_id, self.link.rpdo_data(controlword, 0.0))
+        raise NodeError(f"the drive did not reach OPERATION_ENABLED within {ENABLE_TIMEOUT_S} "
+                        f"s of SYNCs (last state: {state.name if state else 'no TPDO'})")
 
-    def shut_down(self) -> None:
-        """Quick stop, then disable voltage; a drive that no longer answers is recorded."""
+    def stop(self, timer: CycleTimer, realtime: bool) -> None:
+        """Quick stop, then Disable voltage, each until the drive confirms it."""
         for controlword, wanted in ((QUICK_STOP, State.QUICK_STOP_ACTIVE),
                                     (DISABLE_VOLTAGE, State.SWITCH_ON_DISABLED)):
-            for _ in range(3):
-                state = self._command(controlword)
-                if state is not None:
-                    self._event("state", f"stop: drive reports {state.name}")
+            for _ in range(STOP_CYCLES):
+                self._send(self.link.rpdo_id, self.link.rpdo_data(controlword, 0.0))
+                self._exchange(timer, realtime)
+                state = state_from_statusword(self.statusword)
                 if state in (wanted, State.SWITCH_ON_DISABLED, State.FAULT):
+                    self._event("state", f"stop: drive reports {state.name}")
                     break
             else:
                 self._event("stop", f"drive did not confirm {wanted.name}")
-
-    def _maybe_emcy(self, msg) -> None:
-        if msg is not None and msg.arbitration_id == self.m_emcy.frame_id:
-            code, register, counter = self.m_emcy.decode(bytes(msg.data))
-            self._event("emcy", f"EMCY 0x{code:04x} (error register 0x{register:02x}) "
-                                f"at SYNC {counter}")
+        self._send(0x000, bytes((NMT_PRE_OPERATIONAL, 0)))
 
     # -- the cycle ------------------------------------------------------------------------
     def run(self) -> ControllerReport:
         rep = self.report
-        self.bring_up()
+        link = self.configure()
         realtime = self.mode == "realtime"
         timer = CycleTimer(self.period, self.clock)
         law, ref, period = self.law, self.sc.reference, self.period
-        m_sync, m_rpdo, m_tpdo, m_enc = self.m_sync, self.m_rpdo, self.m_tpdo, self.m_enc
-        tpdo_id, enc_id = m_tpdo.frame_id, m_enc.frame_id
-        recv, now_fn = self.bus.recv, self.clock.now
-        recorder = self.recorder
-        x_m = phi_m = 0.0
-        enabled_sw = last_sw = self.statusword  # as bring_up left it: operation enabled
-        gc.collect()
+        rpdo_id, rpdo_data, send = link.rpdo_id, link.rpdo_data, self._send
+        receive, now_fn, recorder = self._receive, self.clock.now, self.recorder
+        self.tick = -1
+        gc.collect()  # no collection from the first SYNC to the last: it takes milliseconds
         gc.freeze()
         gc.disable()
-        while self.bus.recv(0.0) is not None:  # replies of the start-up, not of any SYNC
-            pass
         try:
             timer.start()
+            self.enable(timer, realtime)
+            k0 = self.tick  # the tick whose TPDOs said enabled: cycle 0
+            t_sync, t_rx, lateness = self.t_sync, self.t_rx, 0.0
+            got_pos = got_ang = True
+            stale = 0
             k = 0
             while k < self.n_cycles:
-                if realtime:
-                    tick = timer.wait()
-                    k, lateness = tick.index, tick.lateness_s
+                if k:  # cycle 0 is the SYNC that found the drive enabled
+                    deadline, lateness = self._next_tick(timer, realtime)
+                    k = self.tick - k0
                     if k >= self.n_cycles:
                         break
-                    rx_deadline = tick.due + self.rx_deadline
-                else:
-                    lateness = 0.0
-                    rx_deadline = None
-                counter = k % 256
-                t_sync = self._send(m_sync, counter)
+                    t_sync = send(0x080, link.sync_data(self.tick))
+                    got_pos, got_ang, stale = receive(deadline, link.counter(self.tick))
+                    t_rx = now_fn()
                 self.t = t = k * period
-                got_pos = got_ang = False
-                stale = 0
-                while not (got_pos and got_ang):
-                    timeout = 1.0 if rx_deadline is None else rx_deadline - now_fn()
-                    if timeout <= 0:
-                        break
-                    msg = recv(timeout)
-                    if msg is None:
-                        if rx_deadline is None:
-                            raise NodeError(f"no TPDO from the drive for SYNC {k} within 1 s")
-                        break
-                    mid = msg.arbitration_id
-                    if mid == tpdo_id:
-                        sw, pos, _, c = m_tpdo.decode(bytes(msg.data))
-                        if c == counter % 16:
-                            got_pos, x_m, self.statusword = True, pos, sw
-                        else:
-                            stale += 1
-                    elif mid == enc_id:
-                        ang, c = m_enc.decode(bytes(msg.data))
-                        if c == counter:
-                            got_ang, phi_m = True, ang
-                        else:
-                            stale += 1
-                    else:
-                        self._maybe_emcy(msg)
-                t_rx = now_fn()
-                if got_pos and self.statusword != enabled_sw and self.statusword != last_sw:
-                    self._event("drive_state", "drive left OPERATION_ENABLED: now "
-                                f"{state_from_statusword(self.statusword).name}")
-                last_sw = self.statusword if got_pos else last_sw
+                x_m, phi_m = self.x_m, self.phi_m
                 missing = (not got_pos) + (not got_ang)
                 if missing:
                     rep.missing_tpdos += missing
@@ -215,8 +251,8 @@ class ControllerNode:
                 c0 = time.perf_counter()
                 u = law.step(x_m, phi_m, x_d, x_d_dot, x_d_ddot)
                 compute = time.perf_counter() - c0
-                t_tx = self._send(m_rpdo, ENABLE_OPERATION, u, counter)
-                slack = (timer.t0 + (k + 1) * period - t_tx) if realtime else float("nan")
+                t_tx = send(rpdo_id, rpdo_data(ENABLE_OPERATION, u))
+                slack = (timer.t0 + (k0 + k + 1) * period - t_tx) if realtime else float("nan")
                 s = law.last
                 # CONTROLLER's column order, then the law's adaptive parameters
                 row = (k, t, x_m, phi_m, x_d, x_d_dot, x_d_ddot, u, s.sigma, s.sigma_dot,
@@ -231,10 +267,11 @@ class ControllerNode:
                     self.progress(k, self.n_cycles)
                 k += 1
             rep.skipped_ticks = self.n_cycles - len(rep.rows)  # ticks of the run with no SYNC
+            self.stop(timer, realtime)
         finally:
             gc.enable()
             gc.unfreeze()
+        rep.emcy = len(self.watch.emcy)
         if self.progress is not None:
             self.progress(self.n_cycles, self.n_cycles)
-        self.shut_down()
         return rep

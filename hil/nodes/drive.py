@@ -1,23 +1,28 @@
-"""The simulated servo drive and rope-angle encoder: the plant FMU behind a CAN interface.
+"""The simulated plant on the bus: the crane FMU behind a CiA 402 servo drive (node 1) and a
+CiA 406 rope-angle encoder (node 2), two standard CANopen slaves any master can run.
 
-It behaves like a CiA 402 drive in a cyclic synchronous mode. On SYNC k:
+Both boot into PRE-OPERATIONAL with a boot-up message, answer NMT, SDO and send their
+heartbeat (``hil.canopen.slave``); PDOs exist only in OPERATIONAL and follow the mapping the
+object dictionary holds. With the synchronous PDOs of the default network file, on SYNC k:
 
 1. advance the FMU to SYNC k's time, with the force in effect since SYNC k-1;
-2. send both TPDOs (drive: statusword, position, force actual; encoder: angle) with the state
-   at SYNC k;
-3. put into effect, until SYNC k+1, the last valid target force received (the one the master
-   computed for SYNC k-1), clipped to the force limit, if the drive is operation-enabled.
+2. act on the RPDO received since SYNC k-1 (controlword, target force: a synchronous RPDO
+   acts at the next SYNC), and put into effect, until SYNC k+1, the target clipped to the
+   max torque 0x6072, if the drive is OPERATION ENABLED in cyclic synchronous torque;
+3. send the TPDOs with the state at SYNC k (statusword after step 2).
 
 A command computed from the state at SYNC k therefore acts from SYNC k+1 on: one cycle of
-delay, as the MIL run models it. Time zero is the first SYNC. In ``lockstep`` mode each SYNC
-advances the plant by the nominal period; in ``realtime`` mode by the wall-clock time since
-the previous SYNC, so a late SYNC hurts the loop as it would on hardware.
+delay, as the MIL run models it. Time zero is the first SYNC at which the drive is enabled in
+mode 10; before it the crane is at rest and no row is recorded. The scenario ends
+``run.duration_s`` later: after that the plant stays frozen and SYNCs are still answered.
+In ``lockstep`` mode each SYNC slot advances the plant by the nominal period; in ``realtime``
+mode by the wall time since the previous SYNC, so a late SYNC hurts the loop as on hardware.
+A SYNC counter (CiA 301, 1..0x1019) counts lost SYNC slots and rejects repeated SYNCs.
 
-Between SYNCs the drive answers each RPDO that changes its CiA 402 state with an
-event-driven TPDO1 (how a master brings it up and down). The watchdog (no SYNC, or no RPDO in
-time, for N cycles) starts the fault reaction and the drive sends an EMCY; if SYNCs have
-stopped, the drive keeps the crane running on its own timer to the end of the scenario, so
-the motion after the fault is still recorded.
+The watchdog (no SYNC, or no RPDO in time, for N cycles, while enabled) starts the fault
+reaction and the drive sends an EMCY; if SYNCs have stopped, the drive keeps the crane
+running on its own timer to the end of the scenario, so the motion after the fault is still
+recorded.
 """
 
 from __future__ import annotations
@@ -28,19 +33,18 @@ from dataclasses import dataclass, field
 
 import can
 
-from hil.bus.codec import FrameCodec
+from hil.canopen.network import Network
 from hil.config.scenario import Scenario
 from hil.cycle import MonotonicClock
 from hil.errors import FrameError
-from hil.nodes.cia402 import Cia402, Command, State, command_from_controlword
+from hil.nodes.cia402 import Command, State, command_from_controlword
+from hil.nodes.devices import Devices
+from hil.nodes.servo import EMCY_COMMUNICATION
 from hil.nodes.watchdog import Watchdog
 from hil.plant.disturbance import DisturbanceSignal
 from hil.plant.effects import clip
 from hil.plant.fmu import CranePlant
 from hil.rundir.schema import DRIVE
-
-EMCY_COMMUNICATION = 0x8130  # CiA 301: life guard / heartbeat error
-EMCY_ERROR_REGISTER_COMMUNICATION = 0x11
 
 
 @dataclass
@@ -50,16 +54,19 @@ class DriveReport:
     deadline_misses: int = 0
     watchdog_trips: int = 0
     syncs: int = 0
+    lost_syncs: int = 0
+    repeated_syncs: int = 0
     frames_in: int = 0
-    decode_errors: int = 0
+    rejected_frames: dict = field(default_factory=dict)  # by kind
+    sdo_requests: int = 0
 
 
 class DriveNode:
-    """One drive on one bus. ``run()`` returns when the run is over (see ``_finished``)."""
+    """The drive and the encoder on one bus. ``run()`` returns when the run is over."""
 
     role = "drive"
 
-    def __init__(self, scenario: Scenario, fmu_path, codec: FrameCodec, bus, mode: str,
+    def __init__(self, scenario: Scenario, fmu_path, network: Network, bus, mode: str,
                  clock=None, exit_on_disable: bool = True, recorder=None):
         """``recorder``: a ``hil.recording.recorder.Recorder`` of DRIVE rows, or None."""
         self.sc = scenario
@@ -68,6 +75,9 @@ class DriveNode:
         self.bus = bus
         self.clock = clock if clock is not None else MonotonicClock()
         self.exit_on_disable = exit_on_disable
+        self.recorder = recorder
+        self.report = DriveReport()
+        self.stop_event = threading.Event()
         d = scenario.drive
         self.period = scenario.controller.period_s
         self.n_cycles = int(round(scenario.run.duration_s / self.period))
@@ -78,48 +88,27 @@ class DriveNode:
                                        scenario.run.duration_s)
         self.eta_phi = DisturbanceSignal(scenario.disturbance.eta_phi, self.period,
                                          scenario.run.duration_s)
-        self.sm = Cia402()
         sync_timeout = (d.lockstep_sync_timeout_s if mode == "lockstep"
                         else d.watchdog_cycles * self.period)
         self.watchdog = Watchdog(d.watchdog_cycles, sync_timeout)
-        self.m_sync = codec.message("SYNC")
-        self.m_rpdo = codec.message("DRIVE_RPDO1")
-        # force actual is 12 bit (+-512 N): it saturates, as a drive's monitor value does
-        self.m_tpdo = codec.message("DRIVE_TPDO1", saturate=["force_actual"])
-        self.m_enc = codec.message("ENCODER_TPDO1")
-        self.m_emcy = codec.message("DRIVE_EMCY")
-        self.own_ids = frozenset({self.m_tpdo.frame_id, self.m_enc.frame_id,
-                                  self.m_emcy.frame_id})
-        self.report = DriveReport()
-        self.recorder = recorder
-        self.stop_event = threading.Event()
-        # cyclic state
-        self.started = False
-        self.ended = False
-        self.own_timer = False
-        self.seq = -1
-        self.counter = 0
         self.t = 0.0
+        self.seq = -1
+        self.started = self.ended = self.own_timer = self.over = False
+        self.last_counter: int | None = None
         self.last_sync_wall = 0.0
-        self.target_force = 0.0  # last valid target received
-        self.rpdo_counter: int | None = None  # SYNC counter of the last RPDO received
-        self.rpdo_fresh = False  # an RPDO arrived since the last SYNC
+        self.rpdo_fresh = False   # an RPDO arrived since the last SYNC
+        self._pending = None      # (pdo, values) of a synchronous RPDO, acts at the next SYNC
         self._last_controlword: int | None = None
-        self.applied = 0.0
+        self.applied = 0.0        # force in effect [N]
         self.inputs = (0.0, 0.0, scenario.payload(0.0))
         self._next_own_tick = math.inf
+        self.devices = Devices(network, bus, self._send, self._event, self._transitions,
+                               on_sync=self.on_sync, on_rpdo=self.on_rpdo)
+        self.servo, self.encoder = self.devices.servo, self.devices.encoder
 
     # -- frames -----------------------------------------------------------------------
-    def _send(self, message, *values) -> None:
-        self.bus.send(can.Message(arbitration_id=message.frame_id, data=message.encode(*values),
-                                  is_extended_id=False))
-
-    def _send_tpdo1(self, x: float) -> None:
-        self._send(self.m_tpdo, self.sm.statusword, x, self.applied, self.counter % 16)
-
-    def _send_tpdos(self, x: float, phi: float) -> None:
-        self._send_tpdo1(x)
-        self._send(self.m_enc, phi, self.counter)
+    def _send(self, cob_id: int, data: bytes) -> None:
+        self.bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
 
     def _event(self, kind: str, text: str) -> None:
         self.report.events.append((self.clock.now(), self.t, kind, text))
@@ -128,57 +117,136 @@ class DriveNode:
 
     def _transitions(self, transitions) -> None:
         for tr in transitions:
-            self._event("state", f"transition {tr.number}: {tr.source.name} -> {tr.target.name}")
+            source = tr.source.name if tr.source else "START"
+            self._event("state", f"transition {tr.number}: {source} -> {tr.target.name}")
+
+    def _reject(self, kind: str, text: str) -> None:
+        rejected = self.report.rejected_frames
+        rejected[kind] = rejected.get(kind, 0) + 1
+        if rejected[kind] <= 10:  # the first ones of each kind are logged, all are counted
+            self._event("frame_rejected", f"{kind}: {text}")
+
+    def on_frame(self, msg, now: float) -> None:
+        self.report.frames_in += 1
+        if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+            kind = ("extended" if msg.is_extended_id else
+                    "remote" if msg.is_remote_frame else "error")
+            self._reject(kind, f"0x{msg.arbitration_id:X}")
+            return
+        try:
+            if not self.devices.on_frame(msg.arbitration_id, bytes(msg.data), now):
+                self._reject("unknown_id", f"0x{msg.arbitration_id:03X}")
+        except FrameError as exc:
+            self._reject("malformed", str(exc))
+        if self.devices.event_driven:
+            self.devices.send_event_tpdos(now)
+
+    def on_rpdo(self, pdo, values) -> None:
+        self.rpdo_fresh = True
+        if pdo.synchronous:
+            self._pending = (pdo, values)
+        else:
+            self._apply_rpdo(pdo, values)
+
+    def _apply_rpdo(self, pdo, values) -> None:
+        servo = self.servo
+        for var, value in zip(pdo.variables, values):
+            if var.index == 0x6040:
+                new = value != self._last_controlword
+                self._last_controlword = value
+                servo.controlword(value)
+                # the stop sequence of a master ends with Disable voltage: the run is over
+                if (self.exit_on_disable and self.started and new
+                        and command_from_controlword(value) is Command.DISABLE_VOLTAGE):
+                    self.ended = True
+            elif var.index == 0x6071:
+                servo.target_permille = value
+            else:  # through the object's checks, as an SDO write would go
+                try:
+                    servo.write_object(var.index, var.sub, value)
+                    servo.store(var.index, var.sub, value)
+                except Exception as exc:  # noqa: BLE001 - an SdoAbortedError: refused
+                    self._reject("rpdo_value", f"0x{var.index:04X} = {value}: {exc}")
+                self.devices.dirty = True
 
     # -- the cycle ----------------------------------------------------------------------
-    def on_rpdo(self, data: bytes) -> None:
-        controlword, target, counter = self.m_rpdo.decode(data)
-        before = self.sm.state
-        new_command = controlword != self._last_controlword
-        self._last_controlword = controlword
-        self._transitions(self.sm.apply_controlword(controlword))
-        self.target_force = target
-        self.rpdo_counter = counter
-        self.rpdo_fresh = True
-        if self.sm.state is not before or new_command or not self.started:
-            # event-driven TPDO1: on a state change or a new command (so a master always
-            # learns the state it asked about, also of a faulted drive), and as the reply to
-            # every command before the cyclic phase (how the master reads it at start-up)
-            if not self.sm.force_enabled:
-                self.applied = self._reaction_force()
-            self._send_tpdo1(self.plant.outputs()[0])  # the encoder only answers SYNCs
-        # the master's stop sequence ends with Disable voltage: the run is over
-        if (self.exit_on_disable and self.started and new_command
-                and command_from_controlword(controlword) is Command.DISABLE_VOLTAGE):
-            self.ended = True
-
-    def on_sync(self, counter: int, now: float) -> None:
+    def on_sync(self, data: bytes, now: float) -> None:
         rep = self.report
+        if len(data) > 1:
+            raise FrameError(f"SYNC with {len(data)} data bytes (0 or 1)")
+        counter = data[0] if data else None
+        if counter is not None and counter == self.last_counter:
+            rep.repeated_syncs += 1
+            self._event("sync_repeated", f"SYNC counter {counter} again: ignored")
+            return
         rep.syncs += 1
-        if not self.started:
-            self.started = True
-            self.seq = 0
-            on_time = True
-            dt = 0.0
-        else:
-            self.seq += (counter - self.counter) % 256  # a lost SYNC still counts its slot
-            dt = self.period if self.mode == "lockstep" else now - self.last_sync_wall
-            self._advance(dt)
-            expected = (self.counter) % 256  # the RPDO for the previous SYNC
-            on_time = self.rpdo_fresh and self.rpdo_counter == expected
-            if not on_time and self.sm.force_enabled:
-                rep.deadline_misses += 1
-                self._event("deadline_miss", f"no RPDO for SYNC {expected} before SYNC "
-                                             f"{counter} (last had {self.rpdo_counter})")
-            if self.watchdog.on_sync(on_time or not self.sm.force_enabled):
-                self._trip()
-        self.counter = counter
-        self.rpdo_fresh = False
-        self.last_sync_wall = now
+        if self.devices.dirty:
+            self.devices.rebuild()
+        if self.own_timer:  # the own timer steps the crane; a SYNC gets the state reported
+            self.last_counter = counter
+            self._apply_pending()
+            self._report_state(*self.plant.outputs()[:2], counter)
+            self.devices.send_tpdos()
+            return
+        slots = self._slots(counter, now)
+        self.last_counter, prev_wall, self.last_sync_wall = counter, self.last_sync_wall, now
+        on_time = True
+        dt = 0.0
+        if self.started and not self.over:
+            if self.seq + slots >= self.n_cycles:
+                self.over = True
+                self._event("scenario_end", f"scenario over after {self.n_cycles} cycles: "
+                                            "the crane stays where it is")
+            else:
+                if slots > 1:
+                    rep.lost_syncs += slots - 1
+                    self._event("sync_lost", f"{slots - 1} SYNC slot(s) lost before "
+                                             f"slot {self.seq + slots}")
+                self.seq += slots
+                dt = self.period * slots if self.mode == "lockstep" else now - prev_wall
+                self._advance(dt)
+                on_time = self.rpdo_fresh
+                if not on_time and self.servo.force_enabled:
+                    rep.deadline_misses += 1
+                    self._event("deadline_miss", f"no RPDO before SYNC slot {self.seq}")
+                if self.watchdog.on_sync(on_time or not self.servo.force_enabled):
+                    self._trip()
+        self._apply_pending()
+        if not self.started and self.servo.force_enabled:
+            self.started, self.seq, self.t = True, 0, 0.0  # time zero
+            self._event("start", "enabled in cyclic synchronous torque: time zero")
         x, phi, x_dot, phi_dot = self.plant.outputs()
-        self._send_tpdos(x, phi)
         self._put_into_effect(x_dot)
-        self._record(x, phi, x_dot, phi_dot, dt, on_time, now)
+        self._report_state(x, phi, counter)
+        self.devices.send_tpdos()
+        if self.started and not self.over and (dt > 0.0 or self.seq == 0):
+            self._record(x, phi, x_dot, phi_dot, dt, on_time, now)
+
+    def _apply_pending(self) -> None:
+        """A synchronous RPDO acts at the SYNC after it came."""
+        if self._pending is not None:
+            self._apply_rpdo(*self._pending)
+            self._pending = None
+        self.rpdo_fresh = False
+
+    def _slots(self, counter: int | None, now: float) -> int:
+        """SYNC slots since the last SYNC: from the counter (modulo 0x1019), else from the
+        wall time in real time (a SYNC without counter cannot tell a lost one otherwise)."""
+        if not self.started:
+            return 1
+        if counter is not None and self.last_counter is not None:
+            overflow = self.servo.value(0x1019) or 256
+            return (counter - self.last_counter) % overflow or overflow
+        if self.mode == "realtime":
+            return max(1, round((now - self.last_sync_wall) / self.period))
+        return 1
+
+    def _report_state(self, x: float, phi: float, counter: int | None) -> None:
+        scaling = self.devices.scaling
+        self.servo.position_increments = x / scaling.position_m_per_increment
+        self.servo.torque_permille = self.applied / scaling.force_n_per_permille
+        self.encoder.phi_rad = phi
+        self.servo.sync_counter = self.encoder.sync_counter = counter or 0
 
     def _advance(self, dt: float) -> None:
         ex, ep, m = self.inputs
@@ -186,20 +254,21 @@ class DriveNode:
         self.t = self.seq * self.period if self.mode == "lockstep" else self.t + dt
 
     def _put_into_effect(self, x_dot: float) -> None:
-        if self.sm.force_enabled:
-            self.applied = clip(self.target_force, self.sc.drive.force_limit_n)
+        servo = self.servo
+        if servo.force_enabled:
+            res = self.devices.scaling.force_n_per_permille
+            limit = servo.max_permille
+            pm = servo.target_permille
+            self.applied = clip(pm * res, limit * res)  # as the MIL run: clip(quantised)
         else:
             self.applied = self._reaction_force(x_dot)
         t = self.t
         self.inputs = (self.eta_x(t), self.eta_phi(t), self.sc.payload(t))
 
-    def _reaction_force(self, x_dot: float | None = None) -> float:
+    def _reaction_force(self, x_dot: float) -> float:
         d = self.sc.drive
-        if d.fault_reaction == "brake" and self.sm.state in (State.QUICK_STOP_ACTIVE,
-                                                              State.FAULT_REACTION_ACTIVE,
-                                                              State.FAULT):
-            if x_dot is None:
-                x_dot = self.plant.outputs()[2]
+        if d.fault_reaction == "brake" and self.servo.sm.state in (
+                State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE, State.FAULT):
             return clip(-d.brake_gain_n_s_per_m * x_dot, d.force_limit_n)
         return 0.0
 
@@ -207,7 +276,7 @@ class DriveNode:
         ex, ep, m = self.inputs
         # DRIVE's column order
         row = (self.seq, self.t, x, phi, x_dot, phi_dot, self.applied, ex, ep, m,
-               self.sm.statusword, dt, on_time, self.own_timer, now)
+               self.servo.sm.statusword, dt, on_time, self.own_timer, now)
         self.report.rows.append(row)
         if self.recorder is not None:
             self.recorder.record(row)
@@ -216,11 +285,8 @@ class DriveNode:
         self.report.watchdog_trips += 1
         self._event("watchdog", f"watchdog tripped: {self.watchdog.reason}; fault reaction "
                                 f"{self.sc.drive.fault_reaction}")
-        self._transitions(self.sm.fault(self.watchdog.reason))
-        self._transitions(self.sm.fault_reaction_done())
-        self.applied = self._reaction_force()
-        self._send(self.m_emcy, EMCY_COMMUNICATION, EMCY_ERROR_REGISTER_COMMUNICATION,
-                   self.counter)
+        self.servo.fault(EMCY_COMMUNICATION, self.watchdog.reason)
+        self.applied = self._reaction_force(self.plant.outputs()[2])
 
     def _own_tick(self, now: float) -> None:
         """No SYNC any more: the drive steps the crane on its own timer (nominal period)."""
@@ -235,13 +301,15 @@ class DriveNode:
         return (self.stop_event.is_set() or self.ended
                 or (self.own_timer and self.t >= self.t_end - 1e-9))
 
-    def _timeout(self, now: float) -> float:
-        """How long to wait for the next frame before ``on_idle`` has work to do."""
+    def _timeout(self, now: float, heartbeat_due: float) -> float:
+        """How long to wait for the next frame before there is work without one."""
         if self.own_timer:
-            return max(0.0, self._next_own_tick - now)
-        if self.started:
-            return max(0.0, self.last_sync_wall + self.watchdog.sync_timeout_s - now)
-        return 0.1
+            due = self._next_own_tick
+        elif self.started and not self.over:
+            due = self.last_sync_wall + self.watchdog.sync_timeout_s
+        else:
+            due = now + 0.1
+        return max(0.0, min(due, heartbeat_due) - now)
 
     def on_idle(self, now: float) -> None:
         """No frame came in time: run the own timer, or check the no-SYNC watchdog."""
@@ -250,11 +318,11 @@ class DriveNode:
                 self._own_tick(now)
                 self._next_own_tick += self.period
             return
-        if not self.started:
+        if not self.started or self.over:
             return
         # armed only while a force may be applied (as a CiA 402 drive's communication
-        # watchdog): the master's stop sequence sends no SYNC
-        if self.sm.force_enabled and self.watchdog.on_idle(now, self.last_sync_wall):
+        # watchdog): the master's stop sequence disables the drive first
+        if self.servo.force_enabled and self.watchdog.on_idle(now, self.last_sync_wall):
             self._trip()
         if self.watchdog.tripped:
             self.own_timer = True
@@ -262,39 +330,29 @@ class DriveNode:
             self._next_own_tick = self.last_sync_wall + self.period
             self.on_idle(now)
 
-    def on_frame(self, msg, now: float) -> None:
-        self.report.frames_in += 1
-        try:
-            if msg.arbitration_id == self.m_sync.frame_id:
-                counter = self.m_sync.decode(msg.data)[0]
-                if not self.own_timer:
-                    self.on_sync(counter, now)
-                else:  # the own timer steps the crane; a SYNC still gets the state reported
-                    self.counter = counter
-                    x, phi, _, _ = self.plant.outputs()
-                    self._send_tpdos(x, phi)
-            elif msg.arbitration_id == self.m_rpdo.frame_id:
-                self.on_rpdo(msg.data)
-        except FrameError as exc:  # a malformed frame is counted, not fatal
-            self.report.decode_errors += 1
-            self._event("frame_error", str(exc))
-
     def run(self, startup_timeout_s: float = 60.0) -> DriveReport:
         """Serves the bus until the master disables the drive after the run, the own timer
         reaches the scenario's end, or ``stop_event`` is set."""
         clock = self.clock
         started_wall = clock.now()
+        self.devices.power_on()
+        self.bus.own_ids = self.devices.own_ids
         try:
             while not self._finished():
-                msg = self.bus.recv(self._timeout(clock.now()))
+                now = clock.now()
+                heartbeat_due = self.devices.poll(now)
+                msg = self.bus.recv(self._timeout(now, heartbeat_due))
                 now = clock.now()
                 if msg is not None:
                     self.on_frame(msg, now)
+                    self.bus.own_ids = self.devices.own_ids
                 elif self.started:
                     self.on_idle(now)
                 elif now - started_wall > startup_timeout_s:
-                    self._event("timeout", f"no master on the bus for {startup_timeout_s} s")
+                    self._event("timeout", f"no master started the drive in "
+                                           f"{startup_timeout_s} s")
                     break
         finally:
             self.plant.close()
+        self.report.sdo_requests = sum(s.sdo_requests for s in self.devices.slaves)
         return self.report

@@ -1,7 +1,7 @@
 """What the drive and its encoders do to the signals, modelled once for MIL and HIL alike.
 
-- Encoders and frames carry integers: position in units of position_resolution_m, angle in
-  angle_resolution_rad, force in force_resolution_n. ``quantise`` is the same round-to-nearest
+- Encoders and frames carry integers: position in encoder increments, angle in measuring
+  units, force in per mille of the rated force. ``quantise`` is the same round-to-nearest
   the frame codec applies, so a MIL run and a lockstep HIL run see identical numbers.
 - The drive applies a target at the SYNC after it arrived: ``CommandDelay``.
 - The drive clips the applied force to +-force_limit_n.

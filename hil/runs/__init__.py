@@ -7,5 +7,6 @@
 - ``orchestrator``: ``crane-hil run``: bus set-up, processes or threads, progress, collection.
 
 May import everything below it: ``hil.errors``, ``hil.paths``, ``hil.cycle``, ``hil.plant``,
-``hil.config``, ``hil.bus``, ``hil.rundir``, ``hil.nodes``, ``hil.recording``.
+``hil.config``, ``hil.bus``, ``hil.canopen``, ``hil.rundir``, ``hil.nodes``,
+``hil.recording``.
 """

@@ -19,7 +19,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from controller import make_law
-from hil.bus.codec import FrameCodec
+from hil.canopen.network import load_network
 from hil.config.scenario import Scenario
 from hil.nodes.controller import ControllerNode
 from hil.nodes.drive import DriveNode
@@ -43,7 +43,7 @@ def assemble(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
     given (the two nodes of a run share one). Nothing runs until ``node.run()``."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {', '.join(ROLES)}, not {role!r}")
-    codec = FrameCodec.from_dbc()
+    network = load_network(scenario.network)
     rd = RunDir(out)
     law = make_law(scenario.controller) if role == "controller" else None
     schema = DRIVE if law is None else CONTROLLER.extended(law.adaptive_names)
@@ -51,16 +51,15 @@ def assemble(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
                     blueprint=role == "controller") if recording_id else None)
     try:
         if role == "drive":
-            node = DriveNode(scenario, fmu_path(), codec, bus, mode, clock=clock,
+            node = DriveNode(scenario, fmu_path(), network, bus, mode, clock=clock,
                              exit_on_disable=exit_on_disable, recorder=rec)
         else:
-            node = ControllerNode(scenario, codec, bus, mode, clock=clock, progress=progress,
+            node = ControllerNode(scenario, network, bus, mode, clock=clock, progress=progress,
                                   law=law, recorder=rec)
     except BaseException:
         if rec is not None:
             rec.close()
         raise
-    bus.own_ids = node.own_ids  # a node never reads its own frames back
     return node
 
 

@@ -1,10 +1,11 @@
 """Model-in-the-loop: the crane FMU and the controller in one process, one step per cycle.
 
 Cycle k, at t_k = k T:
-  1. read the plant state at t_k; quantise position and angle as the encoder frames do;
+  1. read the plant state at t_k; quantise position and angle to the units the frames carry
+     (an encoder increment, a measuring unit of the angle encoder);
   2. the law computes u[k] from them and the reference at t_k;
-  3. the drive applies, over [t_k, t_k+1), the command u[k - delay_cycles] quantised to the
-     frame's force resolution and clipped to the force limit;
+  3. the drive applies, over [t_k, t_k+1), the command u[k - delay_cycles] quantised to one
+     per mille of the rated force and clipped to the max torque (the force limit);
   4. the FMU advances by T with that force and the disturbances and payload at t_k.
 This is the timing a CiA 402 drive in a cyclic synchronous mode gives the CAN bench.
 
@@ -24,6 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from controller import make_law
+from hil.canopen.network import load_network
+from hil.canopen.od import scaling_of
 from hil.config.scenario import Scenario
 from hil.nodes.cia402 import ENABLE_OPERATION, SHUTDOWN, Cia402
 from hil.plant.disturbance import DisturbanceSignal
@@ -79,8 +82,11 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
     inputs = list(zip(eta_x.on_grid(n), eta_phi.on_grid(n),
                       [scenario.payload(k * period) for k in range(n)]))
     delay = CommandDelay(drive.delay_cycles)
-    pos_res, ang_res = drive.position_resolution_m, drive.angle_resolution_rad
-    force_res, limit = drive.force_resolution_n, drive.force_limit_n
+    # the units of the network's object dictionaries, as the master reads them back
+    units = scaling_of(load_network(scenario.network))
+    pos_res, ang_res = units.position_m_per_increment, units.angle_rad_per_unit
+    force_res = units.force_n_per_permille
+    limit = units.force_limit_permille(drive.force_limit_n) * force_res
     # One append per cycle; the law makes a new Sample every step, so keeping it is safe.
     rows, samples, adaptive = [], [], []
     append, keep_sample, keep_adaptive = rows.append, samples.append, adaptive.append

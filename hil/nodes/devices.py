@@ -1,0 +1,167 @@
+"""The two CANopen devices of the simulated plant on one bus: the servo drive and the
+encoder, with their frames dispatched and their PDOs sent.
+
+``Devices`` knows the COB-IDs as the object dictionaries hold them now (NMT 0x000, SYNC
+0x1005, each device's SDO server 0x600 + id, the servo's RPDOs) and the TPDOs to send on
+each SYNC, with a value getter per mapped object. It is rebuilt whenever a device changes
+its NMT state or the master writes an object (a PDO mapping or a unit may have changed).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from hil.canopen.network import Network
+from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling, import_od
+from hil.canopen.pdo import Pdo
+from hil.canopen.slave import OPERATIONAL
+from hil.nodes.encoder import RotaryEncoder
+from hil.nodes.servo import ServoDrive
+
+
+class Devices:
+    """``on_frame(cob_id, data, now)`` takes every frame that is not the node's own;
+    ``on_rpdo(pdo, values)`` and ``on_sync(counter, now)`` go to the drive node."""
+
+    def __init__(self, network: Network, bus, send: Callable[[int, bytes], None],
+                 event: Callable[[str, str], None], transitions: Callable,
+                 on_sync: Callable, on_rpdo: Callable):
+        self._send = send
+        self._on_sync, self._on_rpdo = on_sync, on_rpdo
+        (drive_name, drive), (enc_name, enc) = network.node("drive"), network.node("encoder")
+        self.servo = ServoDrive(drive_name, drive.node_id, import_od(network, drive), bus, send,
+                                event, transitions=transitions)
+        self.encoder = RotaryEncoder(enc_name, enc.node_id, import_od(network, enc), bus, send,
+                                     event)
+        self.slaves = (self.servo, self.encoder)
+        self.scaling: Scaling | None = None
+        self._dispatch: dict[int, Callable[[bytes, float], None]] = {}
+        self._tpdo_plan: list[tuple[Pdo, tuple[Callable[[], float], ...], int]] = []
+        self._event_plan: list[tuple[Pdo, tuple[Callable[[], float], ...], float, float]] = []
+        self._sync_count: dict[int, int] = {}
+        self._last_sent: dict[int, tuple[float, bytes]] = {}
+        self.own_ids: frozenset[int] = frozenset()
+        self.sync_id = 0x080
+        self.dirty = True
+
+    def power_on(self) -> None:
+        for s in self.slaves:
+            s.boot()
+        self.rebuild()
+
+    # -- frames ------------------------------------------------------------------------
+    def on_frame(self, cob_id: int, data: bytes, now: float) -> bool:
+        """False for a frame no device takes (the caller counts it)."""
+        handler = self._dispatch.get(cob_id)
+        if handler is None:
+            return False
+        handler(data, now)
+        return True
+
+    def _nmt(self, data: bytes, now: float) -> None:
+        if any([s.on_nmt(data) for s in self.slaves]):
+            self.rebuild()
+
+    def _sdo(self, slave) -> Callable[[bytes, float], None]:
+        def handle(data: bytes, now: float) -> None:
+            slave.on_sdo(data, now)
+            self.dirty = True  # the next SYNC rebuilds: an object may have changed
+        return handle
+
+    def _rpdo(self, pdo: Pdo) -> Callable[[bytes, float], None]:
+        decode, on_rpdo = pdo.codec.decode, self._on_rpdo
+
+        def handle(data: bytes, now: float) -> None:
+            on_rpdo(pdo, decode(data))  # a wrong length raises FrameError: counted
+        return handle
+
+    # -- configuration -----------------------------------------------------------------
+    def rebuild(self) -> None:
+        """Dispatch, TPDO plan, units and own COB-IDs from the objects as they are now."""
+        servo, enc = self.servo, self.encoder
+        for s in self.slaves:
+            if s.nmt_state == OPERATIONAL and self.dirty:
+                s.compile_pdos()
+        self.sync_id = servo.value(0x1005) & 0x7FF
+        dispatch = {0x000: self._nmt, self.sync_id: lambda data, now: self._on_sync(data, now)}
+        for s in self.slaves:
+            dispatch[s.sdo_cob_id] = self._sdo(s)
+        for cob_id, pdo in servo.rpdos.items():
+            dispatch[cob_id] = self._rpdo(pdo)
+        self._dispatch = dispatch
+        self.scaling = Scaling.from_objects(
+            {n: servo.value(i, s) for n, (i, s) in DRIVE_UNITS.items()},
+            {n: enc.value(i, s) for n, (i, s) in ENCODER_UNITS.items()})
+        getters = {servo: self._servo_getters(), enc: self._encoder_getters()}
+        plan = [(s, pdo, tuple(getters[s].get(v.index, self._stored(s, v))
+                               for v in pdo.variables)) for s in self.slaves for pdo in s.tpdos]
+        self._tpdo_plan = [(pdo, g, pdo.transmission) for _, pdo, g in plan
+                           if pdo.transmission <= 240]
+        # event-driven (254, 255): on a change of the data, at most every inhibit time
+        # (0x18xx:3, 100 us), and at least every event timer (0x18xx:5, ms)
+        self._event_plan = [(pdo, g, self._comm(s, pdo, 3) * 1e-4, self._comm(s, pdo, 5) * 1e-3)
+                            for s, pdo, g in plan if pdo.transmission > 240]
+        own = {0x700 + s.node_id for s in self.slaves} | {0x80 + s.node_id for s in self.slaves}
+        own |= {0x580 + s.node_id for s in self.slaves} | {p.cob_id for s in self.slaves
+                                                           for p in s.tpdos}
+        self.own_ids = frozenset(own)
+        self.dirty = False
+
+    @property
+    def event_driven(self) -> bool:
+        return bool(self._event_plan)
+
+    def _servo_getters(self) -> dict[int, Callable[[], float]]:
+        s = self.servo
+        return {0x6041: lambda: s.sm.statusword, 0x6064: lambda: s.position_increments,
+                0x6077: lambda: s.torque_permille, 0x6061: lambda: s.mode,
+                0x603F: lambda: s.error_code, 0x6071: lambda: s.target_permille,
+                0x2000: lambda: s.sync_counter}
+
+    def _encoder_getters(self) -> dict[int, Callable[[], float]]:
+        e = self.encoder
+        return {0x6004: e.position_value, 0x2000: lambda: e.sync_counter}
+
+    @staticmethod
+    def _comm(slave, pdo: Pdo, sub: int) -> int:
+        comm = 0x1800 + pdo.number - 1
+        return slave.value(comm, sub) if sub in slave.od[comm] else 0
+
+    @staticmethod
+    def _stored(slave, var) -> Callable[[], float]:
+        return lambda: slave.value(var.index, var.sub)
+
+    # -- cyclic ------------------------------------------------------------------------
+    def send_tpdos(self) -> None:
+        """The synchronous TPDOs due at this SYNC (transmission type n: every n-th SYNC,
+        0: every SYNC)."""
+        send = self._send
+        count = self._sync_count
+        for pdo, getters, every in self._tpdo_plan:
+            if every > 1:
+                c = count.get(pdo.cob_id, 0) + 1
+                count[pdo.cob_id] = c % every
+                if c % every:
+                    continue
+            send(pdo.cob_id, pdo.codec.encode(*[g() for g in getters]))
+
+    def send_event_tpdos(self, now: float) -> float:
+        """The event-driven TPDOs whose data changed or whose event timer ran out; returns
+        when the next event timer runs out (inf if none)."""
+        due = float("inf")
+        last = self._last_sent
+        for pdo, getters, inhibit, timer in self._event_plan:
+            data = pdo.codec.encode(*[g() for g in getters])
+            t, old = last.get(pdo.cob_id, (-float("inf"), None))
+            if (data != old and now - t >= inhibit) or (timer and now - t >= timer):
+                self._send(pdo.cob_id, data)
+                last[pdo.cob_id] = t = now, data
+                t = now
+            if timer:
+                due = min(due, t + timer)
+        return due
+
+    def poll(self, now: float) -> float:
+        """Heartbeats and event timers due now; returns when the next one is due."""
+        due = min(s.poll(now) for s in self.slaves)
+        return min(due, self.send_event_tpdos(now)) if self._event_plan else due

@@ -1,0 +1,135 @@
+"""The controller's view of the configured plant devices: which PDO carries what, in SI units.
+
+``PlantLink`` is built from what the master read back from the devices
+(``hil.canopen.master.Configured``): the drive's TPDO with the statusword 0x6041 and the
+position 0x6064, the encoder's TPDO with the position value 0x6004, the drive's RPDO with the
+controlword 0x6040 and the target torque 0x6071. Values are converted through the object
+dictionary's units (``Scaling``). A TPDO that also maps 0x2000 echoes the SYNC counter, which
+tells a stale TPDO from a fresh one.
+
+``Watch`` is the heartbeat and EMCY consumer: the time each node was last heard, its NMT
+state, and the EMCYs it sent.
+"""
+
+from __future__ import annotations
+
+import struct
+
+from hil.canopen.master import Configured, NodeLink
+from hil.canopen.pdo import Pdo
+from hil.errors import NodeError
+
+_EMCY = struct.Struct("<HB5s")
+NMT_STATE_NAMES = {0x00: "boot-up", 0x04: "STOPPED", 0x05: "OPERATIONAL",
+                   0x7F: "PRE-OPERATIONAL"}
+
+
+def _pdo_with(link: NodeLink, pdos: list[Pdo], index: int, what: str) -> Pdo:
+    for pdo in pdos:
+        if index in pdo.indices:
+            return pdo
+    raise NodeError(f"{link.name} (node {link.params.node_id}) maps 0x{index:04X} ({what}) "
+                    "in none of its PDOs: check the network file's mapping")
+
+
+class PlantLink:
+    def __init__(self, cfg: Configured, sync_overflow: int):
+        s = cfg.scaling
+        self.scaling = s
+        self.sync_overflow = sync_overflow
+        drive, enc = cfg.drive, cfg.encoder
+        self.tpdo = _pdo_with(drive, drive.tpdos, 0x6064, "position actual value")
+        self.enc = _pdo_with(enc, enc.tpdos, 0x6004, "position value")
+        self.rpdo = _pdo_with(drive, drive.rpdos, 0x6071, "target torque")
+        if 0x6041 not in self.tpdo.indices or 0x6040 not in self.rpdo.indices:
+            raise NodeError(f"{drive.name}: the statusword 0x6041 must share a TPDO with "
+                            "0x6064, and the controlword 0x6040 the RPDO with 0x6071")
+        self.tpdo_id, self.enc_id, self.rpdo_id = (self.tpdo.cob_id, self.enc.cob_id,
+                                                   self.rpdo.cob_id)
+        ti, ei = self.tpdo.indices, self.enc.indices
+        self._sw, self._pos = ti.index(0x6041), ti.index(0x6064)
+        self._angle = ei.index(0x6004)
+        self._tpdo_echo = ti.index(0x2000) if 0x2000 in ti else None
+        self._enc_echo = ei.index(0x2000) if 0x2000 in ei else None
+        self._rpdo_order = self.rpdo.indices
+        self.rpdo_encode = self.rpdo.codec.encode
+        self.tpdo_decode, self.enc_decode = self.tpdo.codec.decode, self.enc.codec.decode
+        self.m_per_inc = s.position_m_per_increment
+        self.n_per_pm = s.force_n_per_permille
+        self.nodes = {drive.params.node_id: drive, enc.params.node_id: enc}
+
+    @property
+    def checks_counter(self) -> bool:
+        return self._tpdo_echo is not None or self._enc_echo is not None
+
+    def sync_data(self, tick: int) -> bytes:
+        """The SYNC of a tick: its counter (CiA 301: 1..overflow) advances with every tick,
+        also the ones skipped, so the drive counts a skipped tick as a lost SYNC slot."""
+        return bytes(((tick % self.sync_overflow) + 1,)) if self.sync_overflow else b""
+
+    def counter(self, tick: int) -> int:
+        return (tick % self.sync_overflow) + 1 if self.sync_overflow else 0
+
+    def rpdo_data(self, controlword: int, force_n: float) -> bytes:
+        values = {0x6040: controlword, 0x6071: force_n / self.n_per_pm}
+        return self.rpdo_encode(*[values.get(i, 0) for i in self._rpdo_order])
+
+    def drive_values(self, data: bytes, counter: int) -> tuple[int, float, bool]:
+        """(statusword, x [m], fresh) of the drive's TPDO."""
+        v = self.tpdo_decode(data)
+        fresh = self._tpdo_echo is None or v[self._tpdo_echo] == counter
+        return v[self._sw], v[self._pos] * self.m_per_inc, fresh
+
+    def angle(self, data: bytes, counter: int) -> tuple[float, bool]:
+        """(phi [rad], fresh) of the encoder's TPDO."""
+        v = self.enc_decode(data)
+        fresh = self._enc_echo is None or v[self._enc_echo] == counter
+        return self.scaling.angle_rad(v[self._angle]), fresh
+
+
+class Watch:
+    """Heartbeat and EMCY consumer for the plant's nodes."""
+
+    def __init__(self, link: PlantLink, network, now: float, event):
+        self._event = event
+        master = network.master
+        self.names = {nid: n.name for nid, n in link.nodes.items()}
+        self.limits = {nid: n.params.heartbeat_producer * master.heartbeat_multiplier / 1000
+                       for nid, n in link.nodes.items()
+                       if master.heartbeat_consumer and n.params.heartbeat_producer}
+        self.last_seen = dict.fromkeys(self.limits, now)
+        self.state = dict.fromkeys(self.names, 0x05)
+        self._deadline = min((now + t for t in self.limits.values()), default=float("inf"))
+        self.emcy: list[tuple[int, int, int]] = []  # (node id, code, register)
+
+    def on_frame(self, cob_id: int, data: bytes, now: float) -> bool:
+        """Heartbeats and EMCYs of the plant's nodes; False for any other frame."""
+        nid = cob_id & 0x7F
+        if nid not in self.names:
+            return False
+        if cob_id & 0x780 == 0x700 and len(data) == 1:
+            if nid in self.last_seen:
+                self.last_seen[nid] = now
+                self._deadline = min(t + self.limits[i] for i, t in self.last_seen.items())
+            if data[0] != self.state[nid]:
+                self.state[nid] = data[0]
+                self._event("nmt", f"{self.names[nid]} reports "
+                                   f"{NMT_STATE_NAMES.get(data[0], hex(data[0]))}")
+            return True
+        if cob_id & 0x780 == 0x080 and len(data) == 8:
+            code, register, _ = _EMCY.unpack(data)
+            self.emcy.append((nid, code, register))
+            self._event("emcy", f"{self.names[nid]}: EMCY 0x{code:04X} (error register "
+                                f"0x{register:02X})" + (" error reset" if code == 0 else ""))
+            return True
+        return False
+
+    def check(self, now: float) -> None:
+        """Raises ``NodeError`` when a node's heartbeat is overdue (the consumer time)."""
+        if now <= self._deadline:
+            return
+        for nid, seen in self.last_seen.items():
+            if now - seen > self.limits[nid]:
+                raise NodeError(f"heartbeat of {self.names[nid]} (node {nid}) lost: none for "
+                                f"{(now - seen) * 1e3:.0f} ms (consumer time "
+                                f"{self.limits[nid] * 1e3:.0f} ms)")
