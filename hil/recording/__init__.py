@@ -4,7 +4,9 @@
   that sends the ring to a ``.rrd`` file in blocks;
 - ``layout``: which column goes to which entity, the default blueprint;
 - ``rrd``: sending blocks, recordings of finished runs, merging, reading back, the CLI env;
-- ``viewer``: ``crane-hil view``.
+- ``viewer``: ``crane-hil view``;
+- ``webproxy``: the local proxy that serves the web viewer page with a Content-Security-Policy,
+  so that the page reaches nothing but 127.0.0.1.
 
 May import: ``hil.errors``, ``hil.paths``, ``hil.rundir``; rerun-sdk, numpy.
 """
