@@ -166,9 +166,18 @@ def test_view_web_serves_on_loopback_only(tmp_path):
         for p in (port, port + 1):  # the web server and the gRPC server
             lines = [ln for ln in listening.splitlines() if f":{p} " in ln]
             assert lines and all("127.0.0.1:" in ln for ln in lines), (p, listening)
+        # every socket the view's processes listen on: the proxy, Rerun's web server behind
+        # it, the gRPC server
+        pids = group_pids(proc.pid)
+        ours = [ln.split()[3] for ln in subprocess.run(["ss", "-ltnpH"], capture_output=True,
+                                                       text=True).stdout.splitlines()
+                if any(f"pid={pid}," in ln for pid in pids)]
+        assert len(ours) == 3 and all(a.startswith("127.0.0.1:") for a in ours), ours
         with socket.create_connection(("127.0.0.1", port), timeout=5) as s:
             s.sendall(b"GET / HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n")
-            assert s.recv(12).startswith(b"HTTP/1.")
+            answer = s.recv(1 << 16)
+        assert answer.startswith(b"HTTP/1.1 200")
+        assert b"\r\nContent-Security-Policy: default-src 'self'; " in answer, answer[:2000]
     finally:
         os.killpg(proc.pid, 9)
         proc.wait()
@@ -176,6 +185,74 @@ def test_view_web_serves_on_loopback_only(tmp_path):
     left = [p for p in Path("/proc").glob("[0-9]*/cmdline")
             if str(tmp_path).encode() in _read(p)]
     assert not left, "the viewer left a process running"
+
+
+def test_view_web_stops_on_ctrl_c_and_leaves_nothing(tmp_path):
+    import signal
+    import socket
+    import time
+
+    from hil.plant.build import fmu_path
+
+    write_mil(tmp_path, run_mil(short("paper_fig3", 0.2), fmu_path()))
+    port = 19500 + os.getpid() % 400
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "view", str(tmp_path), "--web",
+                             "--port", str(port), "--grpc-port", str(port + 1)],
+                            cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, start_new_session=True)
+    try:
+        assert proc.stdout.readline().startswith(f"web viewer: http://127.0.0.1:{port}/")
+        assert len(group_pids(proc.pid)) >= 3  # us, the rerun wrapper, the rerun binary
+        # a browser tab still open: a kept-alive connection to the proxy, idle
+        tab = socket.create_connection(("127.0.0.1", port), timeout=10)
+        tab.sendall(b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+        assert tab.recv(12) == b"HTTP/1.1 200"
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+        assert proc.wait(timeout=20) == 0
+        tab.close()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, 9)
+            proc.wait()
+    deadline = time.monotonic() + 10
+    while group_pids(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not group_pids(proc.pid), "Ctrl-C left a process of the viewer running"
+    with pytest.raises(OSError):  # nobody listens on the viewer's port any more
+        socket.create_connection(("127.0.0.1", port), timeout=1).close()
+
+
+def test_view_web_says_in_one_line_which_port_is_taken(tmp_path):
+    import socket
+
+    from hil.plant.build import fmu_path
+
+    write_mil(tmp_path, run_mil(short("paper_fig3", 0.2), fmu_path()))
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        for flag, other, says in (("--port", "--grpc-port", f"127.0.0.1:{port}: "),
+                                  ("--grpc-port", "--port", "rerun exited with code 1")):
+            out = subprocess.run([sys.executable, "-m", "hil.cli", "view", str(tmp_path),
+                                  "--web", flag, str(port), other, "0"], cwd=ROOT,
+                                 capture_output=True, text=True, timeout=60)
+            assert out.returncode == 1 and out.stdout == "", (flag, out)
+            last = out.stderr.splitlines()[-1]
+            assert last.startswith("error: ") and says in last, (flag, out.stderr)
+    left = [p for p in Path("/proc").glob("[0-9]*/cmdline")
+            if str(tmp_path).encode() in _read(p)]
+    assert not left, "the viewer left a process running"
+
+
+def group_pids(pgid: int) -> list[int]:
+    """The live processes (not zombies) of process group ``pgid``."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        fields = _read(stat).rsplit(b")", 1)[-1].split()
+        if len(fields) > 2 and fields[0] != b"Z" and int(fields[2]) == pgid:
+            out.append(int(stat.parent.name))
+    return out
 
 
 def _read(path: Path) -> bytes:
