@@ -22,8 +22,9 @@ Two ways:
   that is the browser, not the page (the offline test keeps those on the machine too).
 
 WebGL runs on SwiftShader, Chromium's CPU renderer, so no GPU is needed; the viewer shows
-"Software rasterizer" and takes 10-20 s to come up. Chromium is driven over the DevTools
-protocol on a pipe (``--remote-debugging-pipe``: no port, no websocket client needed).
+"Software rasterizer" and takes 10-20 s to come up (30-100 s on a busy 2-core machine, hence
+a 120 s timeout). Chromium is driven over the DevTools protocol on a pipe
+(``--remote-debugging-pipe``: no port, no websocket client needed).
 
 Needs Debian's ``chromium`` (``.ci/install-browser.sh``); skipped without it.
 """
@@ -376,7 +377,7 @@ def open_view(run_dir: Path, tmp_path: Path, offline: bool) -> tuple[Rendered, P
         wait_listening(grpc_port, 30)
 
         net_log = tmp_path / "netlog.json"
-        shown = render(url, tmp_path, timeout=60, net_log=net_log, offline=offline)
+        shown = render(url, tmp_path, timeout=120, net_log=net_log, offline=offline)
         (tmp_path / "viewer.png").write_bytes(shown.png)
     finally:
         stop(view)
