@@ -1,0 +1,370 @@
+"""Fault injection on a node's bus: a wrapper with the ``recv``/``send`` of ``NodeBus``.
+
+``with_faults(bus, node, faults, now, on_event)`` returns ``bus`` itself when no frame fault
+applies to ``node`` (no cost at all), else a ``FaultyBus`` around it. The wrapper works the
+same on every transport: it only sees frames the node receives (``rx``) and sends (``tx``).
+
+Each frame that enters (from the bus in ``recv``, from the node in ``send``) goes once through
+the faults that select its ID and direction, at the node's time ``now()``: first silence and
+drop, which lose it, then the others in the order they are listed: delay and corrupt add to
+its delay, duplicate makes two copies, reorder holds it until the next frame of that
+direction has been delivered.
+
+Time is the node's: windows, delays and jitter are in units of ``now()``, so lockstep and
+real time select the same cycles. In real time ``now()`` must run with the wall clock (the
+node's time since its t0, not a value updated once per cycle): ``recv`` waits for a held frame
+as many wall seconds as ``now()`` still has to go. A held received frame is delivered by the
+node's next ``recv`` once due; a held sent frame by a thread of the wrapper (started with the
+first one), so the node need not call the bus again. In lockstep ``now()`` only moves when
+the node moves on, so a node that blocks for a frame delayed beyond its cycle waits until
+its own timeout.
+
+Every injected fault is counted in ``counts[(kind, can_id)]`` and reported to ``on_event(wall,
+t, kind, text)`` with kind ``fault_<kind>``: one event per dropped, duplicated, reordered or
+corrupted frame; one when a delay or silence window starts acting and one when it ends.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+import random
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Callable, Sequence
+
+from hil.config.faults import (FAULT_KINDS, FRAME_FAULTS, PROCESS_FAULTS,  # noqa: F401
+                               RETRANSMISSION_S, Babble, Corrupt, Delay, Drop, Duplicate,
+                               Kill, Pause, Reorder, Silence, kind_name, parse_fault)
+
+EventSink = Callable[[float, float, str, str], None]  # (wall, t, kind, text)
+DIRECTIONS = ("rx", "tx")
+LOSSES = ("silence", "drop")  # act first: a lost frame gets no other fault
+MIN_WAIT_S = 10e-6  # shortest wait for a held frame (in lockstep now() stands still)
+
+
+def frame_faults_for(node: str, faults: Sequence) -> list:
+    """The frame faults among ``faults`` that act on ``node`` (babble and process faults are
+    run by the orchestrator, not by a node's bus)."""
+    return [f for f in faults if isinstance(f, FRAME_FAULTS) and f.node in (node, "both")]
+
+
+def with_faults(bus, node: str, faults: Sequence, now: Callable[[], float],
+                on_event: EventSink | None = None):
+    """``bus`` itself if no frame fault acts on ``node``, else a ``FaultyBus`` around it."""
+    if not frame_faults_for(node, faults):
+        return bus
+    return FaultyBus(bus, node, faults, now, on_event)
+
+
+class _Injector:
+    """One fault spec in one direction of one node, with its own random stream."""
+
+    __slots__ = ("spec", "kind", "ids", "start", "end", "rng", "p", "burst_left",
+                 "keep_order", "last_due", "active", "hits", "window")
+
+    def __init__(self, spec, seed_text: str):
+        self.spec = spec
+        self.kind = kind_name(spec)
+        self.ids = frozenset(spec.ids)
+        self.start = spec.start_s
+        self.end = math.inf if spec.end_s is None else spec.end_s
+        self.rng = random.Random(seed_text)
+        self.p = getattr(spec, "probability", 1.0)
+        self.burst_left = 0
+        self.keep_order = isinstance(spec, Delay) and spec.keep_order
+        self.last_due = -math.inf
+        self.active = False  # delay and silence: the window has started acting
+        self.hits = 0        # ... and frames it acted on since
+        self.window = isinstance(spec, Delay | Silence)
+
+    def selects(self, can_id: int) -> bool:
+        return not self.ids or can_id in self.ids
+
+    def fires(self) -> bool:
+        p = self.p
+        return p >= 1.0 or (p > 0.0 and self.rng.random() < p)
+
+
+class FaultyBus:
+    """``recv``/``send`` of ``bus`` with the frame faults of ``faults`` that act on ``node``.
+
+    node: ``drive`` or ``controller``; now: the node's time [s]; on_event: (wall, t, kind,
+    text) per injected fault; wall: the clock of ``recv`` timeouts [s].
+    ``shutdown()`` ends the windows still open and shuts ``bus`` down.
+    """
+
+    def __init__(self, bus, node: str, faults: Sequence, now: Callable[[], float],
+                 on_event: EventSink | None = None,
+                 wall: Callable[[], float] = time.monotonic):
+        self.inner = bus
+        self.node = node
+        self.now = now
+        self.wall = wall
+        self.on_event = on_event
+        self.counts: Counter = Counter()
+        self._injectors: dict[str, list[_Injector]] = {d: [] for d in DIRECTIONS}
+        for index, spec in enumerate(faults):
+            if not isinstance(spec, FRAME_FAULTS) or spec.node not in (node, "both"):
+                continue
+            for d in DIRECTIONS:
+                if spec.direction in (d, "both"):
+                    self._injectors[d].append(_Injector(spec, f"{spec.seed}:{node}:{d}:{index}"))
+        self._chains: dict[str, dict[int, tuple[_Injector, ...]]] = {d: {} for d in DIRECTIONS}
+        self._seq = itertools.count()
+        self._recv = bus.recv
+        self._send = bus.send
+        self._rx_ready: deque = deque()
+        self._rx_heap: list = []  # (due, seq, msg)
+        self._rx_reordered: list = []  # (due, msg) held until the next delivery
+        self._tx_heap: list = []
+        self._tx_reordered: list = []
+        self._tx_cond = threading.Condition()
+        self._tx_thread: threading.Thread | None = None
+        self._closed = False
+
+    def __getattr__(self, name: str):  # cfg, own_ids, bus, ...: those of the wrapped bus
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+    # -- the faults ------------------------------------------------------------------------
+    def _chain(self, direction: str, can_id: int) -> tuple[_Injector, ...]:
+        chain = tuple(sorted((f for f in self._injectors[direction] if f.selects(can_id)),
+                             key=lambda f: f.kind not in LOSSES))  # stable: else as listed
+        self._chains[direction][can_id] = chain
+        return chain
+
+    def _event(self, t: float, kind: str, text: str) -> None:
+        if self.on_event is not None:
+            self.on_event(self.wall(), t, f"fault_{kind}", text)
+
+    def _hit(self, f: _Injector, msg, direction: str, t: float, text: str | None) -> None:
+        self.counts[(f.kind, msg.arbitration_id)] += 1
+        if f.window:
+            f.hits += 1
+            if not f.active:
+                f.active = True
+                self._event(t, f.kind, f"{f.kind} starts on {self._what(f, direction)}: "
+                            f"{self._describe(f.spec)}")
+        else:
+            self._event(t, f.kind, f"0x{msg.arbitration_id:03x} ({direction}): {text}")
+
+    def _end_window(self, f: _Injector, direction: str, t: float) -> None:
+        f.active = False
+        self._event(t, f.kind, f"{f.kind} ends on {self._what(f, direction)}: "
+                    f"{f.hits} frame(s)")
+        f.hits = 0
+
+    @staticmethod
+    def _what(f: _Injector, direction: str) -> str:
+        ids = "+".join(f"0x{i:03x}" for i in sorted(f.ids)) if f.ids else "every ID"
+        return f"{ids} ({direction})"
+
+    @staticmethod
+    def _describe(spec) -> str:
+        if isinstance(spec, Delay):
+            return (f"{spec.delay_s * 1e3:g} ms + up to {spec.jitter_s * 1e3:g} ms"
+                    + (", in order" if spec.keep_order else ""))
+        return "nothing passes"
+
+    def _apply(self, msg, direction: str, chain: tuple[_Injector, ...]):
+        """(t, copies, delay, hold, ordered) for ``msg``, or None when it is lost."""
+        t = self.now()
+        copies, delay, hold, ordered = 1, 0.0, False, None
+        for f in chain:
+            if f.keep_order:  # order is kept also after the window, while frames are held
+                ordered = [f] if ordered is None else [*ordered, f]
+            if not f.start <= t < f.end:
+                if f.active and t >= f.end:
+                    self._end_window(f, direction, t)
+                continue
+            kind = f.kind
+            if kind == "drop":
+                if f.burst_left > 0:
+                    f.burst_left -= 1
+                    self._hit(f, msg, direction, t, "dropped (burst)")
+                    return None
+                if f.fires():
+                    f.burst_left = f.spec.burst - 1
+                    self._hit(f, msg, direction, t, "dropped")
+                    return None
+            elif kind == "delay":
+                spec = f.spec
+                d = spec.delay_s + (f.rng.random() * spec.jitter_s if spec.jitter_s else 0.0)
+                delay += d
+                self._hit(f, msg, direction, t, None)
+            elif kind == "silence":
+                self._hit(f, msg, direction, t, None)
+                return None
+            elif f.fires():
+                if kind == "corrupt":
+                    delay += f.spec.retransmission_s
+                    self._hit(f, msg, direction, t, "error frame, retransmitted "
+                              f"{f.spec.retransmission_s * 1e6:.0f} us later")
+                elif kind == "duplicate":
+                    copies += 1
+                    self._hit(f, msg, direction, t, "duplicated")
+                else:  # reorder
+                    hold = True
+                    self._hit(f, msg, direction, t, "held behind the next frame")
+        return t, copies, delay, hold, ordered
+
+    def _enter(self, msg, direction: str, chain, heap: list, reordered: list):
+        """Runs ``msg`` through ``chain``: how many copies to deliver now (0 when lost or
+        held); held copies go to ``heap`` (delayed) or ``reordered``."""
+        out = self._apply(msg, direction, chain)
+        if out is None:
+            return 0
+        t, copies, delay, hold, ordered = out
+        due = t + delay
+        if ordered is not None:
+            due = max(due, *(f.last_due for f in ordered))
+            for f in ordered:
+                f.last_due = due
+        if hold:
+            reordered.extend([(due, msg)] * copies)
+            return 0
+        if due <= t:
+            return copies
+        for _ in range(copies):
+            heapq.heappush(heap, (due, next(self._seq), msg))
+        return 0
+
+    # -- receiving -------------------------------------------------------------------------
+    def recv(self, timeout: float | None = None):
+        """The next frame for the node after the faults, or None after ``timeout`` s."""
+        ready, heap, wall = self._rx_ready, self._rx_heap, self.wall
+        deadline = None if timeout is None else wall() + timeout
+        timed_out = False
+        while True:
+            if ready:
+                return self._delivered_rx(ready.popleft())
+            if heap:
+                early = heap[0][0] - self.now()
+                if early <= 0:
+                    return self._delivered_rx(heapq.heappop(heap)[2])
+            wait = None
+            if deadline is not None:
+                wait = deadline - wall()
+                if wait <= 0:
+                    if timed_out:
+                        return None
+                    wait = 0.0
+            if heap:
+                early = max(early, MIN_WAIT_S)
+                wait = early if wait is None else min(wait, early)
+            msg = self._recv(wait)
+            if msg is None:
+                timed_out = True
+                continue
+            timed_out = False
+            chain = self._chains["rx"].get(msg.arbitration_id)
+            if chain is None:
+                chain = self._chain("rx", msg.arbitration_id)
+            if not chain:
+                return self._delivered_rx(msg)
+            n = self._enter(msg, "rx", chain, heap, self._rx_reordered)
+            if n:
+                ready.extend([msg] * (n - 1))
+                return self._delivered_rx(msg)
+
+    def _delivered_rx(self, msg):
+        if self._rx_reordered:  # held frames come right after this one (and its duplicate)
+            now = self.now()
+            for due, held in self._rx_reordered:
+                if due <= now:
+                    self._rx_ready.append(held)
+                else:
+                    heapq.heappush(self._rx_heap, (due, next(self._seq), held))
+            self._rx_reordered.clear()
+        return msg
+
+    # -- sending ---------------------------------------------------------------------------
+    def send(self, msg, timeout: float | None = None) -> None:
+        """Sends ``msg`` through the faults: now, later, twice, or not at all."""
+        chain = self._chains["tx"].get(msg.arbitration_id)
+        if chain is None:
+            chain = self._chain("tx", msg.arbitration_id)
+        with self._tx_cond:
+            if self._tx_heap:
+                self._release_tx_due()
+            if not chain:
+                self._sent(msg)
+                return
+            n = self._enter(msg, "tx", chain, self._tx_heap, self._tx_reordered)
+            if n:
+                self._sent(msg, n)
+            if self._tx_heap:
+                self._tx_cond.notify()
+                if self._tx_thread is None:
+                    self._tx_thread = threading.Thread(target=self._tx_worker, daemon=True,
+                                                       name=f"faults-tx-{self.node}")
+                    self._tx_thread.start()
+
+    def _sent(self, msg, copies: int = 1) -> None:
+        for _ in range(copies):
+            self._send(msg)
+        if self._tx_reordered:  # held frames go right after this one (and its duplicate)
+            held = self._tx_reordered[:]
+            self._tx_reordered.clear()
+            now = self.now()
+            for due, h in held:
+                if due <= now:
+                    self._sent(h)
+                else:
+                    heapq.heappush(self._tx_heap, (due, next(self._seq), h))
+
+    def _release_tx_due(self) -> float | None:
+        """Sends the held frames that are due; returns how long until the next one."""
+        heap = self._tx_heap
+        while heap:
+            early = heap[0][0] - self.now()
+            if early > 0:
+                return early
+            self._sent(heapq.heappop(heap)[2])
+        return None
+
+    def _tx_worker(self) -> None:
+        import can
+
+        with self._tx_cond:
+            while not self._closed:
+                try:
+                    early = self._release_tx_due()
+                except (OSError, can.CanError):
+                    return  # the bus went away under us: the node sees that on its own send
+                self._tx_cond.wait(None if early is None else max(early, MIN_WAIT_S))
+
+    # -- the end ---------------------------------------------------------------------------
+    def counts_by_kind(self) -> dict[str, int]:
+        """Injected faults per kind (corrupt: error frames)."""
+        out: Counter = Counter()
+        for (kind, _), n in self.counts.items():
+            out[kind] += n
+        return dict(out)
+
+    def close(self) -> None:
+        """Stops the sending thread (held frames are dropped) and ends the open windows."""
+        with self._tx_cond:
+            self._closed = True
+            self._tx_cond.notify()
+        if self._tx_thread is not None:
+            self._tx_thread.join(timeout=1.0)
+        t = self.now()
+        for d in DIRECTIONS:
+            for f in self._injectors[d]:
+                if f.active:
+                    self._end_window(f, d, t)
+
+    def shutdown(self) -> None:
+        self.close()
+        self.inner.shutdown()
+
+    def __enter__(self) -> FaultyBus:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.shutdown()
