@@ -1,0 +1,404 @@
+"""Fault injection, unit level: the specs (YAML and ``--fault``), the bus wrapper on a fake
+bus with a fake node time, and the process faults on a real child process."""
+
+import math
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import can
+import pytest
+import yaml
+
+from hil.bus.faults import (FAULT_KINDS, RETRANSMISSION_S, Babble, Corrupt, Delay, Drop,
+                            Duplicate, FaultyBus, Kill, Pause, Reorder, Silence, parse_fault,
+                            with_faults)
+from hil.bus.process_faults import ProcessFaults
+from hil.config.loader import dump_yaml, load_dataclass, load_yaml, variant_list
+from hil.errors import ConfigError
+
+from fakebus import FakeBus
+
+TPDO, ENC, RPDO, SYNC = 0x181, 0x182, 0x201, 0x080
+
+
+@dataclass(frozen=True)
+class WithFaults:  # the scenario's ``faults:`` key, as the lead will add it
+    faults: tuple = variant_list(FAULT_KINDS)
+
+
+class Now:
+    """The node's time, moved by the test."""
+
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def frame(can_id: int, i: int = 0) -> can.Message:
+    return can.Message(arbitration_id=can_id, data=i.to_bytes(2, "little"),
+                       is_extended_id=False)
+
+
+def index(msg: can.Message) -> int:
+    return int.from_bytes(msg.data[:2], "little")
+
+
+def drain(bus) -> list[can.Message]:
+    out = []
+    while (msg := bus.recv(0.0)) is not None:
+        out.append(msg)
+    return out
+
+
+def wrapped(*faults, node="controller"):
+    fake, now, events = FakeBus(), Now(), []
+    bus = FaultyBus(fake, node, faults, now, lambda *e: events.append(e))
+    return bus, fake, now, events
+
+
+# -- specs ---------------------------------------------------------------------------------
+
+YAML = """
+faults:
+  - {kind: drop, ids: [0x181], direction: rx, node: controller, probability: 0.01, burst: 2}
+  - {kind: delay, ids: [0x181, 0x182], delay_s: 0.002, jitter_s: 0.001, keep_order: true}
+  - {kind: duplicate, probability: 0.5, start_s: 1, end_s: 2}
+  - {kind: reorder, ids: [0x201], direction: tx, node: controller}
+  - {kind: corrupt, probability: 0.001, seed: 7}
+  - {kind: silence, node: drive, start_s: 3, end_s: 3.5}
+  - {kind: babble, id: 0x000, rate_hz: 2000, dlc: 2, data: [0xde, 0xad], end_s: 1}
+  - {kind: kill, process: controller, at_s: 4}
+  - {kind: pause, process: drive, at_s: 2, duration_s: 0.05}
+"""
+
+SAME_AS_CLI = [
+    "drop:ids=0x181,direction=rx,node=controller,probability=0.01,burst=2",
+    "delay:ids=0x181+386,delay_s=0.002,jitter_s=0.001,keep_order=true",
+    "duplicate:probability=0.5,start_s=1,end_s=2",
+    "reorder:ids=0x201,direction=tx,node=controller",
+    "corrupt:probability=0.001,seed=7",
+    "silence:node=drive,start_s=3,end_s=3.5",
+    "babble:id=0x000,rate_hz=2000,dlc=2,data=0xde+0xad,end_s=1",
+    "kill:process=controller,at_s=4",
+    "pause:process=drive,at_s=2,duration_s=0.05",
+]
+
+
+def test_yaml_and_command_line_give_the_same_specs(tmp_path):
+    loaded = load_dataclass(WithFaults, yaml.safe_load(YAML)).faults
+    assert loaded == tuple(parse_fault(text) for text in SAME_AS_CLI)
+    assert loaded[0] == Drop(ids=(0x181,), direction="rx", node="controller",
+                             probability=0.01, burst=2)
+    assert [type(f) for f in loaded] == list(FAULT_KINDS.values())
+    dump_yaml(WithFaults(loaded), tmp_path / "faults.yaml")  # scenario.yaml of a run
+    assert load_yaml(WithFaults, tmp_path / "faults.yaml").faults == loaded
+
+
+def test_defaults():
+    assert Drop() == Drop(ids=(), direction="rx", node="both", start_s=0.0, end_s=None,
+                          seed=0, probability=1.0, burst=1)
+    assert Silence().direction == "both"
+    assert Corrupt().retransmission_s == RETRANSMISSION_S == pytest.approx(158e-6)
+    assert parse_fault("silence") == Silence()
+
+
+def test_yaml_problems_name_their_path():
+    bad = {"faults": [{"kind": "drop", "prob": 0.1}, {"kind": "delay"},
+                      {"kind": "drop", "probability": 1.5, "ids": [0x800]},
+                      {"kind": "silence", "start_s": 2, "end_s": 1},
+                      {"kind": "babble", "dlc": 2, "data": [1, 2, 300]},
+                      {"kind": "jam"}]}
+    with pytest.raises(ConfigError) as info:
+        load_dataclass(WithFaults, bad, "s.yaml")
+    expected = ["faults[0].prob: unknown key (expected one of: ids, direction, node, start_s, "
+                "end_s, seed, probability, burst)",
+                "faults[1].delay_s or jitter_s must be > 0",
+                "faults[2].ids (=0x800) must be standard 11-bit IDs",
+                "faults[2].probability (=1.5) must be <= 1",
+                "faults[3].end_s (=1.0) must be > start_s (=2.0)",
+                "faults[4].data (3 bytes) must have dlc (=2) bytes",
+                "faults[4].data (=[1, 2, 300]) must be bytes",
+                "faults[5].kind (='jam') must be one of drop, delay"]
+    problems = info.value.problems
+    for e in expected:
+        assert any(p.startswith(e) for p in problems), (e, problems)
+    assert len(problems) == len(expected)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("jam:ids=1", "unknown fault kind 'jam' (expected one of: drop, delay, duplicate, "
+                  "reorder, corrupt, silence, babble, kill, pause)"),
+    ("drop:prob=0.1", "unknown key 'prob' (expected one of: ids, direction, node, start_s, "
+                      "end_s, seed, probability, burst)"),
+    ("drop:probability=lots", "probability (='lots') must be a number"),
+    ("drop:ids=0x181+x", "ids (='0x181+x') must be integers joined by + (hex 0x.. or decimal)"),
+    ("drop:burst=2.5", "burst (='2.5') must be an integer (hex 0x.. or decimal)"),
+    ("delay:delay_s=1,keep_order=maybe", "keep_order (='maybe') must be true or false"),
+    ("drop:burst", "'burst' needs a value (burst=...)"),
+    ("drop:burst=2,burst=3", "burst given twice"),
+    ("drop:direction=up", "direction (='up') must be one of rx, tx, both"),
+    ("pause:process=logger,duration_s=0", "duration_s (=0.0) must be > 0"),
+])
+def test_command_line_errors_are_one_line_naming_the_key(text, message):
+    with pytest.raises(ConfigError) as info:
+        parse_fault(text)
+    assert str(info.value) == f"--fault {text!r}: {message}"
+    assert "\n" not in str(info.value)
+
+
+def test_command_line_numbers_are_hex_or_decimal():
+    assert parse_fault("drop:ids=385+0x182+0X201").ids == (0x181, 0x182, 0x201)
+    assert parse_fault("babble:id=0x7ff,data=none").data is None
+    assert parse_fault("delay:delay_s=1e-3,end_s=none").end_s is None
+
+
+# -- the wrapper ---------------------------------------------------------------------------
+
+
+def test_no_fault_for_the_node_means_no_wrapper():
+    bus = FakeBus()
+    assert with_faults(bus, "controller", [], Now()) is bus
+    others = [Drop(node="drive"), Babble(), Kill(), Pause()]
+    assert with_faults(bus, "controller", others, Now()) is bus
+    assert isinstance(with_faults(bus, "drive", others, Now()), FaultyBus)
+
+
+def test_drop_selects_id_direction_node_and_window():
+    bus, fake, now, events = wrapped(
+        Drop(ids=(TPDO,), start_s=1.0, end_s=2.0),             # rx, both nodes
+        Drop(ids=(RPDO,), direction="tx", node="controller"),
+        Drop(ids=(SYNC,), node="drive", direction="both"))
+    for t in (0.5, 1.0, 1.5, 2.0):
+        now.t = t
+        fake.inbox.extend([frame(TPDO), frame(ENC), frame(SYNC)])
+        bus.send(frame(RPDO))
+        bus.send(frame(SYNC))
+        got = [m.arbitration_id for m in drain(bus)]
+        assert got == ([ENC, SYNC] if 1.0 <= t < 2.0 else [TPDO, ENC, SYNC]), t
+    assert [m.arbitration_id for m in fake.sent] == [SYNC] * 4
+    assert bus.counts == {("drop", TPDO): 2, ("drop", RPDO): 4}
+    assert bus.counts_by_kind() == {"drop": 6}
+    assert len(events) == 6 and all(e[2] == "fault_drop" for e in events)
+    wall, t, kind, text = events[0]
+    assert (t, kind, text) == (0.5, "fault_drop", "0x201 (tx): dropped")
+    assert isinstance(wall, float)
+
+
+def test_one_percent_drop_over_20000_frames_and_its_seed():
+    def dropped(seed, node="controller"):
+        bus, fake, _, _ = wrapped(Drop(ids=(TPDO,), probability=0.01, seed=seed), node=node)
+        fake.inbox.extend(frame(TPDO, i % 65536) for i in range(20000))
+        got = {index(m) for m in drain(bus)}
+        assert bus.counts[("drop", TPDO)] == 20000 - len(got)
+        return set(range(20000)) - got
+
+    n, p = 20000, 0.01
+    sigma = math.sqrt(n * p * (1 - p))  # 14.1
+    first = dropped(0)
+    assert abs(len(first) - n * p) < 4 * sigma, len(first)
+    assert dropped(0) == first  # the same scenario, the same faults
+    assert dropped(1) != first and dropped(0, node="drive") != first
+
+
+def test_a_burst_drops_frames_in_a_row():
+    bus, fake, _, _ = wrapped(Drop(probability=0.02, burst=4))
+    fake.inbox.extend(frame(TPDO, i) for i in range(5000))
+    lost = sorted(set(range(5000)) - {index(m) for m in drain(bus)})
+    runs, start = [], lost[0]
+    for a, b in zip(lost, lost[1:] + [None]):
+        if b != a + 1:
+            runs.append(a - start + 1)
+            start = b
+    assert len(runs) > 10 and all(r % 4 == 0 for r in runs[:-1]), runs
+
+
+def test_delay_holds_a_frame_and_lets_the_others_pass():
+    bus, fake, now, events = wrapped(Delay(ids=(TPDO,), delay_s=0.005, end_s=1.0))
+    fake.inbox.extend([frame(TPDO, 1), frame(ENC, 2)])
+    assert [index(m) for m in drain(bus)] == [2]
+    now.t = 0.004
+    assert drain(bus) == []
+    now.t = 0.005
+    assert [index(m) for m in drain(bus)] == [1]
+    now.t = 1.0  # the window is over: the next frame passes, and the window's end is told
+    fake.inbox.append(frame(TPDO, 3))
+    assert [index(m) for m in drain(bus)] == [3]
+    assert bus.counts == {("delay", TPDO): 1}
+    assert [(e[1], e[3]) for e in events] == [
+        (0.0, "delay starts on 0x181 (rx): 5 ms + up to 0 ms"),
+        (1.0, "delay ends on 0x181 (rx): 1 frame(s)")]
+
+
+def test_jitter_reorders_unless_keep_order():
+    def order(keep_order):
+        bus, fake, now, _ = wrapped(Delay(delay_s=0.001, jitter_s=0.004, keep_order=keep_order))
+        out = []
+        for i in range(200):
+            now.t = i * 1e-3
+            fake.inbox.append(frame(TPDO, i))
+            out += [index(m) for m in drain(bus)]
+        now.t = 1.0
+        return out + [index(m) for m in drain(bus)]
+
+    assert sorted(order(False)) == list(range(200)) and order(False) != list(range(200))
+    assert order(True) == list(range(200))
+
+
+def test_keep_order_blocks_frames_behind_a_delayed_one_after_the_window():
+    bus, fake, now, _ = wrapped(Delay(ids=(TPDO,), delay_s=0.01, end_s=0.001, keep_order=True))
+    fake.inbox.append(frame(TPDO, 1))
+    assert drain(bus) == []
+    now.t = 0.002  # after the window: not delayed itself, but not before frame 1 either
+    fake.inbox.extend([frame(TPDO, 2), frame(ENC, 3)])
+    assert [index(m) for m in drain(bus)] == [3]
+    now.t = 0.01
+    assert [index(m) for m in drain(bus)] == [1, 2]
+    assert bus.counts == {("delay", TPDO): 1}
+
+
+def test_duplicate_reorder_corrupt_and_silence_on_receive():
+    bus, fake, now, events = wrapped(
+        Duplicate(ids=(ENC,)), Reorder(ids=(TPDO,)), Corrupt(ids=(SYNC,)),
+        Silence(start_s=1.0, end_s=2.0))
+    fake.inbox.extend([frame(TPDO, 1), frame(ENC, 2), frame(SYNC, 3), frame(RPDO, 4)])
+    # 2 comes twice, 1 is held behind it, 3 is 158 us late
+    assert [index(m) for m in drain(bus)] == [2, 2, 1, 4]
+    now.t = RETRANSMISSION_S
+    assert [index(m) for m in drain(bus)] == [3]
+    now.t = 1.5
+    fake.inbox.extend([frame(TPDO, 5), frame(ENC, 6)])
+    bus.send(frame(RPDO, 7))
+    assert drain(bus) == [] and fake.sent == []
+    now.t = 2.0
+    bus.close()
+    assert bus.counts == {("duplicate", ENC): 1, ("reorder", TPDO): 1, ("corrupt", SYNC): 1,
+                          ("silence", TPDO): 1, ("silence", ENC): 1, ("silence", RPDO): 1}
+    texts = [e[3] for e in events]
+    assert "0x080 (rx): error frame, retransmitted 158 us later" in texts
+    assert texts[-4:] == ["silence starts on every ID (tx): nothing passes",  # the send
+                          "silence starts on every ID (rx): nothing passes",
+                          "silence ends on every ID (rx): 2 frame(s)",  # told by close()
+                          "silence ends on every ID (tx): 1 frame(s)"]
+
+
+def test_reorder_on_send_swaps_with_the_next_frame():
+    bus, fake, _, _ = wrapped(Reorder(ids=(RPDO,), direction="tx"))
+    bus.send(frame(RPDO, 1))
+    assert fake.sent == []
+    bus.send(frame(SYNC, 2))
+    assert [index(m) for m in fake.sent] == [2, 1]
+
+
+def test_a_delayed_send_goes_out_from_the_wrappers_thread():
+    bus, fake, now, _ = wrapped(Delay(ids=(RPDO,), direction="tx", delay_s=0.002),
+                                Duplicate(ids=(SYNC,), direction="tx"))
+    try:
+        bus.send(frame(RPDO, 1))
+        bus.send(frame(SYNC, 2))
+        assert [index(m) for m in fake.sent] == [2, 2]
+        time.sleep(0.05)
+        assert len(fake.sent) == 2  # the node's time has not moved
+        now.t = 0.002  # the node does not call the bus again: the thread sends it
+        deadline = time.monotonic() + 2.0
+        while len(fake.sent) < 3 and time.monotonic() < deadline:
+            time.sleep(0.001)
+        assert [index(m) for m in fake.sent] == [2, 2, 1]
+    finally:
+        bus.close()
+    assert not bus._tx_thread.is_alive()
+
+
+def test_recv_waits_for_a_delayed_frame_in_real_time():
+    fake, t0 = FakeBus(), time.monotonic()
+    bus = FaultyBus(fake, "drive", [Delay(delay_s=0.02)], lambda: time.monotonic() - t0)
+    fake.inbox.append(frame(RPDO, 1))
+    assert bus.recv(0.0) is None
+    msg = bus.recv(1.0)
+    waited = time.monotonic() - t0
+    assert index(msg) == 1 and 0.02 <= waited < 0.5
+    start = time.monotonic()
+    assert bus.recv(0.03) is None and 0.03 <= time.monotonic() - start < 0.5
+
+
+def test_the_wrapper_is_the_bus_for_everything_else():
+    class Inner(FakeBus):
+        cfg, own_ids, down = "virtual:x", frozenset({RPDO}), False
+
+        def shutdown(self):
+            self.down = True
+
+    inner = Inner()
+    with FaultyBus(inner, "drive", [Drop()], Now()) as bus:
+        assert bus.cfg == "virtual:x" and bus.own_ids == {RPDO}
+    assert inner.down
+
+
+# -- process faults ------------------------------------------------------------------------
+
+
+def _state(pid: int) -> str:
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+
+
+def test_pause_stops_and_continues_then_kill():
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    events, t0 = [], time.monotonic()
+    faults = [Pause(process="drive", at_s=0.1, duration_s=0.3), Kill(process="drive", at_s=0.6),
+              Kill(process="controller", at_s=0.0)]
+    try:
+        with ProcessFaults("drive", proc, faults, lambda: time.monotonic() - t0,
+                           lambda *e: events.append(e)) as pf:
+            time.sleep(0.25)
+            assert _state(proc.pid) == "T"
+            time.sleep(0.25)
+            assert _state(proc.pid) in "SR"
+            assert proc.wait(timeout=5) == -9
+        assert [name for _, name in pf.sent] == ["SIGSTOP", "SIGCONT", "SIGKILL"]
+        times = [t for t, _ in pf.sent]
+        assert times[0] >= 0.1 and times[1] >= 0.4 and times[2] >= 0.6
+        assert [e[2] for e in events] == ["fault_pause", "fault_pause", "fault_kill"]
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_stop_never_leaves_a_process_stopped():
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    t0 = time.monotonic()
+    try:
+        pf = ProcessFaults("logger", proc, [Pause(process="logger", at_s=0.0, duration_s=60)],
+                           lambda: time.monotonic() - t0).start()
+        time.sleep(0.1)
+        assert _state(proc.pid) == "T"
+        pf.stop()
+        assert _state(proc.pid) in "SR"
+        assert [name for _, name in pf.sent] == ["SIGSTOP", "SIGCONT"]
+        assert not ProcessFaults("drive", proc, [Kill(process="logger")], time.monotonic)
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+# -- the babbler (its rate on a real bus: test_faults_bus.py) --------------------------------
+
+
+def test_babbler_keeps_to_its_window_with_fixed_or_seeded_data():
+    from hil.bus.babble import Babbler
+
+    def babble(**kw):
+        fake, events = FakeBus(), []
+        n = Babbler(fake, Babble(rate_hz=1000, dlc=2, start_s=0.05, end_s=0.15, **kw),
+                    on_event=lambda *e: events.append(e)).run()
+        assert n == len(fake.sent) and abs(n - 100) <= 10, n
+        assert [e[2] for e in events] == ["fault_babble", "fault_babble"]
+        assert events[0][1] >= 0.05 and events[1][1] >= 0.15
+        return [bytes(m.data) for m in fake.sent]
+
+    assert set(babble(data=(0xde, 0xad))) == {b"\xde\xad"}
+    a, b = babble(seed=5), babble(seed=5)
+    assert a[:90] == b[:90] and len(set(a)) > 50 and babble(seed=6)[:90] != a[:90]

@@ -1,0 +1,144 @@
+"""Fault injection on a real python-can bus: two ``NodeBus``es on a private virtual channel,
+a sender at 1 kHz and a receiver whose bus has the faults; and a babbler on a bus of its own."""
+
+import itertools
+import os
+import threading
+import time
+
+import can
+import pytest
+
+from hil.bus.babble import Babbler
+from hil.bus.faults import (RETRANSMISSION_S, Babble, Corrupt, Delay, Drop, Duplicate,
+                            FaultyBus, Reorder, Silence)
+from hil.bus.transport import BusConfig, NodeBus
+
+TPDO, ENC = 0x181, 0x182
+N = 300  # frames, one per ms: TPDO for even i, ENC for odd i
+PERIOD_S = 1e-3
+_channels = itertools.count()
+
+
+def private_channel() -> BusConfig:
+    return BusConfig(interface="virtual", channel=f"faults-{os.getpid()}-{next(_channels)}")
+
+
+def exchange(*faults):
+    """Sends N frames at 1 kHz through a receiver with ``faults``; returns (the sender's
+    wall time per index, [(arrival wall time, index, id)], the wrapper, its events)."""
+    cfg, events = private_channel(), []
+    with NodeBus(cfg) as sender, NodeBus(cfg) as inner:
+        t0 = time.monotonic()
+        bus = FaultyBus(inner, "controller", faults, lambda: time.monotonic() - t0,
+                        lambda *e: events.append(e))
+        got, done = [], threading.Event()
+
+        def receive():
+            while True:
+                msg = bus.recv(0.05)
+                if msg is not None:
+                    got.append((time.monotonic(), int.from_bytes(msg.data, "little"),
+                                msg.arbitration_id))
+                elif done.is_set():
+                    return
+
+        thread = threading.Thread(target=receive)
+        thread.start()
+        sent = []
+        try:
+            for i in range(N):
+                while time.monotonic() < t0 + i * PERIOD_S:
+                    time.sleep(50e-6)
+                sent.append(time.monotonic())
+                sender.send(can.Message(arbitration_id=TPDO if i % 2 == 0 else ENC,
+                                        data=i.to_bytes(2, "little"), is_extended_id=False))
+            time.sleep(0.05)
+        finally:
+            done.set()
+            thread.join(timeout=5)
+        bus.close()
+    return sent, got, bus, events
+
+
+def indices(got, can_id=None):
+    return [i for _, i, c in got if can_id is None or c == can_id]
+
+
+def test_drop():
+    sent, got, bus, events = exchange(Drop(ids=(TPDO,), probability=0.2, seed=3))
+    lost = set(range(N)) - set(indices(got))
+    assert all(i % 2 == 0 for i in lost) and 10 <= len(lost) <= 60
+    assert bus.counts == {("drop", TPDO): len(lost)} and len(events) == len(lost)
+    assert indices(got) == sorted(set(range(N)) - lost)
+
+
+def test_delay_lets_the_frames_behind_pass():
+    sent, got, bus, _ = exchange(Delay(ids=(TPDO,), delay_s=0.003))
+    assert sorted(indices(got)) == list(range(N))
+    late = {i: wall - sent[i] for wall, i, _ in got}
+    assert all(late[i] >= 0.003 for i in range(0, N, 2))
+    assert indices(got, ENC) == list(range(1, N, 2))
+    position = {i: k for k, i in enumerate(indices(got))}
+    overtaken = sum(position[i + 1] < position[i] for i in range(0, N, 2))
+    assert overtaken >= N // 4, overtaken  # ENC i+1, sent 1 ms after TPDO i, arrives first
+    assert bus.counts == {("delay", TPDO): N // 2}
+
+
+def test_duplicate():
+    sent, got, bus, _ = exchange(Duplicate(ids=(ENC,), probability=0.5, seed=1))
+    twice = bus.counts[("duplicate", ENC)]
+    assert 40 <= twice <= 110 and len(got) == N + twice
+    seen = indices(got)
+    assert sorted(set(seen)) == list(range(N))
+    doubled = [i for i in range(N) if seen.count(i) == 2]
+    assert len(doubled) == twice and all(i % 2 == 1 for i in doubled)
+
+
+def test_reorder_swaps_each_tpdo_with_the_frame_after_it():
+    sent, got, bus, _ = exchange(Reorder(ids=(TPDO,)))
+    assert indices(got) == [j for i in range(0, N, 2) for j in (i + 1, i)]
+    assert bus.counts == {("reorder", TPDO): N // 2}
+
+
+def test_corrupt_is_a_retransmission():
+    sent, got, bus, events = exchange(Corrupt(ids=(TPDO,), probability=0.5, seed=2))
+    errors = bus.counts[("corrupt", TPDO)]
+    assert 40 <= errors <= 110 and len(events) == errors
+    assert sorted(indices(got)) == list(range(N))
+    late = sum(wall - sent[i] >= RETRANSMISSION_S for wall, i, c in got if c == TPDO)
+    assert late >= errors
+    assert all("error frame" in e[3] for e in events)
+
+
+def test_silence():
+    sent, got, bus, events = exchange(Silence(start_s=0.1, end_s=0.2))
+    lost = sorted(set(range(N)) - set(indices(got)))
+    assert lost == list(range(lost[0], lost[-1] + 1)), "one block"
+    assert 80 <= len(lost) <= 101
+    t0 = sent[0]
+    assert 0.1 - 0.02 <= sent[lost[0]] - t0 and sent[lost[-1]] - t0 <= 0.2 + 0.02
+    assert sum(bus.counts.values()) == len(lost)
+    assert [e[3].split(":")[0] for e in events] == ["silence starts on every ID (rx)",
+                                                    "silence ends on every ID (rx)"]
+
+
+@pytest.mark.parametrize("rate_hz", [400.0, 2000.0])
+def test_babbler_sends_at_its_rate_for_its_window(rate_hz):
+    cfg = private_channel()
+    with NodeBus(cfg) as own, NodeBus(cfg) as victim:
+        babbler = Babbler(own, Babble(id=0x000, rate_hz=rate_hz, dlc=8, end_s=0.5)).start()
+        frames, deadline = [], time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            msg = victim.recv(0.1)
+            if msg is None and frames:
+                break
+            if msg is not None:
+                frames.append(msg)
+        sent = babbler.stop()
+    expected = rate_hz * 0.5
+    assert len(frames) == sent and abs(sent - expected) <= 0.05 * expected + 2, sent
+    assert all(m.arbitration_id == 0 and m.dlc == 8 for m in frames)
+    assert len({bytes(m.data) for m in frames}) > 0.9 * len(frames)  # random data
+    span = frames[-1].timestamp - frames[0].timestamp
+    assert 0.45 <= span <= 0.55, span
