@@ -205,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     view.set_defaults(func=_cmd_view)
 
     bench = sub.add_parser("bench", help="benchmarks: print a table, write JSON")
-    bench.add_argument("which", choices=("mil", "hil", "codec", "recording"),
+    bench.add_argument("which", choices=("mil", "hil", "codec", "recording", "faults"),
                        help="mil: MIL cost per cycle vs the plant; hil: real-time 60 s and "
                             "lockstep over the UDP bus; codec: frame codec vs cantools; "
                             "recording: cost of recording on the loop thread")

@@ -82,3 +82,10 @@ def test_python_can_internal_missing_names_python_can_and_its_version():
         assert _receive_socket(Udp(), "udp_multicast") is Udp._multicast._socket
     finally:
         Udp._multicast._socket.close()
+
+
+def test_a_single_config_problem_is_one_line_several_are_a_list():
+    one = errors.ConfigError("s.yaml", ["run.duration_s (=-1) must be > 0"])
+    assert str(one) == "s.yaml: run.duration_s (=-1) must be > 0"
+    two = errors.ConfigError("s.yaml", ["a (=1) must be > 2", "b: unknown key"])
+    assert str(two) == "s.yaml: 2 problem(s):\n  - a (=1) must be > 2\n  - b: unknown key"

@@ -313,6 +313,29 @@ def test_a_delayed_send_goes_out_from_the_wrappers_thread():
     assert not bus._tx_thread.is_alive()
 
 
+def test_the_sending_thread_wakes_for_a_frame_due_before_the_one_it_waits_for():
+    fake, t0 = FakeBus(), time.monotonic()
+    bus = FaultyBus(fake, "drive", [Delay(ids=(RPDO,), direction="tx", delay_s=0.2),
+                                    Delay(ids=(SYNC,), direction="tx", delay_s=0.002)],
+                    lambda: time.monotonic() - t0)
+
+    def sent_within(n, seconds):
+        deadline = time.monotonic() + seconds
+        while len(fake.sent) < n and time.monotonic() < deadline:
+            time.sleep(0.001)
+        return [index(m) for m in fake.sent]
+
+    try:
+        bus.send(frame(SYNC, 1))
+        assert sent_within(1, 1.0) == [1]  # the thread now waits for nothing
+        bus.send(frame(RPDO, 2))
+        bus.send(frame(SYNC, 3))  # due before 2, while the thread waits for 2
+        assert sent_within(2, 0.1) == [1, 3]
+        assert sent_within(3, 1.0) == [1, 3, 2]
+    finally:
+        bus.close()
+
+
 def test_recv_waits_for_a_delayed_frame_in_real_time():
     fake, t0 = FakeBus(), time.monotonic()
     bus = FaultyBus(fake, "drive", [Delay(delay_s=0.02)], lambda: time.monotonic() - t0)
@@ -321,8 +344,11 @@ def test_recv_waits_for_a_delayed_frame_in_real_time():
     msg = bus.recv(1.0)
     waited = time.monotonic() - t0
     assert index(msg) == 1 and 0.02 <= waited < 0.5
+    fake.inbox.append(frame(RPDO, 2))
     start = time.monotonic()
-    assert bus.recv(0.03) is None and 0.03 <= time.monotonic() - start < 0.5
+    assert bus.recv(0.005) is None  # held 20 ms: the timeout comes first
+    assert 0.005 <= time.monotonic() - start
+    assert index(bus.recv(1.0)) == 2 and time.monotonic() - start >= 0.02
 
 
 def test_the_wrapper_is_the_bus_for_everything_else():

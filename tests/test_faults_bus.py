@@ -123,6 +123,20 @@ def test_silence():
                                                     "silence ends on every ID (rx)"]
 
 
+def test_a_lost_frame_does_not_extend_the_receive_timeout():
+    cfg = private_channel()
+    with NodeBus(cfg) as sender, NodeBus(cfg) as inner:
+        bus = FaultyBus(inner, "controller", [Drop()], time.monotonic)
+        timer = threading.Timer(0.1, sender.send, [can.Message(arbitration_id=TPDO)])
+        timer.start()
+        start = time.monotonic()
+        assert bus.recv(0.2) is None
+        elapsed = time.monotonic() - start
+        timer.join()
+    assert bus.counts == {("drop", TPDO): 1}
+    assert 0.2 <= elapsed < 0.29, elapsed  # not 0.1 + 0.2
+
+
 @pytest.mark.parametrize("rate_hz", [400.0, 2000.0])
 def test_babbler_sends_at_its_rate_for_its_window(rate_hz):
     cfg = private_channel()

@@ -83,10 +83,6 @@ class _Injector:
     def selects(self, can_id: int) -> bool:
         return not self.ids or can_id in self.ids
 
-    def fires(self) -> bool:
-        p = self.p
-        return p >= 1.0 or (p > 0.0 and self.rng.random() < p)
-
 
 class FaultyBus:
     """``recv``/``send`` of ``bus`` with the frame faults of ``faults`` that act on ``node``.
@@ -113,6 +109,7 @@ class FaultyBus:
                 if spec.direction in (d, "both"):
                     self._injectors[d].append(_Injector(spec, f"{spec.seed}:{node}:{d}:{index}"))
         self._chains: dict[str, dict[int, tuple[_Injector, ...]]] = {d: {} for d in DIRECTIONS}
+        self._rx_chains, self._tx_chains = self._chains["rx"], self._chains["tx"]
         self._seq = itertools.count()
         self._recv = bus.recv
         self._send = bus.send
@@ -121,7 +118,8 @@ class FaultyBus:
         self._rx_reordered: list = []  # (due, msg) held until the next delivery
         self._tx_heap: list = []
         self._tx_reordered: list = []
-        self._tx_cond = threading.Condition()
+        self._tx_lock = threading.Lock()
+        self._tx_cond = threading.Condition(self._tx_lock)
         self._tx_thread: threading.Thread | None = None
         self._closed = False
 
@@ -170,8 +168,10 @@ class FaultyBus:
                     + (", in order" if spec.keep_order else ""))
         return "nothing passes"
 
-    def _apply(self, msg, direction: str, chain: tuple[_Injector, ...]):
-        """(t, copies, delay, hold, ordered) for ``msg``, or None when it is lost."""
+    def _enter(self, msg, direction: str, chain: tuple[_Injector, ...], heap: list,
+               reordered: list) -> int:
+        """Runs ``msg`` through ``chain`` at the node's time: how many copies to deliver now
+        (0 when it is lost or held); held copies go to ``heap`` (delayed) or ``reordered``."""
         t = self.now()
         copies, delay, hold, ordered = 1, 0.0, False, None
         for f in chain:
@@ -182,43 +182,36 @@ class FaultyBus:
                     self._end_window(f, direction, t)
                 continue
             kind = f.kind
-            if kind == "drop":
-                if f.burst_left > 0:
-                    f.burst_left -= 1
-                    self._hit(f, msg, direction, t, "dropped (burst)")
-                    return None
-                if f.fires():
-                    f.burst_left = f.spec.burst - 1
-                    self._hit(f, msg, direction, t, "dropped")
-                    return None
-            elif kind == "delay":
+            if kind == "delay":
                 spec = f.spec
-                d = spec.delay_s + (f.rng.random() * spec.jitter_s if spec.jitter_s else 0.0)
-                delay += d
+                delay += spec.delay_s + (f.rng.random() * spec.jitter_s if spec.jitter_s
+                                         else 0.0)
                 self._hit(f, msg, direction, t, None)
-            elif kind == "silence":
+                continue
+            if kind == "silence":
                 self._hit(f, msg, direction, t, None)
-                return None
-            elif f.fires():
-                if kind == "corrupt":
-                    delay += f.spec.retransmission_s
-                    self._hit(f, msg, direction, t, "error frame, retransmitted "
-                              f"{f.spec.retransmission_s * 1e6:.0f} us later")
-                elif kind == "duplicate":
-                    copies += 1
-                    self._hit(f, msg, direction, t, "duplicated")
-                else:  # reorder
-                    hold = True
-                    self._hit(f, msg, direction, t, "held behind the next frame")
-        return t, copies, delay, hold, ordered
-
-    def _enter(self, msg, direction: str, chain, heap: list, reordered: list):
-        """Runs ``msg`` through ``chain``: how many copies to deliver now (0 when lost or
-        held); held copies go to ``heap`` (delayed) or ``reordered``."""
-        out = self._apply(msg, direction, chain)
-        if out is None:
-            return 0
-        t, copies, delay, hold, ordered = out
+                return 0
+            if kind == "drop" and f.burst_left > 0:
+                f.burst_left -= 1
+                self._hit(f, msg, direction, t, "dropped (burst)")
+                return 0
+            p = f.p
+            if not (p >= 1.0 or (p > 0.0 and f.rng.random() < p)):
+                continue
+            if kind == "drop":
+                f.burst_left = f.spec.burst - 1
+                self._hit(f, msg, direction, t, "dropped")
+                return 0
+            if kind == "corrupt":
+                delay += f.spec.retransmission_s
+                self._hit(f, msg, direction, t, "error frame, retransmitted "
+                          f"{f.spec.retransmission_s * 1e6:.0f} us later")
+            elif kind == "duplicate":
+                copies += 1
+                self._hit(f, msg, direction, t, "duplicated")
+            else:  # reorder
+                hold = True
+                self._hit(f, msg, direction, t, "held behind the next frame")
         due = t + delay
         if ordered is not None:
             due = max(due, *(f.last_due for f in ordered))
@@ -236,8 +229,31 @@ class FaultyBus:
     # -- receiving -------------------------------------------------------------------------
     def recv(self, timeout: float | None = None):
         """The next frame for the node after the faults, or None after ``timeout`` s."""
+        if self._rx_ready:
+            return self._delivered_rx(self._rx_ready.popleft())
+        if self._rx_heap:
+            return self._recv_held(None if timeout is None else self.wall() + timeout)
+        start = None if timeout is None else self.wall()
+        msg = self._recv(timeout)
+        if msg is None:
+            return None
+        chain = self._rx_chains.get(msg.arbitration_id)
+        if chain is None:
+            chain = self._chain("rx", msg.arbitration_id)
+        if chain:
+            n = self._enter(msg, "rx", chain, self._rx_heap, self._rx_reordered)
+            if not n:  # lost or held: wait on for the next one, to the same deadline
+                return self._recv_held(None if start is None else start + timeout)
+            if n > 1:
+                self._rx_ready.extend([msg] * (n - 1))
+        if self._rx_reordered:
+            return self._delivered_rx(msg)
+        return msg
+
+    def _recv_held(self, deadline: float | None):
+        """``recv`` while frames are held: the first that is due, or the bus's next frame,
+        until ``deadline`` (wall time)."""
         ready, heap, wall = self._rx_ready, self._rx_heap, self.wall
-        deadline = None if timeout is None else wall() + timeout
         timed_out = False
         while True:
             if ready:
@@ -261,12 +277,10 @@ class FaultyBus:
                 timed_out = True
                 continue
             timed_out = False
-            chain = self._chains["rx"].get(msg.arbitration_id)
+            chain = self._rx_chains.get(msg.arbitration_id)
             if chain is None:
                 chain = self._chain("rx", msg.arbitration_id)
-            if not chain:
-                return self._delivered_rx(msg)
-            n = self._enter(msg, "rx", chain, heap, self._rx_reordered)
+            n = self._enter(msg, "rx", chain, heap, self._rx_reordered) if chain else 1
             if n:
                 ready.extend([msg] * (n - 1))
                 return self._delivered_rx(msg)
@@ -285,14 +299,16 @@ class FaultyBus:
     # -- sending ---------------------------------------------------------------------------
     def send(self, msg, timeout: float | None = None) -> None:
         """Sends ``msg`` through the faults: now, later, twice, or not at all."""
-        chain = self._chains["tx"].get(msg.arbitration_id)
+        chain = self._tx_chains.get(msg.arbitration_id)
         if chain is None:
             chain = self._chain("tx", msg.arbitration_id)
-        with self._tx_cond:
+        with self._tx_lock:
             if self._tx_heap:
                 self._release_tx_due()
             if not chain:
-                self._sent(msg)
+                self._send(msg)
+                if self._tx_reordered:
+                    self._release_reordered_tx()
                 return
             n = self._enter(msg, "tx", chain, self._tx_heap, self._tx_reordered)
             if n:
@@ -307,15 +323,19 @@ class FaultyBus:
     def _sent(self, msg, copies: int = 1) -> None:
         for _ in range(copies):
             self._send(msg)
-        if self._tx_reordered:  # held frames go right after this one (and its duplicate)
-            held = self._tx_reordered[:]
-            self._tx_reordered.clear()
-            now = self.now()
-            for due, h in held:
-                if due <= now:
-                    self._sent(h)
-                else:
-                    heapq.heappush(self._tx_heap, (due, next(self._seq), h))
+        if self._tx_reordered:
+            self._release_reordered_tx()
+
+    def _release_reordered_tx(self) -> None:
+        """Held frames go right after the frame just sent (and its duplicate)."""
+        held = self._tx_reordered[:]
+        self._tx_reordered.clear()
+        now = self.now()
+        for due, h in held:
+            if due <= now:
+                self._sent(h)
+            else:
+                heapq.heappush(self._tx_heap, (due, next(self._seq), h))
 
     def _release_tx_due(self) -> float | None:
         """Sends the held frames that are due; returns how long until the next one."""
