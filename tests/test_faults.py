@@ -286,6 +286,25 @@ def test_duplicate_reorder_corrupt_and_silence_on_receive():
                           "silence ends on every ID (tx): 1 frame(s)"]
 
 
+def test_a_held_frame_waits_across_recv_calls_for_the_next_frame():
+    bus, fake, _, _ = wrapped(Reorder(ids=(TPDO,)))
+    fake.inbox.append(frame(TPDO, 1))
+    assert bus.recv(0.0) is None
+    fake.inbox.append(frame(ENC, 2))
+    assert [index(m) for m in drain(bus)] == [2, 1]
+
+
+def test_a_due_send_goes_out_before_the_next_one():
+    bus, fake, now, _ = wrapped(Delay(ids=(RPDO,), direction="tx", delay_s=1.0))
+    try:
+        bus.send(frame(RPDO, 1))
+        now.t = 1.0  # the thread sleeps for a second of wall time: the send must see it
+        bus.send(frame(SYNC, 2))
+        assert [index(m) for m in fake.sent] == [1, 2]
+    finally:
+        bus.close()
+
+
 def test_reorder_on_send_swaps_with_the_next_frame():
     bus, fake, _, _ = wrapped(Reorder(ids=(RPDO,), direction="tx"))
     bus.send(frame(RPDO, 1))
