@@ -6,8 +6,9 @@ wall time while ``now()`` is in [``start_s``, ``end_s``); ``start()`` runs it in
 where the other nodes' bus is: in the run's namespace or process.
 
 Frame k of the window is due at t_w + k / rate_hz (t_w: when the window opened), never "last
-+ period", so the rate does not drift; a babbler more than ``MAX_CATCH_UP`` frames behind
-skips to the present and counts the frames it skipped. On real CAN ID 0x000 wins every
++ period", so the rate does not drift: a babbler that fell behind (a stall of its process)
+sends the frames it owes back to back, up to ``CATCH_UP_S`` worth; beyond that it skips to
+the present and counts the frames it skipped. On real CAN ID 0x000 wins every
 arbitration, so the other nodes wait; the virtual and UDP buses have no arbitration: there
 the babble only loads the receivers, which read and skip each frame.
 """
@@ -21,7 +22,9 @@ from collections.abc import Callable
 
 from hil.config.faults import Babble
 
-MAX_CATCH_UP = 16  # frames sent back to back when late, before skipping to the present
+# The longest stall made up for by frames sent back to back: the count of frames then
+# depends on the scenario only, not on how loaded the machine was.
+CATCH_UP_S = 1.0
 POLL_S = 0.01  # how often to look at now() before the window opens
 
 
@@ -72,7 +75,7 @@ class Babbler:
             if early > 0:
                 if stop.wait(early):
                     break
-            elif -early > MAX_CATCH_UP * period:
+            elif -early > CATCH_UP_S:
                 behind = int(-early / period)
                 self.skipped += behind
                 k += behind
