@@ -35,9 +35,13 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 
-from hil.config.faults import (FAULT_KINDS, FRAME_FAULTS, PROCESS_FAULTS,  # noqa: F401
-                               RETRANSMISSION_S, Babble, Corrupt, Delay, Drop, Duplicate,
-                               Kill, Pause, Reorder, Silence, kind_name, parse_fault)
+from hil.config.faults import (FAULT_KINDS, FRAME_FAULTS, PROCESS_FAULTS, RETRANSMISSION_S,
+                               Babble, Corrupt, Delay, Drop, Duplicate, Kill, Pause, Reorder,
+                               Silence, kind_name, parse_fault)
+
+__all__ = ["FAULT_KINDS", "FRAME_FAULTS", "PROCESS_FAULTS", "RETRANSMISSION_S", "Babble",
+           "Corrupt", "Delay", "Drop", "Duplicate", "Kill", "Pause", "Reorder", "Silence",
+           "parse_fault", "FaultyBus", "with_faults", "frame_faults_for"]
 
 EventSink = Callable[[float, float, str, str], None]  # (wall, t, kind, text)
 DIRECTIONS = ("rx", "tx")
