@@ -69,6 +69,10 @@ class RunDirError(CraneHilError):
     """A run directory is missing, incomplete or unreadable."""
 
 
+class DiskSpaceError(CraneHilError):
+    """The disk cannot hold a node's data: the space could not be reserved before the run."""
+
+
 class RunError(CraneHilError):
     """A process of the bench failed during a run."""
 

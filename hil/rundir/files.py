@@ -2,8 +2,10 @@
 
 - ``signals.csv``: one row per cycle, full float precision, header = the column names;
 - ``summary.json``: the summary; NaN and infinities are written as null (not measured);
-- per node: ``NODE.npz`` (``rows`` and ``columns``), ``NODE_events.jsonl`` (one JSON object
-  per event: wall, t, kind, text) and ``NODE.json`` (the node's counters).
+- per node: ``NODE.arrow`` (its table, an Arrow IPC stream: ``stream.py``; the nodes of a
+  HIL run stream it block by block, ``sink.py``), ``NODE_events.jsonl`` (one JSON object per
+  event: wall, t, cycle, kind, text) and ``NODE.json`` (the node's counters). Run directories
+  from before the Arrow files have ``NODE.npz`` (``rows`` and ``columns``): still read.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 
 from hil.errors import RunDirError
 from hil.rundir.schema import RunDir, Schema, Table
+from hil.rundir.stream import read_stream, write_table
 
 
 def write_run(out_dir: str | Path, signals: Table, summary: dict) -> Path:
@@ -68,19 +71,25 @@ def read_summary(path: str | Path) -> dict:
 
 @dataclass
 class NodeOutput:
-    """What one node wrote: its table (None if it wrote none), events and counters."""
+    """What one node wrote: its table (None if it wrote none), events and counters.
+
+    ``complete``: the table's file was closed by its writer (False for a file cut short,
+    read up to its last complete block); ``units``: the units its file gives."""
 
     table: Table | None = None
     events: list[dict] = field(default_factory=list)
     counters: dict = field(default_factory=dict)
+    complete: bool = False
+    units: dict[str, str] = field(default_factory=dict)
 
 
 def write_node(out_dir: str | Path, node: str, table: Table, events: list,
                counters: dict) -> None:
-    """``events``: (wall, t, kind, text) tuples in the order they happened."""
+    """A node's files from a whole table (a finished run's, a test's), in one go.
+    ``events``: (wall, t, kind, text) tuples in the order they happened."""
     rd = RunDir(out_dir)
     rd.path.mkdir(parents=True, exist_ok=True)
-    np.savez(rd.node_table(node), rows=table.array, columns=np.array(table.columns))
+    write_table(rd.node_table(node), node, table)
     with open(rd.node_events(node), "w") as f:
         for wall, t, kind, text in events:
             f.write(json.dumps({"wall": wall, "t": t, "kind": kind, "text": text}) + "\n")
@@ -88,20 +97,41 @@ def write_node(out_dir: str | Path, node: str, table: Table, events: list,
 
 
 def read_node(out_dir: str | Path, node: str) -> NodeOutput:
-    """A node's files; each missing file gives an empty part (a node killed early)."""
+    """A node's files; each missing file gives an empty part (a node killed early), a table
+    cut short (a crash) its rows up to the last complete block, an event line cut short
+    nothing."""
     rd = RunDir(out_dir)
     out = NodeOutput()
-    path = rd.node_table(node)
+    path, legacy = rd.node_table(node), rd.legacy_node_table(node)
     if path.is_file():
-        with np.load(path, allow_pickle=False) as z:
+        content = read_stream(path)
+        out.table, out.complete, out.units = content.table, content.complete, content.units
+    elif legacy.is_file():
+        with np.load(legacy, allow_pickle=False) as z:
             if "rows" in z and "columns" in z:
                 columns = tuple(str(c) for c in z["columns"])
                 rows = np.asarray(z["rows"], dtype=float).reshape(-1, len(columns))
-                out.table = Table(Schema(node, columns), rows)
+                out.table, out.complete = Table(Schema(node, columns), rows), True
     ev = rd.node_events(node)
     if ev.is_file():
-        out.events = [json.loads(line) for line in ev.read_text().splitlines() if line]
+        out.events = _events(ev)
     cnt = rd.node_counters(node)
     if cnt.is_file():
-        out.counters = json.loads(cnt.read_text())
+        try:
+            out.counters = json.loads(cnt.read_text())
+        except json.JSONDecodeError as exc:
+            raise RunDirError(f"{cnt}: invalid JSON: {exc}") from exc
     return out
+
+
+def _events(path: Path) -> list[dict]:
+    lines = [line for line in path.read_text().splitlines() if line.strip()]
+    events = []
+    for i, line in enumerate(lines):
+        try:
+            events.append(json.loads(line))
+        except json.JSONDecodeError as exc:
+            if i < len(lines) - 1:
+                raise RunDirError(f"{path}:{i + 1}: invalid JSON: {exc}") from exc
+            # the last line of a file whose writer was killed mid-line: not an event
+    return events

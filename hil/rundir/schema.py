@@ -4,9 +4,9 @@ A *table* is one row per control cycle with named float columns:
 
 - ``SIGNALS``: ``signals.csv``, what a user reads: the plant's true state at t, the reference,
   the command computed at t and the force the drive applies over [t, t + period);
-- ``DRIVE``: the drive node's rows (``drive.npz``): plant truth, applied force, disturbances,
+- ``DRIVE``: the drive node's rows (``drive.arrow``): plant truth, applied force, disturbances,
   payload, statusword and the drive's view of the timing;
-- ``CONTROLLER``: the controller node's rows (``controller.npz``): what it received, the
+- ``CONTROLLER``: the controller node's rows (``controller.arrow``): what it received, the
   reference, the law's internals and the timing; followed by the law's adaptive parameters
   (``CONTROLLER.extended(law.adaptive_names)``).
 
@@ -110,15 +110,27 @@ CONTROLLER = Schema("controller", (
 
 NODES = ("drive", "controller")
 
+# The SI unit of each column that has one (node tables carry it in their files' metadata);
+# seq, flags, counts, statusword, sigma and the adaptive parameters have none given here.
+UNITS = {
+    "t": "s", "wall": "s", "dt": "s", "x": "m", "phi": "rad", "x_dot": "m/s",
+    "phi_dot": "rad/s", "force_applied": "N", "eta_x": "N", "eta_phi": "N m",
+    "payload_mass": "kg", "x_meas": "m", "phi_meas": "rad", "x_ref": "m", "x_ref_dot": "m/s",
+    "x_ref_ddot": "m/s^2", "force_cmd": "N", "sigma_dot": "1/s", "x_dot_est": "m/s",
+    "phi_dot_est": "rad/s", "w": "N", "switching": "N", "sync_lateness_us": "us",
+    "rtt_us": "us", "compute_us": "us", "slack_us": "us",
+}
+
 
 class RunDir:
     """The files of one run directory; no other module spells out their names.
 
     ``scenario.yaml`` and ``bus.yaml``: exactly what ran; ``signals.csv`` and
     ``summary.json``: the results; ``frames.blf``: every CAN frame; ``recording.rrd``: the
-    Rerun recording; per node ``NODE.npz`` (its table), ``NODE_events.jsonl``, ``NODE.json``
-    (counters), ``NODE.rrd`` (its part of the recording) and ``NODE.stderr`` (a process's
-    messages).
+    Rerun recording; per node ``NODE.arrow`` (its table, ``hil.rundir.stream``),
+    ``NODE_events.jsonl``, ``NODE.json`` (counters), ``NODE.rrd`` (its part of the recording)
+    and ``NODE.stderr`` (a process's messages). ``NODE.npz`` is the table of run directories
+    written before the Arrow files; it is still read.
     """
 
     def __init__(self, path: str | Path):
@@ -159,6 +171,9 @@ class RunDir:
         return self.path / "report"
 
     def node_table(self, node: str) -> Path:
+        return self.path / f"{node}.arrow"
+
+    def legacy_node_table(self, node: str) -> Path:
         return self.path / f"{node}.npz"
 
     def node_events(self, node: str) -> Path:
@@ -175,5 +190,7 @@ class RunDir:
 
     def results(self) -> list[Path]:
         """What one run writes and a new run into the same directory must not inherit."""
-        per_node = [f(n) for n in NODES for f in (self.node_table, self.node_recording)]
+        per_node = [f(n) for n in NODES for f in (self.node_table, self.legacy_node_table,
+                                                  self.node_events, self.node_counters,
+                                                  self.node_recording)]
         return [*per_node, self.signals, self.summary, self.recording]

@@ -1,0 +1,167 @@
+"""Node tables on disk: Arrow IPC stream files (``NODE.arrow``), written block by block.
+
+A file is the Arrow IPC *stream* format (``pyarrow.ipc.open_stream`` reads it): the schema,
+then one record batch per block (the data writer makes one every 1000 rows or 0.5 s,
+whichever comes first), then the end-of-stream marker. Every column is float64, as the rows
+are. The schema's metadata holds ``format``, ``node`` and ``columns`` (JSON); each field's
+metadata its ``unit`` where ``schema.UNITS`` knows it.
+
+Cut short, a file still reads up to its last complete block (``read_stream``):
+
+- each message is written body first and its 8-byte prefix (continuation marker and
+  length) last, with ``pwrite``. Until the prefix is there, a reader finds zeros at that
+  place (the space is reserved with ``posix_fallocate``, which reads as zeros, or a hole),
+  and zeros are the end of a stream to Arrow: a block half written is never read;
+- a file that simply ends early (no reservation) ends in a message Arrow cannot finish
+  reading: ``read_stream`` stops before it.
+
+A complete file ends with the end-of-stream marker exactly at its size; ``read_stream``
+says whether the file was complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hil.errors import RunDirError
+from hil.rundir.schema import UNITS, Schema, Table
+
+FORMAT = "crane-hil node table 1"
+EOS = b"\xff\xff\xff\xff\x00\x00\x00\x00"
+# Bytes beyond the values, measured with pyarrow 26 (46 columns: schema 4.2 kB, 2.3 kB a
+# batch), rounded up; the reservation assumes at least 100 rows a block on average.
+SCHEMA_BYTES_PER_COLUMN, BATCH_BYTES_PER_COLUMN, FIXED_BYTES = 128, 64, 4096
+MIN_ROWS_PER_BLOCK = 100
+
+
+def reserve_bytes(ncols: int, rows: int) -> int:
+    """Bytes a table of ``rows`` x ``ncols`` needs on disk, overhead included."""
+    blocks = rows // MIN_ROWS_PER_BLOCK + 2
+    return (FIXED_BYTES + SCHEMA_BYTES_PER_COLUMN * ncols + rows * ncols * 8
+            + blocks * (FIXED_BYTES // 4 + BATCH_BYTES_PER_COLUMN * ncols))
+
+
+def arrow_schema(node: str, columns: tuple[str, ...]):
+    import pyarrow as pa
+
+    fields = [pa.field(c, pa.float64(), metadata={"unit": UNITS[c]} if c in UNITS else None)
+              for c in columns]
+    return pa.schema(fields, metadata={"format": FORMAT, "node": node,
+                                       "columns": json.dumps(list(columns))})
+
+
+class StreamFile:
+    """Writes one node's table into an open file descriptor, block by block."""
+
+    def __init__(self, fd: int, node: str, columns: tuple[str, ...]):
+        import pyarrow as pa
+
+        self._pa = pa
+        self.fd = fd
+        self.columns = tuple(columns)
+        self.schema = arrow_schema(node, self.columns)
+        self.offset = 0
+        self.rows = 0
+        self._message(self.schema.serialize().to_pybytes())
+
+    def _message(self, data: bytes) -> None:
+        """Body first, the 8-byte prefix last: until then a reader sees the end here."""
+        if len(data) > 8:
+            self._pwrite(data[8:], self.offset + 8)
+        self._pwrite(data[:8], self.offset)
+        self.offset += len(data)
+
+    def _pwrite(self, data: bytes, offset: int) -> None:
+        view = memoryview(data)
+        while view:
+            n = os.pwrite(self.fd, view, offset)
+            view, offset = view[n:], offset + n
+
+    def write(self, block: np.ndarray) -> None:
+        """One record batch of ``block`` (rows x columns)."""
+        if not len(block):
+            return
+        pa = self._pa
+        arrays = [pa.array(np.ascontiguousarray(block[:, i])) for i in range(len(self.columns))]
+        batch = pa.RecordBatch.from_arrays(arrays, schema=self.schema)
+        self._message(batch.serialize().to_pybytes())
+        self.rows += len(block)
+
+    def close(self) -> int:
+        """Writes the end-of-stream marker; returns the file's length (the caller truncates)."""
+        self._pwrite(EOS, self.offset)
+        self.offset += len(EOS)
+        return self.offset
+
+
+def write_table(path: str | Path, node: str, table: Table) -> Path:
+    """A whole table as one file of the same format (one block), e.g. a finished run's."""
+    path = Path(path)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        f = StreamFile(fd, node, table.columns)
+        f.write(table.array)
+        os.ftruncate(fd, f.close())
+    finally:
+        os.close(fd)
+    return path
+
+
+@dataclass
+class StreamContent:
+    """What a node table file holds: its table (None without a complete schema), the units
+    of its columns, and whether it was complete (closed by its writer) or cut short."""
+
+    table: Table | None
+    units: dict[str, str] = field(default_factory=dict)
+    complete: bool = False
+
+
+def read_stream(path: str | Path) -> StreamContent:
+    """Reads a node table file, a file cut short up to its last complete block."""
+    import pyarrow as pa
+    import pyarrow.ipc as ipc
+
+    path = Path(path)
+    try:
+        source = pa.memory_map(str(path))
+    except OSError as exc:
+        raise RunDirError(f"{path}: cannot read: {exc}") from exc
+    with source:
+        size = source.size()
+        try:
+            reader = ipc.open_stream(source)
+        except (pa.ArrowInvalid, OSError):
+            return StreamContent(None)  # cut before its schema was complete
+        schema = reader.schema
+        columns = tuple(schema.names)
+        batches, ended = [], False
+        try:
+            while True:
+                batches.append(reader.read_next_batch())
+        except StopIteration:
+            ended = True
+        except (pa.ArrowInvalid, OSError):
+            pass  # a message cut short: the blocks before it are whole
+        end = source.tell()
+    node = (schema.metadata or {}).get(b"node", b"").decode() or path.stem
+    units = {f.name: f.metadata[b"unit"].decode() for f in schema
+             if f.metadata and b"unit" in f.metadata}
+    parts = [np.column_stack([b.column(i).to_numpy(zero_copy_only=False)
+                              for i in range(len(columns))]) for b in batches if b.num_rows]
+    array = np.concatenate(parts) if parts else np.empty((0, len(columns)))
+    complete = ended and end == size and _ends_with_eos(path, size)
+    return StreamContent(Table(Schema(node, columns), array), units, complete)
+
+
+def _ends_with_eos(path: Path, size: int) -> bool:
+    if size < len(EOS):
+        return False
+    with open(path, "rb") as f:
+        f.seek(size - len(EOS))
+        return f.read() == EOS

@@ -1,0 +1,172 @@
+"""The data writer: a process of its own per node that streams the node's ring into
+``NODE.arrow`` (``stream.py``) and keeps ``NODE.json`` current.
+
+It is always started (with or without a Rerun recording), by the node side
+(``DataWriter``), which first reserves the disk space the node's rows will need
+(``posix_fallocate``) and fails with ``DiskSpaceError`` before anything runs if it cannot.
+The process drops the real-time priority and CPU pinning it inherits, reads the ring every
+``POLL_S``, writes a block every ``BLOCK_ROWS`` rows or ``BLOCK_S`` seconds, whichever comes
+first, and writes the counters the node copies into the ring's header to ``NODE.json`` every
+``COUNTERS_S`` (``"final": false``; the node side writes the final file at its end).
+
+It runs in a session of its own (Ctrl-C in a terminal does not reach it) and notices when
+its node is gone (its parent changes, e.g. after a SIGKILL): it then writes what is still in
+the ring, closes the file properly and exits. At the end it releases the reserved space it
+did not use (``ftruncate``) and prints one JSON line: the rows written and lost.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hil.errors import DiskSpaceError, RunDirError
+from hil.rundir.ring import Ring, RingReader, consumer_priority
+from hil.rundir.stream import StreamFile, reserve_bytes
+
+POLL_S = 0.05
+BLOCK_ROWS = 1000
+BLOCK_S = 0.5
+COUNTERS_S = 2.0
+
+
+def reserve(fd: int, nbytes: int, what: str, path: Path) -> None:
+    """Reserves ``nbytes`` for the file ``fd`` (``path``), or raises DiskSpaceError."""
+    try:
+        os.posix_fallocate(fd, 0, nbytes)
+        return
+    except OSError as exc:
+        if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL):  # ENOSPC, EDQUOT, EFBIG, ...
+            free = _free_bytes(path.parent)
+            raise DiskSpaceError(
+                f"not enough disk space for the {what} in {path.parent}: it needs "
+                f"{_mb(nbytes)}, {_mb(free)} free ({exc.strerror})") from exc
+    free = _free_bytes(path.parent)  # a file system without fallocate: check at least
+    if free < nbytes:
+        raise DiskSpaceError(f"not enough disk space for the {what} in {path.parent}: it "
+                             f"needs {_mb(nbytes)}, {_mb(free)} free")
+
+
+def _free_bytes(path: Path) -> int:
+    try:
+        return shutil.disk_usage(path).free
+    except OSError:
+        return 0
+
+
+def _mb(n: int) -> str:
+    return f"{n / 1e6:.1f} MB"
+
+
+def write_json_atomic(path: Path, value: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(value, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+class DataWriter:
+    """The node side of the data writer: reserves the space, starts the process."""
+
+    def __init__(self, ring: Ring, table_path: Path, counters_path: Path, node: str,
+                 expected_rows: int, *, realtime: str = ""):
+        """``expected_rows``: the rows the run will have (the reservation); ``realtime``:
+        what scheduling the node got, for ``NODE.json``."""
+        self.node = node
+        self.table_path = Path(table_path)
+        self.reserved = reserve_bytes(len(ring.columns), expected_rows)
+        fd = os.open(self.table_path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            reserve(fd, self.reserved, f"{node}'s data", self.table_path)
+            config = {"node": node, "columns": list(ring.columns), "ring_fd": ring.fd,
+                      "table_fd": fd, "counters": str(counters_path), "realtime": realtime,
+                      "parent": os.getpid()}
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "hil.rundir.writer", json.dumps(config)],
+                pass_fds=(ring.fd, fd), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                text=True, start_new_session=True)
+        except BaseException:
+            os.close(fd)
+            self.table_path.unlink(missing_ok=True)
+            raise
+        os.close(fd)
+        self.result: dict = {}
+
+    @property
+    def pid(self) -> int:
+        return self._proc.pid
+
+    def close(self, timeout_s: float = 60.0) -> dict:
+        """Waits until the writer has written everything (the ring must be closed); returns
+        ``{"rows": written, "lost": overwritten before written}``."""
+        try:
+            out, _ = self._proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            out, _ = self._proc.communicate()
+        lines = [ln for ln in out.splitlines() if ln.startswith("{")]
+        self.result = json.loads(lines[-1]) if lines else {}
+        code = self._proc.returncode
+        if code != 0:
+            raise RunDirError(f"the {self.node} data writer failed (exit code {code}): "
+                              f"{self.table_path.name} ends at its last complete block")
+        if self.result.get("lost"):
+            raise RunDirError(f"the {self.node} data writer lost {self.result['lost']} rows "
+                              "(ring overrun)")
+        return self.result
+
+
+# -- the writer process --------------------------------------------------------------------
+def _serve(cfg: dict) -> None:
+    consumer_priority()
+    ring = RingReader(cfg["ring_fd"])
+    fd = cfg["table_fd"]
+    counters_path = Path(cfg["counters"])
+    parent = cfg["parent"]
+    out = StreamFile(fd, cfg["node"], tuple(cfg["columns"]))
+    pending: list = []
+    n_pending = 0
+    last_block, last_counters = time.monotonic(), -COUNTERS_S
+    counters: dict = {}
+    while True:
+        closed = ring.closed or os.getppid() != parent  # before reading: nothing is missed
+        block = ring.read()
+        if len(block):
+            pending.append(block)
+            n_pending += len(block)
+        now = time.monotonic()
+        due = closed or now - last_block >= BLOCK_S
+        if n_pending >= BLOCK_ROWS or (n_pending and due):
+            rows = np.concatenate(pending)
+            n = len(rows) if due else len(rows) - len(rows) % BLOCK_ROWS  # whole blocks
+            for i in range(0, n, BLOCK_ROWS):
+                out.write(rows[i:min(n, i + BLOCK_ROWS)])
+            pending, n_pending, last_block = [rows[n:]], len(rows) - n, now
+        if closed or now - last_counters >= COUNTERS_S:
+            last_counters = now
+            current = ring.counters()
+            if current and current != counters:
+                counters = current
+                write_json_atomic(counters_path, {**current, "realtime": cfg["realtime"],
+                                                  "final": False})
+        if closed:
+            break
+        time.sleep(POLL_S)
+    os.ftruncate(fd, out.close())  # the unused rest of the reservation goes back
+    os.fsync(fd)
+    os.close(fd)
+    try:
+        print(json.dumps({"rows": out.rows, "lost": ring.lost}), flush=True)
+    except OSError:  # the node is gone, and its end of the pipe with it
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+if __name__ == "__main__":
+    _serve(json.loads(sys.argv[1]))
