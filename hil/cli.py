@@ -170,7 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
         node.add_argument("--bus", help=bus_help)
         node.add_argument("--mode", choices=("lockstep", "realtime"), default="realtime")
         node.add_argument("--out", type=Path, default=Path("."),
-                          help=f"directory for {name}.npz and its events (default .)")
+                          help=f"directory for {name}.arrow, its events and counters "
+                               "(default .)")
         node.add_argument("--recording-id", help="Rerun recording id to share with the other "
                           "side (default: a new one); writes DIR/" + name + ".rrd")
         node.add_argument("--no-recording", action="store_true", help="write no Rerun file")

@@ -185,7 +185,12 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
                 victim = int(cmdline.parent.name)
         time.sleep(0.05)
     assert victim is not None, "the controller process never started"
-    time.sleep(1.5)  # about a second into the run
+    deadline = time.monotonic() + 60  # into the run: its table streams the first rows
+    while time.monotonic() < deadline:
+        table = read_node(out, "controller").table if (out / "controller.arrow").exists() else None
+        if table is not None and len(table) >= 200:
+            break
+        time.sleep(0.05)
     os.kill(victim, signal.SIGKILL)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 1
@@ -206,6 +211,16 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
     assert 200 <= n_ctrl < 3000
     assert rec["/plant/x"]["sim_time"][-1] == pytest.approx(2.999, abs=2e-3)
     assert any("watchdog" in text for text in rec["/events/drive"]["text"])
+    # the killed controller's own files: its writer noticed, wrote the ring and closed
+    # controller.arrow: every row up to the kill, as many as its recorder got
+    ctrl = read_node(out, "controller")
+    assert ctrl.complete
+    assert np.array_equal(ctrl.table["seq"], rec["/controller/force_cmd"]["cycle"])
+    assert np.array_equal(ctrl.table["seq"], np.arange(n_ctrl))
+    assert any(e["kind"] == "state" for e in ctrl.events)  # written as they happened
+    assert ctrl.counters["final"] is False and "SCHED_" in ctrl.counters["realtime"]
+    assert "stale_frames" in ctrl.counters
+    assert read_node(out, "drive").complete and read_node(out, "drive").counters["final"]
 
 
 def test_a_failing_bus_gives_one_error_line_and_a_nonzero_exit(tmp_path):

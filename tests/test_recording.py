@@ -80,26 +80,31 @@ def test_hil_recording_merges_both_processes(tmp_path):
 
 NODE = """
 import os, sys, time
+from pathlib import Path
 from hil.recording.recorder import Recorder
 from hil.rundir.schema import DRIVE
-r = Recorder(sys.argv[1], "rid-test", DRIVE.columns, "drive")
+from hil.rundir.sink import NodeSink
+path, n = Path(sys.argv[1]), int(sys.argv[2])
+sink = NodeSink(path.parent, "drive", DRIVE.columns, n)
+sink.attach(Recorder(sink.ring, path, "rid-test", "drive", path.parent / "drive_events.jsonl",
+                     disk_reserve_bytes=int(sys.argv[4]) if len(sys.argv) > 4 else 2**28))
 row = [0.0] * len(DRIVE.columns)
-for k in range(int(sys.argv[2])):
+for k in range(n):
     row[0], row[1], row[2] = k, k * 1e-3, 0.5 * k
-    r.record(row)
+    sink.record(row)
     if k == 10:
-        r.event(k * 1e-3, k, "watchdog", "test event")
+        sink.event(k * 1e-3, k, "watchdog", "test event")
 assert "rerun" not in sys.modules, "the loop process must not load Rerun"
 print("recorded", flush=True)
 if sys.argv[3] == "close":
-    r.close()
+    sink.close()
 else:
     time.sleep(60)  # to be killed
 """
 
 
 def test_recorder_process_keeps_rerun_out_of_the_loop(tmp_path):
-    path = tmp_path / "d.rrd"
+    path = tmp_path / "drive.rrd"
     subprocess.run([sys.executable, "-c", NODE, str(path), "1234", "close"], cwd=ROOT,
                    check=True, timeout=120)
     rec = read_recording(path)
@@ -112,7 +117,7 @@ def test_recorder_finishes_the_file_when_its_node_is_killed(tmp_path):
     import signal
     import time
 
-    path = tmp_path / "d.rrd"
+    path = tmp_path / "drive.rrd"
     node = subprocess.Popen([sys.executable, "-c", NODE, str(path), "777", "sleep"],
                             cwd=ROOT, stdout=subprocess.PIPE, text=True)
     assert node.stdout.readline().strip() == "recorded"
@@ -131,6 +136,42 @@ def test_recorder_finishes_the_file_when_its_node_is_killed(tmp_path):
     import rerun.chunk as rrc
 
     assert rrc.RrdReader(str(path)).recordings()[0].recording_id == "rid-test"
+    # the node's own data does not depend on the recording: its writer finished it too
+    out = _wait_for_complete_table(tmp_path, "drive")
+    assert np.array_equal(out.table["seq"], np.arange(777))
+
+
+def _wait_for_complete_table(path, node, timeout_s=30.0):
+    import time
+
+    from hil.rundir.files import read_node
+
+    deadline = time.monotonic() + timeout_s
+    while (out := read_node(path, node)).complete is False and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert out.complete, f"{node}.arrow was not closed by its writer"
+    return out
+
+
+def test_recorder_stops_before_the_disk_is_full_and_the_node_data_goes_on(tmp_path):
+    import shutil
+
+    path = tmp_path / "drive.rrd"
+    free = shutil.disk_usage(tmp_path).free
+    proc = subprocess.run([sys.executable, "-c", NODE, str(path), "1500", "close",
+                           str(free + 2**30)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr  # a stop for the disk is no failure
+    assert "crane-hil recorder (drive): recording stopped" in proc.stderr
+    from hil.rundir.files import read_node
+
+    out = read_node(tmp_path, "drive")
+    assert out.complete and np.array_equal(out.table["seq"], np.arange(1500))
+    kinds = [e["kind"] for e in out.events]
+    assert kinds == ["watchdog", "recording_stopped"]
+    assert "below the reserve" in out.events[1]["text"]
+    rec = read_recording(path)  # closed properly, and it says why it ends
+    assert any(t.startswith("[recorder] recording stopped") for t in rec["/events/drive"]["text"])
 
 
 def test_rerun_cli_runs_with_analytics_disabled():

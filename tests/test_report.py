@@ -17,7 +17,7 @@ from matplotlib.image import imread  # noqa: E402
 
 from hil.errors import CraneHilError  # noqa: E402
 from hil.runs.mil import run_mil  # noqa: E402
-from hil.rundir.files import read_signals, write_run  # noqa: E402
+from hil.rundir.files import read_node, read_signals, write_node, write_run  # noqa: E402
 from hil.report.comparison import (  # noqa: E402
     COMPARISON_METRICS,
     comparison_rows,
@@ -25,7 +25,7 @@ from hil.report.comparison import (  # noqa: E402
 )
 from hil.report.run import load_run  # noqa: E402
 from hil.report.write import write_report  # noqa: E402
-from hil.rundir.schema import SIGNALS  # noqa: E402
+from hil.rundir.schema import SIGNALS, Schema, Table  # noqa: E402
 from hil.config.scenario import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -155,8 +155,12 @@ def test_payload_panel_only_when_mass_varies_and_missing_column(runs, tmp_path):
 # ----------------------------------------------------------------------------- HIL-like
 
 
+def _write_table(dst: Path, node: str, columns: tuple[str, ...], rows: np.ndarray) -> None:
+    write_node(dst, node, Table(Schema(node, columns), rows), [], {})
+
+
 def _fabricate_hil(src: Path, dst: Path, *, mode: str = "realtime") -> Path:
-    """A HIL run dir: signals with lost cycles (NaN), controller.npz and drive.npz."""
+    """A HIL run dir: signals with lost cycles (NaN), controller.arrow and drive.arrow."""
     _copy_run(src, dst)
     sig = read_signals(dst / "signals.csv").as_dict()
     n = len(sig["t"])
@@ -175,16 +179,15 @@ def _fabricate_hil(src: Path, dst: Path, *, mode: str = "realtime") -> Path:
     rtt[lost_master] = np.nan
     compute = 12.0 + rng.gamma(1.5, 3.0, n)
     slack = 1000.0 - rtt - compute
-    ccols = ["seq", "t", "force_cmd", "sync_lateness_us", "rtt_us", "compute_us", "slack_us"]
-    np.savez(dst / "controller.npz",
-             rows=np.column_stack([np.arange(n), t, sig["force_cmd"], late, rtt, compute, slack]),
-             columns=np.array(ccols))
+    ccols = ("seq", "t", "force_cmd", "sync_lateness_us", "rtt_us", "compute_us", "slack_us")
+    _write_table(dst, "controller", ccols,
+                 np.column_stack([np.arange(n), t, sig["force_cmd"], late, rtt, compute, slack]))
     dt = 1e-3 + rng.normal(0.0, 5e-6, n)
     dt[0] = 0.0  # no SYNC before the first one
     own = np.zeros(n)
     own[n - 100:] = 1.0  # SYNCs stopped: the drive ran on its own timer
-    np.savez(dst / "drive.npz", rows=np.column_stack([np.arange(n), t, dt, own]),
-             columns=np.array(["seq", "t", "dt", "own_timer"]))
+    _write_table(dst, "drive", ("seq", "t", "dt", "own_timer"),
+                 np.column_stack([np.arange(n), t, dt, own]))
     summary = json.loads((dst / "summary.json").read_text())
     summary["run"].update(mode=mode, bus="virtual:test")
     summary["control"]["chattering_n_per_s"] = None  # a metric that was not measured
@@ -209,14 +212,14 @@ def test_lockstep_timing_with_constant_values(runs, tmp_path):
     from hil.report.timing import plot_timing
 
     hil = _fabricate_hil(runs["afsmc"], tmp_path / "lock", mode="lockstep")
-    with np.load(hil / "controller.npz") as z:
-        rows, cols = z["rows"].copy(), z["columns"]
-    rows[:, list(cols).index("sync_lateness_us")] = 0.0  # lockstep: never late
-    np.savez(hil / "controller.npz", rows=rows, columns=cols)
-    with np.load(hil / "drive.npz") as z:
-        drows, dcols = z["rows"].copy(), z["columns"]
-    drows[1:, list(dcols).index("dt")] = 1e-3
-    np.savez(hil / "drive.npz", rows=drows, columns=dcols)
+    ctl = read_node(hil, "controller").table
+    rows, cols = ctl.array.copy(), ctl.columns
+    rows[:, cols.index("sync_lateness_us")] = 0.0  # lockstep: never late
+    _write_table(hil, "controller", cols, rows)
+    drive = read_node(hil, "drive").table
+    drows, dcols = drive.array.copy(), drive.columns
+    drows[1:, dcols.index("dt")] = 1e-3
+    _write_table(hil, "drive", dcols, drows)
     path = plot_timing(load_run(hil), tmp_path / "lock_timing.png")
     assert_good_png(path, height=960)
 

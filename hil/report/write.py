@@ -5,7 +5,7 @@
 - ``<name>_paper.png`` for every run: (a) trolley position x and reference x_ref, (b) sway
   angle phi, (c) control effort (force applied by the drive, the command lighter) and, when
   the payload mass varies (Fig. 5), (d) payload mass;
-- ``<name>_timing.png`` for every HIL run (a run dir with ``controller.npz``): SYNC lateness,
+- ``<name>_timing.png`` for every HIL run (a run dir with ``controller.arrow``): SYNC lateness,
   RTT and compute time of the controller, the SYNC period seen by the drive, and a
   histogram of the SYNC lateness;
 - for every scenario given with two or more controllers: ``<scenario>_comparison.png``

@@ -1,4 +1,4 @@
-"""Assembling a node: bus + codec + law + recorder + clock, and writing what it recorded.
+"""Assembling a node: bus + codec + law + sink + clock, and finishing what it recorded.
 
 ``node_session`` is the one way a node is built and finished, used by the node processes
 (``processes.py``) and by the threaded runs of the virtual bus (``orchestrator.py``) alike:
@@ -6,8 +6,12 @@
     with NodeBus(cfg) as bus, node_session("drive", scenario, bus, mode, out) as node:
         node.run()
 
-On leaving, the node's recorder is closed and its files (``RunDir.node_table`` and the
-others) are written, also when the run failed.
+Every node records into a ``NodeSink`` (its ``recorder``): the rows go into a shared-memory
+ring, which the node's data writer streams to ``NODE.arrow`` while the node runs, and the
+events into ``NODE_events.jsonl`` as they happen. With a recording id, a Rerun recorder reads
+the same ring. The space for the node's rows is reserved on disk before anything runs. On
+leaving, the ring is closed, the writer and the recorder finish, and ``NODE.json`` gets the
+final counters, also when the run failed.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ from __future__ import annotations
 import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import asdict
+from dataclasses import fields
 from pathlib import Path
 
 from controller import make_law
@@ -25,8 +29,9 @@ from hil.nodes.controller import ControllerNode
 from hil.nodes.drive import DriveNode
 from hil.plant.build import fmu_path
 from hil.recording.recorder import Recorder
-from hil.rundir.files import write_node
+from hil.rundir.files import write_json
 from hil.rundir.schema import CONTROLLER, DRIVE, RunDir
+from hil.rundir.sink import NodeSink
 
 ROLES = ("drive", "controller")
 
@@ -35,57 +40,84 @@ def new_recording_id() -> str:
     return str(uuid.uuid4())
 
 
+def expected_rows(scenario: Scenario) -> int:
+    """The rows a node's table will have: one per cycle of the scenario, and some margin
+    (the disk reservation; a longer run still gets every row, the file just grows)."""
+    n = int(round(scenario.run.duration_s / scenario.controller.period_s))
+    return n + n // 20 + 100
+
+
+def open_sink(role: str, scenario: Scenario, out: Path, columns: tuple[str, ...], *,
+              recording_id: str | None = None, realtime: str = "") -> NodeSink:
+    """The sink of a node: ring, data writer (disk space reserved, or DiskSpaceError) and
+    event log, and the Rerun recorder on the same ring when ``recording_id`` is given."""
+    rd = RunDir(out)
+    sink = NodeSink(out, role, columns, expected_rows(scenario), realtime=realtime)
+    if recording_id:
+        try:
+            sink.attach(Recorder(sink.ring, rd.node_recording(role), recording_id, role,
+                                 rd.node_events(role), blueprint=role == "controller"))
+        except BaseException:
+            sink.close()
+            raise
+    return sink
+
+
 def assemble(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
              recording_id: str | None = None, clock=None,
              progress: Callable[[int, int], None] | None = None,
-             exit_on_disable: bool = True) -> DriveNode | ControllerNode:
-    """A ready node of ``role`` on ``bus``; it records into ``out`` when ``recording_id`` is
-    given (the two nodes of a run share one). Nothing runs until ``node.run()``."""
+             exit_on_disable: bool = True, realtime: str = "") -> DriveNode | ControllerNode:
+    """A ready node of ``role`` on ``bus``, streaming its rows and events into ``out``; a
+    Rerun recording too when ``recording_id`` is given (the two nodes of a run share one).
+    Nothing runs until ``node.run()``."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {', '.join(ROLES)}, not {role!r}")
     codec = FrameCodec.from_dbc()
-    rd = RunDir(out)
     law = make_law(scenario.controller) if role == "controller" else None
     schema = DRIVE if law is None else CONTROLLER.extended(law.adaptive_names)
-    rec = (Recorder(rd.node_recording(role), recording_id, schema.columns, role,
-                    blueprint=role == "controller") if recording_id else None)
+    sink = open_sink(role, scenario, out, schema.columns, recording_id=recording_id,
+                     realtime=realtime)
     try:
         if role == "drive":
             node = DriveNode(scenario, fmu_path(), codec, bus, mode, clock=clock,
-                             exit_on_disable=exit_on_disable, recorder=rec)
+                             exit_on_disable=exit_on_disable, recorder=sink)
         else:
             node = ControllerNode(scenario, codec, bus, mode, clock=clock, progress=progress,
-                                  law=law, recorder=rec)
+                                  law=law, recorder=sink)
     except BaseException:
-        if rec is not None:
-            rec.close()
+        sink.close()
         raise
+    sink.watch(node.report, counter_names(node.report))
     bus.own_ids = node.own_ids  # a node never reads its own frames back
     return node
 
 
+def counter_names(report) -> tuple[str, ...]:
+    """A node report's counters: its integer fields."""
+    return tuple(f.name for f in fields(report) if isinstance(getattr(report, f.name), int))
+
+
 def counters(node) -> dict:
-    """A node report's counters (its scalar fields)."""
-    return {k: v for k, v in asdict(node.report).items() if not isinstance(v, list)}
+    """A node report's counters (its integer fields), as they are now."""
+    return {name: getattr(node.report, name) for name in counter_names(node.report)}
 
 
 def finish(node, out: Path, realtime: str) -> None:
-    """Closes the node's recorder and writes its table, events and counters into ``out``;
-    the files are written even when the recorder failed (its error is raised after)."""
+    """Closes the node's sink (the data writer and the recorder finish their files) and
+    writes its final counters into ``out``; the counters are written even when a consumer
+    failed (its error is raised after)."""
     try:
-        if node.recorder is not None:
-            node.recorder.close()
+        node.recorder.close()
     finally:
-        rep = node.report
-        write_node(out, node.role, node.schema.table(rep.rows), rep.events,
-                   counters(node) | {"realtime": realtime})
+        write_json(RunDir(out).node_counters(node.role),
+                   counters(node) | {"realtime": realtime, "final": True})
 
 
 @contextmanager
 def node_session(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
                  realtime: str = "", **options) -> Iterator[DriveNode | ControllerNode]:
     """``assemble`` on entry, ``finish`` on exit (also after an exception)."""
-    node = assemble(role, scenario, bus, mode, out, **options)
+    node = assemble(role, scenario, bus, mode, out, realtime=realtime, **options)
     try:
         yield node
     finally:

@@ -7,8 +7,8 @@ shows progress, and collects both sides into the run directory.
 - ``socketcan``: three processes on the interface (vcan0, or a real can0).
 
 The run directory gets ``scenario.yaml`` and ``bus.yaml`` (exactly what ran), ``frames.blf``
-(every frame), the nodes' files (``drive.npz``, ``controller.npz``, events), and at the end
-``signals.csv`` and ``summary.json``.
+(every frame), the nodes' files (``drive.arrow``, ``controller.arrow``, streamed while they
+run, their events and counters), and at the end ``signals.csv`` and ``summary.json``.
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ class _Child:
         if not self._stderr.closed:
             self._stderr.flush()
         lines = [ln for ln in self.stderr_path.read_text().splitlines() if ln.strip()]
-        return lines[-1] if lines else "no message"
+        return lines[-1].removeprefix("error: ") if lines else "no message"
 
     def stop(self, timeout_s: float = 5.0) -> int:
         if self.proc.poll() is None:

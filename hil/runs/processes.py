@@ -69,7 +69,7 @@ def controller_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path
                                                ) as node:
         emit(ready="controller", bus=bus_cfg.name, realtime=rt)
         rep = node.run()
-    emit(done="controller", cycles=len(rep.rows))
+    emit(done="controller", cycles=node.recorder.ring.count)
     return 0
 
 
