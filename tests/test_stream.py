@@ -508,3 +508,21 @@ def test_a_run_without_recording_still_has_its_tables(tmp_path):
     drive = read_node(tmp_path, "drive").table
     assert np.array_equal(drive["x"], r.signals["x"])
     assert any(e["kind"] == "state" for e in read_node(tmp_path, "drive").events)
+
+
+def test_a_controller_killed_before_the_settle_time_still_gives_a_summary(tmp_path):
+    """Its table now survives the kill: 300 cycles, all before t = settle_time_s."""
+    from hil.config.scenario import load_scenario
+    from hil.rundir.summary import hil_summary
+
+    s = load_scenario(ROOT / "configs" / "paper_fig3.yaml")  # settles at 6 s
+    for node, schema, n in (("drive", DRIVE, 3000), ("controller", CONTROLLER, 300)):
+        rows = np.zeros((n, len(schema.columns)))
+        rows[:, 0], rows[:, 1] = np.arange(n), np.arange(n) * 1e-3
+        write_node(tmp_path, node, Table(schema, rows), [], {})
+    _, summary = hil_summary(tmp_path, s, mode="realtime", bus="test", wall_s=3.0,
+                             failures=["controller exited with -9"])
+    c = summary["control"]
+    assert np.isnan(c["max_abs_error_after_settle_m"]) and np.isnan(
+        c["max_abs_sway_after_settle_rad"])  # not measured: null in summary.json
+    assert c["final_error_m"] == 0.0 and summary["run"]["cycles"] == 300

@@ -2,7 +2,8 @@
 
 - rms_error_m: RMS of x - x_ref over the whole run;
 - final_error_m: |x - x_ref| at the last sample;
-- max_abs_error_after_settle_m, max_abs_sway_after_settle_rad: over t >= settle_time_s;
+- max_abs_error_after_settle_m, max_abs_sway_after_settle_rad: over t >= settle_time_s (NaN,
+  not measured, for a run that ended before, such as a node killed early);
 - peak_force_n: max |force applied by the drive|; peak_command_n: max |force command|;
 - chattering_n_per_s: total variation of the force command, sum |u[k] - u[k-1]|, per second;
 - energy_j: mechanical work delivered by the drive, integral of |F_applied * x_dot| dt (a drive
@@ -29,14 +30,18 @@ def control_metrics(signals: Table, period_s: float, settle_time_s: float) -> di
     return {
         "rms_error_m": float(np.sqrt(np.mean(err ** 2))),
         "final_error_m": float(abs(err[-1])),
-        "max_abs_error_after_settle_m": float(np.max(np.abs(err[settled]))),
-        "max_abs_sway_after_settle_rad": float(np.max(np.abs(phi[settled]))),
+        "max_abs_error_after_settle_m": _max_abs(err[settled]),
+        "max_abs_sway_after_settle_rad": _max_abs(phi[settled]),
         "peak_force_n": float(np.max(np.abs(force_applied))),
         "peak_command_n": float(np.max(np.abs(force_cmd))),
         "chattering_n_per_s": float(np.sum(np.abs(np.diff(force_cmd))) / duration),
         "energy_j": float(np.sum(np.abs(force_applied * x_dot)) * period_s),
         "all_finite": finite,
     }
+
+
+def _max_abs(values: np.ndarray) -> float:
+    return float(np.max(np.abs(values))) if len(values) else math.nan
 
 
 def percentiles(values: np.ndarray, points: tuple[float, ...] = (50, 99)) -> dict[str, float]:
