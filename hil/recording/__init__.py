@@ -1,7 +1,7 @@
 """Rerun recordings of every cycle, without disturbing the loop.
 
-- ``recorder``: ``Recorder`` (the node's side: a shared-memory ring) and the recorder process
-  that sends the ring to a ``.rrd`` file in blocks;
+- ``recorder``: ``Recorder``, the recorder process that reads a node's shared-memory ring
+  (``hil.rundir.ring``, next to the data writer) and sends it to a ``.rrd`` file in blocks;
 - ``layout``: which column goes to which entity, the default blueprint;
 - ``rrd``: sending blocks, recordings of finished runs, merging, reading back, the CLI env;
 - ``viewer``: ``crane-hil view``.
