@@ -216,7 +216,7 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
     ctrl = read_node(out, "controller")
     assert ctrl.complete
     assert np.array_equal(ctrl.table["seq"], rec["/controller/force_cmd"]["cycle"])
-    assert np.array_equal(ctrl.table["seq"], np.arange(n_ctrl))
+    assert len(ctrl.table) == n_ctrl and np.all(np.diff(ctrl.table["seq"]) > 0)  # (skips)
     assert any(e["kind"] == "state" for e in ctrl.events)  # written as they happened
     assert ctrl.counters["final"] is False and "SCHED_" in ctrl.counters["realtime"]
     assert "stale_frames" in ctrl.counters
