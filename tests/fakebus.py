@@ -11,10 +11,11 @@ NMT_START, NMT_STOP, NMT_PRE_OP, NMT_RESET_NODE, NMT_RESET_COMM = 0x01, 0x02, 0x
 
 
 class FakeBus:
+    own_ids = frozenset()  # what a node sets; NodeBus filters these on recv
+
     def __init__(self):
         self.inbox: deque[can.Message] = deque()
         self.sent: list[can.Message] = []
-        self.own_ids = frozenset()
 
     def recv(self, timeout):
         return self.inbox.popleft() if self.inbox else None
@@ -74,3 +75,17 @@ def drive_tpdo(data: bytes) -> tuple[int, int, int]:
 
 def encoder_tpdo(data: bytes) -> int:
     return struct.unpack("<I", data)[0]
+
+
+class RowCollector:
+    """What a node records, kept in memory (a run streams it to disk; a test looks at it)."""
+
+    def __init__(self):
+        self.rows: list[tuple] = []
+        self.events: list[tuple] = []
+
+    def record(self, row) -> None:
+        self.rows.append(tuple(row))
+
+    def event(self, t, cycle, kind, text) -> None:
+        self.events.append((t, cycle, kind, text))

@@ -28,6 +28,7 @@ from hil.errors import NodeError
 from hil.nodes.drive import DriveNode
 from hil.plant.fmu import CranePlant
 from hil.runs.assembly import node_session
+from hil.rundir.files import read_node
 from hil.runs.mil import run_mil
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -206,8 +207,8 @@ def test_the_controller_runs_a_drive_built_on_canopens_localnode(crane_fmu, tmp_
             logger.stop.set()
             log_thread.join(5)
     mil = run_mil(sc, crane_fmu)
-    assert len(report.rows) == 2000 and report.missing_tpdos == 0
-    x_meas = np.array([r[2] for r in report.rows])
+    assert report.cycles == 2000 and report.missing_tpdos == 0
+    x_meas = read_node(tmp_path, "controller").table["x_meas"]
     x_mil = np.round(mil.signals["x"] / 1e-6) * 1e-6
     assert np.array_equal(x_meas, x_mil)  # the same cycle semantics as the simulated drive
     # the SDO configuration, in the CAN log: mode of operation, remap of RPDO1 in CiA 301

@@ -6,8 +6,9 @@ from dataclasses import replace
 
 import pytest
 
-from fakebus import (NMT_PRE_OP, NMT_RESET_COMM, NMT_START, NMT_STOP, FakeBus, drive_tpdo,
-                     encoder_tpdo, frame, nmt, rpdo, sdo_download, sdo_reply, sdo_upload, sync)
+from fakebus import (NMT_PRE_OP, NMT_RESET_COMM, NMT_START, NMT_STOP, FakeBus, RowCollector,
+                     drive_tpdo, encoder_tpdo, frame, nmt, rpdo, sdo_download, sdo_reply,
+                     sdo_upload, sync)
 from hil.canopen.network import load_network
 from hil.config.scenario import RunParams, Scenario
 from hil.cycle import FakeClock
@@ -31,7 +32,7 @@ def make_drive(crane_fmu):
         if drive:
             sc = replace(sc, drive=replace(sc.drive, **drive))
         bus, clock = FakeBus(), FakeClock(100.0)
-        node = DriveNode(sc, crane_fmu, NETWORK, bus, mode, clock=clock)
+        node = DriveNode(sc, crane_fmu, NETWORK, bus, mode, clock=clock, recorder=RowCollector())
         node.devices.power_on()
         nodes.append(node)
         return node, bus, clock
@@ -96,19 +97,19 @@ def test_boot_up_pre_operational_and_no_pdo_before_nmt_start(make_drive):
     assert state_from_statusword(sw) is State.SWITCH_ON_DISABLED and pos == 0
     units = encoder_tpdo(bus.frames(0x182)[0])
     assert units == round(0.2 / (2 * 3.141592653589793 / 2 ** 22))
-    assert node.report.rows == []  # the crane waits for an enabled drive
+    assert node.recorder.rows == []  # the crane waits for an enabled drive
 
 
 def test_time_zero_is_the_first_enabled_sync_and_a_command_acts_one_cycle_later(make_drive):
     node, bus, clock = make_drive()
     configure(node, bus, clock)
     c = enable(node, bus, clock)
-    assert [r[COL["seq"]] for r in node.report.rows] == [0]
-    assert node.report.rows[0][COL["t"]] == 0.0
+    assert [r[COL["seq"]] for r in node.recorder.rows] == [0]
+    assert node.recorder.rows[0][COL["t"]] == 0.0
     put(node, bus, clock, rpdo(ENABLE_OPERATION, 500))  # 50 N: 500 per mille of 100 N
     assert node.applied == 0.0  # not before the next SYNC
     tick(node, bus, clock, c)
-    rows = node.report.rows
+    rows = node.recorder.rows
     assert rows[0][COL["force_applied"]] == 0.0
     assert rows[1][COL["force_applied"]] == 50.0  # in effect over [T, 2T)
     assert rows[1][COL["t"]] == T and rows[1][COL["rpdo_on_time"]]
@@ -175,7 +176,7 @@ def test_lost_sync_stops_the_force_and_the_drive_runs_on_its_own_timer(make_driv
     while not node._finished():
         clock.advance(T)
         node.on_idle(clock.now())
-    rows = node.report.rows
+    rows = node.recorder.rows
     assert rows[-1][COL["t"]] == pytest.approx(0.019, abs=1e-6)  # ran to the scenario's end
     own = [r for r in rows if r[COL["own_timer"]]]
     assert len(own) == 19 - 1 and all(r[COL["force_applied"]] == 0.0 for r in own)
@@ -183,7 +184,7 @@ def test_lost_sync_stops_the_force_and_the_drive_runs_on_its_own_timer(make_driv
     # a SYNC that comes back is answered with the state (FAULT), without stepping the crane
     n_rows, t = len(rows), node.t
     tick(node, bus, clock, c + 1)
-    assert state(bus) is State.FAULT and len(node.report.rows) == n_rows and node.t == t
+    assert state(bus) is State.FAULT and len(node.recorder.rows) == n_rows and node.t == t
 
 
 def test_realtime_steps_by_wall_time_and_lockstep_by_the_period(make_drive):
@@ -193,7 +194,7 @@ def test_realtime_steps_by_wall_time_and_lockstep_by_the_period(make_drive):
         c = enable(node, bus, clock)
         put(node, bus, clock, rpdo(ENABLE_OPERATION, 0))
         tick(node, bus, clock, c, dt=0.0013)
-        assert node.report.rows[1][COL["dt"]] == pytest.approx(expected)
+        assert node.recorder.rows[1][COL["dt"]] == pytest.approx(expected)
         assert node.t == pytest.approx(expected)
 
 
@@ -204,7 +205,7 @@ def test_the_sync_counter_counts_lost_slots_modulo_0x1019_and_drops_repeats(make
     tick(node, bus, clock, 240)
     tick(node, bus, clock, 2)               # 1 was lost: the counter runs 1..240
     tick(node, bus, clock, 2)               # the same SYNC again
-    assert [r[COL["seq"]] for r in node.report.rows] == [0, 1, 3]
+    assert [r[COL["seq"]] for r in node.recorder.rows] == [0, 1, 3]
     assert node.report.lost_syncs == 1 and node.report.repeated_syncs == 1
     assert node.t == pytest.approx(3 * T)  # lockstep: a lost slot still advances the plant
 
@@ -216,7 +217,7 @@ def test_sync_without_counter_is_accepted(make_drive):
         put(node, bus, clock, rpdo(cw, 0))
         tick(node, bus, clock, None)   # canopen's SyncProducer: no data byte
     tick(node, bus, clock, None)
-    assert [r[COL["seq"]] for r in node.report.rows] == [0, 1]
+    assert [r[COL["seq"]] for r in node.recorder.rows] == [0, 1]
 
 
 def test_quick_stop_and_disable_end_the_run(make_drive):

@@ -47,8 +47,8 @@ STOP_CYCLES = 20  # SYNCs the stop sequence may take before it is given up
 
 @dataclass
 class ControllerReport:
-    rows: list = field(default_factory=list)    # tuples in the column order of self.schema
     events: list = field(default_factory=list)  # (wall, t, kind, text)
+    cycles: int = 0   # rows recorded
     stale_frames: int = 0
     missing_tpdos: int = 0
     skipped_ticks: int = 0
@@ -60,7 +60,8 @@ class ControllerNode:
     """The controller on one bus; ``run()`` brings the plant up, runs the scenario, stops it.
 
     ``law``: the control law (default: the one ``scenario.controller`` names); ``recorder``:
-    a ``hil.recording.recorder.Recorder`` of ``self.schema`` rows, or None.
+    where each row (in ``self.schema``'s column order) and event goes, the node's
+    ``hil.rundir.sink.NodeSink``, or None.
     """
 
     role = "controller"
@@ -260,13 +261,13 @@ class ControllerNode:
                        lateness * 1e6, (t_rx - t_sync) * 1e6 if not missing else float("nan"),
                        compute * 1e6, slack * 1e6, stale, missing, t_sync,
                        *law.adaptive_values())
-                rep.rows.append(row)
+                rep.cycles += 1
                 if recorder is not None:
                     recorder.record(row)
                 if self.progress is not None and k % 250 == 0:
                     self.progress(k, self.n_cycles)
                 k += 1
-            rep.skipped_ticks = self.n_cycles - len(rep.rows)  # ticks of the run with no SYNC
+            rep.skipped_ticks = self.n_cycles - rep.cycles  # ticks of the run with no SYNC
             self.stop(timer, realtime)
         finally:
             gc.enable()

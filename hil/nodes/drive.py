@@ -49,8 +49,8 @@ from hil.rundir.schema import DRIVE
 
 @dataclass
 class DriveReport:
-    rows: list = field(default_factory=list)    # tuples in the column order of DRIVE
     events: list = field(default_factory=list)  # (wall, t, kind, text)
+    cycles: int = 0   # rows recorded
     deadline_misses: int = 0
     watchdog_trips: int = 0
     syncs: int = 0
@@ -68,7 +68,9 @@ class DriveNode:
 
     def __init__(self, scenario: Scenario, fmu_path, network: Network, bus, mode: str,
                  clock=None, exit_on_disable: bool = True, recorder=None):
-        """``recorder``: a ``hil.recording.recorder.Recorder`` of DRIVE rows, or None."""
+        """``recorder``: where each row (in DRIVE's column order) and event goes: the node's
+        ``hil.rundir.sink.NodeSink`` (streamed to disk), or None (kept nowhere: tests pass a
+        collector)."""
         self.sc = scenario
         self.schema = DRIVE
         self.mode = mode
@@ -277,7 +279,7 @@ class DriveNode:
         # DRIVE's column order
         row = (self.seq, self.t, x, phi, x_dot, phi_dot, self.applied, ex, ep, m,
                self.servo.sm.statusword, dt, on_time, self.own_timer, now)
-        self.report.rows.append(row)
+        self.report.cycles += 1
         if self.recorder is not None:
             self.recorder.record(row)
 
