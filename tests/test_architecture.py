@@ -21,7 +21,7 @@ ALLOWED = {
     **BOTTOM,
     "plant": {"errors", "paths"},
     "config": {"errors", "plant"},
-    "bus": {"errors", "paths", "config"},
+    "bus": {"errors", "paths", "cycle", "config"},
     "rundir": {"errors", "config"},
     "nodes": {"errors", "cycle", "plant", "config", "bus", "rundir"},
     "recording": {"errors", "paths", "rundir"},

@@ -3,7 +3,11 @@
 - ``codec``, ``layout``: the frame codec, compiled once from ``configs/crane.dbc``;
 - ``transport``: bus configs and ``NodeBus`` (python-can: socketcan, udp_multicast, virtual);
 - ``netns``: the private network namespace of the UDP multicast bus;
-- ``canlog``: the bus logger (BLF).
+- ``canlog``: the bus logger (BLF);
+- ``wire``: a classical CAN frame's exact length in bit times (stuff bits, CRC), pure;
+- ``timeline``: wire-timed delivery on the emulated buses (``bus.bitrate``);
+- ``load``: bus load per cycle, from a CAN log or from the frames of one cycle.
 
-May import: ``hil.errors``, ``hil.paths``, ``hil.config``; python-can, cantools. Never a node.
+May import: ``hil.errors``, ``hil.paths``, ``hil.cycle`` (the clock the wire-timed delivery
+sleeps on), ``hil.config``; python-can, cantools. Never a node.
 """

@@ -4,6 +4,11 @@
 private network namespace the bench creates, see netns.py) and python-can ``virtual`` (one
 process, threads). The nodes see a ``NodeBus``: python-can's bus with the node's own frames
 filtered out (the UDP multicast bus delivers a sender's frames back to it).
+
+``bitrate`` on socketcan is documentation (a real interface's bitrate is set with ``ip link``);
+on the emulated buses (virtual, udp_multicast) it makes ``NodeBus.recv`` deliver each frame
+as a CAN bus at that bitrate would: after its exact wire time, queued and arbitrated lowest
+identifier first (``timeline.py``). Without it they deliver as fast as the host can.
 """
 
 from __future__ import annotations
@@ -13,9 +18,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from controller.params import rule
+from hil.bus.timeline import WireTimedBus
 from hil.config.loader import load_yaml
 from hil.errors import BusError, internal
 from hil.paths import BUS_CONFIGS as BUS_DIR
+
+
+EMULATED = ("virtual", "udp_multicast")  # buses whose timing the bench makes (bitrate)
+MAX_CLASSICAL_BITRATE = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -23,17 +33,30 @@ class BusConfig:
     interface: str = rule("in", ("socketcan", "udp_multicast", "virtual"), default="virtual")
     channel: str = "crane-hil"
     port: int = 43113  # udp_multicast only
-    bitrate: int | None = None  # socketcan on real hardware: documented, set with `ip link`
+    # socketcan: documentation (set with `ip link`); virtual, udp_multicast: wire-timed
+    bitrate: int | None = None
     private_netns: bool = False  # udp_multicast: run the nodes in a namespace of their own
 
     @property
     def name(self) -> str:
         return f"{self.interface}:{self.channel}"
 
+    @property
+    def wire_timed(self) -> bool:
+        """Frames take their wire time at ``bitrate`` (emulated buses with a bitrate)."""
+        return self.bitrate is not None and self.interface in EMULATED
+
     def check(self) -> list[str]:
+        problems = []
         if self.private_netns and self.interface != "udp_multicast":
-            return ["private_netns is only for interface udp_multicast"]
-        return []
+            problems.append("private_netns is only for interface udp_multicast")
+        if self.bitrate is not None:
+            if self.bitrate <= 0:
+                problems.append(f"bitrate (={self.bitrate}) must be > 0")
+            elif self.wire_timed and self.bitrate > MAX_CLASSICAL_BITRATE:
+                problems.append(f"bitrate (={self.bitrate}) must be <= "
+                                f"{MAX_CLASSICAL_BITRATE} (classical CAN) on {self.interface}")
+        return problems
 
 
 def vcan0_exists() -> bool:
@@ -77,18 +100,25 @@ def _receive_socket(bus, interface: str):
 
 
 class NodeBus:
-    """A python-can bus for one node: ``recv`` drops the frames whose IDs the node sends."""
+    """A python-can bus for one node: ``recv`` drops the frames whose IDs the node sends.
 
-    def __init__(self, cfg: BusConfig, own_ids: frozenset[int] = frozenset()):
+    With ``cfg.wire_timed``, ``recv`` is ``WireTimedBus.recv`` (``self.wire``): frames come
+    at their virtual end of frame; ``precise_delivery=False`` (the logger) lets them come a
+    sleep's wake-up later instead of spinning for the exact time, timestamps unchanged."""
+
+    def __init__(self, cfg: BusConfig, own_ids: frozenset[int] = frozenset(), *,
+                 precise_delivery: bool = True):
         import can
 
         self.cfg = cfg
-        self.own_ids = own_ids
+        self.wire: WireTimedBus | None = None
+        self._own_ids = frozenset(own_ids)
         kwargs: dict = {"interface": cfg.interface, "channel": cfg.channel}
         if cfg.interface == "udp_multicast":
             kwargs.update(port=cfg.port, hop_limit=1, fd=False)
         elif cfg.interface == "virtual":
-            kwargs.update(receive_own_messages=False)
+            # the wire timeline needs the node's own frames: they take their slots
+            kwargs.update(receive_own_messages=cfg.wire_timed)
         if cfg.interface == "socketcan":
             self._check_socketcan(cfg.channel)
         if cfg.private_netns:
@@ -109,6 +139,20 @@ class NodeBus:
             raise
         self._recv = self.bus.recv
         self.send = self.bus.send
+        if cfg.wire_timed:
+            self.wire = WireTimedBus(self.bus, cfg.bitrate, self._own_ids,
+                                     spin_s=200e-6 if precise_delivery else 0.0)
+            self.recv = self.wire.recv  # shadows the method: no cost without a bitrate
+
+    @property
+    def own_ids(self) -> frozenset[int]:
+        return self._own_ids
+
+    @own_ids.setter
+    def own_ids(self, ids: frozenset[int]) -> None:
+        self._own_ids = frozenset(ids)
+        if self.wire is not None:
+            self.wire.own_ids = self._own_ids
 
     RECEIVE_BUFFER_BYTES = 8 << 20
 
@@ -143,7 +187,7 @@ class NodeBus:
 
     def recv(self, timeout: float | None):
         """The next frame not sent by this node, or None after ``timeout`` seconds."""
-        own = self.own_ids
+        own = self._own_ids
         if not own:
             return self._recv(timeout)
         import time

@@ -175,7 +175,8 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     failures: list[str] = []
     realtime = "threads (virtual bus)"
     with ExitStack() as stack:
-        b_log, b_drive, b_ctrl = (stack.enter_context(NodeBus(bus)) for _ in range(3))
+        b_log = stack.enter_context(NodeBus(bus, precise_delivery=False))
+        b_drive, b_ctrl = (stack.enter_context(NodeBus(bus)) for _ in range(2))
         logger = FrameLogger(b_log, rd.frames)
         drive = stack.enter_context(node_session("drive", scenario, b_drive, mode, out,
                                                  realtime=realtime,

@@ -74,7 +74,8 @@ def controller_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path
 
 
 def logger_main(bus_cfg: BusConfig, path: Path) -> int:
-    with NodeBus(bus_cfg) as bus:
+    # wire-timed: the log needs the frames' times, not a precise wake-up for each
+    with NodeBus(bus_cfg, precise_delivery=False) as bus:
         logger = FrameLogger(bus, path)
         stop_on_signals(logger.stop)
         emit(ready="logger", bus=bus_cfg.name)

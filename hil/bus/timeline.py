@@ -1,0 +1,207 @@
+"""Wire-timed delivery: an emulated bus (virtual, UDP multicast) delivers frames as a CAN bus
+at a given bitrate would.
+
+Every node sees every frame, its own included (the UDP multicast bus loops a sender's frames
+back to it; the virtual bus is opened with ``receive_own_messages=True``), so each receiving
+node keeps the same virtual bus timeline by itself, with no coordinator:
+
+- a frame becomes ready when it arrives (its receive timestamp: the kernel's for UDP, the
+  sender's clock for the virtual bus);
+- the bus carries one frame at a time, for the frame's exact length in bits (``wire.py``,
+  intermission included);
+- when the bus frees, the lowest identifier among the frames ready by then wins
+  arbitration; on an idle bus a frame starts when it arrives;
+- a frame is delivered to the application at its virtual end of frame (the last EOF bit),
+  with that time as its timestamp; the node's own frames take their slots and are dropped.
+
+Limits of the model:
+- the host transport's latency and jitter (arrival minus send: tens of microseconds over UDP
+  loopback, more on a loaded machine) add to the wire time: an emulated round trip is the
+  wire time plus what the unemulated bus measures;
+- arbitration sees a frame only once it has arrived: a frame that a real node would have
+  queued in time but that arrives late here loses a slot it would have won;
+- each receiver decides on its own arrival times, which differ by microseconds from node to
+  node, so two nodes can order two nearly simultaneous frames differently (a real bus has one
+  order); the deliveries of each node stay consistent with its own timeline;
+- no error frames, no retransmissions, no bit timing inside a frame; a sender's ``send``
+  returns at once (the frame waits for the bus in the model, not in the sender).
+
+``BusTimeline`` is the pure timeline (times in, decisions out, no clock); ``WireTimedBus``
+wraps a python-can bus with it and a clock. No python-can import here: the bus is anything
+with ``recv(timeout)`` returning frames with python-can's ``Message`` attributes.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+import time
+from collections import deque
+
+from hil.bus.wire import INTERMISSION_BITS, message_bits
+from hil.cycle import MonotonicClock
+
+
+class BusTimeline:
+    """The frames one node has seen, laid on a bus of ``bitrate`` [bit/s].
+
+    ``add`` the frames as they arrive, ``advance(now)`` to decide every arbitration due by
+    ``now``, then ``pop_delivered(now)`` the frames whose end of frame has passed. A decision
+    at time t is final only once every frame that arrived by t has been added, so ``advance``
+    never decides later than its ``now``, and the caller adds what it received before
+    calling it."""
+
+    def __init__(self, bitrate: float):
+        if not bitrate > 0:
+            raise ValueError(f"bitrate (={bitrate}) must be > 0")
+        self.bit_s = 1.0 / bitrate
+        self.busy_until = -math.inf  # end of the last frame laid on the bus (intermission)
+        self._arrived: list = []  # heap (arrival, seq, id, bits, item, deliver): not yet ready
+        self._ready: list = []  # heap (id, arrival, seq, bits, item, deliver): contending
+        self._delivered: deque = deque()  # (end of frame, item) in bus order, to deliver
+        self._waiting = 0  # frames to deliver among _arrived and _ready
+        self._seq = itertools.count()
+        self.frames = 0  # frames laid on the bus so far
+
+    def add(self, arrival_s: float, arbitration_id: int, bits: int, item, *,
+            deliver: bool = True) -> None:
+        """A frame that arrived at ``arrival_s`` and is ``bits`` bit times long (with the
+        intermission). ``deliver=False``: it takes its slot but is never delivered."""
+        heapq.heappush(self._arrived, (arrival_s, next(self._seq), arbitration_id, bits, item,
+                                       deliver))
+        self._waiting += deliver
+
+    def _decision_time(self) -> float | None:
+        """When the next arbitration takes place (None: no frame is waiting)."""
+        if self._ready:
+            return self.busy_until
+        if self._arrived:
+            return max(self.busy_until, self._arrived[0][0])
+        return None
+
+    def advance(self, now: float) -> None:
+        """Decides every arbitration due at or before ``now``, in bus order."""
+        arrived, ready, bit_s = self._arrived, self._ready, self.bit_s
+        while (t := self._decision_time()) is not None and t <= now:
+            while arrived and arrived[0][0] <= t:
+                arrival, seq, ident, bits, item, deliver = heapq.heappop(arrived)
+                heapq.heappush(ready, (ident, arrival, seq, bits, item, deliver))
+            _, _, _, bits, item, deliver = heapq.heappop(ready)  # lowest identifier wins
+            end = t + bits * bit_s
+            self.busy_until = end
+            self.frames += 1
+            if deliver:
+                self._waiting -= 1
+                self._delivered.append((end - INTERMISSION_BITS * bit_s, item))
+
+    def pop_delivered(self, now: float):
+        """(end of frame, item) of the next frame whose end of frame is at or before ``now``,
+        or None."""
+        if self._delivered and self._delivered[0][0] <= now:
+            return self._delivered.popleft()
+        return None
+
+    def next_wake(self) -> float | None:
+        """The earliest time a frame to deliver may be due: the end of frame of the first one
+        laid on the bus, else the next arbitration if one waits; None when nothing can be
+        delivered before another frame arrives."""
+        if self._delivered:
+            return self._delivered[0][0]
+        if self._waiting:
+            return self._decision_time()
+        return None
+
+    @property
+    def queued(self) -> int:
+        """Frames that have arrived and wait for the bus."""
+        return len(self._arrived) + len(self._ready)
+
+
+class WireTimedBus:
+    """``recv`` of ``bus`` (python-can) as a CAN bus of ``bitrate`` would deliver it, for a
+    node that sends ``own_ids`` (those take their slots, then are dropped).
+
+    ``recv(timeout)`` returns the next frame at its virtual end of frame, or None at the
+    timeout: it sleeps to the earlier of the two and spins the last ``spin_s`` (as
+    ``hil.cycle.MonotonicClock`` does), so it returns within tens of microseconds of the
+    time. ``spin_s=0`` for a node that needs no precise wake-up (the logger): frames then
+    come late by a sleep's wake-up latency, in order and with their exact timestamps.
+    ``clock``: ``now()`` and ``sleep_until()`` (default: the monotonic clock); ``wall``:
+    the clock of the frames' timestamps (python-can: ``time.time``)."""
+
+    POLL_S = 10e-6  # how often the last ``spin_s`` before a timeout polls the bus
+
+    def __init__(self, bus, bitrate: float, own_ids: frozenset[int] = frozenset(), *,
+                 spin_s: float = 200e-6, clock=None, wall=time.time):
+        self.bus = bus
+        self.bitrate = bitrate
+        self.own_ids = own_ids
+        self.timeline = BusTimeline(bitrate)
+        self.clock = clock if clock is not None else MonotonicClock(spin_s)
+        self.spin_s = spin_s
+        self._wall = wall
+        self.send = bus.send
+
+    def _offset(self) -> float:
+        """Frame timestamps minus clock time, now (measured each time: the wall clock may be
+        slewed, the monotonic clock is not)."""
+        return self._wall() - self.clock.now()
+
+    def _add(self, msg, now: float, offset: float) -> None:
+        arrival = msg.timestamp - offset if msg.timestamp else now
+        # a frame cannot arrive after it was read (clock offset noise)
+        self.timeline.add(min(arrival, now), msg.arbitration_id, message_bits(msg).total, msg,
+                          deliver=msg.arbitration_id not in self.own_ids)
+
+    def _drain(self) -> float:
+        """Adds every frame already received; returns the clock time after it."""
+        recv = self.bus.recv
+        while (msg := recv(0.0)) is not None:
+            now = self.clock.now()
+            self._add(msg, now, self._wall() - now)
+        return self.clock.now()
+
+    def _wait_for_frame(self, deadline: float | None):
+        """The next frame from the bus, or None at ``deadline``: a blocking wait, then polling
+        for the last ``spin_s`` (a select timeout wakes late as a sleep does)."""
+        if deadline is None:
+            return self.bus.recv(None)
+        remaining = deadline - self.clock.now() - self.spin_s
+        if remaining > 0:
+            msg = self.bus.recv(remaining)
+            if msg is not None:
+                return msg
+        while (now := self.clock.now()) < deadline:
+            msg = self.bus.recv(0.0)
+            if msg is not None:
+                return msg
+            self.clock.sleep_until(min(deadline, now + self.POLL_S))
+        return None
+
+    def recv(self, timeout: float | None):
+        """The next frame not sent by this node, delivered at its virtual end of frame, or
+        None after ``timeout`` seconds."""
+        clock, timeline = self.clock, self.timeline
+        deadline = None if timeout is None else clock.now() + max(0.0, timeout)
+        while True:
+            now = self._drain()
+            timeline.advance(now)
+            done = timeline.pop_delivered(now)
+            if done is not None:
+                end_of_frame, msg = done
+                msg.timestamp = end_of_frame + self._offset()
+                return msg
+            if deadline is not None and now >= deadline:
+                return None
+            wake = timeline.next_wake()
+            if wake is None:  # nothing to deliver before another frame comes
+                msg = self._wait_for_frame(deadline)
+                if msg is not None:
+                    now = clock.now()
+                    self._add(msg, now, self._wall() - now)
+                continue
+            clock.sleep_until(wake if deadline is None else min(wake, deadline))
+
+    def shutdown(self) -> None:
+        self.bus.shutdown()

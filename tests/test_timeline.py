@@ -1,0 +1,210 @@
+"""Wire-timed delivery (hil/bus/timeline.py): the virtual bus timeline frame by frame on a
+fake clock, then the wrapper on python-can's virtual bus with the real clock."""
+
+import statistics
+import time
+from types import SimpleNamespace
+
+import pytest
+
+from hil.bus.timeline import BusTimeline, WireTimedBus
+from hil.bus.wire import frame_bits
+from hil.cycle import FakeClock
+
+BITRATE = 1_000_000
+US = 1e-6
+T0 = 100.0  # the fake clock's start (a python-can timestamp of 0 means "not set")
+
+
+def frame(ident, data=b"\x00", t=0.0):
+    """A frame arriving ``t`` after T0."""
+    return SimpleNamespace(arbitration_id=ident, data=bytearray(data), is_extended_id=False,
+                           is_remote_frame=False, dlc=len(data), timestamp=T0 + t)
+
+
+def bits(f):
+    return frame_bits(f.arbitration_id, bytes(f.data))
+
+
+class ScriptedBus:
+    """A python-can-like bus on a FakeClock: each frame arrives at its timestamp."""
+
+    def __init__(self, clock, frames):
+        self.clock = clock
+        self.pending = sorted(frames, key=lambda f: f.timestamp)
+        self.sent = []
+
+    def recv(self, timeout):
+        if self.pending and self.pending[0].timestamp <= self.clock.now():
+            return self.pending.pop(0)
+        if timeout is None:
+            timeout = float("inf")
+        if self.pending and self.pending[0].timestamp <= self.clock.now() + timeout:
+            self.clock.t = self.pending[0].timestamp
+            return self.pending.pop(0)
+        self.clock.advance(timeout)
+        return None
+
+    def send(self, msg):
+        self.sent.append(msg)
+
+    def shutdown(self):
+        pass
+
+
+def wired(frames, own=frozenset()):
+    clock = FakeClock(T0)
+    bus = WireTimedBus(ScriptedBus(clock, frames), BITRATE, own, clock=clock, wall=clock.now)
+    return bus, clock
+
+
+def end_of_frame(start, f):
+    """The clock time of ``f``'s end of frame when it starts ``start`` after T0."""
+    return T0 + start + (bits(f) - 3) / BITRATE
+
+
+def test_a_frame_on_an_idle_bus_comes_at_its_end_of_frame():
+    f = frame(0x181, bytes(range(8)), t=10 * US)
+    bus, clock = wired([f])
+    got = bus.recv(1.0)
+    assert got is f
+    assert clock.now() == pytest.approx(end_of_frame(10 * US, f), abs=1e-12)
+    assert got.timestamp == pytest.approx(clock.now(), abs=1e-12)
+
+
+def test_queued_frames_go_lowest_id_first_and_back_to_back():
+    first = frame(0x300, bytes(8), t=0.0)
+    enc = frame(0x182, bytes(5), t=5 * US)  # arrives first, while 0x300 is on the bus
+    drive = frame(0x181, bytes(8), t=20 * US)  # arrives later, but before the bus frees
+    bus, clock = wired([first, enc, drive])
+    order = [bus.recv(1.0) for _ in range(3)]
+    assert order == [first, drive, enc]
+    t_free = bits(first) / BITRATE  # intermission included
+    assert drive.timestamp == pytest.approx(end_of_frame(t_free, drive), abs=1e-12)
+    assert enc.timestamp == pytest.approx(end_of_frame(t_free + bits(drive) / BITRATE, enc),
+                                          abs=1e-12)
+
+
+def test_on_an_idle_bus_the_first_to_arrive_goes_first():
+    # the limit of the model: a frame that arrives 1 us late loses the slot to a higher ID
+    enc = frame(0x182, bytes(5), t=0.0)
+    drive = frame(0x181, bytes(8), t=1 * US)
+    bus, _ = wired([enc, drive])
+    assert [bus.recv(1.0), bus.recv(1.0)] == [enc, drive]
+
+
+def test_own_frames_take_their_slot_and_are_dropped():
+    sync = frame(0x080, b"\x05", t=0.0)
+    tpdo = frame(0x181, bytes(8), t=10 * US)
+    bus, clock = wired([sync, tpdo], own=frozenset({0x080}))
+    assert bus.recv(1.0) is tpdo
+    assert clock.now() == pytest.approx(end_of_frame(bits(sync) / BITRATE, tpdo), abs=1e-12)
+    assert bus.recv(0.01) is None
+
+
+def test_a_timeout_before_the_end_of_frame_returns_none_and_keeps_the_frame():
+    f = frame(0x181, bytes(8), t=0.0)
+    bus, clock = wired([f])
+    assert bus.recv(50 * US) is None
+    assert clock.now() == pytest.approx(T0 + 50 * US, abs=1e-12)
+    assert bus.recv(1.0) is f
+    assert clock.now() == pytest.approx(end_of_frame(0.0, f), abs=1e-12)
+
+
+def test_frames_read_late_are_laid_on_the_bus_by_their_arrival_times():
+    # the node reads nothing for 5 ms; the frames' timestamps still decide the timeline
+    a = frame(0x200, bytes(8), t=0.0)
+    b = frame(0x100, bytes(8), t=30 * US)  # arrives while a is on the bus: goes next
+    c = frame(0x050, bytes(1), t=2000 * US)  # arrives on an idle bus long after
+    bus, clock = wired([a, b, c])
+    clock.t = T0 + 5e-3
+    got = [bus.recv(0.0) for _ in range(3)]
+    assert got == [a, b, c]
+    assert b.timestamp == pytest.approx(end_of_frame(bits(a) / BITRATE, b), abs=1e-12)
+    assert c.timestamp == pytest.approx(end_of_frame(2000 * US, c), abs=1e-12)
+
+
+def test_timeline_alone_decides_only_up_to_now():
+    tl = BusTimeline(BITRATE)
+    tl.add(0.0, 0x300, 100, "a")
+    tl.add(10 * US, 0x200, 100, "b")
+    tl.advance(50 * US)  # a is on the bus; the slot after it is decided at 100 us
+    assert tl.pop_delivered(50 * US) is None and tl.queued == 1
+    tl.add(60 * US, 0x100, 100, "c")  # arrives before the bus frees: it wins
+    tl.advance(1.0)
+    assert [tl.pop_delivered(1.0)[1] for _ in range(3)] == ["a", "c", "b"]
+    assert tl.frames == 3 and tl.busy_until == pytest.approx(300 * US)
+
+
+def test_bitrate_must_be_positive():
+    with pytest.raises(ValueError):
+        BusTimeline(0)
+
+
+# --- the real clock, python-can's virtual bus ----------------------------------------------
+
+
+def _virtual_pair(own_ids=frozenset({0x080})):
+    import can
+
+    channel = f"timeline-{time.monotonic_ns()}"
+    tx = can.Bus(interface="virtual", channel=channel, receive_own_messages=True)
+    rx = can.Bus(interface="virtual", channel=channel, receive_own_messages=True)
+    return tx, WireTimedBus(rx, BITRATE, own_ids)
+
+
+def test_delivery_and_timeouts_are_on_time_on_the_real_clock():
+    import can
+
+    tx, rx = _virtual_pair()
+    late_us, timeout_late_us = [], []
+    try:
+        for k in range(60):
+            msg = can.Message(arbitration_id=0x181, data=bytes([k] * 8), is_extended_id=False)
+            t_send = time.monotonic()
+            tx.send(msg)
+            got = rx.recv(0.1)
+            t_got = time.monotonic()
+            assert got is not None and got.data == msg.data
+            wire = (frame_bits(0x181, bytes([k] * 8)) - 3) / BITRATE
+            late_us.append((t_got - t_send - wire) * 1e6)
+            t0 = time.monotonic()
+            assert rx.recv(0.002) is None
+            timeout_late_us.append((time.monotonic() - t0 - 0.002) * 1e6)
+    finally:
+        tx.shutdown()
+        rx.shutdown()
+    # ~50 us: sleep to the end of frame, spin the last 200 us (medians: a loaded machine)
+    assert 0 <= statistics.median(late_us) < 50, late_us
+    assert 0 <= statistics.median(timeout_late_us) < 50, timeout_late_us
+
+
+def test_node_bus_is_wire_timed_only_with_a_bitrate_on_an_emulated_bus():
+    import can
+
+    from hil.bus.transport import BusConfig, NodeBus
+    from hil.config.loader import load_dataclass
+    from hil.errors import ConfigError
+
+    channel = f"nodebus-{time.monotonic_ns()}"
+    plain = BusConfig(interface="virtual", channel=channel)
+    timed = BusConfig(interface="virtual", channel=channel, bitrate=500_000)
+    with NodeBus(plain) as a, NodeBus(timed, frozenset({0x080})) as b:
+        assert a.wire is None and a.recv.__func__ is NodeBus.recv  # no cost without bitrate
+        assert b.wire is not None and b.recv == b.wire.recv
+        b.own_ids = frozenset({0x080, 0x201})  # as a node's assembly sets them
+        assert b.wire.own_ids == {0x080, 0x201}
+        b.send(can.Message(arbitration_id=0x080, data=b"\x01", is_extended_id=False))
+        t0 = time.monotonic()
+        a.send(can.Message(arbitration_id=0x181, data=bytes(8), is_extended_id=False))
+        got = b.recv(0.5)
+        # its own SYNC went first (sent first, lower ID), then the TPDO: both wire times
+        wire = (frame_bits(0x080, b"\x01") + frame_bits(0x181, bytes(8)) - 3) / 500e3
+        assert got.arbitration_id == 0x181 and time.monotonic() - t0 >= 0.9 * wire
+        assert b.recv(0.01) is None  # its own frame was dropped
+        assert a.recv(0.2).arbitration_id == 0x080  # the plain bus: at once, own frames kept
+    assert not BusConfig(interface="socketcan", channel="can0", bitrate=1_000_000).wire_timed
+    with pytest.raises(ConfigError, match="bitrate .*1000000"):
+        load_dataclass(BusConfig, {"interface": "udp_multicast", "bitrate": 2_000_000})
+    with pytest.raises(ConfigError, match="bitrate .*> 0"):
+        load_dataclass(BusConfig, {"interface": "virtual", "bitrate": 0})
