@@ -194,8 +194,8 @@ def test_node_bus_is_wire_timed_only_with_a_bitrate_on_an_emulated_bus():
         assert b.wire is not None and b.recv == b.wire.recv
         b.own_ids = frozenset({0x080, 0x201})  # as a node's assembly sets them
         assert b.wire.own_ids == {0x080, 0x201}
-        b.send(can.Message(arbitration_id=0x080, data=b"\x01", is_extended_id=False))
         t0 = time.monotonic()
+        b.send(can.Message(arbitration_id=0x080, data=b"\x01", is_extended_id=False))
         a.send(can.Message(arbitration_id=0x181, data=bytes(8), is_extended_id=False))
         got = b.recv(0.5)
         # its own SYNC went first (sent first, lower ID), then the TPDO: both wire times
@@ -208,3 +208,21 @@ def test_node_bus_is_wire_timed_only_with_a_bitrate_on_an_emulated_bus():
         load_dataclass(BusConfig, {"interface": "udp_multicast", "bitrate": 2_000_000})
     with pytest.raises(ConfigError, match="bitrate .*> 0"):
         load_dataclass(BusConfig, {"interface": "virtual", "bitrate": 0})
+
+
+def test_the_clock_offset_survives_a_thread_switch_between_two_readings():
+    # timestamps are wall time, the timeline runs on the monotonic clock: a thread switch of
+    # 2 ms between reading the two must not shift every arrival by 1 ms
+    true = iter([0.0, 0.002, 0.002, 0.002, 0.002, 0.002, 0.002, 0.002, 0.002])
+    walls = iter([1000.002, 1000.002, 1000.002])
+
+    class Switchy:
+        def now(self):
+            return next(true)
+
+        def sleep_until(self, t):
+            pass
+
+    bus = WireTimedBus(ScriptedBus(FakeClock(), []), BITRATE, clock=Switchy(),
+                       wall=lambda: next(walls))
+    assert bus._offset(0.0) == pytest.approx(1000.0, abs=1e-9)

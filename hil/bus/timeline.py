@@ -142,14 +142,28 @@ class WireTimedBus:
         self.spin_s = spin_s
         self._wall = wall
         self.send = bus.send
+        self._offset_s = 0.0
+        self._offset_at = -math.inf
 
-    def _offset(self) -> float:
-        """Frame timestamps minus clock time, now (measured each time: the wall clock may be
-        slewed, the monotonic clock is not)."""
-        return self._wall() - self.clock.now()
+    OFFSET_REFRESH_S = 0.1  # an NTP slew (<= 500 ppm) moves the offset < 50 us meanwhile
 
-    def _add(self, msg, now: float, offset: float) -> None:
-        arrival = msg.timestamp - offset if msg.timestamp else now
+    def _offset(self, now: float) -> float:
+        """Frame timestamps minus clock time. Measured as wall time between two clock
+        readings, keeping the closest of three pairs: a thread switch between two readings
+        (the virtual bus's nodes are threads) would shift every arrival by its length."""
+        if now - self._offset_at > self.OFFSET_REFRESH_S:
+            best = math.inf
+            for _ in range(3):
+                before = self.clock.now()
+                wall = self._wall()
+                after = self.clock.now()
+                if after - before < best:
+                    best, self._offset_s = after - before, wall - (before + after) / 2
+            self._offset_at = now
+        return self._offset_s
+
+    def _add(self, msg, now: float) -> None:
+        arrival = msg.timestamp - self._offset(now) if msg.timestamp else now
         # a frame cannot arrive after it was read (clock offset noise)
         self.timeline.add(min(arrival, now), msg.arbitration_id, message_bits(msg).total, msg,
                           deliver=msg.arbitration_id not in self.own_ids)
@@ -158,8 +172,7 @@ class WireTimedBus:
         """Adds every frame already received; returns the clock time after it."""
         recv = self.bus.recv
         while (msg := recv(0.0)) is not None:
-            now = self.clock.now()
-            self._add(msg, now, self._wall() - now)
+            self._add(msg, self.clock.now())
         return self.clock.now()
 
     def _wait_for_frame(self, deadline: float | None):
@@ -190,7 +203,7 @@ class WireTimedBus:
             done = timeline.pop_delivered(now)
             if done is not None:
                 end_of_frame, msg = done
-                msg.timestamp = end_of_frame + self._offset()
+                msg.timestamp = end_of_frame + self._offset(now)
                 return msg
             if deadline is not None and now >= deadline:
                 return None
@@ -198,8 +211,7 @@ class WireTimedBus:
             if wake is None:  # nothing to deliver before another frame comes
                 msg = self._wait_for_frame(deadline)
                 if msg is not None:
-                    now = clock.now()
-                    self._add(msg, now, self._wall() - now)
+                    self._add(msg, clock.now())
                 continue
             clock.sleep_until(wake if deadline is None else min(wake, deadline))
 
