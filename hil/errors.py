@@ -20,6 +20,16 @@ class ConfigError(CraneHilError):
         super().__init__(f"{source}: {len(self.problems)} problem(s):\n{lines}")
 
 
+class BusLoadError(ConfigError):
+    """The bus's bitrate cannot carry one control cycle's frames in the period: a bad
+    configuration (exit code 2, nothing is run), told in one line."""
+
+    def __init__(self, text: str):
+        CraneHilError.__init__(self, text)
+        self.source = "bus"
+        self.problems = [text]
+
+
 class FmuBuildError(CraneHilError):
     """The plant FMU could not be built from its C sources."""
 

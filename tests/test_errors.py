@@ -42,7 +42,7 @@ def test_cli_prints_one_line_for_every_project_error(exc_class, monkeypatch, cap
     monkeypatch.setattr(cli, "_cmd_fmu_build", boom)
     code = cli.main(["fmu", "build"])
     err = capsys.readouterr().err
-    assert code == (2 if exc_class is errors.ConfigError else 1)
+    assert code == (2 if issubclass(exc_class, errors.ConfigError) else 1)
     assert err.startswith("error: ") and "Traceback" not in err
     if exc_class is not errors.ConfigError:  # a config error lists its problems below
         assert err.count("\n") == 1

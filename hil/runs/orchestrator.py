@@ -6,6 +6,10 @@ shows progress, and collects both sides into the run directory.
   the three processes run inside it (``ip netns exec``), so the multicast stays there;
 - ``socketcan``: three processes on the interface (vcan0, or a real can0).
 
+With ``bus.bitrate`` set, the frames of one cycle (as ``configs/crane.dbc`` defines them,
+worst-case stuffing) are first checked against the period (``hil.bus.load``): a bitrate that
+cannot carry them stops the run before anything starts; above 70 % load the run is warned.
+
 The run directory gets ``scenario.yaml`` and ``bus.yaml`` (exactly what ran), ``frames.blf``
 (every frame), the nodes' files (``drive.npz``, ``controller.npz``, events), and at the end
 ``signals.csv`` and ``summary.json``.
@@ -25,6 +29,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from hil.bus.canlog import FrameLogger
+from hil.bus.load import WARN_LOAD, check_bitrate, dbc_cycle_frames
 from hil.bus.netns import PrivateNetns
 from hil.bus.transport import BusConfig, NodeBus
 from hil.config.loader import dump_yaml
@@ -208,9 +213,14 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
 def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             progress: Callable[[int, int], None] | None = None,
             record: bool = True) -> HilResult:
-    """Runs the scenario over CAN; raises RunError (after writing what it has) on failure."""
+    """Runs the scenario over CAN; raises RunError (after writing what it has) on failure,
+    and BusLoadError, before anything runs, when ``bus.bitrate`` cannot carry a cycle."""
     if mode not in MODES:
         raise RunError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
+    if bus.bitrate is not None:  # a real bus, or an emulated one that is wire-timed
+        load, text = check_bitrate(dbc_cycle_frames(), scenario.controller.period_s,
+                                   bus.bitrate)
+        _note(f"{'warning: ' if load > WARN_LOAD else ''}{bus.name}: {text}")
     rd = RunDir(out)
     out = rd.path
     out.mkdir(parents=True, exist_ok=True)
