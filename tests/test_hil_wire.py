@@ -1,0 +1,67 @@
+"""A HIL run on a wire-timed bus (``bus.bitrate`` on the virtual bus, lockstep): the frames
+take their wire time, in the order arbitration gives, and the loop is still the MIL loop."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from hil.bus.canlog import read_log
+from hil.bus.load import split_cycles
+from hil.bus.transport import resolve_bus
+from hil.bus.wire import message_bits
+from hil.config.scenario import load_scenario
+from hil.rundir.schema import SIGNALS
+from hil.runs.orchestrator import run_hil
+
+ROOT = Path(__file__).resolve().parents[1]
+BITRATE = 1_000_000
+
+
+def scenario(duration_s=1.0):
+    s = load_scenario(ROOT / "configs" / "paper_fig4.yaml")
+    return replace(s, run=replace(s.run, duration_s=duration_s, settle_time_s=duration_s / 2))
+
+
+def model_rtt_wire_s(frames) -> float:
+    """SYNC to its end of frame, the drive's TPDO whole, the encoder's TPDO (queued behind it)
+    to its end of frame: the wire part of the round trip the controller measures, median over
+    the cycles of the log."""
+    per_cycle = []
+    for cycle in split_cycles(frames):
+        by_id = {f.arbitration_id: f for f in cycle}
+        bits = (message_bits(by_id[0x080]).to_end_of_frame + message_bits(by_id[0x181]).total
+                + message_bits(by_id[0x182]).to_end_of_frame)
+        per_cycle.append(bits / BITRATE)
+    return float(np.median(per_cycle))
+
+
+def test_wire_timed_lockstep_adds_the_wire_time_and_keeps_the_loop(tmp_path):
+    sc = scenario()
+    plain_bus = resolve_bus("virtual")
+    timed_bus = replace(plain_bus, bitrate=BITRATE)
+    plain = run_hil(sc, plain_bus, "lockstep", tmp_path / "plain", record=False)
+    timed = run_hil(sc, timed_bus, "lockstep", tmp_path / "timed", record=False)
+
+    # lockstep: the same loop, bit for bit, whatever the bus timing
+    for name in SIGNALS.columns:
+        assert np.array_equal(plain.signals[name], timed.signals[name]), name
+    assert timed.summary["timing"]["missing_tpdos"] == 0
+
+    frames = read_log(tmp_path / "timed" / "frames.blf")
+    # every cycle in arbitration order: SYNC, drive TPDO, encoder TPDO, RPDO
+    cycles = split_cycles(frames)
+    assert len(cycles) == int(round(sc.run.duration_s / sc.controller.period_s)) - 1
+    assert all([f.arbitration_id for f in c] == [0x080, 0x181, 0x182, 0x201] for c in cycles)
+    # one frame at a time: a frame ends at least its length after the previous one ended
+    # (end-of-frame timestamps; BLF keeps them to the 10 ns, time.time() to ~0.5 us)
+    ends = np.array([f.timestamp for f in frames])
+    lengths = np.array([message_bits(f).total for f in frames]) / BITRATE
+    assert np.all(np.diff(ends) >= lengths[1:] - 1e-6)
+
+    wire = model_rtt_wire_s(frames)
+    assert 250e-6 < wire < 300e-6  # 55 + 120 + 90 bits or so at 1 Mbit/s
+    rtt_plain = plain.summary["timing"]["rtt_us"]["p50"] * 1e-6
+    rtt_timed = timed.summary["timing"]["rtt_us"]["p50"] * 1e-6
+    # loose: a timing test on a shared machine; the emulated bus adds about the wire time
+    assert rtt_timed - rtt_plain >= 0.8 * wire, (rtt_plain, rtt_timed, wire)
