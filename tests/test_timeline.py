@@ -124,6 +124,13 @@ def test_frames_read_late_are_laid_on_the_bus_by_their_arrival_times():
     assert c.timestamp == pytest.approx(end_of_frame(2000 * US, c), abs=1e-12)
 
 
+def test_a_frame_that_is_not_classical_takes_the_longest_classical_slot():
+    fd = frame(0x181, bytes(64), t=0.0)  # a CAN FD payload on the virtual bus
+    bus, clock = wired([fd])
+    assert bus.recv(1.0) is fd
+    assert clock.now() == pytest.approx(T0 + (135 - 3) / BITRATE, abs=1e-12)
+
+
 def test_timeline_alone_decides_only_up_to_now():
     tl = BusTimeline(BITRATE)
     tl.add(0.0, 0x300, 100, "a")

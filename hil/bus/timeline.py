@@ -24,7 +24,9 @@ Limits of the model:
   node, so two nodes can order two nearly simultaneous frames differently (a real bus has one
   order); the deliveries of each node stay consistent with its own timeline;
 - no error frames, no retransmissions, no bit timing inside a frame; a sender's ``send``
-  returns at once (the frame waits for the bus in the model, not in the sender).
+  returns at once (the frame waits for the bus in the model, not in the sender);
+- classical frames only: anything else (a CAN FD frame on the virtual bus) takes the slot of
+  the longest classical frame.
 
 ``BusTimeline`` is the pure timeline (times in, decisions out, no clock); ``WireTimedBus``
 wraps a python-can bus with it and a clock. No python-can import here: the bus is anything
@@ -39,7 +41,7 @@ import math
 import time
 from collections import deque
 
-from hil.bus.wire import INTERMISSION_BITS, message_bits
+from hil.bus.wire import INTERMISSION_BITS, MAX_DATA, frame_bits_max, message_bits
 from hil.cycle import MonotonicClock
 
 
@@ -164,8 +166,12 @@ class WireTimedBus:
 
     def _add(self, msg, now: float) -> None:
         arrival = msg.timestamp - self._offset(now) if msg.timestamp else now
+        try:
+            bits = message_bits(msg).total
+        except ValueError:  # not a classical frame (CAN FD, or DLC and data disagree)
+            bits = frame_bits_max(MAX_DATA, extended=bool(msg.is_extended_id))
         # a frame cannot arrive after it was read (clock offset noise)
-        self.timeline.add(min(arrival, now), msg.arbitration_id, message_bits(msg).total, msg,
+        self.timeline.add(min(arrival, now), msg.arbitration_id, bits, msg,
                           deliver=msg.arbitration_id not in self.own_ids)
 
     def _drain(self) -> float:
