@@ -33,7 +33,7 @@ anything with python-can's ``Message`` attributes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 CRC15_POLY = 0x4599
 CRC_BITS = 15
@@ -116,9 +116,8 @@ def stuff_bit_count(value: int, n_bits: int) -> int:
     return stuff
 
 
-@dataclass(frozen=True)
-class FrameBits:
-    """A frame's length on the bus, in bit times."""
+class FrameBits(NamedTuple):
+    """A frame's length on the bus, in bit times (a tuple: cheap on the hot path)."""
 
     stuffed_field: int  # SOF through the CRC sequence, before stuffing: 34 + 8 n or 54 + 8 n
     stuff: int  # stuff bits inserted in that field
