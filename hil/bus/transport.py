@@ -142,7 +142,7 @@ class NodeBus:
         if cfg.wire_timed:
             self.wire = WireTimedBus(self.bus, cfg.bitrate, self._own_ids,
                                      spin_s=200e-6 if precise_delivery else 0.0)
-            self.recv = self.wire.recv  # shadows the method: no cost without a bitrate
+            self.recv = self.wire.recv  # over the method: without a bitrate, recv is as it was
 
     @property
     def own_ids(self) -> frozenset[int]:
