@@ -5,6 +5,8 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
+from test_hil import no_leaks, udp_usable  # noqa: F401 - the leak check, as in test_hil
 
 from hil.bus.canlog import read_log
 from hil.bus.load import split_cycles
@@ -65,3 +67,21 @@ def test_wire_timed_lockstep_adds_the_wire_time_and_keeps_the_loop(tmp_path):
     rtt_timed = timed.summary["timing"]["rtt_us"]["p50"] * 1e-6
     # loose: a timing test on a shared machine; the emulated bus adds about the wire time
     assert rtt_timed - rtt_plain >= 0.8 * wire, (rtt_plain, rtt_timed, wire)
+
+
+@pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2 for the private "
+                    "network namespace")
+def test_wire_timed_udp_bus_keeps_the_loop_and_lays_frames_one_at_a_time(tmp_path):
+    # three processes in a private namespace, kernel receive timestamps: the same timeline
+    sc = scenario(0.5)
+    run = run_hil(sc, resolve_bus("udp_multicast_1mbit"), "lockstep", tmp_path, record=False)
+    plain = run_hil(sc, resolve_bus("virtual"), "lockstep", tmp_path / "plain", record=False)
+    for name in SIGNALS.columns:
+        assert np.array_equal(plain.signals[name], run.signals[name]), name
+    frames = read_log(tmp_path / "frames.blf")
+    cycles = split_cycles(frames)
+    assert all([f.arbitration_id for f in c] == [0x080, 0x181, 0x182, 0x201] for c in cycles)
+    ends = np.array([f.timestamp for f in frames])
+    lengths = np.array([message_bits(f).total for f in frames]) / BITRATE
+    assert np.all(np.diff(ends) >= lengths[1:] - 1e-6)
+    assert run.summary["timing"]["rtt_us"]["p50"] * 1e-6 > model_rtt_wire_s(frames)
