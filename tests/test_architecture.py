@@ -21,7 +21,7 @@ ALLOWED = {
     **BOTTOM,
     "plant": {"errors", "paths"},
     "config": {"errors", "plant"},
-    "bus": {"errors", "paths", "config"},
+    "bus": {"errors", "paths", "cycle", "config"},
     "rundir": {"errors", "config"},
     "canopen": {"errors", "paths", "config", "bus"},
     "nodes": {"errors", "cycle", "plant", "config", "bus", "canopen", "rundir"},

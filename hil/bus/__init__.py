@@ -6,7 +6,12 @@
 - ``canlog``: the bus logger (BLF);
 - ``faults``: fault injection on a node's bus (drop, delay, duplicate, reorder, corrupt,
   silence), ``babble``: a babbling node, ``process_faults``: SIGKILL / SIGSTOP to a process
-  (the specs are in ``hil.config.faults``, docs/faults.md).
+  (the specs are in ``hil.config.faults``, docs/faults.md);
+- ``wire``: a classical CAN frame's exact length in bit times (stuff bits, CRC), pure;
+- ``timeline``: wire-timed delivery on the emulated buses (``bus.bitrate``);
+- ``load``: bus load per cycle, from a CAN log or from the frames of one cycle;
+- ``echo``: a bus without the echo of a client's own frames.
 
-May import: ``hil.errors``, ``hil.paths``, ``hil.config``; python-can, cantools. Never a node.
+May import: ``hil.errors``, ``hil.paths``, ``hil.cycle`` (the clock the wire-timed delivery
+sleeps on), ``hil.config``; python-can, cantools. Never a node.
 """

@@ -104,6 +104,19 @@ def database(network: Network) -> Database:
                     version="crane-hil 2")
 
 
+def cycle_frames(network: Network) -> list[tuple[int, int]]:
+    """(COB-ID, DLC) of the frames of one cycle: SYNC and every PDO sent at each SYNC
+    (transmission type 1..240; counted once per cycle, the worst case); for the bus-load
+    check before a run (``hil.bus.load.check_bitrate``)."""
+    db = database(network)
+    per_cycle = {0x080}
+    for node in network.nodes.values():
+        for kind, pdos in (("tpdo", node.tpdo), ("rpdo", node.rpdo)):
+            per_cycle |= {pdo_cob_id(kind, n, node.node_id, p.cob_id) for n, p in pdos.items()
+                          if p.enabled and p.mapping and p.transmission <= 240}
+    return [(m.frame_id, m.length) for m in db.messages if m.frame_id in per_cycle]
+
+
 def dbc_text(network: Network) -> str:
     return database(network).as_dbc_string().replace("\r\n", "\n")
 

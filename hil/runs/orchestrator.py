@@ -6,6 +6,10 @@ shows progress, and collects both sides into the run directory.
   the three processes run inside it (``ip netns exec``), so the multicast stays there;
 - ``socketcan``: three processes on the interface (vcan0, or a real can0).
 
+With ``bus.bitrate`` set, the frames of one cycle (as ``configs/crane.dbc`` defines them,
+worst-case stuffing) are first checked against the period (``hil.bus.load``): a bitrate that
+cannot carry them stops the run before anything starts; above 70 % load the run is warned.
+
 The run directory gets ``scenario.yaml`` and ``bus.yaml`` (exactly what ran), ``frames.blf``
 (every frame), the nodes' files (``drive.arrow``, ``controller.arrow``, streamed while they
 run, their events and counters), and at the end ``signals.csv`` and ``summary.json``.
@@ -25,6 +29,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from hil.bus.canlog import FrameLogger
+from hil.bus.load import WARN_LOAD, check_bitrate
+from hil.canopen.dbc import cycle_frames
+from hil.canopen.network import load_network
 from hil.bus.netns import PrivateNetns
 from hil.bus.transport import BusConfig, NodeBus
 from hil.config.loader import dump_yaml
@@ -175,7 +182,8 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     failures: list[str] = []
     realtime = "threads (virtual bus)"
     with ExitStack() as stack:
-        b_log, b_drive, b_ctrl = (stack.enter_context(NodeBus(bus)) for _ in range(3))
+        b_log = stack.enter_context(NodeBus(bus, precise_delivery=False))
+        b_drive, b_ctrl = (stack.enter_context(NodeBus(bus)) for _ in range(2))
         logger = FrameLogger(b_log, rd.frames)
         drive = stack.enter_context(node_session("drive", scenario, b_drive, mode, out,
                                                  realtime=realtime,
@@ -207,9 +215,14 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
 def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             progress: Callable[[int, int], None] | None = None,
             record: bool = True) -> HilResult:
-    """Runs the scenario over CAN; raises RunError (after writing what it has) on failure."""
+    """Runs the scenario over CAN; raises RunError (after writing what it has) on failure,
+    and BusLoadError, before anything runs, when ``bus.bitrate`` cannot carry a cycle."""
     if mode not in MODES:
         raise RunError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
+    if bus.bitrate is not None:  # a real bus, or an emulated one that is wire-timed
+        frames = cycle_frames(load_network(scenario.network))
+        load, text = check_bitrate(frames, scenario.controller.period_s, bus.bitrate)
+        _note(f"{'warning: ' if load > WARN_LOAD else ''}{bus.name}: {text}")
     rd = RunDir(out)
     out = rd.path
     out.mkdir(parents=True, exist_ok=True)
