@@ -401,6 +401,16 @@ def _batch_rows(path: Path) -> list[int]:
         return [b.num_rows for b in ipc.open_stream(src)]
 
 
+def _rows_written(path: Path) -> int:
+    from hil.rundir.stream import read_stream
+
+    try:
+        content = read_stream(path)
+    except Exception:  # noqa: BLE001 - not even a schema yet
+        return 0
+    return len(content.table) if content.table is not None else 0
+
+
 def test_blocks_are_1000_rows_or_half_a_second_whichever_comes_first(tmp_path):
     row = tuple(range(len(DRIVE.columns)))
     with NodeSink(tmp_path / "fast", "drive", DRIVE.columns, 3500) as sink:
@@ -409,11 +419,16 @@ def test_blocks_are_1000_rows_or_half_a_second_whichever_comes_first(tmp_path):
     fast = _batch_rows(tmp_path / "fast" / "drive.arrow")
     assert sum(fast) == 3500 and max(fast) == 1000 and len(fast) <= 5, fast
     with NodeSink(tmp_path / "slow", "drive", DRIVE.columns, 200) as sink:
-        for _ in range(160):  # 100 rows a second: blocks by time
+        sink.record(row)  # the writer is up once it wrote this row's block (after 0.5 s)
+        deadline = time.monotonic() + 60
+        while not _rows_written(tmp_path / "slow" / "drive.arrow"):
+            assert time.monotonic() < deadline, "the data writer never wrote a block"
+            time.sleep(0.05)
+        for _ in range(159):  # 100 rows a second: blocks by time
             sink.record(row)
             time.sleep(0.01)
     slow = _batch_rows(tmp_path / "slow" / "drive.arrow")
-    assert sum(slow) == 160 and len(slow) >= 3 and max(slow) < 160, slow
+    assert sum(slow) == 160 and len(slow) >= 4 and max(slow) < 159, slow
 
 
 def test_a_sink_without_its_writer_fails_loudly_at_close(tmp_path):
