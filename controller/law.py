@@ -45,9 +45,14 @@ class SlidingModeLaw:
         self.last = Sample()
 
     def reset(self) -> None:
+        self.reset_estimates()
+        self.last = Sample()
+
+    def reset_estimates(self) -> None:
+        """Forget the samples the estimates are made of (after a gap in the measurements:
+        the next sample gives no velocity); the adaptive parameters stay."""
         for f in (self._x_dot, self._phi_dot, self._sigma_dot):
             f.reset()
-        self.last = Sample()
 
     def _estimate(self, x_m: float, phi_rad: float, x_d: float, x_d_dot: float,
                   x_d_ddot: float) -> Sample:

@@ -48,6 +48,10 @@ def _load_scenario(args: argparse.Namespace):
     from hil.canopen.network import load_network
 
     scenario = load_scenario(args.config)
+    if getattr(args, "fault", None):
+        from hil.config.faults import parse_fault
+
+        scenario = replace(scenario, faults=scenario.faults + tuple(map(parse_fault, args.fault)))
     if getattr(args, "controller", None):
         scenario = replace(scenario, controller=replace(scenario.controller,
                                                         kind=args.controller))
@@ -86,7 +90,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(summary_table(result.summary))
     extra = "" if args.no_recording else ", recording.rrd"
     print(f"wrote {result.out}/summary.json, signals.csv, frames.blf{extra}")
-    return 0
+    return _outcome_exit(result.summary["run"])
+
+
+def _outcome_exit(run: dict) -> int:
+    """The exit code of a run's outcome; anything but completed says so on stderr."""
+    from hil.nodes.supervisor import EXIT_CODES
+
+    if run["outcome"] != "completed":
+        print(f"error: {run['outcome']}: {run['reason']}", file=sys.stderr)
+    return EXIT_CODES[run["outcome"]]
 
 
 def _cmd_drive(args: argparse.Namespace) -> int:
@@ -104,6 +117,13 @@ def _cmd_controller(args: argparse.Namespace) -> int:
 
     return controller_main(_load_scenario(args), resolve_bus(args.bus), args.mode, args.out,
                            recording_id=args.recording_id, record=not args.no_recording)
+
+
+def _cmd_babble(args: argparse.Namespace) -> int:
+    from hil.bus.transport import resolve_bus
+    from hil.runs.processes import babble_main
+
+    return babble_main(resolve_bus(args.bus), args.spec, args.t0)
 
 
 def _cmd_log(args: argparse.Namespace) -> int:
@@ -189,6 +209,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--mode", choices=("lockstep", "realtime"), default="realtime",
                      help="realtime: SYNC every period of wall time (default); lockstep: "
                           "deterministic, as fast as the bus allows")
+    run.add_argument("--fault", action="append", metavar="KIND:KEY=VALUE,...",
+                     help="inject a fault (repeatable), e.g. drop:ids=0x181,probability=0.01; "
+                          "see docs/faults.md")
     run.add_argument("--network", help="CANopen network file (default: the scenario's network, configs/canopen/crane.yaml)")
     run.add_argument("--controller", choices=("afsmc", "smc"),
                      help="override controller.kind of the config")
@@ -208,6 +231,8 @@ def build_parser() -> argparse.ArgumentParser:
         node.add_argument("--recording-id", help="Rerun recording id to share with the other "
                           "side (default: a new one); writes DIR/" + name + ".rrd")
         node.add_argument("--no-recording", action="store_true", help="write no Rerun file")
+        node.add_argument("--fault", action="append", metavar="KIND:KEY=VALUE,...",
+                          help="inject a fault on this node's bus (repeatable)")
         node.add_argument("--network", help="CANopen network file (default: the scenario's network, configs/canopen/crane.yaml)")
         if name == "drive":
             node.add_argument("--keep-running", action="store_true",
@@ -230,6 +255,14 @@ def build_parser() -> argparse.ArgumentParser:
                      help="network file (default configs/canopen/crane.yaml)")
     dbc.add_argument("--out", type=Path, help="file to write (default: standard output)")
     dbc.set_defaults(func=_cmd_dbc)
+
+    babble = sub.add_parser("babble", help="a babbling node (a babble fault of a run; the "
+                                           "orchestrator starts it)")
+    babble.add_argument("--bus", help=bus_help)
+    babble.add_argument("--spec", required=True, help="the babble fault, as JSON")
+    babble.add_argument("--t0", type=float, required=True,
+                        help="the run's time zero on the monotonic clock")
+    babble.set_defaults(func=_cmd_babble)
 
     log = sub.add_parser("log", help="log every frame on a bus to a BLF file until SIGINT")
     log.add_argument("--bus", help=bus_help)

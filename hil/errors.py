@@ -93,6 +93,16 @@ class RunError(CraneHilError):
     """A process of the bench failed during a run."""
 
 
+class StopRun(CraneHilError):
+    """The controller ends its cycles: ``outcome`` (``hil.nodes.supervisor.OUTCOMES``) and
+    ``reason``; raised inside the node, turned into its report's outcome."""
+
+    def __init__(self, outcome: str, reason: str):
+        super().__init__(reason)
+        self.outcome = outcome
+        self.reason = reason
+
+
 def internal(library: str, installed_version: str, what: str) -> LibraryError:
     """The error for a missing library internal: names the library, its installed version
     and the internal, so the fix (install the pinned version, or adapt the bench) is obvious."""

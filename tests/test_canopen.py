@@ -4,6 +4,7 @@ shipped EDS load in canopen; the DBC is the network file's; heartbeat loss ends 
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -24,7 +25,6 @@ from hil.canopen.dbc import dbc_text
 from hil.canopen.network import load_network
 from hil.canopen.od import scaling_of
 from hil.config.scenario import PlantParams, RunParams, Scenario, load_scenario
-from hil.errors import NodeError
 from hil.nodes.drive import DriveNode
 from hil.plant.fmu import CranePlant
 from hil.runs.assembly import node_session
@@ -243,17 +243,21 @@ def test_a_lost_heartbeat_ends_the_run_within_the_consumer_time(crane_fmu, tmp_p
             silenced.append(time.monotonic())
 
         try:
-            with node_session("controller", sc, ctrl_bus, "realtime", tmp_path) as ctrl:
+            # lockstep: the heartbeats run on the wall clock whatever the mode, and no
+            # stall of this machine trips the drive's watchdog first
+            with node_session("controller", sc, ctrl_bus, "lockstep", tmp_path) as ctrl:
                 threading.Thread(target=silence_heartbeats, daemon=True).start()
-                with pytest.raises(NodeError, match=r"heartbeat of encoder \(node 2\) lost: "
-                                                    r"none for \d+ ms \(consumer time 300 ms"):
-                    ctrl.run()
+                report = ctrl.run()
                 lost_at = time.monotonic()
         finally:
             drive.stop_event.set()
             thread.join(5)
+    assert report.outcome == "node_lost"
+    assert re.fullmatch(r"heartbeat of encoder \(node 2\) lost: none for \d+ ms "
+                        r"\(consumer time 300 ms\)", report.reason)
     # the last heartbeat came at most 100 ms before the silence: detected within 300 ms of it
-    assert lost_at - silenced[0] <= 0.3 + 0.1 + 0.05
+    # (and the stop sequence after it takes a few cycles)
+    assert lost_at - silenced[0] <= 0.3 + 0.1 + 0.1
 
 
 # --- probe ----------------------------------------------------------------------------------

@@ -166,10 +166,10 @@ def test_lost_sync_stops_the_force_and_the_drive_runs_on_its_own_timer(make_driv
     put(node, bus, clock, rpdo(ENABLE_OPERATION, 400))
     tick(node, bus, clock, c)
     assert node.applied == 40.0
-    clock.advance(0.0029)
+    clock.advance(0.0034)  # three SYNCs missed: not yet (half a period of tolerance)
     node.on_idle(clock.now())
     assert not node.watchdog.tripped
-    clock.advance(0.0002)  # 3.1 ms without SYNC
+    clock.advance(0.0002)  # 3.6 ms without SYNC
     node.on_idle(clock.now())
     assert node.watchdog.tripped and node.own_timer
     assert node.servo.sm.state is State.FAULT and node.applied == 0.0
@@ -206,7 +206,7 @@ def test_the_sync_counter_counts_lost_slots_modulo_0x1019_and_drops_repeats(make
     tick(node, bus, clock, 2)               # 1 was lost: the counter runs 1..240
     tick(node, bus, clock, 2)               # the same SYNC again
     assert [r[COL["seq"]] for r in node.recorder.rows] == [0, 1, 3]
-    assert node.report.lost_syncs == 1 and node.report.repeated_syncs == 1
+    assert node.report.lost_syncs == 1 and node.report.rejected_syncs == 1
     assert node.t == pytest.approx(3 * T)  # lockstep: a lost slot still advances the plant
 
 
@@ -326,3 +326,50 @@ def can_message(cob_id, data, **kw):
 
     kw.setdefault("is_extended_id", False)
     return can.Message(arbitration_id=cob_id, data=data, **kw)
+
+
+def test_the_watchdog_re_arms_after_a_fault_reset_and_a_re_enable(make_drive):
+    """Once tripped, reset and enabled again, a second loss of SYNC and RPDO trips it again:
+    the drive must not push the crane on its own timer while enabled."""
+    node, bus, clock = make_drive(mode="realtime", duration_s=0.05, watchdog_cycles=3)
+    configure(node, bus, clock)
+    c = enable(node, bus, clock)
+    for k in range(3):  # no RPDO: the third SYNC trips it
+        tick(node, bus, clock, c + k)
+    assert node.report.watchdog_trips == 1 and node.servo.sm.state is State.FAULT
+    c += 3
+    for cw in (FAULT_RESET, SHUTDOWN, ENABLE_OPERATION):
+        put(node, bus, clock, rpdo(cw, 300))
+        tick(node, bus, clock, c)
+        c += 1
+    assert node.servo.sm.state is State.OPERATION_ENABLED and not node.watchdog.tripped
+    clock.advance(0.0036)  # SYNC and RPDO gone
+    node.on_idle(clock.now())
+    assert node.report.watchdog_trips == 2 and node.servo.sm.state is State.FAULT
+    assert node.applied == 0.0
+
+
+def test_an_old_or_second_masters_sync_steps_nothing(make_drive):
+    node, bus, clock = make_drive()
+    configure(node, bus, clock, overflow=240)
+    c = enable(node, bus, clock, counter=10)   # time zero at counter 11
+    tick(node, bus, clock, c)                  # 12
+    tick(node, bus, clock, c - 1)              # 11 again: old
+    tick(node, bus, clock, 200)                # far behind (a second master): old
+    tick(node, bus, clock, c + 1)              # 13
+    assert [r[COL["seq"]] for r in node.recorder.rows] == [0, 1, 2]
+    assert node.report.rejected_syncs == 2 and node.report.lost_syncs == 0
+    assert node.t == pytest.approx(2 * T)
+
+
+def test_without_a_counter_a_sync_too_early_is_from_a_second_source(make_drive):
+    node, bus, clock = make_drive(mode="realtime")
+    configure(node, bus, clock)
+    for cw in (SHUTDOWN, ENABLE_OPERATION):
+        put(node, bus, clock, rpdo(cw, 0))
+        tick(node, bus, clock, None)
+    tick(node, bus, clock, None)
+    tick(node, bus, clock, None, dt=0.0002)  # 0.2 ms after the last: ignored
+    tick(node, bus, clock, None, dt=0.0008)
+    assert [r[COL["seq"]] for r in node.recorder.rows] == [0, 1, 2]
+    assert node.report.rejected_syncs == 1

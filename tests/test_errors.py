@@ -33,8 +33,12 @@ def test_errors_live_in_one_module_under_one_base():
 
 @pytest.mark.parametrize("exc_class", _project_errors(), ids=lambda c: c.__name__)
 def test_cli_prints_one_line_for_every_project_error(exc_class, monkeypatch, capsys):
-    exc = (exc_class("some.yaml", ["a (=1) must be > 2"]) if exc_class is errors.ConfigError
-           else exc_class("it went wrong"))
+    if exc_class is errors.ConfigError:
+        exc = exc_class("some.yaml", ["a (=1) must be > 2"])
+    elif exc_class is errors.StopRun:
+        exc = exc_class("failed", "it went wrong")
+    else:
+        exc = exc_class("it went wrong")
 
     def boom(args):
         raise exc

@@ -215,8 +215,9 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
         time.sleep(0.05)
     os.kill(victim, signal.SIGKILL)
     stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 1
-    assert stderr.strip().splitlines()[-1].startswith("error: controller exited with -9")
+    assert proc.returncode == 4  # node_lost
+    assert stderr.strip().splitlines()[-1].startswith(
+        "error: node_lost: controller was killed by SIGKILL")
     s = json.loads((out / "summary.json").read_text())
     assert s["faults"]["watchdog_trips"] == 1
     assert "no SYNC" in s["faults"]["drive_events"][0]["text"]

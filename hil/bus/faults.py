@@ -11,13 +11,11 @@ its delay, duplicate makes two copies, reorder holds it until the next frame of 
 direction has been delivered.
 
 Time is the node's: windows, delays and jitter are in units of ``now()``, so lockstep and
-real time select the same cycles. In real time ``now()`` must run with the wall clock (the
-node's time since its t0, not a value updated once per cycle): ``recv`` waits for a held frame
-as many wall seconds as ``now()`` still has to go. A held received frame is delivered by the
-node's next ``recv`` once due; a held sent frame by a thread of the wrapper (started with the
-first one), so the node need not call the bus again. In lockstep ``now()`` only moves when
-the node moves on, so a node that blocks for a frame delayed beyond its cycle waits until
-its own timeout.
+real time select the same cycles; ``recv`` waits for a held frame as many wall seconds as
+``now()`` still has to go. A held received frame is delivered by the node's next ``recv``
+once due; a held sent frame by a thread of the wrapper (started with the first one). In
+lockstep ``now()`` only moves when the node moves on, so a node that blocks for a frame
+delayed beyond its cycle waits until its own timeout.
 
 Every injected fault is counted in ``counts[(kind, can_id)]`` and reported to ``on_event(wall,
 t, kind, text)`` with kind ``fault_<kind>``: one event per dropped, duplicated, reordered or
@@ -127,7 +125,15 @@ class FaultyBus:
         self._tx_thread: threading.Thread | None = None
         self._closed = False
 
-    def __getattr__(self, name: str):  # cfg, own_ids, bus, ...: those of the wrapped bus
+    @property
+    def own_ids(self) -> frozenset[int]:  # what a node sets reaches the bus that filters
+        return self.inner.own_ids
+
+    @own_ids.setter
+    def own_ids(self, ids: frozenset[int]) -> None:
+        self.inner.own_ids = ids
+
+    def __getattr__(self, name: str):  # cfg, bus, ...: those of the wrapped bus
         if name == "inner":
             raise AttributeError(name)
         return getattr(self.inner, name)

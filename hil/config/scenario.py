@@ -10,7 +10,8 @@ from pathlib import Path
 
 from controller.params import ControllerParams, nested, rule
 from controller.reference import PROFILES
-from hil.config.loader import load_yaml, variant
+from hil.config.faults import FAULT_KINDS
+from hil.config.loader import load_yaml, variant, variant_list
 from hil.plant.disturbance import DisturbanceChannel, PayloadSchedule
 
 
@@ -83,6 +84,28 @@ class DriveParams:
 
 
 @dataclass(frozen=True)
+class MasterParams:
+    """What the controller (the CANopen master) does when the drive fails (HIL only).
+
+    on_fault: ``stop`` (default): Quick stop, record, end the run, outcome drive_fault;
+    ``recover``: fault reset, re-enable and continue (the law's estimates restart), the
+    downtime counted. watchdog_cycles: a cycle in which no valid TPDO of the drive comes
+    counts; this many in a row end the run (the drive is silent: outcome node_lost), or with
+    ``recover`` wait for it to come back.
+    """
+
+    on_fault: str = rule("in", ("stop", "recover"), default="stop")
+    watchdog_cycles: int = rule(">=", 1, default=10)
+    # how long the controller waits for the TPDOs of a SYNC, as a fraction of the period
+    rx_deadline_fraction: float = rule(">", 0, default=0.6)
+
+    def check(self) -> list[str]:
+        if self.rx_deadline_fraction >= 1.0:
+            return [f"rx_deadline_fraction (={self.rx_deadline_fraction}) must be < 1"]
+        return []
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str = "unnamed"
     description: str = ""
@@ -93,6 +116,9 @@ class Scenario:
     reference: object = variant(PROFILES, "quintic")
     controller: ControllerParams = nested(ControllerParams)
     drive: DriveParams = nested(DriveParams)
+    master: MasterParams = nested(MasterParams)
+    # faults injected on purpose (docs/faults.md): on the bus, a babbling node, processes
+    faults: tuple = variant_list(FAULT_KINDS)
     # the CANopen network (master, nodes, EDS, PDO mappings): a path, else in configs/
     network: str = "canopen/crane.yaml"
 

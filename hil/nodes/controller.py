@@ -9,7 +9,7 @@ as 0x6072), the units read back, NMT start. Then everything runs on one tick gri
    a fault reset if needed) at each SYNC, until the drive's TPDO reports OPERATION ENABLED.
    That SYNC is time zero, cycle k = 0;
 2. control, cycle k: send SYNC, read the TPDOs of this SYNC (drive: statusword, position;
-   encoder: angle) — in real time only until ``rx_deadline_fraction`` of the period, then
+   encoder: angle) — in real time only until ``master.rx_deadline_fraction`` of the period, then
    with the last values it has —, run the law, send the RPDO with the target force;
 3. stop, within one period of the last cycle: Quick stop, then Disable voltage (by RPDO, at
    SYNCs), then NMT pre-operational.
@@ -21,6 +21,7 @@ ends the run with a ``NodeError``. The law itself is the pure ``controller`` pac
 from __future__ import annotations
 
 import gc
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,12 +34,13 @@ from hil.canopen.network import Network
 from hil.canopen.slave import NMT_PRE_OPERATIONAL
 from hil.config.scenario import Scenario
 from hil.cycle import CycleTimer, MonotonicClock
-from hil.errors import NodeError
+from hil.errors import FrameError, NodeError, StopRun
 from hil.nodes.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, QUICK_STOP, State,
                               next_controlword_towards_operation_enabled,
                               state_from_statusword)
 from hil.nodes.link import PlantLink, Watch
 from hil.nodes.servo import MODE_CST
+from hil.nodes.supervisor import Supervisor
 from hil.rundir.schema import CONTROLLER
 
 ENABLE_TIMEOUT_S = 5.0
@@ -54,6 +56,12 @@ class ControllerReport:
     skipped_ticks: int = 0
     enable_cycles: int = 0
     emcy: int = 0
+    drive_faults: int = 0
+    recoveries: int = 0
+    downtime_cycles: int = 0
+    rejected_frames: dict = field(default_factory=dict)  # by kind
+    outcome: str = ""     # hil.nodes.supervisor.OUTCOMES
+    reason: str = ""
 
 
 class ControllerNode:
@@ -68,7 +76,7 @@ class ControllerNode:
 
     def __init__(self, scenario: Scenario, network: Network, bus, mode: str, clock=None,
                  progress: Callable[[int, int], None] | None = None,
-                 rx_deadline_fraction: float = 0.6, law=None, recorder=None):
+                 law=None, recorder=None):
         self.sc = scenario
         self.network = network
         self.mode = mode
@@ -77,7 +85,6 @@ class ControllerNode:
         self.progress = progress
         self.period = scenario.controller.period_s
         self.n_cycles = int(round(scenario.run.duration_s / self.period))
-        self.rx_deadline = rx_deadline_fraction * self.period
         self.law = law if law is not None else make_law(scenario.controller)
         # the law's adaptive parameters follow the fixed columns
         self.schema = CONTROLLER.extended(self.law.adaptive_names)
@@ -89,6 +96,13 @@ class ControllerNode:
         self.tick = -1
         self.t_sync = self.t_rx = 0.0
         self.got_ang = False
+        self.stop_requested = threading.Event()  # Ctrl-C, SIGTERM: stop, then end the run
+        self.started = False  # from time zero on (cycle 0)
+        self.on_start: Callable[[], None] | None = None  # called at time zero
+        m = scenario.master
+        self.rx_deadline = m.rx_deadline_fraction * self.period
+        self.supervisor = Supervisor(m.on_fault, m.watchdog_cycles, self.period, self.event,
+                                     lambda: self.watch.last_emcy() if self.watch else "")
         self.link: PlantLink | None = None
         self.watch: Watch | None = None
 
@@ -96,7 +110,13 @@ class ControllerNode:
         self.bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
         return self.clock.now()
 
-    def _event(self, kind: str, text: str) -> None:
+    def _reject(self, kind: str, text: str) -> None:
+        rejected = self.report.rejected_frames
+        rejected[kind] = rejected.get(kind, 0) + 1
+        if rejected[kind] <= 10:  # the first ones of each kind are logged, all are counted
+            self.event("frame_rejected", f"{kind}: {text}")
+
+    def event(self, kind: str, text: str) -> None:
         self.report.events.append((self.clock.now(), self.t, kind, text))
         if self.recorder is not None:
             self.recorder.event(self.t, max(self.tick, 0), kind, text)
@@ -104,7 +124,7 @@ class ControllerNode:
     # -- start-up ----------------------------------------------------------------------
     def configure(self) -> PlantLink:
         raw = getattr(self.bus, "bus", self.bus)  # canopen reads the python-can bus itself
-        with Master(raw, self.network, self._event) as master:
+        with Master(raw, self.network, self.event) as master:
             cfg = master.configure(self.period, self.sc.drive.force_limit_n)
         if cfg.mode_display != MODE_CST:
             raise NodeError(f"{cfg.drive.name} reports mode of operation {cfg.mode_display} "
@@ -113,7 +133,7 @@ class ControllerNode:
         self.link = PlantLink(cfg, self.network.master.sync_overflow)
         self.bus.own_ids = frozenset({0x000, 0x080, self.link.rpdo_id,
                                       *(0x600 + n for n in self.link.nodes)})
-        self.watch = Watch(self.link, self.network, self.clock.now(), self._event)
+        self.watch = Watch(self.link, self.network, self.clock.now(), self.event)
         return self.link
 
     def _next_tick(self, timer: CycleTimer, realtime: bool) -> tuple[float | None, float]:
@@ -140,26 +160,31 @@ class ControllerNode:
             msg = recv(remaining) if remaining > 0 else None
             if msg is None:
                 if deadline is None:
-                    raise NodeError(f"no TPDO from the plant for SYNC tick {self.tick} "
-                                    "within 1 s")
+                    raise StopRun("node_lost", f"no TPDO from the plant for SYNC tick "
+                                               f"{self.tick} within 1 s")
                 break
-            if msg.is_extended_id or msg.is_remote_frame:
-                continue
             mid = msg.arbitration_id
-            if mid == tpdo_id:
-                sw, x, fresh = link.drive_values(bytes(msg.data), counter)
-                if fresh:
-                    got_pos, self.x_m, self.statusword = True, x, sw
-                else:
-                    stale += 1
-            elif mid == enc_id:
-                phi, fresh = link.angle(bytes(msg.data), counter)
-                if fresh:
-                    got_ang, self.phi_m = True, phi
-                else:
-                    stale += 1
-            else:
-                watch.on_frame(mid, bytes(msg.data), now_fn())
+            if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+                self._reject("extended" if msg.is_extended_id else "remote"
+                             if msg.is_remote_frame else "error", f"0x{mid:X}")
+                continue
+            try:
+                if mid == tpdo_id:
+                    sw, x, fresh = link.drive_values(bytes(msg.data), counter)
+                    if fresh:
+                        got_pos, self.x_m, self.statusword = True, x, sw
+                    else:
+                        stale += 1
+                elif mid == enc_id:
+                    phi, fresh = link.angle(bytes(msg.data), counter)
+                    if fresh:
+                        got_ang, self.phi_m = True, phi
+                    else:
+                        stale += 1
+                elif not watch.on_frame(mid, bytes(msg.data), now_fn()):
+                    self._reject("unknown_id", f"0x{mid:03X}")
+            except FrameError as exc:
+                self._reject("malformed", str(exc))
             if deadline is not None and now_fn() >= deadline:
                 break
         watch.check(now_fn())
@@ -185,7 +210,7 @@ class ControllerNode:
                 new = state_from_statusword(self.statusword)
                 if new is not state:
                     state = new
-                    self._event("state", f"drive reports {state.name} "
+                    self.event("state", f"drive reports {state.name} "
                                          f"(statusword 0x{self.statusword:04x})")
                 if state is State.OPERATION_ENABLED and self.got_ang:
                     return
@@ -203,76 +228,114 @@ class ControllerNode:
                 self._exchange(timer, realtime)
                 state = state_from_statusword(self.statusword)
                 if state in (wanted, State.SWITCH_ON_DISABLED, State.FAULT):
-                    self._event("state", f"stop: drive reports {state.name}")
+                    self.event("state", f"stop: drive reports {state.name}")
                     break
             else:
-                self._event("stop", f"drive did not confirm {wanted.name}")
+                self.event("stop", f"drive did not confirm {wanted.name}")
         self._send(0x000, bytes((NMT_PRE_OPERATIONAL, 0)))
 
     # -- the cycle ------------------------------------------------------------------------
     def run(self) -> ControllerReport:
+        """Brings the plant up and runs the scenario; returns the report with its outcome
+        (``hil.nodes.supervisor``). A drive that cannot be configured or enabled raises
+        ``NodeError`` (outcome failed)."""
         rep = self.report
+        rep.outcome = "failed"
         link = self.configure()
         realtime = self.mode == "realtime"
         timer = CycleTimer(self.period, self.clock)
-        law, ref, period = self.law, self.sc.reference, self.period
-        rpdo_id, rpdo_data, send = link.rpdo_id, link.rpdo_data, self._send
-        receive, now_fn, recorder = self._receive, self.clock.now, self.recorder
         self.tick = -1
         gc.collect()  # no collection from the first SYNC to the last: it takes milliseconds
         gc.freeze()
         gc.disable()
         try:
-            timer.start()
-            self.enable(timer, realtime)
-            k0 = self.tick  # the tick whose TPDOs said enabled: cycle 0
-            t_sync, t_rx, lateness = self.t_sync, self.t_rx, 0.0
-            got_pos = got_ang = True
-            stale = 0
-            k = 0
-            while k < self.n_cycles:
-                if k:  # cycle 0 is the SYNC that found the drive enabled
-                    deadline, lateness = self._next_tick(timer, realtime)
-                    k = self.tick - k0
-                    if k >= self.n_cycles:
-                        break
-                    t_sync = send(0x080, link.sync_data(self.tick))
-                    got_pos, got_ang, stale = receive(deadline, link.counter(self.tick))
-                    t_rx = now_fn()
-                self.t = t = k * period
-                x_m, phi_m = self.x_m, self.phi_m
-                missing = (not got_pos) + (not got_ang)
-                if missing:
-                    rep.missing_tpdos += missing
-                    self._event("missing", f"SYNC {k}: {missing} TPDO(s) not received in time")
-                if stale:
-                    rep.stale_frames += stale
-                    self._event("stale", f"SYNC {k}: {stale} stale TPDO(s)")
-                x_d, x_d_dot, x_d_ddot = ref(t)
-                c0 = time.perf_counter()
-                u = law.step(x_m, phi_m, x_d, x_d_dot, x_d_ddot)
-                compute = time.perf_counter() - c0
-                t_tx = send(rpdo_id, rpdo_data(ENABLE_OPERATION, u))
-                slack = (timer.t0 + (k0 + k + 1) * period - t_tx) if realtime else float("nan")
-                s = law.last
-                # CONTROLLER's column order, then the law's adaptive parameters
-                row = (k, t, x_m, phi_m, x_d, x_d_dot, x_d_ddot, u, s.sigma, s.sigma_dot,
-                       s.x_dot, s.phi_dot, s.w_n, s.switching_n, self.statusword,
-                       lateness * 1e6, (t_rx - t_sync) * 1e6 if not missing else float("nan"),
-                       compute * 1e6, slack * 1e6, stale, missing, t_sync,
-                       *law.adaptive_values())
-                rep.cycles += 1
-                if recorder is not None:
-                    recorder.record(row)
-                if self.progress is not None and k % 250 == 0:
-                    self.progress(k, self.n_cycles)
-                k += 1
-            rep.skipped_ticks = self.n_cycles - rep.cycles  # ticks of the run with no SYNC
-            self.stop(timer, realtime)
+            try:
+                timer.start()
+                self.enable(timer, realtime)
+                completed = self._cycles(link, timer, realtime)
+                rep.outcome, rep.reason = self.supervisor.outcome(completed)
+                if not completed:
+                    rep.outcome, rep.reason = "interrupted", "stopped by a signal"
+            except StopRun as stop:
+                rep.outcome, rep.reason = stop.outcome, stop.reason
+                self.event("end", f"{stop.outcome}: {stop.reason}")
+            try:
+                self.stop(timer, realtime)
+            except StopRun as lost:  # a node that is gone does not confirm the stop
+                self.event("stop", f"stop sequence not confirmed: {lost.reason}")
         finally:
             gc.enable()
             gc.unfreeze()
+        sup = self.supervisor
+        rep.drive_faults, rep.recoveries, rep.downtime_cycles = (sup.drive_faults,
+                                                                 sup.recoveries,
+                                                                 sup.downtime_cycles)
         rep.emcy = len(self.watch.emcy)
         if self.progress is not None:
             self.progress(self.n_cycles, self.n_cycles)
         return rep
+
+    def _cycles(self, link: PlantLink, timer: CycleTimer, realtime: bool) -> bool:
+        """The control cycles; False when a stop was requested before the last one."""
+        rep, sup, law, ref, period = self.report, self.supervisor, self.law, self.sc.reference, \
+            self.period
+        rpdo_id, rpdo_data, send = link.rpdo_id, link.rpdo_data, self._send
+        receive, now_fn, recorder = self._receive, self.clock.now, self.recorder
+        nan = float("nan")
+        k0 = self.tick  # the tick whose TPDOs said enabled: cycle 0
+        skipped0 = timer.skipped
+        self.started = True
+        if self.on_start is not None:
+            self.on_start()
+        t_sync, t_rx, lateness = self.t_sync, self.t_rx, 0.0
+        got_pos = got_ang = True
+        stale = 0
+        k = 0
+        while k < self.n_cycles:
+            if self.stop_requested.is_set():
+                self.event("stop", f"stop requested at t = {k * period:.3f} s")
+                return False
+            if k:  # cycle 0 is the SYNC that found the drive enabled
+                deadline, lateness = self._next_tick(timer, realtime)
+                k = self.tick - k0
+                rep.skipped_ticks = timer.skipped - skipped0  # ticks with no SYNC
+                if k >= self.n_cycles:
+                    break
+                t_sync = send(0x080, link.sync_data(self.tick))
+                got_pos, got_ang, stale = receive(deadline, link.counter(self.tick))
+                t_rx = now_fn()
+            self.t = t = k * period
+            x_m, phi_m = self.x_m, self.phi_m
+            missing = (not got_pos) + (not got_ang)
+            if missing:
+                rep.missing_tpdos += missing
+                self.event("missing", f"SYNC {k}: {missing} TPDO(s) not received in time")
+            if stale:
+                rep.stale_frames += stale
+                self.event("stale", f"SYNC {k}: {stale} stale TPDO(s)")
+            recovering = sup.cycle(k, got_pos, self.statusword)
+            x_d, x_d_dot, x_d_ddot = ref(t)
+            c0 = time.perf_counter()
+            if recovering is None:
+                if sup.resumed:
+                    law.reset_estimates()  # no velocity from the gap
+                u = law.step(x_m, phi_m, x_d, x_d_dot, x_d_ddot)
+                s = law.last
+                internals = (s.sigma, s.sigma_dot, s.x_dot, s.phi_dot, s.w_n, s.switching_n)
+                controlword = ENABLE_OPERATION
+            else:  # the drive is down: no force, the controlword that brings it back
+                u, internals, controlword = 0.0, (nan,) * 6, recovering
+            compute = time.perf_counter() - c0
+            t_tx = send(rpdo_id, rpdo_data(controlword, u))
+            slack = (timer.t0 + (k0 + k + 1) * period - t_tx) if realtime else nan
+            # CONTROLLER's column order, then the law's adaptive parameters
+            row = (k, t, x_m, phi_m, x_d, x_d_dot, x_d_ddot, u, *internals, self.statusword,
+                   lateness * 1e6, (t_rx - t_sync) * 1e6 if not missing else nan,
+                   compute * 1e6, slack * 1e6, stale, missing, t_sync, *law.adaptive_values())
+            rep.cycles += 1
+            if recorder is not None:
+                recorder.record(row)
+            if self.progress is not None and k % 250 == 0:
+                self.progress(k, self.n_cycles)
+            k += 1
+        return True

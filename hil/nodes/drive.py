@@ -27,6 +27,7 @@ recorded.
 
 from __future__ import annotations
 
+import gc
 import math
 import threading
 from dataclasses import dataclass, field
@@ -37,7 +38,7 @@ from hil.canopen.network import Network
 from hil.config.scenario import Scenario
 from hil.cycle import MonotonicClock
 from hil.errors import FrameError
-from hil.nodes.cia402 import Command, State, command_from_controlword
+from hil.nodes.cia402 import QUICK_STOP, Command, State, command_from_controlword
 from hil.nodes.devices import Devices
 from hil.nodes.servo import EMCY_COMMUNICATION
 from hil.nodes.watchdog import Watchdog
@@ -55,7 +56,7 @@ class DriveReport:
     watchdog_trips: int = 0
     syncs: int = 0
     lost_syncs: int = 0
-    repeated_syncs: int = 0
+    rejected_syncs: int = 0   # repeated, out of order, or too early: they step nothing
     frames_in: int = 0
     rejected_frames: dict = field(default_factory=dict)  # by kind
     sdo_requests: int = 0
@@ -90,8 +91,10 @@ class DriveNode:
                                        scenario.run.duration_s)
         self.eta_phi = DisturbanceSignal(scenario.disturbance.eta_phi, self.period,
                                          scenario.run.duration_s)
+        # N SYNCs missed in a row: none for N periods after the one that was due, with half
+        # a period of tolerance each (a SYNC 2 ms late on a stalling machine is not 3 lost)
         sync_timeout = (d.lockstep_sync_timeout_s if mode == "lockstep"
-                        else d.watchdog_cycles * self.period)
+                        else (d.watchdog_cycles + 0.5) * self.period)
         self.watchdog = Watchdog(d.watchdog_cycles, sync_timeout)
         self.t = 0.0
         self.seq = -1
@@ -104,7 +107,7 @@ class DriveNode:
         self.applied = 0.0        # force in effect [N]
         self.inputs = (0.0, 0.0, scenario.payload(0.0))
         self._next_own_tick = math.inf
-        self.devices = Devices(network, bus, self._send, self._event, self._transitions,
+        self.devices = Devices(network, bus, self._send, self.event, self._transitions,
                                on_sync=self.on_sync, on_rpdo=self.on_rpdo)
         self.servo, self.encoder = self.devices.servo, self.devices.encoder
 
@@ -112,7 +115,7 @@ class DriveNode:
     def _send(self, cob_id: int, data: bytes) -> None:
         self.bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
 
-    def _event(self, kind: str, text: str) -> None:
+    def event(self, kind: str, text: str) -> None:
         self.report.events.append((self.clock.now(), self.t, kind, text))
         if self.recorder is not None:
             self.recorder.event(self.t, max(self.seq, 0), kind, text)
@@ -120,13 +123,16 @@ class DriveNode:
     def _transitions(self, transitions) -> None:
         for tr in transitions:
             source = tr.source.name if tr.source else "START"
-            self._event("state", f"transition {tr.number}: {source} -> {tr.target.name}")
+            self.event("state", f"transition {tr.number}: {source} -> {tr.target.name}")
+            if tr.target is State.OPERATION_ENABLED and self.watchdog.tripped:
+                self.watchdog.rearm()  # enabled again after a fault reset
+                self.event("watchdog", "re-armed: the drive is enabled again")
 
     def _reject(self, kind: str, text: str) -> None:
         rejected = self.report.rejected_frames
         rejected[kind] = rejected.get(kind, 0) + 1
         if rejected[kind] <= 10:  # the first ones of each kind are logged, all are counted
-            self._event("frame_rejected", f"{kind}: {text}")
+            self.event("frame_rejected", f"{kind}: {text}")
 
     def on_frame(self, msg, now: float) -> None:
         self.report.frames_in += 1
@@ -177,18 +183,19 @@ class DriveNode:
         if len(data) > 1:
             raise FrameError(f"SYNC with {len(data)} data bytes (0 or 1)")
         counter = data[0] if data else None
-        if counter is not None and counter == self.last_counter:
-            rep.repeated_syncs += 1
-            self._event("sync_repeated", f"SYNC counter {counter} again: ignored")
+        if self._out_of_order(counter, now):
             return
         rep.syncs += 1
         if self.devices.dirty:
             self.devices.rebuild()
         if self.own_timer:  # the own timer steps the crane; a SYNC gets the state reported
-            self.last_counter = counter
+            self.last_counter, self.last_sync_wall = counter, now
             self._apply_pending()
             self._report_state(*self.plant.outputs()[:2], counter)
             self.devices.send_tpdos()
+            if self.servo.force_enabled:  # enabled again after a fault reset
+                self.own_timer = False
+                self.event("own_timer", "SYNC back and the drive enabled: the own timer stops")
             return
         slots = self._slots(counter, now)
         self.last_counter, prev_wall, self.last_sync_wall = counter, self.last_sync_wall, now
@@ -197,12 +204,12 @@ class DriveNode:
         if self.started and not self.over:
             if self.seq + slots >= self.n_cycles:
                 self.over = True
-                self._event("scenario_end", f"scenario over after {self.n_cycles} cycles: "
+                self.event("scenario_end", f"scenario over after {self.n_cycles} cycles: "
                                             "the crane stays where it is")
             else:
                 if slots > 1:
                     rep.lost_syncs += slots - 1
-                    self._event("sync_lost", f"{slots - 1} SYNC slot(s) lost before "
+                    self.event("sync_lost", f"{slots - 1} SYNC slot(s) lost before "
                                              f"slot {self.seq + slots}")
                 self.seq += slots
                 dt = self.period * slots if self.mode == "lockstep" else now - prev_wall
@@ -210,19 +217,41 @@ class DriveNode:
                 on_time = self.rpdo_fresh
                 if not on_time and self.servo.force_enabled:
                     rep.deadline_misses += 1
-                    self._event("deadline_miss", f"no RPDO before SYNC slot {self.seq}")
+                    self.event("deadline_miss", f"no RPDO before SYNC slot {self.seq}")
                 if self.watchdog.on_sync(on_time or not self.servo.force_enabled):
                     self._trip()
         self._apply_pending()
         if not self.started and self.servo.force_enabled:
             self.started, self.seq, self.t = True, 0, 0.0  # time zero
-            self._event("start", "enabled in cyclic synchronous torque: time zero")
+            self.event("start", "enabled in cyclic synchronous torque: time zero")
         x, phi, x_dot, phi_dot = self.plant.outputs()
         self._put_into_effect(x_dot)
         self._report_state(x, phi, counter)
         self.devices.send_tpdos()
         if self.started and not self.over and (dt > 0.0 or self.seq == 0):
             self._record(x, phi, x_dot, phi_dot, dt, on_time, now)
+
+    def _out_of_order(self, counter: int | None, now: float) -> bool:
+        """A SYNC that must not step the plant: the same counter again (a duplicate), a
+        counter behind the last one (an old SYNC, or a second master's), or, without a
+        counter in real time, a SYNC less than half a period after the last. Counted and
+        recorded, never fatal."""
+        rep = self.report
+        if self.last_counter is not None and counter is not None:
+            overflow = self.servo.value(0x1019) or 256
+            ahead = (counter - self.last_counter) % overflow
+            if ahead == 0 or ahead > overflow // 2:
+                kind = "sync_repeated" if ahead == 0 else "sync_out_of_order"
+                rep.rejected_syncs += 1
+                self.event(kind, f"SYNC counter {counter} after {self.last_counter}: ignored")
+                return True
+        elif (counter is None and self.mode == "realtime" and self.started
+              and now - self.last_sync_wall < 0.5 * self.period):
+            rep.rejected_syncs += 1
+            self.event("sync_early", f"SYNC {(now - self.last_sync_wall) * 1e6:.0f} us after "
+                                      "the last (a second source?): ignored")
+            return True
+        return False
 
     def _apply_pending(self) -> None:
         """A synchronous RPDO acts at the SYNC after it came."""
@@ -285,7 +314,7 @@ class DriveNode:
 
     def _trip(self) -> None:
         self.report.watchdog_trips += 1
-        self._event("watchdog", f"watchdog tripped: {self.watchdog.reason}; fault reaction "
+        self.event("watchdog", f"watchdog tripped: {self.watchdog.reason}; fault reaction "
                                 f"{self.sc.drive.fault_reaction}")
         self.servo.fault(EMCY_COMMUNICATION, self.watchdog.reason)
         self.applied = self._reaction_force(self.plant.outputs()[2])
@@ -328,7 +357,7 @@ class DriveNode:
             self._trip()
         if self.watchdog.tripped:
             self.own_timer = True
-            self._event("own_timer", "SYNC lost: the drive runs the crane on its own timer")
+            self.event("own_timer", "SYNC lost: the drive runs the crane on its own timer")
             self._next_own_tick = self.last_sync_wall + self.period
             self.on_idle(now)
 
@@ -339,6 +368,9 @@ class DriveNode:
         started_wall = clock.now()
         self.devices.power_on()
         self.bus.own_ids = self.devices.own_ids
+        gc.collect()  # a full collection during the loop stalls it for 30-50 ms
+        gc.freeze()
+        gc.disable()
         try:
             while not self._finished():
                 now = clock.now()
@@ -351,10 +383,15 @@ class DriveNode:
                 elif self.started:
                     self.on_idle(now)
                 elif now - started_wall > startup_timeout_s:
-                    self._event("timeout", f"no master started the drive in "
+                    self.event("timeout", f"no master started the drive in "
                                            f"{startup_timeout_s} s")
                     break
+            if self.stop_event.is_set() and self.servo.sm.state is State.OPERATION_ENABLED:
+                self.servo.controlword(QUICK_STOP)  # stopped from outside: the drive stops
+                self.event("stop", "stopped by a signal: quick stop")
         finally:
+            gc.enable()
+            gc.unfreeze()
             self.plant.close()
         self.report.sdo_requests = sum(s.sdo_requests for s in self.devices.slaves)
         return self.report

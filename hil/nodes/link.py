@@ -17,7 +17,7 @@ import struct
 
 from hil.canopen.master import Configured, NodeLink
 from hil.canopen.pdo import Pdo
-from hil.errors import NodeError
+from hil.errors import NodeError, StopRun
 
 _EMCY = struct.Struct("<HB5s")
 NMT_STATE_NAMES = {0x00: "boot-up", 0x04: "STOPPED", 0x05: "OPERATIONAL",
@@ -125,11 +125,18 @@ class Watch:
         return False
 
     def check(self, now: float) -> None:
-        """Raises ``NodeError`` when a node's heartbeat is overdue (the consumer time)."""
+        """Ends the run (``StopRun``, node_lost) when a node's heartbeat is overdue (the
+        consumer time)."""
         if now <= self._deadline:
             return
         for nid, seen in self.last_seen.items():
             if now - seen > self.limits[nid]:
-                raise NodeError(f"heartbeat of {self.names[nid]} (node {nid}) lost: none for "
-                                f"{(now - seen) * 1e3:.0f} ms (consumer time "
-                                f"{self.limits[nid] * 1e3:.0f} ms)")
+                raise StopRun("node_lost", f"heartbeat of {self.names[nid]} (node {nid}) lost: "
+                              f"none for {(now - seen) * 1e3:.0f} ms (consumer time "
+                              f"{self.limits[nid] * 1e3:.0f} ms)")
+
+    def last_emcy(self) -> str:
+        if not self.emcy:
+            return ""
+        nid, code, register = self.emcy[-1]
+        return f"EMCY 0x{code:04X} from {self.names[nid]}"

@@ -7,8 +7,9 @@ from __future__ import annotations
 
 
 class Watchdog:
-    """Trips once, when ``cycles`` SYNCs in a row came without a fresh RPDO, or when no SYNC
-    came for ``sync_timeout_s``."""
+    """Trips when ``cycles`` SYNCs in a row came without a fresh RPDO, or when no SYNC came
+    for ``sync_timeout_s``; once tripped it stays so until ``rearm`` (the drive re-arms it
+    when it is enabled again after a fault reset)."""
 
     def __init__(self, cycles: int, sync_timeout_s: float):
         self.cycles = cycles
@@ -30,6 +31,11 @@ class Watchdog:
         if not self.tripped and silent >= self.sync_timeout_s:
             return self._trip(f"no SYNC for {silent * 1e3:.1f} ms")
         return False
+
+    def rearm(self) -> None:
+        self.tripped = False
+        self.missed_in_a_row = 0
+        self.reason = ""
 
     def _trip(self, reason: str) -> bool:
         self.tripped = True

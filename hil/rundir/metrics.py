@@ -7,7 +7,10 @@
 - peak_force_n: max |force applied by the drive|; peak_command_n: max |force command|;
 - chattering_n_per_s: total variation of the force command, sum |u[k] - u[k-1]|, per second;
 - energy_j: mechanical work delivered by the drive, integral of |F_applied * x_dot| dt (a drive
-  without regeneration spends energy on braking too).
+  without regeneration spends energy on braking too);
+- all_finite: every value the run computed (plant state, command, applied force) is finite;
+  diverged: the trolley ended up more than DIVERGED_ERROR_M from its reference, or the rope
+  beyond DIVERGED_SWAY_RAD (past horizontal): the loop is lost, whatever the other figures say.
 """
 
 from __future__ import annotations
@@ -19,14 +22,25 @@ import numpy as np
 from hil.rundir.schema import Table
 
 
-def control_metrics(signals: Table, period_s: float, settle_time_s: float) -> dict[str, float]:
-    """The metrics above, of a table with the columns of ``SIGNALS``."""
+DIVERGED_ERROR_M = 10.0
+DIVERGED_SWAY_RAD = math.pi / 2
+
+
+def control_metrics(signals: Table, period_s: float, settle_time_s: float,
+                    all_finite: bool | None = None) -> dict[str, float]:
+    """The metrics above, of a table with the columns of ``SIGNALS`` (the rows both sides of
+    a HIL run recorded; ``all_finite``: of everything each side recorded, when given)."""
     t, x, phi, x_dot, x_ref, force_cmd, force_applied = (
         signals[c] for c in ("t", "x", "phi", "x_dot", "x_ref", "force_cmd", "force_applied"))
     err = x - x_ref
     settled = t >= settle_time_s - 1e-12
     duration = len(t) * period_s
     finite = bool(np.all(np.isfinite(np.stack([x, phi, x_dot, force_cmd, force_applied]))))
+    if all_finite is not None:
+        finite = finite and all_finite
+    with np.errstate(invalid="ignore"):
+        diverged = bool(np.any(np.abs(err) > DIVERGED_ERROR_M)
+                        or np.any(np.abs(phi) > DIVERGED_SWAY_RAD) or not finite)
     return {
         "rms_error_m": float(np.sqrt(np.mean(err ** 2))),
         "final_error_m": float(abs(err[-1])),
@@ -37,6 +51,8 @@ def control_metrics(signals: Table, period_s: float, settle_time_s: float) -> di
         "chattering_n_per_s": float(np.sum(np.abs(np.diff(force_cmd))) / duration),
         "energy_j": float(np.sum(np.abs(force_applied * x_dot)) * period_s),
         "all_finite": finite,
+        "diverged": diverged,
+        "covered_s": duration,
     }
 
 

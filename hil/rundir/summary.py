@@ -59,15 +59,25 @@ def mil_summary(scenario: Scenario, signals: Table, wall_s: float) -> dict:
             "run": run}
 
 
+def _finite(table: Table | None, columns: tuple[str, ...]) -> bool:
+    if table is None or not len(table):
+        return True
+    return bool(all(np.all(np.isfinite(table[c])) for c in columns if c in table))
+
+
 def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: float,
-                failures: list[str]) -> tuple[Table, dict]:
-    """Reads the nodes' files in ``out``; returns (signals, summary)."""
+                failures: list[str], interrupted: str = "") -> tuple[Table, dict]:
+    """Reads the nodes' files in ``out``; returns (signals, summary). ``interrupted``: the
+    signal that stopped the run, if one did."""
     drive, ctrl = read_node(out, "drive"), read_node(out, "controller")
     signals = join_signals(drive.table, ctrl.table)
     both = np.isfinite(signals["x"]) & np.isfinite(signals["force_cmd"])
     period = scenario.controller.period_s
-    control = (control_metrics(signals.where(both), period, scenario.run.settle_time_s)
-               if both.any() else {})
+    expected = int(round(scenario.run.duration_s / period))
+    finite = (_finite(drive.table, ("x", "phi", "x_dot", "phi_dot", "force_applied"))
+              and _finite(ctrl.table, ("force_cmd",)))
+    control = (control_metrics(signals.where(both), period, scenario.run.settle_time_s,
+                               all_finite=finite) if both.any() else {})
     d, c = drive.table, ctrl.table
     empty = np.array([])
 
@@ -90,19 +100,36 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
     wall = col(d, "wall")
     loop_rate = ((len(wall) - 1) / (wall[-1] - wall[0])
                  if len(wall) > 1 and wall[-1] > wall[0] else math.nan)
+    faults = {
+        "watchdog_trips": int(drive.counters.get("watchdog_trips", 0)),
+        "drive_events": [e for e in drive.events if e["kind"] in ("watchdog", "own_timer")],
+        "emcy": [e["text"] for e in ctrl.events if e["kind"] == "emcy"],
+        "drive_faults": int(ctrl.counters.get("drive_faults", 0)),
+        "recoveries": int(ctrl.counters.get("recoveries", 0)),
+        "downtime_s": int(ctrl.counters.get("downtime_cycles", 0)) * period,
+        "lost_syncs": int(drive.counters.get("lost_syncs", 0)),
+        "rejected_syncs": int(drive.counters.get("rejected_syncs", 0)),
+        "rejected_frames": {n: dict(o.counters.get("rejected_frames", {}))
+                            for n, o in (("drive", drive), ("controller", ctrl))},
+        "injected": {n: dict(o.counters.get("injected_faults", {}))
+                     for n, o in (("drive", drive), ("controller", ctrl))},
+    }
+    outcome, reason = run_outcome(ctrl.counters, faults, failures, interrupted, cycles,
+                                  expected, control, period)
     summary = {
         **_scenario_part(scenario),
         "control": control,
         "timing": timing,
-        "faults": {
-            "watchdog_trips": int(drive.counters.get("watchdog_trips", 0)),
-            "drive_events": [e for e in drive.events if e["kind"] in ("watchdog", "own_timer")],
-            "emcy": [e["text"] for e in ctrl.events if e["kind"] == "emcy"],
-        },
+        "faults": faults,
         "run": {
+            "outcome": outcome,
+            "reason": reason,
             "mode": mode,
             "bus": bus,
             **_cost(cycles, period, wall_s),
+            "expected_cycles": expected,
+            # the share of the scenario both sides recorded: what the control metrics cover
+            "coverage": float(both.sum() / expected) if expected else 0.0,
             "drive_rows": len(d) if d is not None else 0,
             # SYNCs per second of wall time between the first and the last (the loop alone)
             "loop_cycles_per_s": float(loop_rate),
@@ -112,6 +139,38 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
         },
     }
     return signals, summary
+
+
+def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
+                cycles: int, expected: int, control: dict, period: float) -> tuple[str, str]:
+    """How a HIL run ended (``hil.nodes.supervisor.OUTCOMES``) and why, from what the
+    controller said of itself (its final counters), what the drive counted, and what the
+    orchestrator saw of the processes."""
+    said = ctrl.get("outcome") if ctrl.get("final", True) else None
+    if interrupted:
+        return "interrupted", f"stopped by {interrupted} after {cycles * period:.3f} s"
+    if said and said != "completed":
+        return said, ctrl.get("reason", "")
+    killed = [f for f in failures if "was killed by" in f]
+    if killed:
+        return "node_lost", killed[0]
+    if failures:
+        return "failed", "; ".join(failures)
+    if said is None:
+        return "failed", "the controller left no outcome (it did not finish)"
+    if faults["watchdog_trips"]:
+        first = next((e["text"] for e in faults["drive_events"] if e["kind"] == "watchdog"),
+                     "")
+        return "drive_fault", f"the drive's watchdog tripped at t = " \
+            f"{faults['drive_events'][0]['t']:.3f} s: {first}" if faults["drive_events"] \
+            else "the drive's watchdog tripped"
+    if cycles < expected:
+        return "failed", f"the run stopped early: {cycles} of {expected} cycles"
+    if control and not control.get("all_finite", True):
+        return "failed", "a value became NaN or infinite"
+    if control and control.get("diverged"):
+        return "failed", "the loop diverged (tracking error or sway beyond their limits)"
+    return "completed", ""
 
 
 _ROWS = (
@@ -143,11 +202,19 @@ _COUNTS = (
 
 
 def summary_table(summary: dict) -> str:
-    """A short human-readable table: tracking, sway, effort, cost; for HIL runs also the
-    timing percentiles, misses and faults, and a warning line when the drive faulted."""
+    """A short human-readable table: how the run ended, tracking, sway, effort, cost; for HIL
+    runs also the timing percentiles, misses and faults, and a warning line per fault."""
+    run = summary["run"]
     head = (f"{summary.get('scenario', '?')}  controller={summary.get('controller', '?')}  "
-            f"mode={summary['run']['mode']}  bus={summary['run']['bus']}")
+            f"mode={run['mode']}  bus={run['bus']}")
     lines = [head, "-" * len(head)]
+    if "outcome" in run:
+        text = run["outcome"].upper() if run["outcome"] != "completed" else "completed"
+        lines.append(f"  {'outcome':<26} {text}" + (f": {run['reason']}" if run["reason"]
+                                                   else ""))
+        if run.get("coverage", 1.0) < 1.0:
+            lines.append(f"  {'metrics cover':<26} {100 * run['coverage']:11.1f} % of the "
+                         "scenario")
     for label, section, key, unit, scale in _ROWS:
         if key not in summary.get(section, {}):
             continue
@@ -163,6 +230,16 @@ def summary_table(summary: dict) -> str:
                              f"/{p['max']:7.0f} us")
         for label, section, key in _COUNTS:
             lines.append(f"  {label:<26} {summary[section][key]:>12d}")
-    for event in summary.get("faults", {}).get("drive_events", []):
+    faults = summary.get("faults", {})
+    for label, key in (("drive faults", "drive_faults"), ("lost SYNC slots", "lost_syncs"),
+                       ("SYNCs ignored", "rejected_syncs")):
+        if faults.get(key):
+            lines.append(f"  {label:<26} {faults[key]:>12d}")
+    for title, key in (("frames rejected", "rejected_frames"), ("faults injected", "injected")):
+        for node, counts in faults.get(key, {}).items():
+            if counts:
+                text = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+                lines.append(f"  {title + ' (' + node + ')':<26} {text}")
+    for event in faults.get("drive_events", []):
         lines.append(f"  WARNING at t = {event['t']:.3f} s: {event['text']}")
     return "\n".join(lines)

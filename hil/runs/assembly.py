@@ -23,6 +23,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from controller import make_law
+from hil.bus.faults import FaultyBus, with_faults
 from hil.canopen.network import load_network
 from hil.config.scenario import Scenario
 from hil.nodes.controller import ControllerNode
@@ -77,6 +78,18 @@ def assemble(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
     schema = DRIVE if law is None else CONTROLLER.extended(law.adaptive_names)
     sink = open_sink(role, scenario, out, schema.columns, recording_id=recording_id,
                      realtime=realtime)
+    # faults act in the node's time from its time zero on (not on its start-up)
+    time_of = {"node": None}
+
+    def node_time() -> float:
+        node = time_of["node"]
+        return node.t if node is not None and node.started else -1.0
+
+    def fault_event(wall, t, kind, text) -> None:
+        if time_of["node"] is not None:
+            time_of["node"].event(kind, text)
+
+    bus = with_faults(bus, role, scenario.faults, node_time, fault_event)
     try:
         if role == "drive":
             node = DriveNode(scenario, fmu_path(), network, bus, mode, clock=clock,
@@ -87,6 +100,7 @@ def assemble(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
     except BaseException:
         sink.close()
         raise
+    time_of["node"] = node
     sink.watch(node.report, counter_names(node.report))
     return node
 
@@ -97,11 +111,15 @@ def counter_names(report) -> tuple[str, ...]:
 
 
 def counters(node) -> dict:
-    """A node report's counters as they are now: its integer fields, and the counts by kind
-    (dict fields, e.g. the frames it rejected)."""
+    """A node report's counters as they are now: its integer fields, the counts by kind
+    (dict fields, e.g. the frames it rejected), its outcome (text fields), and the faults
+    injected on its bus."""
     rep = node.report
-    return {f.name: getattr(rep, f.name) for f in fields(rep)
-            if isinstance(getattr(rep, f.name), int | dict)}
+    out = {f.name: getattr(rep, f.name) for f in fields(rep)
+           if isinstance(getattr(rep, f.name), int | dict | str)}
+    if isinstance(node.bus, FaultyBus):
+        out["injected_faults"] = node.bus.counts_by_kind()
+    return out
 
 
 def finish(node, out: Path, realtime: str) -> None:
@@ -109,6 +127,8 @@ def finish(node, out: Path, realtime: str) -> None:
     writes its final counters into ``out``; the counters are written even when a consumer
     failed (its error is raised after)."""
     try:
+        if isinstance(node.bus, FaultyBus):
+            node.bus.close()  # held frames out, open fault windows logged as ended
         node.recorder.close()
     finally:
         write_json(RunDir(out).node_counters(node.role),

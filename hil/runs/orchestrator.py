@@ -3,22 +3,32 @@ shows progress, and collects both sides into the run directory.
 
 - ``virtual`` bus: the three nodes are threads of this process (fast tests);
 - ``udp_multicast`` with ``private_netns``: a network namespace is created for the run and
-  the three processes run inside it (``ip netns exec``), so the multicast stays there;
+  the three processes run inside it (``ip netns exec``), so the multicast stays there; a
+  namespace that a killed run left behind is deleted first;
 - ``socketcan``: three processes on the interface (vcan0, or a real can0).
 
-With ``bus.bitrate`` set, the frames of one cycle (as ``configs/crane.dbc`` defines them,
+With ``bus.bitrate`` set, the frames of one cycle (as the network file defines them,
 worst-case stuffing) are first checked against the period (``hil.bus.load``): a bitrate that
 cannot carry them stops the run before anything starts; above 70 % load the run is warned.
 
+Faults of the scenario (``faults:``): the frame faults act on each node's bus (the
+assembly wraps it); a babbling node runs as a process (a thread on the virtual bus) from the
+controller's time zero on; ``kill`` and ``pause`` signal a process at their time.
+
+Ctrl-C or SIGTERM stop the run in order: the controller first (its stop sequence), then the
+drive, the logger; every file is flushed and the summary says ``interrupted``.
+
 The run directory gets ``scenario.yaml`` and ``bus.yaml`` (exactly what ran), ``frames.blf``
 (every frame), the nodes' files (``drive.arrow``, ``controller.arrow``, streamed while they
-run, their events and counters), and at the end ``signals.csv`` and ``summary.json``.
+run, their events and counters), and at the end ``signals.csv`` and ``summary.json``, whose
+``run.outcome`` says how the run ended.
 """
 
 from __future__ import annotations
 
 import json
 import queue
+import signal
 import subprocess
 import sys
 import threading
@@ -28,13 +38,16 @@ from contextlib import ExitStack
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from hil.bus.babble import Babbler
 from hil.bus.canlog import FrameLogger
 from hil.bus.load import WARN_LOAD, check_bitrate
+from hil.bus.netns import PrivateNetns
+from hil.bus.process_faults import ProcessFaults
+from hil.bus.transport import BusConfig, NodeBus
 from hil.canopen.dbc import cycle_frames
 from hil.canopen.network import load_network
-from hil.bus.netns import PrivateNetns
-from hil.bus.transport import BusConfig, NodeBus
-from hil.config.loader import dump_yaml
+from hil.config.faults import Babble
+from hil.config.loader import dump_yaml, to_data
 from hil.config.scenario import Scenario
 from hil.errors import RecordingError, RunError
 from hil.plant.build import fmu_path
@@ -43,6 +56,7 @@ from hil.rundir.files import write_run
 from hil.rundir.schema import NODES, RunDir, Table
 from hil.rundir.summary import hil_summary
 from hil.runs.assembly import new_recording_id, node_session
+from hil.runs.children import Child, Interrupts, exit_text, node_command
 
 MODES = ("lockstep", "realtime")
 
@@ -53,59 +67,9 @@ class HilResult:
     summary: dict
     out: Path
 
-
-class _Child:
-    """A node process whose JSON-line stdout is read by a thread into a queue."""
-
-    def __init__(self, name: str, cmd: list[str], out: Path):
-        self.name = name
-        self.lines: queue.Queue = queue.Queue()
-        self.stderr_path = RunDir(out).stderr(name)
-        self._stderr = open(self.stderr_path, "w")
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._stderr,
-                                     stdin=subprocess.DEVNULL, text=True, bufsize=1)
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            try:
-                self.lines.put(json.loads(line))
-            except json.JSONDecodeError:
-                self.lines.put({"text": line.rstrip()})
-        self.lines.put(None)
-
-    def wait_for(self, key: str, timeout_s: float) -> dict:
-        deadline = time.monotonic() + timeout_s
-        while (remaining := deadline - time.monotonic()) > 0:
-            try:
-                item = self.lines.get(timeout=remaining)
-            except queue.Empty:
-                break
-            if item is None:
-                break
-            if key in item:
-                return item
-        raise RunError(f"the {self.name} process did not report {key!r} "
-                       f"(exit code {self.proc.poll()}): {self.last_error()}")
-
-    def last_error(self) -> str:
-        if not self._stderr.closed:
-            self._stderr.flush()
-        lines = [ln for ln in self.stderr_path.read_text().splitlines() if ln.strip()]
-        return lines[-1].removeprefix("error: ") if lines else "no message"
-
-    def stop(self, timeout_s: float = 5.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-        try:
-            code = self.proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            code = self.proc.wait()
-        self._reader.join(1.0)
-        self._stderr.close()
-        return code
+    @property
+    def outcome(self) -> str:
+        return self.summary["run"]["outcome"]
 
 
 def _note(text: str) -> None:
@@ -113,13 +77,13 @@ def _note(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-def _node_cmd(prefix: list[str], *args: str) -> list[str]:
-    return [*prefix, sys.executable, "-m", "hil.cli", *args]
+def _babbles(scenario: Scenario) -> list[Babble]:
+    return [f for f in scenario.faults if isinstance(f, Babble)]
 
 
 def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                    progress: Callable[[int, int], None] | None,
-                   recording_id: str | None) -> list[str]:
+                   recording_id: str | None, interrupts: Interrupts) -> list[str]:
     fmu_path()  # build once here, not in the drive process while the clock runs
     failures = []
     rd = RunDir(out)
@@ -128,23 +92,32 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     duration = scenario.run.duration_s
     with ExitStack() as stack:
         prefix = stack.enter_context(PrivateNetns()).prefix if bus.private_netns else []
-        children = []
+        children: list[Child] = []
+        faults: list[ProcessFaults] = []
+        t0 = {"wall": None}  # the controller's time zero, when it says so
+
+        def run_time() -> float:
+            return time.monotonic() - t0["wall"] if t0["wall"] is not None else -1.0
+
         try:
-            logger = _Child("logger", _node_cmd(prefix, "log", "--bus", busf, "--out",
-                                                str(rd.frames)), out)
+            logger = Child("logger", node_command(prefix, "log", "--bus", busf, "--out",
+                                                  str(rd.frames)), out)
             children.append(logger)
             logger.wait_for("ready", 30)
-            drive = _Child("drive", _node_cmd(prefix, "drive", scen, "--bus", busf, "--mode",
-                                              mode, "--out", str(out), *rec_args), out)
+            drive = Child("drive", node_command(prefix, "drive", scen, "--bus", busf, "--mode",
+                                                mode, "--out", str(out), *rec_args), out)
             children.append(drive)
-            ready = drive.wait_for("ready", 60)
-            _note(f"drive: {ready.get('realtime')}")
-            ctrl = _Child("controller", _node_cmd(prefix, "controller", scen, "--bus", busf,
-                                                  "--mode", mode, "--out", str(out),
-                                                  *rec_args), out)
+            _note(f"drive: {drive.wait_for('ready', 60).get('realtime')}")
+            ctrl = Child("controller", node_command(prefix, "controller", scen, "--bus", busf,
+                                                    "--mode", mode, "--out", str(out),
+                                                    *rec_args), out)
             children.append(ctrl)
-            ready = ctrl.wait_for("ready", 60)
-            _note(f"controller: {ready.get('realtime')}")
+            _note(f"controller: {ctrl.wait_for('ready', 60).get('realtime')}")
+            interrupts.on_stop(lambda: ctrl.signal(signal.SIGTERM))
+            for child in (drive, ctrl, logger):
+                pf = ProcessFaults(child.name, child.proc, scenario.faults, run_time)
+                if pf:
+                    faults.append(pf)
             limit = time.monotonic() + 120 + 20 * duration
             while True:
                 try:
@@ -154,28 +127,38 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                     break
                 if item is None or "done" in item:
                     break
+                if "started" in item and t0["wall"] is None:
+                    t0["wall"] = item["started"]
+                    for pf in faults:
+                        pf.start()
+                    for spec in _babbles(scenario):
+                        children.append(Child("babbler", node_command(
+                            prefix, "babble", "--bus", busf, "--spec",
+                            json.dumps(to_data(spec)), "--t0", repr(t0["wall"])), out))
                 if "progress" in item and progress is not None:
                     progress(*item["progress"])
             code = ctrl.proc.wait()
-            if code != 0:
-                failures.append(f"controller exited with {code}: {ctrl.last_error()}")
+            if code != 0 and "outcome" not in ctrl.done:  # an outcome is not a failure
+                failures.append(f"controller {exit_text(code)}: {ctrl.last_error()}")
             try:
                 code = drive.proc.wait(10 + duration)
                 if code != 0:
-                    failures.append(f"drive exited with {code}: {drive.last_error()}")
+                    failures.append(f"drive {exit_text(code)}: {drive.last_error()}")
             except subprocess.TimeoutExpired:
                 failures.append("drive did not finish: stopped")
         finally:
+            for pf in faults:
+                pf.stop()
             for child in reversed(children):
                 code = child.stop()
-                if child.name == "logger" and code not in (0, -15):
-                    failures.append(f"logger exited with {code}: {child.last_error()}")
+                if child.name in ("logger", "babbler") and code not in (0, -15):
+                    failures.append(f"{child.name} {exit_text(code)}: {child.last_error()}")
     return failures
 
 
 def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                  progress: Callable[[int, int], None] | None,
-                 recording_id: str | None) -> list[str]:
+                 recording_id: str | None, interrupts: Interrupts) -> list[str]:
     """The virtual bus: all three nodes in this process, one thread each."""
     rd = RunDir(out)
     bus = replace(bus, channel=f"{bus.channel}-{id(out)}-{time.monotonic_ns()}")
@@ -191,6 +174,12 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
         ctrl = stack.enter_context(node_session("controller", scenario, b_ctrl, mode, out,
                                                 realtime=realtime, recording_id=recording_id,
                                                 progress=progress))
+        interrupts.on_stop(ctrl.stop_requested.set)
+        stop_babble = threading.Event()
+        for spec in _babbles(scenario):
+            babbler = Babbler(stack.enter_context(NodeBus(bus)), spec,
+                              lambda: ctrl.t if ctrl.started else -1.0)
+            threading.Thread(target=babbler.run, args=(stop_babble,), daemon=True).start()
 
         def guarded(name, fn):
             try:
@@ -203,6 +192,7 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
         for th in threads:
             th.start()
         guarded("controller", ctrl.run)
+        stop_babble.set()
         threads[1].join(10 + scenario.run.duration_s)
         if threads[1].is_alive():
             drive.stop_event.set()
@@ -215,8 +205,10 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
 def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             progress: Callable[[int, int], None] | None = None,
             record: bool = True) -> HilResult:
-    """Runs the scenario over CAN; raises RunError (after writing what it has) on failure,
-    and BusLoadError, before anything runs, when ``bus.bitrate`` cannot carry a cycle."""
+    """Runs the scenario over CAN and writes the run directory; ``summary["run"]["outcome"]``
+    says how it ended (``completed`` only if nothing went wrong). Raises ``BusLoadError``,
+    before anything runs, when ``bus.bitrate`` cannot carry a cycle, and ``RunError`` when
+    the run could not start."""
     if mode not in MODES:
         raise RunError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
     if bus.bitrate is not None:  # a real bus, or an emulated one that is wire-timed
@@ -232,17 +224,17 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     dump_yaml(bus, rd.bus)
     wall0 = time.monotonic()
     runner = _run_threads if bus.interface == "virtual" else _run_processes
-    failures = runner(scenario, bus, mode, out, progress,
-                      new_recording_id() if record else None)
-    wall = time.monotonic() - wall0
-    if record:
-        try:  # one recording of both sides; also repairs a file cut short by SIGKILL
-            merge_recordings([rd.node_recording(n) for n in NODES], rd.recording)
-        except RecordingError as exc:
-            failures.append(f"recording: cannot merge the nodes' recordings: {exc}")
-    signals, summary = hil_summary(out, scenario, mode=mode, bus=bus.name, wall_s=wall,
-                                   failures=failures)
-    write_run(out, signals, summary)
-    if failures:
-        raise RunError("; ".join(failures) + f" (partial results in {out})")
+    with Interrupts() as interrupts:
+        failures = runner(scenario, bus, mode, out, progress,
+                          new_recording_id() if record else None, interrupts)
+        wall = time.monotonic() - wall0
+        if record:
+            try:  # one recording of both sides; also repairs a file cut short by SIGKILL
+                merge_recordings([rd.node_recording(n) for n in NODES], rd.recording)
+            except RecordingError as exc:
+                failures.append(f"recording: cannot merge the nodes' recordings: {exc}")
+        signals, summary = hil_summary(out, scenario, mode=mode, bus=bus.name, wall_s=wall,
+                                       failures=failures,
+                                       interrupted=interrupts.signal_name)
+        write_run(out, signals, summary)
     return HilResult(signals, summary, out)

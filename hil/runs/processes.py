@@ -2,23 +2,34 @@
 
 Each one opens the bus, prints JSON lines on stdout for whoever started it (``{"ready": ...}``
 once the bus is open, ``{"progress": [k, n]}``, ``{"done": ...}``), and writes what it saw into
-the run directory (``hil.rundir.schema.RunDir``: its table, events and counters). SIGTERM and
-SIGINT end the drive and the logger cleanly.
+the run directory (``hil.rundir.schema.RunDir``: its table, events and counters).
+
+SIGTERM and SIGINT end each one cleanly: the controller runs its stop sequence (Quick stop,
+Disable voltage) and ends with outcome ``interrupted``; the drive quick-stops if it is still
+enabled; every file is flushed. A process started by the orchestrator gets SIGTERM when the
+orchestrator dies (``PR_SET_PDEATHSIG``), so nothing is left running after a SIGKILL of it.
+The controller's exit code is its outcome's (``hil.nodes.supervisor.EXIT_CODES``).
 """
 
 from __future__ import annotations
 
+import ctypes
 import json
+import os
 import signal
 import sys
 import threading
+import time
 from pathlib import Path
 
 from hil.bus.canlog import FrameLogger
 from hil.bus.transport import BusConfig, NodeBus
 from hil.config.scenario import Scenario
 from hil.cycle import try_realtime
+from hil.nodes.supervisor import EXIT_CODES
 from hil.runs.assembly import new_recording_id, node_session
+
+PARENT_ENV = "CRANE_HIL_PARENT"  # the orchestrator's pid, set for the processes it starts
 
 # SCHED_FIFO priority and CPU of each node in real time: the controller owns the clock.
 REALTIME = {"controller": (70, 1), "drive": (60, 0)}
@@ -37,6 +48,21 @@ def stop_on_signals(stop: threading.Event) -> None:
     signal.signal(signal.SIGINT, handler)
 
 
+def die_with_parent() -> None:
+    """A process the orchestrator started gets SIGTERM when the orchestrator dies, however
+    it dies (Linux ``prctl(PR_SET_PDEATHSIG)``); if it is already gone, exit now."""
+    parent = os.environ.get(PARENT_ENV)
+    if not parent:
+        return  # started by hand: it lives on its own
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != int(parent):
+        raise SystemExit(1)
+
+
 def _realtime(role: str, mode: str) -> str:
     if mode != "realtime":
         return "not requested (lockstep)"
@@ -47,6 +73,7 @@ def _realtime(role: str, mode: str) -> str:
 def drive_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path,
                exit_on_disable: bool = True, recording_id: str | None = None,
                record: bool = True) -> int:
+    die_with_parent()
     rt = _realtime("drive", mode)
     rid = (recording_id or new_recording_id()) if record else None
     with NodeBus(bus_cfg) as bus, node_session("drive", scenario, bus, mode, out,
@@ -61,19 +88,25 @@ def drive_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path,
 
 def controller_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path,
                     recording_id: str | None = None, record: bool = True) -> int:
+    die_with_parent()
     rt = _realtime("controller", mode)
     rid = (recording_id or new_recording_id()) if record else None
     with NodeBus(bus_cfg) as bus, node_session("controller", scenario, bus, mode, out,
                                                realtime=rt, recording_id=rid,
                                                progress=lambda k, n: emit(progress=[k, n])
                                                ) as node:
+        stop_on_signals(node.stop_requested)
+        node.on_start = lambda: emit(started=time.monotonic())
         emit(ready="controller", bus=bus_cfg.name, realtime=rt)
         rep = node.run()
-    emit(done="controller", cycles=rep.cycles)
-    return 0
+    emit(done="controller", cycles=rep.cycles, outcome=rep.outcome, reason=rep.reason)
+    if rep.outcome != "completed":
+        print(f"error: {rep.outcome}: {rep.reason}", file=sys.stderr, flush=True)
+    return EXIT_CODES[rep.outcome]
 
 
 def logger_main(bus_cfg: BusConfig, path: Path) -> int:
+    die_with_parent()
     # wire-timed: the log needs the frames' times, not a precise wake-up for each
     with NodeBus(bus_cfg, precise_delivery=False) as bus:
         logger = FrameLogger(bus, path)
@@ -81,4 +114,23 @@ def logger_main(bus_cfg: BusConfig, path: Path) -> int:
         emit(ready="logger", bus=bus_cfg.name)
         n = logger.run()
     emit(done="logger", frames=n)
+    return 0
+
+
+def babble_main(bus_cfg: BusConfig, spec_json: str, t0: float) -> int:
+    """A babbling node (a ``babble`` fault of the scenario): its window counts from ``t0``, the
+    controller's time zero on the system's monotonic clock."""
+    from hil.bus.babble import Babbler
+    from hil.config.faults import Babble
+    from hil.config.loader import load_dataclass
+
+    die_with_parent()
+    spec = load_dataclass(Babble, json.loads(spec_json), "babble")
+    stop = threading.Event()
+    stop_on_signals(stop)
+    with NodeBus(bus_cfg) as bus:
+        babbler = Babbler(bus, spec, lambda: time.monotonic() - t0)
+        emit(ready="babbler", bus=bus_cfg.name)
+        babbler.run(stop)
+    emit(done="babbler", sent=babbler.sent, skipped=babbler.skipped)
     return 0

@@ -1,0 +1,94 @@
+"""What the controller makes of the drive, cycle by cycle: run the law, bring the drive back,
+or end the run, and how the run ended (its outcome).
+
+Outcomes: ``completed`` (every cycle ran, no fault), ``drive_fault`` (the drive left
+OPERATION ENABLED: a fault, a quick stop of its own; with ``master.on_fault: recover`` the
+run goes on and the outcome still says so), ``node_lost`` (a node's heartbeat stopped, or
+the drive sent no valid TPDO for ``master.watchdog_cycles`` cycles), ``interrupted``
+(Ctrl-C, SIGTERM), ``failed`` (anything else). The exit code of a run says it
+(``hil.cli``: 0 only for ``completed``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from hil.errors import StopRun
+from hil.nodes.cia402 import (DISABLE_VOLTAGE, State, next_controlword_towards_operation_enabled,
+                              state_from_statusword)
+
+OUTCOMES = ("completed", "drive_fault", "node_lost", "interrupted", "failed")
+# the exit code of a run with each outcome (2 stays a configuration error, nothing run)
+EXIT_CODES = {"completed": 0, "failed": 1, "drive_fault": 3, "node_lost": 4,
+              "interrupted": 130}
+
+
+class Supervisor:
+    """``cycle(k, got_drive_tpdo, statusword)`` returns None (run the law) or a controlword
+    to send with no force (bringing the drive back), or raises ``StopRun``."""
+
+    def __init__(self, on_fault: str, watchdog_cycles: int, period_s: float,
+                 event: Callable[[str, str], None], last_emcy: Callable[[], str] = lambda: ""):
+        self.on_fault = on_fault
+        self.watchdog_cycles = watchdog_cycles
+        self.period_s = period_s
+        self._event = event
+        self._last_emcy = last_emcy
+        self.silent = 0           # cycles in a row without a valid drive TPDO
+        self.down = False         # the drive is not enabled: the law is not applied
+        self.drive_faults = 0
+        self.downtime_cycles = 0
+        self.recoveries = 0
+        self.resumed = False      # set for the cycle in which the drive is enabled again
+        self._controlword = DISABLE_VOLTAGE
+        self._sw, self._state = None, None
+        self.first_fault = ""
+
+    def _state_of(self, statusword: int) -> State:
+        if statusword != self._sw:
+            self._sw, self._state = statusword, state_from_statusword(statusword)
+        return self._state
+
+    def cycle(self, k: int, got_drive: bool, statusword: int) -> int | None:
+        self.resumed = False
+        self.silent = 0 if got_drive else self.silent + 1
+        if self.silent == self.watchdog_cycles:
+            reason = (f"the drive sent no valid TPDO for {self.silent} cycles from t = "
+                      f"{(k - self.silent + 1) * self.period_s:.3f} s (master.watchdog_cycles)")
+            self._event("master_watchdog", reason)
+            if self.on_fault == "stop":
+                raise StopRun("node_lost", reason)
+            self.first_fault = self.first_fault or reason
+            self.drive_faults += 1
+        state = self._state_of(statusword)
+        silent = self.silent >= self.watchdog_cycles
+        if state is State.OPERATION_ENABLED and not silent:
+            if self.down:
+                self.down = False
+                self.recoveries += 1
+                self.resumed = True
+                self._event("recovered", f"the drive is enabled again at t = "
+                                         f"{k * self.period_s:.3f} s: control resumes")
+            return None
+        if not self.down and not silent:
+            self.drive_faults += 1
+            emcy = self._last_emcy()
+            reason = (f"the drive left OPERATION_ENABLED at t = {k * self.period_s:.3f} s: "
+                      f"now {state.name}" + (f" ({emcy})" if emcy else ""))
+            self._event("drive_fault", reason)
+            self.first_fault = self.first_fault or reason
+            if self.on_fault == "stop":
+                raise StopRun("drive_fault", reason)
+        self.down = True
+        self.downtime_cycles += 1
+        self._controlword = next_controlword_towards_operation_enabled(state, self._controlword)
+        return self._controlword
+
+    def outcome(self, completed: bool) -> tuple[str, str]:
+        """The outcome of cycles that ran to their end (``completed``) or not."""
+        if self.drive_faults:
+            down_s = self.downtime_cycles * self.period_s
+            return "drive_fault", (f"{self.first_fault}; {self.drive_faults} fault(s), "
+                                   f"{self.recoveries} recovered, {down_s * 1e3:.0f} ms down"
+                                   + ("; the run completed" if completed else ""))
+        return "completed", ""

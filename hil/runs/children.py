@@ -1,0 +1,138 @@
+"""The processes of a run, seen from the orchestrator, and the signals that stop a run.
+
+``Child``: a node process (``python -m hil.cli ...``) whose JSON-line stdout a thread reads
+into a queue, whose stderr goes to ``RunDir.stderr``. It runs in a session of its own, so a
+Ctrl-C at the terminal reaches only the orchestrator, which stops the run in order (the
+controller first: it sends Quick stop); and it knows the orchestrator's pid, so it dies with
+it (``processes.die_with_parent``).
+
+``Interrupts``: while a run is on, SIGINT and SIGTERM do not raise in the orchestrator: they
+mark the run interrupted and call what was registered (forwarding the stop to the
+controller).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from hil.errors import RunError
+from hil.rundir.schema import RunDir
+from hil.runs.processes import PARENT_ENV
+
+
+def node_command(prefix: list[str], *args: str) -> list[str]:
+    return [*prefix, sys.executable, "-m", "hil.cli", *args]
+
+
+class Child:
+    def __init__(self, name: str, cmd: list[str], out: Path):
+        self.name = name
+        self.lines: queue.Queue = queue.Queue()
+        self.stderr_path = RunDir(out).stderr(name)
+        self._stderr = open(self.stderr_path, "w")
+        env = dict(os.environ, **{PARENT_ENV: str(os.getpid())})
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._stderr,
+                                     stdin=subprocess.DEVNULL, text=True, bufsize=1, env=env,
+                                     start_new_session=True)
+        self.done: dict = {}
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            try:
+                item = json.loads(line)
+            except json.JSONDecodeError:
+                item = {"text": line.rstrip()}
+            if "done" in item:
+                self.done = item
+            self.lines.put(item)
+        self.lines.put(None)
+
+    def wait_for(self, key: str, timeout_s: float) -> dict:
+        deadline = time.monotonic() + timeout_s
+        while (remaining := deadline - time.monotonic()) > 0:
+            try:
+                item = self.lines.get(timeout=remaining)
+            except queue.Empty:
+                break
+            if item is None:
+                break
+            if key in item:
+                return item
+        raise RunError(f"the {self.name} process did not report {key!r} "
+                       f"(exit code {self.proc.poll()}): {self.last_error()}")
+
+    def last_error(self) -> str:
+        if not self._stderr.closed:
+            self._stderr.flush()
+        lines = [ln for ln in self.stderr_path.read_text().splitlines() if ln.strip()]
+        return lines[-1].removeprefix("error: ") if lines else "no message"
+
+    def signal(self, signum: int) -> None:
+        if self.proc.poll() is None:
+            try:
+                self.proc.send_signal(signum)
+            except ProcessLookupError:
+                pass
+
+    def stop(self, timeout_s: float = 5.0) -> int:
+        self.signal(signal.SIGTERM)
+        try:
+            code = self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            code = self.proc.wait()
+        self._reader.join(1.0)
+        self._stderr.close()
+        return code
+
+
+def exit_text(code: int) -> str:
+    """``exited with 1`` or ``was killed by SIGKILL``."""
+    if code < 0:
+        try:
+            return f"was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"was killed by signal {-code}"
+    return f"exited with {code}"
+
+
+class Interrupts:
+    """``with Interrupts() as interrupts: ...``; ``interrupts.on_stop(callback)``."""
+
+    def __init__(self):
+        self.requested = threading.Event()
+        self.signal_name = ""
+        self._callbacks: list[Callable[[], None]] = []
+        self._previous: dict = {}
+
+    def on_stop(self, callback: Callable[[], None]) -> None:
+        self._callbacks.append(callback)
+        if self.requested.is_set():
+            callback()
+
+    def _handler(self, signum, frame) -> None:
+        self.signal_name = signal.Signals(signum).name
+        self.requested.set()
+        for callback in self._callbacks:
+            callback()
+
+    def __enter__(self) -> Interrupts:
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                self._previous[signum] = signal.signal(signum, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
