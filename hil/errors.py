@@ -11,11 +11,17 @@ class CraneHilError(Exception):
 
 
 class ConfigError(CraneHilError):
-    """A configuration file is invalid; ``problems`` lists every violation found."""
+    """A configuration file is invalid; ``problems`` lists every violation found.
+
+    One problem reads as one line (``source: problem``), several as a list below the source.
+    """
 
     def __init__(self, source: str, problems: list[str]):
         self.source = source
         self.problems = list(problems)
+        if len(self.problems) == 1:
+            super().__init__(f"{source}: {self.problems[0]}")
+            return
         lines = "\n".join(f"  - {p}" for p in self.problems)
         super().__init__(f"{source}: {len(self.problems)} problem(s):\n{lines}")
 
