@@ -8,12 +8,18 @@ all raised together in one ``ConfigError``.
 
 A field whose metadata holds ``variants`` ({kind name: dataclass}) takes a mapping with a
 ``kind`` key that selects the dataclass (see ``variant``).
+
+YAML is read with the YAML 1.2 core schema's plain scalars, not PyYAML's YAML 1.1 ones:
+``1e-3``, ``1E3``, ``+.5`` are numbers, ``0o17`` and ``0x1F`` integers, and only ``true`` and
+``false`` are booleans (``yes``, ``no``, ``on``, ``off`` stay strings). ``dump_yaml`` quotes a
+string that either schema would read as something else.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import types
 import typing
 from pathlib import Path
@@ -24,6 +30,74 @@ import yaml
 from hil.errors import ConfigError
 
 _MISSING = object()
+
+# The YAML 1.2 core schema (yaml.org/spec/1.2.2, 10.3.2), by the first characters they take.
+_CORE_BOOL = re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$")
+_CORE_INT = re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$")
+_CORE_FLOAT = re.compile(r"""^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?
+                            |[-+]?\.(?:inf|Inf|INF)
+                            |\.(?:nan|NaN|NAN))$""", re.X)
+_CORE = (("tag:yaml.org,2002:bool", _CORE_BOOL, "tTfF"),
+         ("tag:yaml.org,2002:int", _CORE_INT, "-+0123456789"),  # before float: 10 is an int
+         ("tag:yaml.org,2002:float", _CORE_FLOAT, "-+0123456789."))
+_CORE_TAGS = {tag for tag, _, _ in _CORE}
+
+
+def _without_yaml11_scalars(resolvers: dict) -> dict:
+    """PyYAML's implicit resolvers minus its YAML 1.1 booleans, integers and floats."""
+    return {first: [(tag, rx) for tag, rx in entries if tag not in _CORE_TAGS]
+            for first, entries in resolvers.items()}
+
+
+class _Yaml12Loader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` with the YAML 1.2 core schema's booleans, integers and floats."""
+
+    yaml_implicit_resolvers = _without_yaml11_scalars(yaml.SafeLoader.yaml_implicit_resolvers)
+
+    def construct_core_int(self, node: yaml.Node) -> int:
+        text = self.construct_scalar(node)
+        try:
+            if text.startswith("0o"):
+                return int(text[2:], 8)
+            if text.startswith("0x"):
+                return int(text[2:], 16)
+            return int(text, 10)
+        except ValueError:  # an explicit !!int tag on something else
+            raise yaml.constructor.ConstructorError(
+                None, None, f"{text!r} is not a YAML 1.2 integer", node.start_mark) from None
+
+
+class _Yaml12Dumper(yaml.SafeDumper):
+    """Quotes a string that a YAML 1.1 or a YAML 1.2 reader would take for another type."""
+
+    yaml_implicit_resolvers = {first: list(entries) for first, entries
+                               in yaml.SafeDumper.yaml_implicit_resolvers.items()}
+
+
+for _tag, _regexp, _first in _CORE:
+    _Yaml12Loader.add_implicit_resolver(_tag, _regexp, list(_first))
+    _Yaml12Dumper.add_implicit_resolver(_tag, _regexp, list(_first))
+_Yaml12Loader.add_constructor("tag:yaml.org,2002:int", _Yaml12Loader.construct_core_int)
+
+
+def parse_yaml(text: str) -> Any:
+    """YAML text as Python data, read with the YAML 1.2 core schema (see above)."""
+    return yaml.load(text, Loader=_Yaml12Loader)  # noqa: S506 - a SafeLoader subclass
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """A PyYAML error in one line: what, where (line and column, 1-based), in what context."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None)
+    if problem is None or mark is None:  # a ReaderError, an error without a position
+        return " ".join(str(exc).split())
+    text = f"{problem} at line {mark.line + 1}, column {mark.column + 1}"
+    context, where = getattr(exc, "context", None), getattr(exc, "context_mark", None)
+    if context and where is not None:
+        text += f" ({context} at line {where.line + 1}, column {where.column + 1})"
+    elif context:
+        text += f" ({context})"
+    return text
 
 
 def variant(choices: dict[str, type], default: str | None) -> Any:
@@ -197,16 +271,19 @@ def load_dataclass(cls: type, data: Any, source: str = "<config>") -> Any:
 
 
 def load_yaml(cls: type, path: str | Path) -> Any:
-    """Reads a YAML file with ``yaml.safe_load`` and builds ``cls`` from it."""
+    """Reads a YAML file (``parse_yaml``) and builds ``cls`` from it."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(str(path), [f"cannot read file: {exc.strerror}"]) from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(str(path), [f"not a text file: byte {exc.start} is not UTF-8 "
+                                      "(a YAML file is text)"]) from exc
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(str(path), [f"not valid YAML: {exc}"]) from exc
+        raise ConfigError(str(path), [f"not valid YAML: {_yaml_problem(exc)}"]) from exc
     return load_dataclass(cls, data, str(path))
 
 
@@ -235,4 +312,4 @@ def to_data(obj: Any) -> Any:
 
 def dump_yaml(obj: Any, path: str | Path) -> None:
     """Writes a config dataclass as YAML that ``load_yaml`` reads back to an equal object."""
-    Path(path).write_text(yaml.safe_dump(to_data(obj), sort_keys=False))
+    Path(path).write_text(yaml.dump(to_data(obj), Dumper=_Yaml12Dumper, sort_keys=False))
