@@ -40,10 +40,10 @@ def _cmd_fmu_build(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load_scenario(args: argparse.Namespace):
+def _load_scenario(args: argparse.Namespace, mil: bool = False):
     from dataclasses import replace
 
-    from hil.config.scenario import load_scenario
+    from hil.config.scenario import load_scenario, memory_problems
 
     from hil.canopen.network import load_network
 
@@ -54,11 +54,13 @@ def _load_scenario(args: argparse.Namespace):
     if getattr(args, "network", None):
         scenario = replace(scenario, network=str(Path(args.network).resolve()))
     load_network(scenario.network)  # checked before anything runs
+    if mil and (problems := memory_problems(scenario, mil=True)):
+        raise ConfigError(str(args.config), problems)
     return scenario
 
 
 def _cmd_mil(args: argparse.Namespace) -> int:
-    scenario = _load_scenario(args)  # validate before anything is built or run
+    scenario = _load_scenario(args, mil=True)  # validate before anything is built or run
     from hil.plant.build import fmu_path
     from hil.rundir.summary import summary_table
     from hil.runs.mil import run_mil, write_mil

@@ -1,10 +1,15 @@
 """A scenario file: the plant, the payload, disturbances, reference, controller and drive.
 
 Defaults are the paper's (Sec. IV); see configs/*.yaml and the README's config reference.
+
+A scenario is also checked against what a run of it would hold in memory (``memory_problems``):
+a run longer than ``MAX_DURATION_S``, or one whose disturbance grid (every run) or MIL rows (a
+MIL run) would take more than ``MEMORY_LIMIT_BYTES``, is rejected before anything runs.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,11 +19,28 @@ from hil.config.loader import load_yaml, variant
 from hil.plant.disturbance import DisturbanceChannel, PayloadSchedule
 
 
+MAX_DURATION_S = 24 * 3600.0
+MEMORY_LIMIT_BYTES = 2 << 30  # 2 GiB, for what one process of a run holds in memory
+# Measured with tracemalloc (peak per cycle, the paper scenarios at 1 kHz; tests/test_limits.py
+# checks both): each disturbance channel holds its noise grid as an array and a list of floats,
+# 40 B a point, in every run (the drive node and the MIL run); a MIL run keeps every cycle as
+# Python tuples, the law's samples and the tables built from them: 2.6 kB a cycle with the
+# AFSMC, 1.3 kB with the SMC. Both rounded up.
+GRID_BYTES_PER_POINT = 48
+DISTURBANCE_CHANNELS = 2  # eta_x, eta_phi
+MIL_BYTES_PER_CYCLE = 3 << 10
+
+
 @dataclass(frozen=True)
 class RunParams:
     duration_s: float = rule(">", 0, default=10.0)
     # Metrics "after settling" look at t >= settle_time_s.
     settle_time_s: float = rule(">=", 0, default=6.0)
+
+    def check(self) -> list[str]:
+        if self.duration_s > MAX_DURATION_S:
+            return [f"duration_s (={self.duration_s:g}) must be <= {MAX_DURATION_S:g} (24 h)"]
+        return []
 
 
 @dataclass(frozen=True)
@@ -103,7 +125,30 @@ class Scenario:
                             f"run.duration_s (={self.run.duration_s})")
         if self.controller.period_s > self.run.duration_s:
             problems.append("controller.period_s must be <= run.duration_s")
-        return problems
+        return problems + memory_problems(self)
+
+
+def _gib(n_bytes: float) -> str:
+    return f"{n_bytes / (1 << 30):.3g} GiB"
+
+
+def memory_problems(scenario: Scenario, *, mil: bool = False) -> list[str]:
+    """What a run of ``scenario`` would hold beyond ``MEMORY_LIMIT_BYTES``, as config problems:
+    the disturbance grid (every run; ``DisturbanceSignal`` makes it), and with ``mil`` the MIL
+    run's rows too. The HIL nodes stream their rows to disk, so only the grid counts for them."""
+    period, duration = scenario.controller.period_s, scenario.run.duration_s
+    where = f"run.duration_s (={duration:g}) at controller.period_s (={period:g})"
+    limit = f"more than the limit of {_gib(MEMORY_LIMIT_BYTES)}"
+    grid_points = math.ceil(duration / period) + 2  # as DisturbanceSignal makes it
+    grid = DISTURBANCE_CHANNELS * grid_points * GRID_BYTES_PER_POINT
+    if grid > MEMORY_LIMIT_BYTES:
+        return [f"{where}: the disturbance grid ({DISTURBANCE_CHANNELS} x {grid_points} points "
+                f"x {GRID_BYTES_PER_POINT} B) would take {_gib(grid)}, {limit}"]
+    cycles = round(duration / period)
+    if mil and cycles * MIL_BYTES_PER_CYCLE > MEMORY_LIMIT_BYTES:
+        return [f"{where}: a MIL run of {cycles} cycles ({MIL_BYTES_PER_CYCLE} B each) would "
+                f"take {_gib(cycles * MIL_BYTES_PER_CYCLE)}, {limit}"]
+    return []
 
 
 def load_scenario(path: str | Path) -> Scenario:
