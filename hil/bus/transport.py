@@ -24,7 +24,8 @@ class BusConfig:
     channel: str = "crane-hil"
     port: int = 43113  # udp_multicast only
     bitrate: int | None = None  # socketcan on real hardware: documented, set with `ip link`
-    private_netns: bool = False  # udp_multicast: run the nodes in a namespace of their own
+    # udp_multicast needs it (check): the nodes run in a network namespace of their own
+    private_netns: bool = False
 
     @property
     def name(self) -> str:
@@ -33,6 +34,10 @@ class BusConfig:
     def check(self) -> list[str]:
         if self.private_netns and self.interface != "udp_multicast":
             return ["private_netns is only for interface udp_multicast"]
+        if self.interface == "udp_multicast" and not self.private_netns:
+            return ["private_netns (=false) must be true for interface udp_multicast: its "
+                    "multicast must stay in a private network namespace, never on the host's "
+                    "network"]
         return []
 
 
@@ -91,7 +96,7 @@ class NodeBus:
             kwargs.update(receive_own_messages=False)
         if cfg.interface == "socketcan":
             self._check_socketcan(cfg.channel)
-        if cfg.private_netns:
+        if cfg.private_netns or cfg.interface == "udp_multicast":
             from hil.bus.netns import in_private_namespace
 
             if not in_private_namespace():
