@@ -62,8 +62,11 @@ def _load_scenario(args: argparse.Namespace, mil: bool = False):
 def _cmd_mil(args: argparse.Namespace) -> int:
     scenario = _load_scenario(args, mil=True)  # validate before anything is built or run
     from hil.plant.build import fmu_path
+    from hil.rundir.prepare import prepare_run_dir
     from hil.rundir.summary import summary_table
     from hil.runs.mil import run_mil, write_mil
+
+    prepare_run_dir(args.out)
 
     fmu = fmu_path()
     result = run_mil(scenario, fmu, progress=ProgressBar(f"mil {scenario.name}"))
@@ -75,11 +78,13 @@ def _cmd_mil(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from hil.bus.transport import resolve_bus
+    from hil.rundir.prepare import prepare_run_dir
     from hil.rundir.summary import summary_table
     from hil.runs.orchestrator import run_hil
 
     scenario = _load_scenario(args)
     bus = resolve_bus(args.bus)
+    prepare_run_dir(args.out)
     print(f"bus: {bus.name}" + (" (in a private network namespace)" if bus.private_netns else "")
           + f", mode: {args.mode}", file=sys.stderr)
     result = run_hil(scenario, bus, args.mode, args.out,
@@ -94,8 +99,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_drive(args: argparse.Namespace) -> int:
     from hil.runs.processes import drive_main
     from hil.bus.transport import resolve_bus
+    from hil.rundir.prepare import prepare_run_dir
 
-    return drive_main(_load_scenario(args), resolve_bus(args.bus), args.mode, args.out,
+    scenario, bus = _load_scenario(args), resolve_bus(args.bus)
+    prepare_run_dir(args.out, node="drive")
+    return drive_main(scenario, bus, args.mode, args.out,
                       exit_on_disable=not args.keep_running, recording_id=args.recording_id,
                       record=not args.no_recording)
 
@@ -103,8 +111,11 @@ def _cmd_drive(args: argparse.Namespace) -> int:
 def _cmd_controller(args: argparse.Namespace) -> int:
     from hil.runs.processes import controller_main
     from hil.bus.transport import resolve_bus
+    from hil.rundir.prepare import prepare_run_dir
 
-    return controller_main(_load_scenario(args), resolve_bus(args.bus), args.mode, args.out,
+    scenario, bus = _load_scenario(args), resolve_bus(args.bus)
+    prepare_run_dir(args.out, node="controller")
+    return controller_main(scenario, bus, args.mode, args.out,
                            recording_id=args.recording_id, record=not args.no_recording)
 
 

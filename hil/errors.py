@@ -72,7 +72,8 @@ class RecordingError(CraneHilError):
 
 
 class RunDirError(CraneHilError):
-    """A run directory is missing, incomplete or unreadable."""
+    """A run directory is missing, incomplete or unreadable; or, before a run, not a
+    directory, not writable, short of space or in use by another run."""
 
 
 class RunError(CraneHilError):

@@ -109,6 +109,7 @@ CONTROLLER = Schema("controller", (
     "sync_lateness_us", "rtt_us", "compute_us", "slack_us", "stale", "missing", "wall"))
 
 NODES = ("drive", "controller")
+PROCESSES = ("logger", *NODES)  # the processes of a HIL run, each with its stderr file
 
 
 class RunDir:
@@ -118,7 +119,8 @@ class RunDir:
     ``summary.json``: the results; ``frames.blf``: every CAN frame; ``recording.rrd``: the
     Rerun recording; per node ``NODE.npz`` (its table), ``NODE_events.jsonl``, ``NODE.json``
     (counters), ``NODE.rrd`` (its part of the recording) and ``NODE.stderr`` (a process's
-    messages).
+    messages). ``.lock`` and ``.NODE.lock``: the locks of the processes writing it
+    (``hil.rundir.prepare``).
     """
 
     def __init__(self, path: str | Path):
@@ -173,7 +175,21 @@ class RunDir:
     def stderr(self, process: str) -> Path:
         return self.path / f"{process}.stderr"
 
+    @property
+    def lock(self) -> Path:
+        return self.path / ".lock"
+
+    def node_lock(self, node: str) -> Path:
+        return self.path / f".{node}.lock"
+
+    def node_results(self, node: str) -> list[Path]:
+        """What a node writes (run alone, it replaces only these)."""
+        return [self.node_table(node), self.node_events(node), self.node_counters(node),
+                self.node_recording(node)]
+
     def results(self) -> list[Path]:
-        """What one run writes and a new run into the same directory must not inherit."""
-        per_node = [f(n) for n in NODES for f in (self.node_table, self.node_recording)]
-        return [*per_node, self.signals, self.summary, self.recording]
+        """What one run writes and a new run into the same directory must not inherit: every
+        file a run of either kind (MIL or HIL) writes, nothing else."""
+        per_node = [p for n in NODES for p in self.node_results(n)]
+        return [*per_node, *(self.stderr(p) for p in PROCESSES), self.signals, self.summary,
+                self.recording, self.frames, self.scenario, self.bus]
