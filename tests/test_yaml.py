@@ -81,10 +81,11 @@ def _mil(config: Path, tmp_path: Path) -> subprocess.CompletedProcess:
 
 
 def test_a_binary_config_is_one_line_and_exit_2(tmp_path):
-    proc = _mil(Path("/bin/ls"), tmp_path)
+    binary = Path(sys.executable).resolve()  # an executable, as a mistyped CONFIG could be
+    proc = _mil(binary, tmp_path)
     assert proc.returncode == 2, proc.stderr
-    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("error: /bin/ls: ")
-    assert "not a text file" in proc.stderr
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith(f"error: {binary}: ")
+    assert "not a text file: byte " in proc.stderr
     assert not (tmp_path / "out").exists()
 
 
