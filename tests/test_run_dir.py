@@ -130,8 +130,9 @@ def test_a_new_run_removes_every_result_of_the_previous_one_and_nothing_else(tmp
     old = _result_files(rd)
     assert {p.name for p in old} >= {"signals.csv", "summary.json", "recording.rrd",
                                      "frames.blf", "scenario.yaml", "bus.yaml",
-                                     "drive.npz", "controller_events.jsonl", "drive.json",
-                                     "controller.rrd", "logger.stderr", "drive.stderr"}
+                                     rd.node_table("drive").name, "controller_events.jsonl",
+                                     "drive.json", "controller.rrd", "logger.stderr",
+                                     "drive.stderr"}
     (tmp_path / "notes.txt").write_text("mine\n")
     (tmp_path / "report").mkdir()
     (tmp_path / "report" / "fig.png").write_text("")
@@ -149,7 +150,9 @@ def test_a_node_alone_replaces_only_its_own_files(tmp_path, released):
     prepare_run_dir(tmp_path, node="controller")
     left = {p for p in rd.results() if p.exists()}
     assert left == set(rd.results()) - set(rd.node_results("controller"))
-    assert rd.node_results("controller")[0].name == "controller.npz"
+    assert {p.name for p in rd.node_results("controller")} >= {
+        rd.node_table("controller").name, "controller_events.jsonl", "controller.json",
+        "controller.rrd"}
 
 
 def _prepare_in_child(out: Path, node: str | None = None, via_shell: bool = False
