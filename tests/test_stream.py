@@ -466,17 +466,33 @@ def test_the_reservation_fails_before_anything_runs_on_a_tiny_filesystem(tiny_fs
     assert len(read_node(tiny_fs, "drive").table) == 1
 
 
-def test_a_run_on_a_full_disk_is_one_error_line_and_runs_nothing(tiny_fs):
-    cfg = tiny_fs.parent / "sc.yaml"
-    cfg.write_text("run: {duration_s: 30.0, settle_time_s: 1.0}\n")
+@pytest.fixture
+def small_fs(tmp_path):
+    """A 100 MB tmpfs (root only): past the run directory's 64 MiB floor, short of what a
+    20-minute run's tables need."""
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=100m", "tmpfs", str(mnt)],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "--lazy", str(mnt)], check=True)
+
+
+def test_a_run_on_a_full_disk_is_one_error_line_and_runs_nothing(small_fs):
+    cfg = small_fs.parent / "sc.yaml"
+    cfg.write_text("run: {duration_s: 1200.0, settle_time_s: 1.0}\n")
     proc = subprocess.run([sys.executable, "-m", "hil.cli", "run", str(cfg), "--out",
-                           str(tiny_fs / "run"), "--bus", "virtual", "--mode", "lockstep"],
+                           str(small_fs / "run"), "--bus", "virtual", "--mode", "lockstep"],
                           cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1
     lines = proc.stderr.strip().splitlines()
     assert lines[-1].startswith("error: not enough disk space for the drive's data in ")
     assert "Traceback" not in proc.stderr
-    assert not (tiny_fs / "run" / "drive.arrow").exists()
+    assert not (small_fs / "run" / "drive.arrow").exists()
 
 
 def test_a_simulated_fallocate_failure_is_a_disk_space_error(tmp_path, monkeypatch):

@@ -35,7 +35,8 @@ class BusConfig:
     port: int = 43113  # udp_multicast only
     # socketcan: documentation (set with `ip link`); virtual, udp_multicast: wire-timed
     bitrate: int | None = None
-    private_netns: bool = False  # udp_multicast: run the nodes in a namespace of their own
+    # udp_multicast needs it (check): the nodes run in a network namespace of their own
+    private_netns: bool = False
 
     @property
     def name(self) -> str:
@@ -50,6 +51,10 @@ class BusConfig:
         problems = []
         if self.private_netns and self.interface != "udp_multicast":
             problems.append("private_netns is only for interface udp_multicast")
+        if self.interface == "udp_multicast" and not self.private_netns:
+            problems.append("private_netns (=false) must be true for interface udp_multicast: "
+                            "its multicast must stay in a private network namespace, never "
+                            "on the host's network")
         if self.bitrate is not None:
             if self.bitrate <= 0:
                 problems.append(f"bitrate (={self.bitrate}) must be > 0")
@@ -121,7 +126,7 @@ class NodeBus:
             kwargs.update(receive_own_messages=cfg.wire_timed)
         if cfg.interface == "socketcan":
             self._check_socketcan(cfg.channel)
-        if cfg.private_netns:
+        if cfg.private_netns or cfg.interface == "udp_multicast":
             from hil.bus.netns import in_private_namespace
 
             if not in_private_namespace():

@@ -11,7 +11,9 @@
 - ``sink``: ``NodeSink``, what a node records into (ring, data writer, event log);
 - ``metrics``: control metrics and the percentile helper;
 - ``summary``: the summary of a MIL run, the join of both nodes' rows of a HIL run, and the
-  summary table printed at the end.
+  summary table printed at the end;
+- ``prepare``: ``prepare_run_dir``, the checks, the lock and the clean-up before a run writes
+  a directory.
 
 May import: ``hil.errors``, ``hil.config``; numpy, pyarrow. Never a node, the bus, fmpy or
 Rerun.
