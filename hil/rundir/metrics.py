@@ -7,6 +7,9 @@
 - chattering_n_per_s: total variation of the force command, sum |u[k] - u[k-1]|, per second;
 - energy_j: mechanical work delivered by the drive, integral of |F_applied * x_dot| dt (a drive
   without regeneration spends energy on braking too).
+
+``longest_gaps``: of a node's per-cycle wall clock, the longest intervals between cycles (a
+stall of the process, or of the machine: ``hil.runs.machine`` tells which).
 """
 
 from __future__ import annotations
@@ -49,3 +52,23 @@ def percentiles(values: np.ndarray, points: tuple[float, ...] = (50, 99)) -> dic
         return {**{k: math.nan for k in keys}, "max": math.nan, "n": 0}
     return {**{k: float(x) for k, x in zip(keys, np.percentile(v, points))},
             "max": float(v.max()), "n": int(len(v))}
+
+
+def longest_gaps(wall: np.ndarray, top: int = 5) -> list[dict]:
+    """The ``top`` longest intervals between consecutive cycles of a node, longest first.
+
+    ``wall``: the node's ``wall`` column (its clock at each row: CLOCK_MONOTONIC seconds,
+    the same clock in every process of the machine). Each gap is ``{"cycle": the row after
+    which it opens, "t_s": that row's wall time since the first row, "wall_s": that wall
+    time, "length_ms": the interval to the next row}``; rows with a non-finite wall time are
+    left out (a gap then spans them).
+    """
+    wall = np.asarray(wall, dtype=float)
+    rows = np.flatnonzero(np.isfinite(wall))
+    if len(rows) < 2:
+        return []
+    w = wall[rows]
+    length = np.diff(w)
+    order = np.argsort(-length, kind="stable")[:top]  # equal gaps: the earlier first
+    return [{"cycle": int(rows[i]), "t_s": float(w[i] - w[0]), "wall_s": float(w[i]),
+             "length_ms": float(length[i] * 1e3)} for i in order]
