@@ -73,6 +73,11 @@ class RunError(CraneHilError):
     """A process of the bench failed during a run."""
 
 
+class MachineError(CraneHilError):
+    """The machine's or a process's figures (CPU times, load, memory) could not be read from
+    /proc, or were too few to measure anything."""
+
+
 def internal(library: str, installed_version: str, what: str) -> LibraryError:
     """The error for a missing library internal: names the library, its installed version
     and the internal, so the fix (install the pinned version, or adapt the bench) is obvious."""

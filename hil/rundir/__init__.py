@@ -3,7 +3,8 @@
 - ``schema``: every table's columns (``SIGNALS``, ``DRIVE``, ``CONTROLLER``), ``Table`` (rows
   with named columns) and ``RunDir`` (every file name of a run directory);
 - ``files``: writing and reading signals.csv, summary.json and the nodes' files;
-- ``metrics``: control metrics and the percentile helper;
+- ``metrics``: control metrics, the percentile helper and the longest gaps between cycles;
+- ``machine``: the ``machine`` section of a summary (steal, load, gaps) and its lines;
 - ``summary``: the summary of a MIL run, the join of both nodes' rows of a HIL run, and the
   summary table printed at the end.
 
