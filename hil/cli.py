@@ -152,6 +152,13 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return view(args.dir, web=args.web, web_port=args.port, grpc_port=args.grpc_port)
 
 
+def _cmd_soak(args: argparse.Namespace) -> int:
+    from hil.runs.soak import run_soak
+
+    result = run_soak(args.minutes, args.bus, args.out)
+    return 0 if result["passed"] and result["soak"]["run_exit_code"] == 0 else 1
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     import importlib
 
@@ -252,6 +259,14 @@ def build_parser() -> argparse.ArgumentParser:
                       help="port of the gRPC server the web viewer reads the recording from "
                            "(default 9876)")
     view.set_defaults(func=_cmd_view)
+
+    soak = sub.add_parser("soak", help="real-time run of M minutes at 1 kHz: RSS of every "
+                                       "process, CPU steal; table + DIR/soak.json")
+    soak.add_argument("--minutes", type=float, required=True, help="length of the run")
+    soak.add_argument("--bus", help=bus_help)
+    soak.add_argument("--out", type=Path, default=Path("runs/soak"),
+                      help="directory (default runs/soak): soak.json, scenario.yaml, run/")
+    soak.set_defaults(func=_cmd_soak)
 
     bench = sub.add_parser("bench", help="benchmarks: print a table, write JSON")
     bench.add_argument("which", choices=("mil", "hil", "codec", "recording"),

@@ -1,0 +1,274 @@
+"""``crane-hil soak``: a long real-time run, and the memory of every process of it.
+
+The soak runs ``crane-hil run`` as a subprocess (what a user runs): the paper_fig4 scenario
+for M minutes at 1 kHz, real time, over the default bus. Meanwhile a thread samples, every
+second, the RSS (``VmRSS`` of ``/proc/PID/status``) of that process and of all its
+descendants, found by their parent in ``/proc/*/stat``: the drive, the controller, the bus
+logger and the two recorders (those started under ``ip netns exec`` too: ``ip`` execs the
+command in the same process). A process once seen is followed while it lives, also when its
+parent died before it. A ``MachineSampler`` runs alongside.
+
+Each process's RSS "at start" is its first sample ``WARMUP_S`` after it appeared (imports
+and set-up are over by then); the growth is its last sample minus that one. The target: no
+process grows by more than ``TARGET_MB`` per ``TARGET_WINDOW_S`` (a shorter soak is
+extrapolated, and says so). MB are 10^6 bytes. Writes ``DIR/soak.json``, ``DIR/scenario.yaml``
+and the run directory ``DIR/run``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from hil.config.loader import dump_yaml
+from hil.config.scenario import Scenario, load_scenario
+from hil.errors import ConfigError, MachineError
+from hil.paths import CONFIGS
+from hil.rundir.files import read_node, read_summary, write_json
+from hil.rundir.machine import machine_lines
+from hil.rundir.metrics import longest_gaps
+from hil.rundir.schema import NODES, RunDir
+from hil.runs.machine import MachineSampler, machine_summary
+
+WARMUP_S = 10.0
+TARGET_MB = 20.0
+TARGET_WINDOW_S = 600.0
+_HIL_ROLES = {"run": "crane-hil run", "log": "logger"}
+
+
+def parse_stat(text: str) -> tuple[int, int, int]:
+    """(pid, ppid, start time in clock ticks) of a ``/proc/PID/stat`` text; the command name
+    between the parentheses may hold spaces and parentheses itself."""
+    head, _, rest = text.rpartition(")")
+    fields = rest.split()  # fields[0] is the state (field 3 of proc(5))
+    return int(head.split("(", 1)[0]), int(fields[1]), int(fields[19])
+
+
+def vm_rss_kb(status: str) -> int | None:
+    """VmRSS of a ``/proc/PID/status`` text in kB (None for a zombie: no VmRSS line)."""
+    for line in status.splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    return None
+
+
+def descendants(root: int, parents: dict[int, int]) -> set[int]:
+    """``root`` and every process below it, from ``{pid: ppid}``."""
+    children: dict[int, list[int]] = {}
+    for pid, ppid in parents.items():
+        children.setdefault(ppid, []).append(pid)
+    found, todo = set(), [root]
+    while todo:
+        pid = todo.pop()
+        if pid not in found:
+            found.add(pid)
+            todo += children.get(pid, [])
+    return found
+
+
+def process_label(argv: list[str]) -> str:
+    """What a process of the bench is, from its command line: ``crane-hil run``, ``drive``,
+    ``controller``, ``logger``, ``drive recorder``; else its program's name."""
+    for i, arg in enumerate(argv[:3]):  # python -m hil.cli CMD, or the crane-hil script
+        if arg == "hil.cli" or Path(arg).name == "crane-hil":
+            sub = [a for a in argv[i + 1:] if not a.startswith("-")][:1] or ["?"]
+            return _HIL_ROLES.get(sub[0], sub[0])
+    if "hil.recording.recorder" in argv[:-1]:
+        try:
+            return f"{json.loads(argv[-1])['node']} recorder"
+        except (ValueError, KeyError, TypeError):
+            return "recorder"
+    return Path(argv[0]).name if argv else "?"
+
+
+class RssSampler:
+    """Samples the RSS of ``root_pid`` and its descendants every ``interval_s`` while in
+    ``with``. ``series``: ``{(pid, start ticks): (label, [(s since start, MB), ...])}``."""
+
+    def __init__(self, root_pid: int, interval_s: float = 1.0, proc: str | Path = "/proc"):
+        self.root = root_pid
+        self.interval_s = interval_s
+        self.proc = Path(proc)
+        self.series: dict[tuple[int, int], tuple[str, list[tuple[float, float]]]] = {}
+        self._t0 = time.monotonic()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def _stat(self, pid: int) -> tuple[int, int, int] | None:
+        try:
+            return parse_stat((self.proc / str(pid) / "stat").read_text())
+        except (OSError, ValueError, IndexError):
+            return None  # gone meanwhile
+
+    def sample(self) -> None:
+        """One sample now of every process of the tree, and of those seen before."""
+        now = time.monotonic() - self._t0
+        with os.scandir(self.proc) as entries:
+            pids = [int(e.name) for e in entries if e.name.isdigit()]
+        stats = {st[0]: st for st in map(self._stat, pids) if st is not None}
+        tree = descendants(self.root, {pid: st[1] for pid, st in stats.items()})
+        for pid, (_, _, started) in stats.items():
+            if pid not in tree and (pid, started) not in self.series:
+                continue  # not of the run (a pid seen before may now be another process)
+            base = self.proc / str(pid)
+            try:
+                kb = vm_rss_kb((base / "status").read_text())
+                argv = (base / "cmdline").read_bytes().decode(errors="replace").split("\0")
+            except OSError:
+                continue
+            if kb is None:
+                continue
+            label = process_label([a for a in argv if a])  # `ip netns exec` becomes python
+            _, points = self.series.get((pid, started), (label, []))
+            points.append((now, kb * 1024 / 1e6))
+            self.series[(pid, started)] = (label, points)
+
+    def _loop(self) -> None:
+        while not self._stop.wait(self.interval_s):
+            self.sample()
+
+    def __enter__(self) -> RssSampler:
+        self._t0 = time.monotonic()
+        self.sample()
+        self._thread = threading.Thread(target=self._loop, name="rss-sampler", daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+
+
+def rss_rows(series: dict, warmup_s: float = WARMUP_S,
+             judged_span_s: float = 0.0) -> tuple[list[dict], list[str]]:
+    """(one row per process that lived past the warm-up, the labels of those that did not).
+
+    A row: process, pid, start_mb (the first sample ``warmup_s`` after the process appeared),
+    end_mb, max_mb, growth_mb, mb_per_hour, span_s (start to end sample); judged: the span is
+    at least ``judged_span_s`` (a process that only lives at the end, as the merge of the
+    recordings does, says nothing about a leak); ok: the growth is within the target,
+    extrapolated to ``TARGET_WINDOW_S``."""
+    rows, short = [], []
+    for (pid, _), (label, points) in sorted(series.items(), key=lambda kv: kv[1][1][0][0]):
+        after = [p for p in points if p[0] >= points[0][0] + warmup_s]
+        if len(after) < 2:
+            short.append(label)
+            continue
+        (t_start, start), (t_end, end) = after[0], after[-1]
+        growth, span = end - start, t_end - t_start
+        rate = growth / span * 3600.0
+        rows.append({"process": label, "pid": pid, "start_mb": start, "end_mb": end,
+                     "max_mb": max(mb for _, mb in points), "growth_mb": growth,
+                     "mb_per_hour": rate, "span_s": span, "judged": span >= judged_span_s,
+                     "ok": rate * TARGET_WINDOW_S / 3600.0 <= TARGET_MB})
+    return rows, short
+
+
+def rss_table(rows: list[dict]) -> str:
+    head = (f"{'process':<22} {'pid':>7} {'start MB':>9} {'end MB':>9} {'max MB':>9} "
+            f"{'growth MB':>10} {'MB/hour':>9}  target")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        target = ("ok" if r["ok"] else "FAIL") if r["judged"] else "-"
+        lines.append(f"{r['process']:<22} {r['pid']:>7} {r['start_mb']:>9.1f} "
+                     f"{r['end_mb']:>9.1f} {r['max_mb']:>9.1f} {r['growth_mb']:>+10.1f} "
+                     f"{r['mb_per_hour']:>+9.0f}  {target}")
+    return "\n".join(lines)
+
+
+def verdict_line(rows: list[dict]) -> str:
+    """PASS or FAIL against the target, naming the processes that grew too fast."""
+    target = (f"RSS target (growth of every process <= {TARGET_MB:g} MB per "
+              f"{TARGET_WINDOW_S / 60:g} min)")
+    judged = [r for r in rows if r["judged"]]
+    if not judged:
+        return f"{target}: not judged, no process lived long enough past its warm-up"
+    bad = [f"{r['process']} {r['mb_per_hour'] * TARGET_WINDOW_S / 3600:+.1f} MB"
+           for r in judged if not r["ok"]]
+    span = min(r["span_s"] for r in judged)
+    measured = f"{span:.0f} s" if span < 120 else f"{span / 60:.1f} min"
+    extrapolated = f" (extrapolated from {measured})" if span < TARGET_WINDOW_S else ""
+    return f"{target}: " + ("PASS" if not bad else "FAIL: " + ", ".join(bad)) + extrapolated
+
+
+def soak_scenario(minutes: float) -> Scenario:
+    """paper_fig4 for ``minutes``: the 4 s move, then the crane at rest under disturbances."""
+    if not minutes > 0:
+        raise ConfigError("crane-hil soak", [f"--minutes (={minutes}) must be > 0"])
+    base = load_scenario(CONFIGS / "paper_fig4.yaml")
+    duration = 60.0 * minutes
+    return replace(base, name=f"soak_{minutes:g}min",
+                   run=replace(base.run, duration_s=duration,
+                               settle_time_s=min(5.0, duration / 2)))
+
+
+def _node_timing(run_dir: Path) -> tuple[dict[str, list[dict]], float | None, list[dict]]:
+    """The nodes' longest gaps, the wall time of the first controller cycle, and the
+    drive's watchdog events."""
+    gaps, t0, events = {}, None, []
+    for node in NODES:
+        output = read_node(run_dir, node)
+        if output.table is not None and len(output.table):
+            gaps[node] = longest_gaps(output.table["wall"])
+            if node == "controller":
+                t0 = float(output.table["wall"][0])
+        events += [{"node": node, **e} for e in output.events if e["kind"] == "watchdog"]
+    return gaps, t0, events
+
+
+def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soak") -> dict:
+    """The soak above; returns what it writes to ``out/soak.json`` and prints the table."""
+    scenario = soak_scenario(minutes)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    dump_yaml(scenario, out / "scenario.yaml")
+    run_dir = out / "run"
+    cmd = [sys.executable, "-m", "hil.cli", "run", str(out / "scenario.yaml"), "--out",
+           str(run_dir), "--mode", "realtime", *(["--bus", bus] if bus else [])]
+    with MachineSampler() as machine:
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
+        try:
+            with RssSampler(proc.pid) as rss:
+                code = proc.wait()
+        finally:
+            if proc.poll() is None:  # interrupted: end the run (it ends its children)
+                proc.terminate()
+                proc.wait()
+    rd = RunDir(run_dir)
+    summary = read_summary(rd.summary) if rd.summary.is_file() else {}
+    gaps, t0, events = _node_timing(run_dir)
+    realtime = summary.get("run", {}).get("realtime", {})
+    machine_part = machine_summary(machine.result(realtime), gaps, t0, events)
+    rows, short = rss_rows(rss.series, judged_span_s=scenario.run.duration_s / 2)
+    if not rss.series:
+        raise MachineError(f"no process of the run could be sampled (exit code {code})")
+    timing, faults = summary.get("timing", {}), summary.get("faults", {})
+    result = {
+        "soak": {"minutes": minutes, "bus": bus or "default", "run_dir": str(run_dir),
+                 "run_exit_code": code, "warmup_s": WARMUP_S,
+                 "deadline_misses": timing.get("deadline_misses"),
+                 "skipped_ticks": timing.get("skipped_ticks"),
+                 "watchdog_trips": faults.get("watchdog_trips")},
+        "target": {"max_growth_mb": TARGET_MB, "window_s": TARGET_WINDOW_S},
+        "processes": rows,
+        "short_lived": short,
+        "passed": any(r["judged"] for r in rows) and all(r["ok"] for r in rows if r["judged"]),
+        "machine": machine_part,
+        "rss_mb": {f"{label} ({pid})": points for (pid, _), (label, points)
+                   in rss.series.items()},
+    }
+    write_json(out / "soak.json", result)
+    print(rss_table(rows))
+    print(verdict_line(rows))
+    print("\n".join(machine_lines(machine_part)))
+    if code != 0:
+        print(f"the run failed (exit code {code}): see {run_dir}")
+    print(f"wrote {out / 'soak.json'}")
+    return result

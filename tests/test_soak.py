@@ -1,0 +1,153 @@
+"""The soak's RSS sampling and its table (the soak itself is not in the suite: it runs for
+minutes; ``crane-hil soak --minutes 0.2`` is its smoke test)."""
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hil import cli
+from hil.errors import ConfigError
+from hil.runs.soak import (RssSampler, descendants, parse_stat, process_label, rss_rows,
+                           rss_table, soak_scenario, verdict_line, vm_rss_kb)
+
+# The child allocates and touches 40 MB, starts a grandchild, and waits.
+CHILD = ("import subprocess, sys, time\n"
+         "g = subprocess.Popen(['sleep', '30'])\n"
+         "block = b'x' * 40_000_000\n"
+         "print(g.pid, flush=True)\n"
+         "time.sleep(30)\n")
+
+
+def test_parse_stat_with_an_awkward_name():
+    rest = " ".join(["S", "77"] + [str(i) for i in range(5, 22)] + ["123456"] + ["0"] * 30)
+    assert parse_stat(f"4242 (a (b) c) {rest}") == (4242, 77, 123456)
+    assert parse_stat(open("/proc/self/stat").read())[:2] == (os.getpid(), os.getppid())
+
+
+def test_vm_rss_and_descendants():
+    assert vm_rss_kb("Name:\tpython\nVmPeak:\t 9000 kB\nVmRSS:\t   51234 kB\n") == 51234
+    assert vm_rss_kb("Name:\tdefunct\nState:\tZ (zombie)\n") is None
+    parents = {10: 1, 11: 10, 12: 11, 13: 10, 20: 1, 21: 20}
+    assert descendants(10, parents) == {10, 11, 12, 13}
+    assert descendants(99, parents) == {99}
+
+
+@pytest.mark.parametrize("argv, label", [
+    (["/venv/bin/python", "-m", "hil.cli", "run", "s.yaml", "--out", "d"], "crane-hil run"),
+    (["/venv/bin/python", "/venv/bin/crane-hil", "--debug", "run", "s.yaml"], "crane-hil run"),
+    (["python3", "-m", "hil.cli", "drive", "s.yaml", "--bus", "b.yaml"], "drive"),
+    (["python3", "-m", "hil.cli", "controller", "s.yaml"], "controller"),
+    (["python3", "-m", "hil.cli", "log", "--bus", "b.yaml", "--out", "f.blf"], "logger"),
+    (["python3", "-m", "hil.recording.recorder", '{"node": "drive", "ring": "/x"}'],
+     "drive recorder"),
+    (["python3", "-m", "hil.recording.recorder", "not json"], "recorder"),
+    (["ip", "netns", "add", "crane-hil-1-0"], "ip"),
+    ([], "?"),
+])
+def test_process_label(argv, label):
+    assert process_label(argv) == label
+
+
+def series(*processes):
+    """{(pid, start): (label, points)} of (label, MB at each second) with a 1 s sampling."""
+    return {(100 + i, 0): (label, [(float(k + i), mb) for k, mb in enumerate(values)])
+            for i, (label, values) in enumerate(processes)}
+
+
+def test_rss_rows_start_after_the_warmup_and_extrapolate():
+    flat = ("drive", [30.0] * 10 + [50.0] + [50.0] * 50)  # grows in the warm-up only: flat
+    leaky = ("controller", [60.0 + k / 2 for k in range(61)])  # 0.5 MB/s = 1800 MB/h
+    merge = ("rerun", [400.0 + k * 50 for k in range(15)])  # lives 14 s, at the end
+    rows, short = rss_rows(series(flat, leaky, ("ip", [1.0, 1.0]), merge), warmup_s=10,
+                           judged_span_s=30)
+    assert short == ["ip"]
+    drive, ctrl, rerun = rows
+    assert drive["judged"] and ctrl["judged"] and not rerun["judged"]
+    assert rerun["growth_mb"] == 200.0 and rerun["max_mb"] == 1100.0
+    assert (drive["start_mb"], drive["end_mb"], drive["max_mb"]) == (50.0, 50.0, 50.0)
+    assert drive["growth_mb"] == 0 and drive["ok"] and drive["span_s"] == 50
+    assert ctrl["start_mb"] == 65.0 and ctrl["growth_mb"] == 25.0
+    assert ctrl["mb_per_hour"] == pytest.approx(1800.0) and not ctrl["ok"]
+    slow = ("logger", [40.0 + k * 0.033 for k in range(61)])  # 19.8 MB per 10 min
+    fast = ("logger", [40.0 + k * 0.034 for k in range(61)])  # 20.4 MB per 10 min
+    assert rss_rows(series(slow))[0][0]["ok"] and not rss_rows(series(fast))[0][0]["ok"]
+
+
+def test_table_and_verdict():
+    rows, _ = rss_rows(series(("drive", [50.0] * 61),
+                              ("controller", [60.0 + k / 2 for k in range(61)]),
+                              ("rerun", [400.0 + k * 50 for k in range(15)])), judged_span_s=30)
+    table = rss_table(rows).splitlines()
+    assert table[0].split() == ["process", "pid", "start", "MB", "end", "MB", "max", "MB",
+                                "growth", "MB", "MB/hour", "target"]
+    assert table[2].split()[0] == "drive" and table[2].split()[-1] == "ok"
+    assert table[3].split()[-3:] == ["+25.0", "+1800", "FAIL"]
+    assert table[4].split()[-1] == "-"  # not judged
+    assert verdict_line(rows) == ("RSS target (growth of every process <= 20 MB per 10 min): "
+                                  "FAIL: controller +300.0 MB (extrapolated from 50 s)")
+    assert verdict_line([rows[0], rows[2]]).endswith("PASS (extrapolated from 50 s)")
+    assert "not judged" in verdict_line(rows[2:])
+    long_rows, _ = rss_rows(series(("drive", [50.0] * 700)))
+    assert verdict_line(long_rows).endswith("): PASS")
+    assert "not judged" in verdict_line([])
+
+
+def test_rss_sampler_follows_a_process_tree_also_when_orphaned():
+    child = subprocess.Popen([sys.executable, "-c", CHILD], stdout=subprocess.PIPE, text=True)
+    grandchild = int(child.stdout.readline())
+    try:
+        sampler = RssSampler(child.pid)
+        sampler.sample()
+        labels = {key[0]: (label, points) for key, (label, points) in sampler.series.items()}
+        assert set(labels) == {child.pid, grandchild}
+        assert labels[grandchild][0] == "sleep"
+        assert labels[child.pid][1][0][1] > 40.0  # MB: the touched block
+        child.kill()
+        child.wait()
+        sampler.sample()  # the grandchild is now an orphan: still followed
+        assert len(labels[grandchild][1]) == 2 and len(labels[child.pid][1]) == 1
+    finally:
+        child.kill()
+        child.wait()
+        child.stdout.close()
+        os.kill(grandchild, 9)
+        while os.path.exists(f"/proc/{grandchild}") and "Z" not in _state(grandchild):
+            time.sleep(0.01)
+
+
+def _state(pid: int) -> str:
+    try:
+        return open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "gone"
+
+
+def test_rss_sampler_thread():
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        with RssSampler(child.pid, interval_s=0.01) as sampler:
+            deadline = time.monotonic() + 5
+            while (not sampler.series or len(next(iter(sampler.series.values()))[1]) < 3) \
+                    and time.monotonic() < deadline:
+                time.sleep(0.01)
+        (label, points), = sampler.series.values()
+        assert label == Path(sys.executable).name and len(points) >= 3
+        assert [t for t, _ in points] == sorted(t for t, _ in points)
+    finally:
+        child.kill()
+        child.wait()
+
+
+def test_soak_scenario_and_bad_minutes(capsys):
+    s = soak_scenario(0.2)
+    assert s.run.duration_s == pytest.approx(12.0) and s.run.settle_time_s == 5.0
+    assert s.reference.duration_s == 4.0 and s.name == "soak_0.2min"
+    assert soak_scenario(10).run.duration_s == 600.0
+    with pytest.raises(ConfigError, match="minutes"):
+        soak_scenario(0)
+    assert cli.main(["soak", "--minutes", "-1", "--out", "unused"]) == 2
+    assert capsys.readouterr().err.startswith("error: crane-hil soak: 1 problem")
