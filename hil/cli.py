@@ -156,7 +156,7 @@ def _cmd_soak(args: argparse.Namespace) -> int:
     from hil.runs.soak import run_soak
 
     result = run_soak(args.minutes, args.bus, args.out)
-    return 0 if result["passed"] and result["soak"]["run_exit_code"] == 0 else 1
+    return 1 if result["verdict"] == "fail" or result["soak"]["run_exit_code"] else 0
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:

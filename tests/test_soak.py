@@ -12,7 +12,7 @@ import pytest
 from hil import cli
 from hil.errors import ConfigError
 from hil.runs.soak import (RssSampler, descendants, parse_stat, process_label, rss_rows,
-                           rss_table, soak_scenario, verdict_line, vm_rss_kb)
+                           rss_table, soak_scenario, verdict, verdict_line, vm_rss_kb)
 
 # The child allocates and touches 40 MB, starts a grandchild, and waits.
 CHILD = ("import subprocess, sys, time\n"
@@ -77,6 +77,16 @@ def test_rss_rows_start_after_the_warmup_and_extrapolate():
     assert rss_rows(series(slow))[0][0]["ok"] and not rss_rows(series(fast))[0][0]["ok"]
 
 
+def test_rss_rows_end_with_the_control_loop():
+    # grows 1 MB/s until t = 40 s, then writes its files and frees its rows
+    node = ("controller", [50.0 + min(k, 40) for k in range(45)] + [60.0] * 5)
+    row, = rss_rows(series(node), until_s=40)[0]
+    assert (row["start_mb"], row["end_mb"], row["max_mb"]) == (60.0, 90.0, 90.0)
+    assert row["span_s"] == 30 and row["mb_per_hour"] == pytest.approx(3600.0)
+    assert rss_rows(series(node))[0][0]["end_mb"] == 60.0  # without the loop's end
+    assert rss_rows(series(node), until_s=10.5)[1] == ["controller"]  # one sample in it
+
+
 def test_table_and_verdict():
     rows, _ = rss_rows(series(("drive", [50.0] * 61),
                               ("controller", [60.0 + k / 2 for k in range(61)]),
@@ -91,6 +101,8 @@ def test_table_and_verdict():
                                   "FAIL: controller +300.0 MB (extrapolated from 50 s)")
     assert verdict_line([rows[0], rows[2]]).endswith("PASS (extrapolated from 50 s)")
     assert "not judged" in verdict_line(rows[2:])
+    assert (verdict(rows), verdict([rows[0], rows[2]]), verdict(rows[2:])) == (
+        "fail", "pass", "not judged")
     long_rows, _ = rss_rows(series(("drive", [50.0] * 700)))
     assert verdict_line(long_rows).endswith("): PASS")
     assert "not judged" in verdict_line([])
@@ -151,3 +163,19 @@ def test_soak_scenario_and_bad_minutes(capsys):
         soak_scenario(0)
     assert cli.main(["soak", "--minutes", "-1", "--out", "unused"]) == 2
     assert capsys.readouterr().err.startswith("error: crane-hil soak: 1 problem")
+
+
+@pytest.mark.parametrize("verdict_, code, exit_code", [
+    ("pass", 0, 0), ("not judged", 0, 0), ("fail", 0, 1), ("pass", 1, 1)])
+def test_cli_soak_exit_code(monkeypatch, verdict_, code, exit_code):
+    import hil.runs.soak as soak
+
+    seen = []
+
+    def fake_run_soak(minutes, bus, out):
+        seen.append((minutes, bus, out))
+        return {"verdict": verdict_, "soak": {"run_exit_code": code}}
+
+    monkeypatch.setattr(soak, "run_soak", fake_run_soak)
+    assert cli.main(["soak", "--minutes", "0.2", "--bus", "udp_multicast"]) == exit_code
+    assert seen == [(0.2, "udp_multicast", Path("runs/soak"))]

@@ -9,7 +9,8 @@ command in the same process). A process once seen is followed while it lives, al
 parent died before it. A ``MachineSampler`` runs alongside.
 
 Each process's RSS "at start" is its first sample ``WARMUP_S`` after it appeared (imports
-and set-up are over by then); the growth is its last sample minus that one. The target: no
+and set-up are over by then); the growth is its last sample before the control loop ended
+(the nodes then write their files and free their rows) minus that one. The target: no
 process grows by more than ``TARGET_MB`` per ``TARGET_WINDOW_S`` (a shorter soak is
 extrapolated, and says so). MB are 10^6 bytes. Writes ``DIR/soak.json``, ``DIR/scenario.yaml``
 and the run directory ``DIR/run``.
@@ -18,6 +19,7 @@ and the run directory ``DIR/run``.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -96,7 +98,7 @@ class RssSampler:
         self.interval_s = interval_s
         self.proc = Path(proc)
         self.series: dict[tuple[int, int], tuple[str, list[tuple[float, float]]]] = {}
-        self._t0 = time.monotonic()
+        self.t0 = time.monotonic()  # the series' time 0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -108,7 +110,7 @@ class RssSampler:
 
     def sample(self) -> None:
         """One sample now of every process of the tree, and of those seen before."""
-        now = time.monotonic() - self._t0
+        now = time.monotonic() - self.t0
         with os.scandir(self.proc) as entries:
             pids = [int(e.name) for e in entries if e.name.isdigit()]
         stats = {st[0]: st for st in map(self._stat, pids) if st is not None}
@@ -134,7 +136,7 @@ class RssSampler:
             self.sample()
 
     def __enter__(self) -> RssSampler:
-        self._t0 = time.monotonic()
+        self.t0 = time.monotonic()
         self.sample()
         self._thread = threading.Thread(target=self._loop, name="rss-sampler", daemon=True)
         self._thread.start()
@@ -146,18 +148,20 @@ class RssSampler:
             self._thread.join()
 
 
-def rss_rows(series: dict, warmup_s: float = WARMUP_S,
-             judged_span_s: float = 0.0) -> tuple[list[dict], list[str]]:
-    """(one row per process that lived past the warm-up, the labels of those that did not).
+def rss_rows(series: dict, warmup_s: float = WARMUP_S, judged_span_s: float = 0.0,
+             until_s: float = math.inf) -> tuple[list[dict], list[str]]:
+    """(one row per process with two samples between its warm-up and ``until_s``, the
+    labels of the others).
 
     A row: process, pid, start_mb (the first sample ``warmup_s`` after the process appeared),
-    end_mb, max_mb, growth_mb, mb_per_hour, span_s (start to end sample); judged: the span is
-    at least ``judged_span_s`` (a process that only lives at the end, as the merge of the
-    recordings does, says nothing about a leak); ok: the growth is within the target,
-    extrapolated to ``TARGET_WINDOW_S``."""
+    end_mb (the last sample up to ``until_s``: the end of the control loop, before the nodes
+    write their files and free their rows), max_mb (over the process's life), growth_mb,
+    mb_per_hour, span_s (start to end sample); judged: the span is at least
+    ``judged_span_s`` (a process that lives only briefly says nothing about a leak); ok: the
+    growth is within the target, extrapolated to ``TARGET_WINDOW_S``."""
     rows, short = [], []
     for (pid, _), (label, points) in sorted(series.items(), key=lambda kv: kv[1][1][0][0]):
-        after = [p for p in points if p[0] >= points[0][0] + warmup_s]
+        after = [p for p in points if points[0][0] + warmup_s <= p[0] <= until_s]
         if len(after) < 2:
             short.append(label)
             continue
@@ -181,6 +185,12 @@ def rss_table(rows: list[dict]) -> str:
                      f"{r['end_mb']:>9.1f} {r['max_mb']:>9.1f} {r['growth_mb']:>+10.1f} "
                      f"{r['mb_per_hour']:>+9.0f}  {target}")
     return "\n".join(lines)
+
+
+def verdict(rows: list[dict]) -> str:
+    """"pass", "fail", or "not judged" (no process lived long enough)."""
+    judged = [r["ok"] for r in rows if r["judged"]]
+    return "not judged" if not judged else "pass" if all(judged) else "fail"
 
 
 def verdict_line(rows: list[dict]) -> str:
@@ -209,18 +219,19 @@ def soak_scenario(minutes: float) -> Scenario:
                                settle_time_s=min(5.0, duration / 2)))
 
 
-def _node_timing(run_dir: Path) -> tuple[dict[str, list[dict]], float | None, list[dict]]:
-    """The nodes' longest gaps, the wall time of the first controller cycle, and the
-    drive's watchdog events."""
-    gaps, t0, events = {}, None, []
+def _node_timing(run_dir: Path) -> tuple[dict[str, list[dict]], tuple[float, float] | None,
+                                         list[dict]]:
+    """The nodes' longest gaps, the wall times of the first and the last controller cycle,
+    and the watchdog events."""
+    gaps, loop, events = {}, None, []
     for node in NODES:
         output = read_node(run_dir, node)
         if output.table is not None and len(output.table):
             gaps[node] = longest_gaps(output.table["wall"])
             if node == "controller":
-                t0 = float(output.table["wall"][0])
+                loop = float(output.table["wall"][0]), float(output.table["wall"][-1])
         events += [{"node": node, **e} for e in output.events if e["kind"] == "watchdog"]
-    return gaps, t0, events
+    return gaps, loop, events
 
 
 def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soak") -> dict:
@@ -243,10 +254,12 @@ def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soa
                 proc.wait()
     rd = RunDir(run_dir)
     summary = read_summary(rd.summary) if rd.summary.is_file() else {}
-    gaps, t0, events = _node_timing(run_dir)
+    gaps, loop, events = _node_timing(run_dir)
     realtime = summary.get("run", {}).get("realtime", {})
-    machine_part = machine_summary(machine.result(realtime), gaps, t0, events)
-    rows, short = rss_rows(rss.series, judged_span_s=scenario.run.duration_s / 2)
+    machine_part = machine_summary(machine.result(realtime), gaps, loop[0] if loop else None,
+                                   events)
+    rows, short = rss_rows(rss.series, judged_span_s=scenario.run.duration_s / 2,
+                           until_s=loop[1] - rss.t0 if loop else math.inf)
     if not rss.series:
         raise MachineError(f"no process of the run could be sampled (exit code {code})")
     timing, faults = summary.get("timing", {}), summary.get("faults", {})
@@ -259,7 +272,7 @@ def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soa
         "target": {"max_growth_mb": TARGET_MB, "window_s": TARGET_WINDOW_S},
         "processes": rows,
         "short_lived": short,
-        "passed": any(r["judged"] for r in rows) and all(r["ok"] for r in rows if r["judged"]),
+        "verdict": verdict(rows),
         "machine": machine_part,
         "rss_mb": {f"{label} ({pid})": points for (pid, _), (label, points)
                    in rss.series.items()},
