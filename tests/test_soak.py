@@ -179,3 +179,29 @@ def test_cli_soak_exit_code(monkeypatch, verdict_, code, exit_code):
     monkeypatch.setattr(soak, "run_soak", fake_run_soak)
     assert cli.main(["soak", "--minutes", "0.2", "--bus", "udp_multicast"]) == exit_code
     assert seen == [(0.2, "udp_multicast", Path("runs/soak"))]
+
+
+def test_node_timing_of_a_run_dir(tmp_path):
+    import numpy as np
+
+    from hil.rundir.files import write_node
+    from hil.rundir.schema import CONTROLLER, DRIVE
+    from hil.runs.soak import node_timing
+
+    def table(schema, wall):
+        return schema.from_columns({"wall": wall, "seq": np.arange(len(wall))}, len(wall))
+
+    ctrl_wall = 100.0 + np.arange(2000) * 1e-3  # the controller stops at 102 s
+    ctrl_wall[1500:] += 0.02  # a 21 ms gap after row 1499
+    drive_wall = 99.9995 + np.arange(5000) * 1e-3  # the drive runs on to 105 s alone
+    trip = {"wall": 102.1, "t": 2.1, "kind": "watchdog", "text": "watchdog tripped"}
+    write_node(tmp_path, "controller", table(CONTROLLER, ctrl_wall), [], {})
+    write_node(tmp_path, "drive", table(DRIVE, drive_wall),
+               [(100.0, 0.0, "start", "time zero"), tuple(trip.values())], {})
+    gaps, loop, events = node_timing(tmp_path)
+    assert loop == (100.0, pytest.approx(104.9985))
+    assert gaps["controller"][0]["cycle"] == 1499
+    assert gaps["controller"][0]["length_ms"] == pytest.approx(21.0)
+    assert len(gaps["drive"]) == 5
+    assert events == [{"node": "drive", **trip}]
+    assert node_timing(tmp_path / "empty") == ({}, None, [])

@@ -28,6 +28,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from hil.config.loader import dump_yaml
 from hil.config.scenario import Scenario, load_scenario
 from hil.errors import ConfigError, MachineError
@@ -219,18 +221,20 @@ def soak_scenario(minutes: float) -> Scenario:
                                settle_time_s=min(5.0, duration / 2)))
 
 
-def _node_timing(run_dir: Path) -> tuple[dict[str, list[dict]], tuple[float, float] | None,
+def node_timing(run_dir: Path) -> tuple[dict[str, list[dict]], tuple[float, float] | None,
                                          list[dict]]:
-    """The nodes' longest gaps, the wall times of the first and the last controller cycle,
-    and the watchdog events."""
-    gaps, loop, events = {}, None, []
+    """The nodes' longest gaps; the loop's wall times: its time zero (the first controller
+    cycle) and its end (the last cycle of either node: after a fault the drive runs on to the
+    end of the scenario by itself); the watchdog events."""
+    gaps, starts, ends, events = {}, {}, [], []
     for node in NODES:
         output = read_node(run_dir, node)
         if output.table is not None and len(output.table):
-            gaps[node] = longest_gaps(output.table["wall"])
-            if node == "controller":
-                loop = float(output.table["wall"][0]), float(output.table["wall"][-1])
+            wall = output.table["wall"]
+            gaps[node] = longest_gaps(wall)
+            starts[node], ends = float(np.nanmin(wall)), ends + [float(np.nanmax(wall))]
         events += [{"node": node, **e} for e in output.events if e["kind"] == "watchdog"]
+    loop = (starts.get("controller", min(starts.values())), max(ends)) if ends else None
     return gaps, loop, events
 
 
@@ -254,7 +258,7 @@ def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soa
                 proc.wait()
     rd = RunDir(run_dir)
     summary = read_summary(rd.summary) if rd.summary.is_file() else {}
-    gaps, loop, events = _node_timing(run_dir)
+    gaps, loop, events = node_timing(run_dir)
     realtime = summary.get("run", {}).get("realtime", {})
     machine_part = machine_summary(machine.result(realtime), gaps, loop[0] if loop else None,
                                    events)
@@ -266,6 +270,7 @@ def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soa
     result = {
         "soak": {"minutes": minutes, "bus": bus or "default", "run_dir": str(run_dir),
                  "run_exit_code": code, "warmup_s": WARMUP_S,
+                 "rss_t0_wall": rss.t0,  # monotonic s of time 0 of the rss_mb series
                  "deadline_misses": timing.get("deadline_misses"),
                  "skipped_ticks": timing.get("skipped_ticks"),
                  "watchdog_trips": faults.get("watchdog_trips")},
