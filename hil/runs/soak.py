@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hil.bus.transport import resolve_bus
 from hil.config.loader import dump_yaml
 from hil.config.scenario import Scenario, load_scenario
 from hil.errors import ConfigError, MachineError
@@ -241,6 +242,7 @@ def node_timing(run_dir: Path) -> tuple[dict[str, list[dict]], tuple[float, floa
 def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soak") -> dict:
     """The soak above; returns what it writes to ``out/soak.json`` and prints the table."""
     scenario = soak_scenario(minutes)
+    bus_name = resolve_bus(bus).name  # checked before anything runs
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     dump_yaml(scenario, out / "scenario.yaml")
@@ -268,7 +270,7 @@ def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soa
         raise MachineError(f"no process of the run could be sampled (exit code {code})")
     timing, faults = summary.get("timing", {}), summary.get("faults", {})
     result = {
-        "soak": {"minutes": minutes, "bus": bus or "default", "run_dir": str(run_dir),
+        "soak": {"minutes": minutes, "bus": bus_name, "run_dir": str(run_dir),
                  "run_exit_code": code, "warmup_s": WARMUP_S,
                  "rss_t0_wall": rss.t0,  # monotonic s of time 0 of the rss_mb series
                  "deadline_misses": timing.get("deadline_misses"),
