@@ -24,6 +24,7 @@ from hil.bus.codec import FrameCodec
 from hil.runs.mil import run_mil
 from hil.rundir.files import read_node
 from hil.rundir.schema import SIGNALS
+from hil.rundir.summary import summary_table
 from hil.bus.netns import list_namespaces
 from hil.runs.orchestrator import run_hil
 from hil.config.scenario import load_scenario
@@ -183,6 +184,15 @@ def test_realtime_run_over_udp_measures_its_timing(tmp_path):
     assert all(np.all(np.isfinite(sig[c])) for c in ("x", "phi", "x_dot", "phi_dot"))
     summary = json.loads((tmp_path / "summary.json").read_text())  # valid JSON, NaN-free
     assert summary["run"]["mode"] == "realtime"
+    # what the machine did meanwhile: sampled over the whole run, the nodes' longest gaps
+    m = summary["machine"]
+    assert m["cpus"] == os.cpu_count() and m["wall_s"] >= 5.0 and m["samples"] >= 40
+    assert 0.0 <= m["steal_pct"] <= 100.0
+    assert set(m["gaps"]) == {"drive", "controller"}
+    assert m["gaps"]["controller"][0]["length_ms"] >= 1.0  # a cycle at least
+    assert m["schedulers"] == s["run"]["realtime"]
+    table = summary_table(summary)
+    assert "machine stole" in table and "controller's longest gap" in table
 
 
 @pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2")

@@ -9,7 +9,8 @@
 - ``writer``: the data writer process that streams a node's ring to disk, with its disk
   reservation;
 - ``sink``: ``NodeSink``, what a node records into (ring, data writer, event log);
-- ``metrics``: control metrics and the percentile helper;
+- ``metrics``: control metrics, the percentile helper and the longest gaps between cycles;
+- ``machine``: the ``machine`` section of a summary (steal, load, gaps) and its lines;
 - ``summary``: the summary of a MIL run, the join of both nodes' rows of a HIL run, and the
   summary table printed at the end;
 - ``prepare``: ``prepare_run_dir``, the checks, the lock and the clean-up before a run writes

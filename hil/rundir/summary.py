@@ -16,6 +16,7 @@ import numpy as np
 
 from hil.config.scenario import Scenario
 from hil.rundir.files import read_node
+from hil.rundir.machine import machine_lines
 from hil.rundir.metrics import control_metrics, percentiles
 from hil.rundir.schema import SIGNALS, Table
 
@@ -242,4 +243,6 @@ def summary_table(summary: dict) -> str:
                 lines.append(f"  {title + ' (' + node + ')':<26} {text}")
     for event in faults.get("drive_events", []):
         lines.append(f"  WARNING at t = {event['t']:.3f} s: {event['text']}")
+    if "machine" in summary:
+        lines += [f"  {line}" for line in machine_lines(summary["machine"])]
     return "\n".join(lines)

@@ -53,10 +53,12 @@ from hil.errors import RecordingError, RunError
 from hil.plant.build import fmu_path
 from hil.recording.rrd import merge_recordings
 from hil.rundir.files import write_run
+from hil.rundir.machine import node_timing
 from hil.rundir.schema import NODES, RunDir, Table
 from hil.rundir.summary import hil_summary
 from hil.runs.assembly import new_recording_id, node_session
 from hil.runs.children import Child, Interrupts, exit_text, node_command
+from hil.runs.machine import MachineSampler, machine_summary
 
 MODES = ("lockstep", "realtime")
 
@@ -225,8 +227,9 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     wall0 = time.monotonic()
     runner = _run_threads if bus.interface == "virtual" else _run_processes
     with Interrupts() as interrupts:
-        failures = runner(scenario, bus, mode, out, progress,
-                          new_recording_id() if record else None, interrupts)
+        with MachineSampler() as machine:
+            failures = runner(scenario, bus, mode, out, progress,
+                              new_recording_id() if record else None, interrupts)
         wall = time.monotonic() - wall0
         if record:
             try:  # one recording of both sides; also repairs a file cut short by SIGKILL
@@ -236,5 +239,8 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
         signals, summary = hil_summary(out, scenario, mode=mode, bus=bus.name, wall_s=wall,
                                        failures=failures,
                                        interrupted=interrupts.signal_name)
+        gaps, loop, events = node_timing(out)
+        summary["machine"] = machine_summary(machine.result(summary["run"].get("realtime")),
+                                             gaps, loop[0] if loop else None, events)
         write_run(out, signals, summary)
     return HilResult(signals, summary, out)
