@@ -57,5 +57,4 @@ class Afsmc(SlidingModeLaw):
         self.theta_g = adapt(self.theta_g, a.gamma_g * s.sigma * w, xi, p.period_s,
                              a.theta_g_min, a.theta_g_max)
         self.xi = xi
-        self.last = s
         return s.force_n

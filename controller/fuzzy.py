@@ -82,10 +82,20 @@ class FuzzyRegressor:
         a = self.sigma_memberships(sigma)
         b = self._sigma_dot_memberships(sigma_dot)
         firing = [ai * bj for ai in a for bj in b]  # eq. (5), product t-norm
-        total = sum(firing)
+        total = 0.0  # summed as in defuzzify
+        for f in firing:
+            total += f
         return [f / total for f in firing]
 
 
 def defuzzify(theta: list[float], xi: list[float]) -> float:
-    """Centre-of-average output theta^T xi, eq. (6)."""
-    return sum(t * x for t, x in zip(theta, xi))
+    """Centre-of-average output theta^T xi, eq. (6).
+
+    Summed rule by rule from 0.0 in plain double arithmetic, not with ``sum()``, which
+    compensates rounding from Python 3.12 on: ``Afsmc.step`` adds the same terms in the same
+    order, so both agree bit for bit on every Python version.
+    """
+    out = 0.0
+    for t, x in zip(theta, xi):
+        out += t * x
+    return out

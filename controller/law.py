@@ -2,6 +2,8 @@
 
 A law's ``step`` takes the sampled position and angle and the reference at sample k and
 returns the force command u[k]; it leaves its internals in attributes, for recording.
+``last`` is one ``Sample`` that every step overwrites (a new object per step would cost the
+1 kHz loop an allocation): whoever keeps the internals of several steps copies them.
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ class SlidingModeLaw:
         self._x_dot = FilteredDifference(params.period_s, est.velocity_tau_s)
         self._phi_dot = FilteredDifference(params.period_s, est.velocity_tau_s)
         self._sigma_dot = FilteredDifference(params.period_s, est.sigma_dot_tau_s)
+        sp = params.surface
+        self._surface = (sp.alpha_a, sp.alpha_u, sp.lambda_a_per_s, sp.lambda_u_per_s)
         self.last = Sample()
 
     def reset(self) -> None:
@@ -51,7 +55,25 @@ class SlidingModeLaw:
 
     def _estimate(self, x_m: float, phi_rad: float, x_d: float, x_d_dot: float,
                   x_d_ddot: float) -> Sample:
-        s = Sample()
+        """Fills the estimates of ``last`` (overwriting the previous step's) and returns it.
+
+        Velocities and sigma_dot by ``FilteredDifference``; sigma and qr'' by eq. (9), the
+        operations of ``sliding_terms`` written out here (``_estimate_reference`` calls it).
+        """
+        s = self.last
+        a_a, a_u, l_a, l_u = self._surface
+        s.x_dot = x_dot = self._x_dot.update(x_m)
+        s.phi_dot = phi_dot = self._phi_dot.update(phi_rad)
+        qr_dot = a_a * x_d_dot - l_a * (x_m - x_d) - l_u * phi_rad  # eq. (9)
+        s.sigma = sigma = a_a * x_dot + a_u * phi_dot - qr_dot
+        s.qr_ddot = a_a * x_d_ddot - l_a * (x_dot - x_d_dot) - l_u * phi_dot
+        s.sigma_dot = self._sigma_dot.update(sigma)
+        return s
+
+    def _estimate_reference(self, x_m: float, phi_rad: float, x_d: float, x_d_dot: float,
+                            x_d_ddot: float) -> Sample:
+        """``_estimate`` with ``sliding_terms``: equal to it bit for bit."""
+        s = self.last
         s.x_dot = self._x_dot.update(x_m)
         s.phi_dot = self._phi_dot.update(phi_rad)
         s.sigma, s.qr_ddot = sliding_terms(self.params.surface, x_m, phi_rad, s.x_dot, s.phi_dot,

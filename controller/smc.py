@@ -49,5 +49,4 @@ class Smc(SlidingModeLaw):
         G = sp.alpha_a * D_a + sp.alpha_u * D_u
         s.switching_n = switching_term(p.switching, p.switching_gain_n, s.sigma)
         s.force_n = (-F - p.mu_per_s * s.sigma + s.qr_ddot) / G - s.switching_n  # eq. (12)
-        self.last = s
         return s.force_n

@@ -124,3 +124,30 @@ def test_controller_package_imports_no_io_library():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+def test_a_step_overwrites_last_instead_of_allocating():
+    for law in (Afsmc(ControllerParams()), Smc(ControllerParams(kind="smc"))):
+        last = law.last
+        law.step(0.0, 0.2, 0.0, 0.0, 0.0)
+        sigma = last.sigma
+        law.step(1e-3, 0.199, 0.0, 0.0, 0.0)
+        assert law.last is last and last.sigma != sigma
+
+
+@settings(max_examples=200, deadline=None)
+@given(taus=st.tuples(st.sampled_from([0.0, 0.002]), st.sampled_from([0.0, 0.005])),
+       surface=st.tuples(st.floats(0.1, 2.0), st.floats(-1.0, 1.0), st.floats(1.0, 50.0),
+                         st.floats(-20.0, 20.0)),
+       samples=st.lists(sample, min_size=1, max_size=30))
+def test_written_out_estimate_equals_filters_and_sliding_terms_bit_for_bit(taus, surface,
+                                                                           samples):
+    from controller.params import EstimatorParams, SurfaceParams
+
+    p = ControllerParams(kind="smc", estimator=EstimatorParams(*taus),
+                         surface=SurfaceParams(*surface))
+    fast, ref = Smc(p), Smc(p)
+    for s in samples:
+        a, b = fast._estimate(*s), ref._estimate_reference(*s)
+        assert [v.hex() for v in (a.x_dot, a.phi_dot, a.sigma, a.sigma_dot, a.qr_ddot)] == \
+            [v.hex() for v in (b.x_dot, b.phi_dot, b.sigma, b.sigma_dot, b.qr_ddot)]

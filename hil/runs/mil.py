@@ -19,6 +19,7 @@ import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
+from operator import attrgetter
 from pathlib import Path
 
 import numpy as np
@@ -36,12 +37,14 @@ from hil.rundir.summary import join_signals, mil_summary
 
 Progress = Callable[[int, int], None]
 
-# What the loop keeps of cycle k, in this order; the tables are built from it by name.
+# What the loop keeps of cycle k, in this order: its own values, then the law's internals
+# (controller.law.Sample, by table column), then the law's adaptive parameters.
 _LOOP_ROW = ("t", "x", "phi", "x_dot", "phi_dot", "x_meas", "phi_meas", "x_ref", "x_ref_dot",
              "x_ref_ddot", "force_cmd", "force_applied", "eta_x", "eta_phi", "payload_mass")
-# The law's internals (controller.law.Sample) that the controller's table holds.
 _SAMPLE = {"sigma": "sigma", "sigma_dot": "sigma_dot", "x_dot_est": "x_dot",
            "phi_dot_est": "phi_dot", "w": "w_n", "switching": "switching_n"}
+# The law overwrites its Sample every step: the loop copies these fields of it into the row.
+_internals = attrgetter(*_SAMPLE.values())
 
 
 @dataclass
@@ -81,51 +84,45 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
     delay = CommandDelay(drive.delay_cycles)
     pos_res, ang_res = drive.position_resolution_m, drive.angle_resolution_rad
     force_res, limit = drive.force_resolution_n, drive.force_limit_n
-    # One append per cycle; the law makes a new Sample every step, so keeping it is safe.
-    rows, samples, adaptive = [], [], []
-    append, keep_sample, keep_adaptive = rows.append, samples.append, adaptive.append
-    adaptive_values = law.adaptive_values
+    rows = []  # one tuple per cycle: _LOOP_ROW, _SAMPLE, law.adaptive_names
+    append, step, adaptive_values = rows.append, law.step, law.adaptive_values
     with CranePlant(fmu_path, scenario.plant.fmu_start_values(), inputs[0][2]) as plant:
+        outputs, advance, push = plant.outputs, plant.step, delay.push
         wall0 = time.perf_counter()
         for k in range(n):
             t = k * period
-            x, phi, x_dot, phi_dot = plant.outputs()
+            x, phi, x_dot, phi_dot = outputs()
             x_d, x_d_dot, x_d_ddot = ref(t)
             x_q, phi_q = quantise(x, pos_res), quantise(phi, ang_res)
-            u = law.step(x_q, phi_q, x_d, x_d_dot, x_d_ddot)
-            applied = clip(quantise(delay.push(u), force_res), limit)
+            u = step(x_q, phi_q, x_d, x_d_dot, x_d_ddot)
+            applied = clip(quantise(push(u), force_res), limit)
             ex, ep, m = inputs[k]
             append((t, x, phi, x_dot, phi_dot, x_q, phi_q, x_d, x_d_dot, x_d_ddot, u, applied,
-                    ex, ep, m))
-            keep_sample(law.last)
-            keep_adaptive(adaptive_values())
-            plant.step(period, applied, ex, ep, m)
+                    ex, ep, m, *_internals(law.last), *adaptive_values()))
+            advance(period, applied, ex, ep, m)
             if progress is not None and k % 1000 == 0:
                 progress(k, n)
         wall = time.perf_counter() - wall0
     if progress is not None:
         progress(n, n)
-    drive_table, controller_table = _tables(rows, samples, adaptive, law.adaptive_names,
-                                            period)
+    drive_table, controller_table = _tables(rows, law.adaptive_names, period)
     signals = join_signals(drive_table, controller_table)
     return RunResult(signals, mil_summary(scenario, signals, wall), drive_table,
                      controller_table)
 
 
-def _tables(rows, samples, adaptive, adaptive_names, period) -> tuple[Table, Table]:
+def _tables(rows, adaptive_names, period) -> tuple[Table, Table]:
     n = len(rows)
-    loop = dict(zip(_LOOP_ROW, np.array(rows, dtype=float).reshape(n, len(_LOOP_ROW)).T))
+    names = (*_LOOP_ROW, *_SAMPLE, *adaptive_names)
+    table = dict(zip(names, np.array(rows, dtype=float).reshape(n, len(names)).T))
+    loop = {c: table[c] for c in _LOOP_ROW}
     seq = np.arange(n, dtype=float)
     drive = DRIVE.from_columns({
         **loop, "seq": seq, "statusword": np.full(n, float(_operation_enabled_statusword())),
         "dt": np.full(n, period), "rpdo_on_time": np.ones(n), "own_timer": np.zeros(n),
     }, n)
     schema = CONTROLLER.extended(adaptive_names)
-    columns = {**loop, "seq": seq,
-               **{c: np.array([getattr(s, a) for s in samples]) for c, a in _SAMPLE.items()}}
-    if adaptive_names:
-        columns.update(zip(adaptive_names, np.array(adaptive, dtype=float).T))
-    return drive, schema.from_columns(columns, n)
+    return drive, schema.from_columns({**table, "seq": seq}, n)
 
 
 def write_mil(out: str | Path, result: RunResult, record: bool = True) -> RunDir:
