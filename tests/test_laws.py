@@ -6,11 +6,12 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from controller import make_law
 from controller.afsmc import Afsmc
-from controller.params import ControllerParams, SwitchingParams
+from controller.params import (AdaptationParams, ControllerParams, EstimatorParams, FuzzyParams,
+                               SurfaceParams, SwitchingParams)
 from controller.smc import Smc, nominal_terms
 
 G_LOWER = 1.0 / (2.70 + 2.24)
@@ -142,8 +143,6 @@ def test_a_step_overwrites_last_instead_of_allocating():
        samples=st.lists(sample, min_size=1, max_size=30))
 def test_written_out_estimate_equals_filters_and_sliding_terms_bit_for_bit(taus, surface,
                                                                            samples):
-    from controller.params import EstimatorParams, SurfaceParams
-
     p = ControllerParams(kind="smc", estimator=EstimatorParams(*taus),
                          surface=SurfaceParams(*surface))
     fast, ref = Smc(p), Smc(p)
@@ -151,3 +150,91 @@ def test_written_out_estimate_equals_filters_and_sliding_terms_bit_for_bit(taus,
         a, b = fast._estimate(*s), ref._estimate_reference(*s)
         assert [v.hex() for v in (a.x_dot, a.phi_dot, a.sigma, a.sigma_dot, a.qr_ddot)] == \
             [v.hex() for v in (b.x_dot, b.phi_dot, b.sigma, b.sigma_dot, b.qr_ddot)]
+
+
+# --- the fused step equals the reference step -------------------------------------------
+
+FIELDS = ("x_dot", "phi_dot", "sigma", "sigma_dot", "qr_ddot", "switching_n", "w_n", "force_n")
+
+
+def bits(law) -> tuple:
+    """Everything a step leaves behind, as exact bit patterns (so 0.0 != -0.0).
+
+    Except the sign of a centroid that is zero: with a bound or theta0 of -0.0, the reference
+    turns the -0.0 centroid of a rule that does not fire into 0.0 (-0.0 + 0.0), the fused step
+    leaves it alone. No output sees that sign: every sum of theta * xi starts at 0.0.
+    """
+    return (tuple(getattr(law.last, f).hex() for f in FIELDS),
+            tuple((v + 0.0).hex() for v in law.theta_f),
+            tuple((v + 0.0).hex() for v in law.theta_g), tuple(v.hex() for v in law.xi))
+
+
+@st.composite
+def afsmc_params(draw):
+    def band(lo_min, lo_max, width_max):
+        lo = draw(st.floats(lo_min, lo_max))
+        hi = lo + draw(st.floats(1e-3, width_max))
+        return lo, hi, draw(st.floats(lo, hi))
+
+    f_lo, f_hi, f0 = band(-300.0, 0.0, 600.0)
+    g_lo, g_hi, g0 = band(1.0, 100.0, 200.0)
+    return ControllerParams(
+        period_s=draw(st.sampled_from([1e-3, 5e-4, 2e-3])),
+        mu_per_s=draw(st.floats(1.0, 500.0)),
+        switching_gain_n=draw(st.floats(0.0, 200.0)),
+        fuzzy=FuzzyParams(sigma_range=draw(st.floats(0.01, 5.0)),
+                          sigma_dot_range_per_s=draw(st.floats(0.1, 50.0))),
+        adaptation=AdaptationParams(gamma_f=draw(st.floats(1.0, 1e4)),
+                                    gamma_g=draw(st.floats(1.0, 1e4)),
+                                    theta_f_min=f_lo, theta_f_max=f_hi, theta_f0=f0,
+                                    theta_g_min=g_lo, theta_g_max=g_hi, theta_g0=g0),
+        switching=SwitchingParams(kind=draw(st.sampled_from(["sign", "sat"])),
+                                  boundary_layer=draw(st.floats(1e-3, 1.0))),
+        estimator=EstimatorParams(velocity_tau_s=draw(st.sampled_from([0.0, 0.002])),
+                                  sigma_dot_tau_s=draw(st.sampled_from([0.0, 0.005, 0.05]))),
+    )
+
+
+# A run's samples: each moves by its velocity times the period plus a jolt. Small jolts keep
+# sigma_dot inside the triangles and theta inside its bounds; large ones (rarer) drive
+# sigma_dot onto the shoulders, sigma beyond its range and theta onto its bounds.
+jolt = st.one_of(st.just(0.0), st.floats(-1e-5, 1e-5), st.floats(-1e-5, 1e-5),
+                 st.floats(-1e-3, 1e-3), st.floats(-1.0, 1.0))
+jolts = st.lists(st.tuples(*[jolt] * 5), min_size=10, max_size=150)
+near = st.floats(-1e-2, 1e-2)
+start = st.tuples(st.floats(-1.0, 1.0), near, near, st.floats(-0.5, 0.5),
+                  st.floats(-1.0, 1.0)).map(lambda s: (s[0], s[1], s[0] + s[2], s[3], s[4]))
+velocity = st.tuples(st.floats(-0.5, 0.5), near, near, near, near).map(
+    lambda v: (v[0], v[1], v[0] + v[2], v[3], v[4]))
+
+
+@settings(max_examples=400, deadline=None)
+@given(params=afsmc_params(), start=start, velocity=velocity, jolts=jolts)
+@example(params=ControllerParams(), start=(0.0,) * 5, velocity=(0.0,) * 5,
+         jolts=[(0.0,) * 5] * 10)  # sigma = 0: sign(0) = 0
+def test_fused_step_equals_reference_step_bit_for_bit(params, start, velocity, jolts):
+    fast, ref, mixed = Afsmc(params), Afsmc(params), Afsmc(params)
+    sample = list(start)
+    for k, jolt in enumerate(jolts):
+        sample = [v + params.period_s * dv + j for v, dv, j in zip(sample, velocity, jolt)]
+        u = ref.step_reference(*sample).hex()
+        assert fast.step(*sample).hex() == u
+        assert bits(fast) == bits(ref)
+        # the two share their state: a law may take either at any step
+        assert (mixed.step if k % 3 else mixed.step_reference)(*sample).hex() == u
+        assert bits(mixed) == bits(ref)
+
+
+@settings(max_examples=100, deadline=None)
+@given(samples=st.lists(sample, min_size=1, max_size=20))
+def test_fused_step_equals_reference_step_for_extreme_inputs(samples):
+    fast, ref = Afsmc(ControllerParams()), Afsmc(ControllerParams())
+    for s in samples:
+        assert fast.step(*s).hex() == ref.step_reference(*s).hex()
+        assert bits(fast) == bits(ref)
+
+
+def test_fused_step_is_the_step_and_gaussian_sets_take_the_reference():
+    assert Afsmc(ControllerParams()).step.__func__ is Afsmc.step
+    law = Afsmc(ControllerParams(fuzzy=FuzzyParams(shape="gaussian")))
+    assert law.step.__func__ is Afsmc.step_reference
