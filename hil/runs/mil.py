@@ -15,9 +15,11 @@ the same way.
 
 from __future__ import annotations
 
+import gc
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from operator import attrgetter
 from pathlib import Path
@@ -37,13 +39,13 @@ from hil.rundir.summary import join_signals, mil_summary
 
 Progress = Callable[[int, int], None]
 
-# What the loop keeps of cycle k, in this order: its own values, then the law's internals
-# (controller.law.Sample, by table column), then the law's adaptive parameters.
+# What the loop keeps of cycle k, in this order; the tables are built from it by name.
 _LOOP_ROW = ("t", "x", "phi", "x_dot", "phi_dot", "x_meas", "phi_meas", "x_ref", "x_ref_dot",
              "x_ref_ddot", "force_cmd", "force_applied", "eta_x", "eta_phi", "payload_mass")
+# The law's internals (controller.law.Sample) that the controller's table holds.
 _SAMPLE = {"sigma": "sigma", "sigma_dot": "sigma_dot", "x_dot_est": "x_dot",
            "phi_dot_est": "phi_dot", "w": "w_n", "switching": "switching_n"}
-# The law overwrites its Sample every step: the loop copies these fields of it into the row.
+# The law overwrites its Sample every step: the loop keeps a copy of these fields.
 _internals = attrgetter(*_SAMPLE.values())
 
 
@@ -84,9 +86,12 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
     delay = CommandDelay(drive.delay_cycles)
     pos_res, ang_res = drive.position_resolution_m, drive.angle_resolution_rad
     force_res, limit = drive.force_resolution_n, drive.force_limit_n
-    rows = []  # one tuple per cycle: _LOOP_ROW, _SAMPLE, law.adaptive_names
-    append, step, adaptive_values = rows.append, law.step, law.adaptive_values
-    with CranePlant(fmu_path, scenario.plant.fmu_start_values(), inputs[0][2]) as plant:
+    # One tuple per cycle in each (one long tuple built by unpacking costs more than three).
+    rows, internals, adaptive = [], [], []
+    append, keep_internals, keep_adaptive = rows.append, internals.append, adaptive.append
+    step, adaptive_values = law.step, law.adaptive_values
+    with CranePlant(fmu_path, scenario.plant.fmu_start_values(), inputs[0][2]) as plant, \
+            _gc_paused():
         outputs, advance, push = plant.outputs, plant.step, delay.push
         wall0 = time.perf_counter()
         for k in range(n):
@@ -98,31 +103,52 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
             applied = clip(quantise(push(u), force_res), limit)
             ex, ep, m = inputs[k]
             append((t, x, phi, x_dot, phi_dot, x_q, phi_q, x_d, x_d_dot, x_d_ddot, u, applied,
-                    ex, ep, m, *_internals(law.last), *adaptive_values()))
+                    ex, ep, m))
+            keep_internals(_internals(law.last))
+            keep_adaptive(adaptive_values())
             advance(period, applied, ex, ep, m)
             if progress is not None and k % 1000 == 0:
                 progress(k, n)
         wall = time.perf_counter() - wall0
     if progress is not None:
         progress(n, n)
-    drive_table, controller_table = _tables(rows, law.adaptive_names, period)
+    drive_table, controller_table = _tables(rows, internals, adaptive, law.adaptive_names,
+                                            period)
     signals = join_signals(drive_table, controller_table)
     return RunResult(signals, mil_summary(scenario, signals, wall), drive_table,
                      controller_table)
 
 
-def _tables(rows, adaptive_names, period) -> tuple[Table, Table]:
+@contextmanager
+def _gc_paused() -> Iterator[None]:
+    """The cyclic garbage collector off for the loop, as in the controller node. The loop
+    makes no reference cycles, but the three tuples it keeps per cycle trigger a collection
+    every few hundred cycles: a few tenths of a microsecond per cycle in all."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _columns(names, rows) -> dict[str, np.ndarray]:
+    return dict(zip(names, np.array(rows, dtype=float).reshape(len(rows), len(names)).T))
+
+
+def _tables(rows, internals, adaptive, adaptive_names, period) -> tuple[Table, Table]:
     n = len(rows)
-    names = (*_LOOP_ROW, *_SAMPLE, *adaptive_names)
-    table = dict(zip(names, np.array(rows, dtype=float).reshape(n, len(names)).T))
-    loop = {c: table[c] for c in _LOOP_ROW}
+    loop = _columns(_LOOP_ROW, rows)
     seq = np.arange(n, dtype=float)
     drive = DRIVE.from_columns({
         **loop, "seq": seq, "statusword": np.full(n, float(_operation_enabled_statusword())),
         "dt": np.full(n, period), "rpdo_on_time": np.ones(n), "own_timer": np.zeros(n),
     }, n)
     schema = CONTROLLER.extended(adaptive_names)
-    return drive, schema.from_columns({**table, "seq": seq}, n)
+    columns = {**loop, "seq": seq, **_columns(_SAMPLE, internals),
+               **_columns(adaptive_names, adaptive)}
+    return drive, schema.from_columns(columns, n)
 
 
 def write_mil(out: str | Path, result: RunResult, record: bool = True) -> RunDir:
