@@ -1,5 +1,6 @@
 """The MIL run: the paper scenarios meet the issue's targets; the bus effects are modelled."""
 
+import gc
 import json
 import math
 import subprocess
@@ -73,6 +74,19 @@ def test_controller_table_holds_every_cycles_internals(fig_runs):
             u, s.sigma, s.sigma_dot, s.x_dot, s.phi_dot, s.w_n, s.switching_n)
         assert tuple(c[name][k] for name in law.adaptive_names) == law.adaptive_values()
     assert len(set(c["sigma"][:400])) > 300
+
+
+def test_loop_runs_with_the_gc_paused_and_restores_it(crane_fmu):
+    s = scenario("paper_fig3", duration_s=2.5, settle_time_s=0.1)
+    seen = []
+    run_mil(s, crane_fmu, progress=lambda k, n: seen.append((k, gc.isenabled())))
+    assert seen == [(0, False), (1000, False), (2000, False), (2500, True)]
+    gc.disable()
+    try:
+        run_mil(s, crane_fmu)
+        assert not gc.isenabled()  # left as it was
+    finally:
+        gc.enable()
 
 
 @pytest.mark.parametrize("delay", [0, 1, 3])
