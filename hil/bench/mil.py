@@ -1,6 +1,12 @@
 """Benchmark ``mil``: MIL cost per cycle on the paper scenarios, next to the plant alone
 stepped through our fast path and through fmpy's own ``simulate_fmu`` (same FMU, same 1 ms
-step, same run)."""
+step, same run).
+
+Target: a MIL cycle (plant, law, bus effects, bookkeeping) costs at most
+``TARGET_RATIO`` times a ``simulate_fmu`` step of the plant alone, both from this run. Each
+figure is the best of ``repeats``, and the repeats are interleaved (all rows once, then all
+again), so a slow phase of a shared machine does not land on one row only.
+"""
 
 from __future__ import annotations
 
@@ -16,6 +22,9 @@ from hil.plant.fmu import CranePlant
 from hil.runs.mil import run_mil
 
 PAPER = ("paper_fig3", "paper_fig4", "paper_fig5")
+TARGET_RATIO = 1.5  # MIL us per cycle / fmpy.simulate_fmu us per step
+PLANT = "plant alone, CranePlant fast path"
+SIMULATE_FMU = "plant alone, fmpy.simulate_fmu"
 
 
 def _plant_alone_us(fmu, n: int = 10000) -> float:
@@ -36,31 +45,60 @@ def _simulate_fmu_us(fmu, n: int = 10000) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
-def bench_mil(out: Path, repeats: int = 3) -> dict:
+def mil_rows(best_us: dict[str, float], repeats: int) -> dict:
+    """The result's rows and verdict from the best us per step of each case (the MIL cases
+    named by scenario, the plant alone as ``PLANT`` and ``SIMULATE_FMU``)."""
+    sim = best_us[SIMULATE_FMU]
+    rows = [{"case": f"MIL {name} (AFSMC, best of {repeats})", "scenario": name,
+             "us_per_step": best_us[name], "ratio_to_simulate_fmu": best_us[name] / sim,
+             "target_met": best_us[name] / sim <= TARGET_RATIO} for name in PAPER]
+    rows += [{"case": case, "us_per_step": best_us[case],
+              "ratio_to_simulate_fmu": best_us[case] / sim} for case in (PLANT, SIMULATE_FMU)]
+    worst = max(rows[:len(PAPER)], key=lambda r: r["ratio_to_simulate_fmu"])
+    return {
+        "rows": rows,
+        "mil_max_us_per_cycle": max(r["us_per_step"] for r in rows[:len(PAPER)]),
+        "simulate_fmu_us_per_step": sim,
+        "target_ratio_to_simulate_fmu": TARGET_RATIO,
+        "mil_max_ratio_to_simulate_fmu": worst["ratio_to_simulate_fmu"],
+        "target_met": all(r["target_met"] for r in rows[:len(PAPER)]),
+    }
+
+
+def print_mil(result: dict) -> None:
+    print(f"{'case':<48} {'us/step':>9} {'x real time':>12} {'/ simulate_fmu':>15}")
+    for r in result["rows"]:
+        verdict = "" if "target_met" not in r else "  ok" if r["target_met"] else "  OVER"
+        print(f"{r['case']:<48} {r['us_per_step']:9.2f} {1000.0 / r['us_per_step']:12.1f} "
+              f"{r['ratio_to_simulate_fmu']:14.2f}x{verdict}")
+    met = "met" if result["target_met"] else "NOT met"
+    print(f"MIL worst case {result['mil_max_us_per_cycle']:.2f} us/cycle = "
+          f"{result['mil_max_ratio_to_simulate_fmu']:.2f} x fmpy.simulate_fmu "
+          f"({result['simulate_fmu_us_per_step']:.2f} us/step, plant alone, same run): "
+          f"target <= {TARGET_RATIO}x {met}")
+
+
+def bench_mil(out: Path, repeats: int = 5) -> dict:
     fmu = fmu_path()
-    rows = []
-    for name in PAPER:
-        s = load_scenario(CONFIGS / f"{name}.yaml")
-        best = min(run_mil(s, fmu).summary["run"]["us_per_cycle"] for _ in range(repeats))
-        rows.append({"case": f"MIL {name} (AFSMC, best of {repeats})", "us_per_step": best})
-    plant = min(_plant_alone_us(fmu) for _ in range(repeats))
-    rows.append({"case": "plant alone, CranePlant fast path", "us_per_step": plant})
-    sim = min(_simulate_fmu_us(fmu) for _ in range(repeats))
-    rows.append({"case": "plant alone, fmpy.simulate_fmu", "us_per_step": sim})
+    scenarios = {name: load_scenario(CONFIGS / f"{name}.yaml") for name in PAPER}
+    best: dict[str, float] = {}
+
+    def keep(case: str, us: float) -> None:
+        best[case] = min(us, best.get(case, us))
+
+    for _ in range(repeats):
+        for name, s in scenarios.items():
+            keep(name, run_mil(s, fmu).summary["run"]["us_per_cycle"])
+        keep(PLANT, _plant_alone_us(fmu))
+        keep(SIMULATE_FMU, _simulate_fmu_us(fmu))
     result = {
         "benchmark": "mil",
         "machine": platform.node(),
         "python": platform.python_version(),
-        "target_us_per_cycle": 20.0,
-        "rows": rows,
-        "mil_max_us_per_cycle": max(r["us_per_step"] for r in rows[:len(PAPER)]),
-        "simulate_fmu_us_per_step": sim,
+        "repeats": repeats,
+        **mil_rows(best, repeats),
     }
-    print(f"{'case':<48} {'us/step':>9} {'x real time':>12}")
-    for r in rows:
-        print(f"{r['case']:<48} {r['us_per_step']:9.2f} {1000.0 / r['us_per_step']:12.1f}")
-    print(f"MIL worst case {result['mil_max_us_per_cycle']:.2f} us/cycle (target <= 20 us); "
-          f"fmpy.simulate_fmu {sim:.2f} us/step for the plant alone")
+    print_mil(result)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {out}")
