@@ -59,36 +59,6 @@ def test_one_row_per_cycle_on_the_grid(fig_runs):
     assert fig_runs["paper_fig3"].summary["run"]["us_per_cycle"] > 0
 
 
-def test_controller_table_holds_every_cycles_internals(fig_runs):
-    # the law overwrites one Sample every step: the run copies each cycle's, and its theta
-    from controller import make_law
-
-    c = fig_runs["paper_fig4"].controller
-    law = make_law(scenario("paper_fig4").controller)
-    for k in range(400):
-        u = law.step(*(float(c[name][k]) for name in ("x_meas", "phi_meas", "x_ref",
-                                                        "x_ref_dot", "x_ref_ddot")))
-        s = law.last
-        assert (c["force_cmd"][k], c["sigma"][k], c["sigma_dot"][k], c["x_dot_est"][k],
-                c["phi_dot_est"][k], c["w"][k], c["switching"][k]) == (
-            u, s.sigma, s.sigma_dot, s.x_dot, s.phi_dot, s.w_n, s.switching_n)
-        assert tuple(c[name][k] for name in law.adaptive_names) == law.adaptive_values()
-    assert len(set(c["sigma"][:400])) > 300
-
-
-def test_loop_runs_with_the_gc_paused_and_restores_it(crane_fmu):
-    s = scenario("paper_fig3", duration_s=2.5, settle_time_s=0.1)
-    seen = []
-    run_mil(s, crane_fmu, progress=lambda k, n: seen.append((k, gc.isenabled())))
-    assert seen == [(0, False), (1000, False), (2000, False), (2500, True)]
-    gc.disable()
-    try:
-        run_mil(s, crane_fmu)
-        assert not gc.isenabled()  # left as it was
-    finally:
-        gc.enable()
-
-
 @pytest.mark.parametrize("delay", [0, 1, 3])
 def test_command_delay_quantisation_and_limit(crane_fmu, delay):
     s = scenario("paper_fig3", duration_s=0.5, settle_time_s=0.1)
@@ -170,3 +140,33 @@ def test_boundary_layer_cuts_chattering(crane_fmu):
         s.controller, switching=SwitchingParams(kind="sat", boundary_layer=0.05))),
         crane_fmu).summary["control"]
     assert sat["chattering_n_per_s"] < sign["chattering_n_per_s"] / 5
+
+
+def test_controller_table_holds_every_cycles_internals(fig_runs):
+    # the law overwrites one Sample every step: the run copies each cycle's, and its theta
+    from controller import make_law
+
+    c = fig_runs["paper_fig4"].controller
+    law = make_law(scenario("paper_fig4").controller)
+    for k in range(400):
+        u = law.step(*(float(c[name][k]) for name in ("x_meas", "phi_meas", "x_ref",
+                                                        "x_ref_dot", "x_ref_ddot")))
+        s = law.last
+        assert (c["force_cmd"][k], c["sigma"][k], c["sigma_dot"][k], c["x_dot_est"][k],
+                c["phi_dot_est"][k], c["w"][k], c["switching"][k]) == (
+            u, s.sigma, s.sigma_dot, s.x_dot, s.phi_dot, s.w_n, s.switching_n)
+        assert tuple(c[name][k] for name in law.adaptive_names) == law.adaptive_values()
+    assert len(set(c["sigma"][:400])) > 300
+
+
+def test_loop_runs_with_the_gc_paused_and_restores_it(crane_fmu):
+    s = scenario("paper_fig3", duration_s=2.5, settle_time_s=0.1)
+    seen = []
+    run_mil(s, crane_fmu, progress=lambda k, n: seen.append((k, gc.isenabled())))
+    assert seen == [(0, False), (1000, False), (2000, False), (2500, True)]
+    gc.disable()
+    try:
+        run_mil(s, crane_fmu)
+        assert not gc.isenabled()  # left as it was
+    finally:
+        gc.enable()
