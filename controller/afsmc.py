@@ -171,8 +171,8 @@ class _FusedConstants:
     sigma_range: float  # fuzzy sets
     c0: float
     spacing: float
-    K: float  # switching gain, and Phi for sat (None for sign)
-    boundary_layer: float | None
+    K: float  # switching gain
+    boundary_layer: float | None  # Phi for sat, None for sign
     sigma_gain: float  # mu / g_
     period_s: float
     gamma_f: float  # adaptation and projection

@@ -17,7 +17,8 @@ from controller.surface import sliding_terms
 
 @dataclass
 class Sample:
-    """The internals of one step, kept for recording (SI units)."""
+    """The internals of one step, kept for recording (SI units); a law has one, ``last``,
+    which every step overwrites."""
 
     x_dot: float = 0.0
     phi_dot: float = 0.0
