@@ -222,6 +222,9 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
         table = read_node(out, "controller").table if (out / "controller.arrow").exists() else None
         if table is not None and len(table) >= 200:
             break
+        if proc.poll() is not None:
+            pytest.fail(f"the run ended before the kill (exit {proc.returncode}):\n"
+                        f"{proc.stdout.read()}\n{proc.stderr.read()}")
         time.sleep(0.05)
     os.kill(victim, signal.SIGKILL)
     stdout, stderr = proc.communicate(timeout=60)

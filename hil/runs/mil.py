@@ -16,10 +16,13 @@ the same way.
 
 from __future__ import annotations
 
+import gc
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
+from operator import attrgetter
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +48,8 @@ _LOOP_ROW = ("t", "x", "phi", "x_dot", "phi_dot", "x_meas", "phi_meas", "x_ref",
 # The law's internals (controller.law.Sample) that the controller's table holds.
 _SAMPLE = {"sigma": "sigma", "sigma_dot": "sigma_dot", "x_dot_est": "x_dot",
            "phi_dot_est": "phi_dot", "w": "w_n", "switching": "switching_n"}
+# The law overwrites its Sample every step: the loop keeps a copy of these fields.
+_internals = attrgetter(*_SAMPLE.values())
 
 
 @dataclass
@@ -87,50 +92,68 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
     pos_res, ang_res = units.position_m_per_increment, units.angle_rad_per_unit
     force_res = units.force_n_per_permille
     limit = units.force_limit_permille(drive.force_limit_n) * force_res
-    # One append per cycle; the law makes a new Sample every step, so keeping it is safe.
-    rows, samples, adaptive = [], [], []
-    append, keep_sample, keep_adaptive = rows.append, samples.append, adaptive.append
-    adaptive_values = law.adaptive_values
-    with CranePlant(fmu_path, scenario.plant.fmu_start_values(), inputs[0][2]) as plant:
+    # One tuple per cycle in each (one long tuple built by unpacking costs more than three).
+    rows, internals, adaptive = [], [], []
+    append, keep_internals, keep_adaptive = rows.append, internals.append, adaptive.append
+    step, adaptive_values = law.step, law.adaptive_values
+    with CranePlant(fmu_path, scenario.plant.fmu_start_values(), inputs[0][2]) as plant, \
+            _gc_paused():
+        outputs, advance, push = plant.outputs, plant.step, delay.push
         wall0 = time.perf_counter()
         for k in range(n):
             t = k * period
-            x, phi, x_dot, phi_dot = plant.outputs()
+            x, phi, x_dot, phi_dot = outputs()
             x_d, x_d_dot, x_d_ddot = ref(t)
             x_q, phi_q = quantise(x, pos_res), quantise(phi, ang_res)
-            u = law.step(x_q, phi_q, x_d, x_d_dot, x_d_ddot)
-            applied = clip(quantise(delay.push(u), force_res), limit)
+            u = step(x_q, phi_q, x_d, x_d_dot, x_d_ddot)
+            applied = clip(quantise(push(u), force_res), limit)
             ex, ep, m = inputs[k]
             append((t, x, phi, x_dot, phi_dot, x_q, phi_q, x_d, x_d_dot, x_d_ddot, u, applied,
                     ex, ep, m))
-            keep_sample(law.last)
+            keep_internals(_internals(law.last))
             keep_adaptive(adaptive_values())
-            plant.step(period, applied, ex, ep, m)
+            advance(period, applied, ex, ep, m)
             if progress is not None and k % 1000 == 0:
                 progress(k, n)
         wall = time.perf_counter() - wall0
     if progress is not None:
         progress(n, n)
-    drive_table, controller_table = _tables(rows, samples, adaptive, law.adaptive_names,
+    drive_table, controller_table = _tables(rows, internals, adaptive, law.adaptive_names,
                                             period)
     signals = join_signals(drive_table, controller_table)
     return RunResult(signals, mil_summary(scenario, signals, wall), drive_table,
                      controller_table)
 
 
-def _tables(rows, samples, adaptive, adaptive_names, period) -> tuple[Table, Table]:
+@contextmanager
+def _gc_paused() -> Iterator[None]:
+    """The cyclic garbage collector off for the loop, as in the controller node. The loop
+    makes no reference cycles, but the three tuples it keeps per cycle trigger a collection
+    every few hundred cycles: a few tenths of a microsecond per cycle in all."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _columns(names, rows) -> dict[str, np.ndarray]:
+    return dict(zip(names, np.array(rows, dtype=float).reshape(len(rows), len(names)).T))
+
+
+def _tables(rows, internals, adaptive, adaptive_names, period) -> tuple[Table, Table]:
     n = len(rows)
-    loop = dict(zip(_LOOP_ROW, np.array(rows, dtype=float).reshape(n, len(_LOOP_ROW)).T))
+    loop = _columns(_LOOP_ROW, rows)
     seq = np.arange(n, dtype=float)
     drive = DRIVE.from_columns({
         **loop, "seq": seq, "statusword": np.full(n, float(_operation_enabled_statusword())),
         "dt": np.full(n, period), "rpdo_on_time": np.ones(n), "own_timer": np.zeros(n),
     }, n)
     schema = CONTROLLER.extended(adaptive_names)
-    columns = {**loop, "seq": seq,
-               **{c: np.array([getattr(s, a) for s in samples]) for c, a in _SAMPLE.items()}}
-    if adaptive_names:
-        columns.update(zip(adaptive_names, np.array(adaptive, dtype=float).T))
+    columns = {**loop, "seq": seq, **_columns(_SAMPLE, internals),
+               **_columns(adaptive_names, adaptive)}
     return drive, schema.from_columns(columns, n)
 
 
