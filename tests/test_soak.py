@@ -158,6 +158,7 @@ def test_soak_scenario_and_bad_minutes(capsys):
     s = soak_scenario(0.2)
     assert s.run.duration_s == pytest.approx(12.0) and s.run.settle_time_s == 5.0
     assert s.reference.duration_s == 4.0 and s.name == "soak_0.2min"
+    assert s.master.on_fault == "recover"  # a stall of the machine does not end the soak
     assert soak_scenario(10).run.duration_s == 600.0
     with pytest.raises(ConfigError, match="minutes"):
         soak_scenario(0)

@@ -210,14 +210,17 @@ def verdict_line(rows: list[dict]) -> str:
 
 
 def soak_scenario(minutes: float) -> Scenario:
-    """paper_fig4 for ``minutes``: the 4 s move, then the crane at rest under disturbances."""
+    """paper_fig4 for ``minutes``: the 4 s move, then the crane at rest under disturbances.
+    With ``master.on_fault: recover``: a stall of the machine that trips the drive's watchdog
+    is counted (and makes the run's outcome drive_fault) but does not end the soak."""
     if not minutes > 0:
         raise ConfigError("crane-hil soak", [f"--minutes (={minutes}) must be > 0"])
     base = load_scenario(CONFIGS / "paper_fig4.yaml")
     duration = 60.0 * minutes
     return replace(base, name=f"soak_{minutes:g}min",
                    run=replace(base.run, duration_s=duration,
-                               settle_time_s=min(5.0, duration / 2)))
+                               settle_time_s=min(5.0, duration / 2)),
+                   master=replace(base.master, on_fault="recover"))
 
 
 def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soak") -> dict:
@@ -256,7 +259,9 @@ def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soa
                  "rss_t0_wall": rss.t0,  # monotonic s of time 0 of the rss_mb series
                  "deadline_misses": timing.get("deadline_misses"),
                  "skipped_ticks": timing.get("skipped_ticks"),
-                 "watchdog_trips": faults.get("watchdog_trips")},
+                 "watchdog_trips": faults.get("watchdog_trips"),
+                 "recoveries": faults.get("recoveries"), "downtime_s": faults.get("downtime_s"),
+                 "run_outcome": summary.get("run", {}).get("outcome")},
         "target": {"max_growth_mb": TARGET_MB, "window_s": TARGET_WINDOW_S},
         "processes": rows,
         "short_lived": short,
@@ -270,6 +275,10 @@ def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soa
     print(verdict_line(rows))
     print("\n".join(machine_lines(machine_part)))
     if code != 0:
-        print(f"the run failed (exit code {code}): see {run_dir}")
+        outcome = summary.get("run", {}).get("outcome", "no summary")
+        recovered = faults.get("recoveries") or 0
+        print(f"the run did not complete: {outcome} (exit code {code})"
+              + (f", {recovered} recoveries, {faults.get('downtime_s', 0):.3f} s down"
+                 if recovered else "") + f": see {run_dir}")
     print(f"wrote {out / 'soak.json'}")
     return result
