@@ -24,7 +24,13 @@
     canNotUseMemoryManagementFunctions="false"
     canGetAndSetFMUstate="false"
     canSerializeFMUstate="false"
-    providesDirectionalDerivative="false"/>
+    providesDirectionalDerivative="false">
+    <!-- what a tool needs to build the binary from sources/ (e.g. fmpy compile) -->
+    <SourceFiles>
+      <File name="model.c"/>
+      <File name="fmi2_cs.c"/>
+    </SourceFiles>
+  </CoSimulation>
 
   <UnitDefinitions>
     <Unit name="kg"><BaseUnit kg="1"/></Unit>
