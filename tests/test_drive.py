@@ -373,3 +373,57 @@ def test_without_a_counter_a_sync_too_early_is_from_a_second_source(make_drive):
     tick(node, bus, clock, None, dt=0.0008)
     assert [r[COL["seq"]] for r in node.recorder.rows] == [0, 1, 2]
     assert node.report.rejected_syncs == 1
+
+
+def test_after_sync_was_lost_the_next_counter_is_the_new_reference(make_drive):
+    """A master that stalled for longer than the watchdog skips the slots it missed: its
+    counter comes back far ahead (here 150 after 5, more than half of 0x1019 = 240). The
+    drive, on its own timer by then, takes it as the new reference and answers it; it must
+    not ignore every later SYNC as an old one."""
+    node, bus, clock = make_drive(mode="realtime", duration_s=0.5, watchdog_cycles=3)
+    configure(node, bus, clock, overflow=240)
+    c = enable(node, bus, clock, counter=3)
+    put(node, bus, clock, rpdo(ENABLE_OPERATION, 100))
+    tick(node, bus, clock, c)
+    clock.advance(0.145)  # the master stalls 145 ms
+    node.on_idle(clock.now())
+    assert node.own_timer and node.servo.sm.state is State.FAULT
+    back = (c + 145) % 240
+    for k in range(3):
+        tick(node, bus, clock, back + k)
+        assert bus.frames(0x181), "the drive answers the SYNC"
+        assert drive_tpdo(bus.frames(0x181)[-1])[0] is not None
+    assert node.report.rejected_syncs == 0 and node.last_counter == back + 2
+    # and the master can bring it back: fault reset, re-enable, the SYNCs step the crane
+    c = back + 3
+    for cw in (FAULT_RESET, SHUTDOWN, ENABLE_OPERATION):
+        put(node, bus, clock, rpdo(cw, 0))
+        tick(node, bus, clock, c)
+        c += 1
+    assert state(bus) is State.OPERATION_ENABLED and not node.own_timer
+    n = len(node.recorder.rows)
+    put(node, bus, clock, rpdo(ENABLE_OPERATION, 0))
+    tick(node, bus, clock, c)
+    assert len(node.recorder.rows) == n + 1 and node.report.rejected_syncs == 0
+
+
+def test_disable_voltage_to_a_faulted_drive_is_a_recovery_not_the_end(make_drive):
+    """A master bringing a drive back from FAULT sends Disable voltage to re-arm the edge of
+    Fault reset; only Disable voltage to a switched-on drive (the stop sequence) ends the
+    drive's run."""
+    node, bus, clock = make_drive(mode="lockstep", duration_s=0.05, watchdog_cycles=3)
+    configure(node, bus, clock)
+    c = enable(node, bus, clock)
+    for k in range(3):  # no RPDO: the watchdog trips, FAULT
+        tick(node, bus, clock, c + k)
+    c += 3
+    assert node.servo.sm.state is State.FAULT
+    for cw in (FAULT_RESET, DISABLE_VOLTAGE, FAULT_RESET, SHUTDOWN, ENABLE_OPERATION):
+        put(node, bus, clock, rpdo(cw, 0))
+        tick(node, bus, clock, c)
+        c += 1
+        assert not node.ended, cw
+    assert state(bus) is State.OPERATION_ENABLED
+    put(node, bus, clock, rpdo(DISABLE_VOLTAGE, 0))  # switched on: the end
+    tick(node, bus, clock, c)
+    assert node.ended

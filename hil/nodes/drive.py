@@ -47,6 +47,10 @@ from hil.plant.effects import clip
 from hil.plant.fmu import CranePlant
 from hil.rundir.schema import DRIVE
 
+# the states Disable voltage switches off (transitions 7, 9, 10, 12 to SWITCH ON DISABLED)
+_SWITCHED_ON = (State.READY_TO_SWITCH_ON, State.SWITCHED_ON, State.OPERATION_ENABLED,
+                State.QUICK_STOP_ACTIVE)
+
 
 @dataclass
 class DriveReport:
@@ -162,9 +166,12 @@ class DriveNode:
             if var.index == 0x6040:
                 new = value != self._last_controlword
                 self._last_controlword = value
+                was = servo.sm.state
                 servo.controlword(value)
-                # the stop sequence of a master ends with Disable voltage: the run is over
-                if (self.exit_on_disable and self.started and new
+                # the stop sequence of a master ends with Disable voltage, which switches off
+                # a drive that was switched on: the run is over. Disable voltage to a drive in
+                # FAULT is a master re-arming the Fault reset edge (a recovery), not the end.
+                if (self.exit_on_disable and self.started and new and was in _SWITCHED_ON
                         and command_from_controlword(value) is Command.DISABLE_VOLTAGE):
                     self.ended = True
             elif var.index == 0x6071:
@@ -237,7 +244,9 @@ class DriveNode:
         counter in real time, a SYNC less than half a period after the last. Counted and
         recorded, never fatal."""
         rep = self.report
-        if self.last_counter is not None and counter is not None:
+        # after SYNC was lost (the own timer runs), the next SYNC's counter is the new
+        # reference, whatever it is: the master skipped the slots it could not send
+        if self.last_counter is not None and counter is not None and not self.own_timer:
             overflow = self.servo.value(0x1019) or 256
             ahead = (counter - self.last_counter) % overflow
             if ahead == 0 or ahead > overflow // 2:
