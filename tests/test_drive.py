@@ -427,3 +427,25 @@ def test_disable_voltage_to_a_faulted_drive_is_a_recovery_not_the_end(make_drive
     put(node, bus, clock, rpdo(DISABLE_VOLTAGE, 0))  # switched on: the end
     tick(node, bus, clock, c)
     assert node.ended
+
+
+def test_a_drive_left_in_quick_stop_without_sync_runs_on_and_finishes(make_drive):
+    """The master vanished in its stop sequence: Quick stop came, Disable voltage and SYNC
+    never did. The drive trips no watchdog (no force is enabled), but it does not wait (or
+    spin) forever either: it runs the crane on its own timer to the scenario's end."""
+    node, bus, clock = make_drive(mode="realtime", duration_s=0.03, watchdog_cycles=3)
+    configure(node, bus, clock)
+    c = enable(node, bus, clock)
+    put(node, bus, clock, rpdo(QUICK_STOP, 0))
+    tick(node, bus, clock, c)
+    assert node.servo.sm.state is State.QUICK_STOP_ACTIVE and not node.servo.force_enabled
+    assert node._timeout(clock.now(), float("inf")) > 0.003  # waits for the next SYNC
+    clock.advance(0.0036)
+    node.on_idle(clock.now())
+    assert node.own_timer and node.report.watchdog_trips == 0
+    assert node._timeout(clock.now(), float("inf")) > 0.0  # the own timer's next tick
+    for _ in range(40):
+        clock.advance(T)
+        node.on_idle(clock.now())
+    assert node._finished()
+    assert node.recorder.rows[-1][COL["t"]] == pytest.approx(0.029, abs=1e-6)

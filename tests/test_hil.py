@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from leaks import children
+
 from hil.plant.effects import quantise
 from hil.bus.canlog import read_log
 from hil.bus.codec import FrameCodec
@@ -64,16 +66,6 @@ TRANSPORTS = [
 ]
 
 
-def _children() -> set[int]:
-    me, kids = os.getpid(), set()
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == me and fields[0] != "Z":
-            kids.add(int(stat.parent.name))
-    return kids
 
 
 def _ours(namespace: str) -> bool:
@@ -87,14 +79,14 @@ def _ours(namespace: str) -> bool:
 @pytest.fixture(autouse=True)
 def no_leaks():
     """Fails a test that leaves a network namespace or a child process behind."""
-    ns_before, kids_before = set(list_namespaces()), _children()
+    ns_before, kids_before = set(list_namespaces()), children()
     yield
     leaked = {n for n in set(list_namespaces()) - ns_before if _ours(n)}
     assert not leaked, f"a network namespace was leaked: {leaked}"
     deadline = time.monotonic() + 5
-    while (_children() - kids_before) and time.monotonic() < deadline:
+    while (children() - kids_before) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not (_children() - kids_before), "a child process was leaked"
+    assert not (children() - kids_before), "a child process was leaked"
 
 
 def scenario(name="paper_fig4", duration_s=2.0):

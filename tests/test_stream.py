@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from leaks import children
+
 from hil.errors import DiskSpaceError, RunDirError
 from hil.rundir.files import read_node, write_node
 from hil.rundir.ring import Ring, RingReader
@@ -25,27 +27,17 @@ ROOT = Path(__file__).resolve().parents[1]
 COLS = ("seq", "t", "x")
 
 
-def _children() -> set[int]:
-    me, kids = os.getpid(), set()
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == me and fields[0] != "Z":
-            kids.add(int(stat.parent.name))
-    return kids
 
 
 @pytest.fixture(autouse=True)
 def no_leaks():
     """Fails a test that leaves a child process (a writer, a recorder) behind."""
-    before = _children()
+    before = children()
     yield
     deadline = time.monotonic() + 5
-    while (_children() - before) and time.monotonic() < deadline:
+    while (children() - before) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not (_children() - before), "a child process was leaked"
+    assert not (children() - before), "a child process was leaked"
 
 
 def _rows(start: int, stop: int) -> list[tuple[float, float, float]]:
@@ -440,12 +432,11 @@ def test_a_sink_without_its_writer_fails_loudly_at_close(tmp_path):
 
 
 # -- the disk reservation ------------------------------------------------------------------
-@pytest.fixture
-def tiny_fs(tmp_path):
-    """A 1 MB tmpfs (root only)."""
-    mnt = tmp_path / "tiny"
+def _tmpfs(tmp_path, name: str, size: str):
+    """A tmpfs of ``size`` mounted under ``tmp_path`` (root only), unmounted afterwards."""
+    mnt = tmp_path / name
     mnt.mkdir()
-    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)],
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mnt)],
                           capture_output=True, text=True)
     if proc.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip()}")
@@ -453,6 +444,12 @@ def tiny_fs(tmp_path):
         yield mnt
     finally:
         subprocess.run(["umount", "--lazy", str(mnt)], check=True)
+
+
+@pytest.fixture
+def tiny_fs(tmp_path):
+    """A 1 MB tmpfs."""
+    yield from _tmpfs(tmp_path, "tiny", "1m")
 
 
 def test_the_reservation_fails_before_anything_runs_on_a_tiny_filesystem(tiny_fs):
@@ -468,18 +465,9 @@ def test_the_reservation_fails_before_anything_runs_on_a_tiny_filesystem(tiny_fs
 
 @pytest.fixture
 def small_fs(tmp_path):
-    """A 100 MB tmpfs (root only): past the run directory's 64 MiB floor, short of what a
-    20-minute run's tables need."""
-    mnt = tmp_path / "small"
-    mnt.mkdir()
-    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=100m", "tmpfs", str(mnt)],
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip()}")
-    try:
-        yield mnt
-    finally:
-        subprocess.run(["umount", "--lazy", str(mnt)], check=True)
+    """A 100 MB tmpfs: past the run directory's 64 MiB floor, short of what a 20-minute
+    run's tables need."""
+    yield from _tmpfs(tmp_path, "small", "100m")
 
 
 def test_a_run_on_a_full_disk_is_one_error_line_and_runs_nothing(small_fs):

@@ -49,6 +49,11 @@ class State(enum.Enum):
     FAULT = "fault"
 
 
+# the states Disable voltage switches off (transitions 7, 9, 10, 12 to SWITCH ON DISABLED)
+SWITCHED_ON_STATES = (State.READY_TO_SWITCH_ON, State.SWITCHED_ON, State.OPERATION_ENABLED,
+                      State.QUICK_STOP_ACTIVE)
+
+
 class Command(enum.Enum):
     """What a controlword asks for (bits 7 and 0..3)."""
 

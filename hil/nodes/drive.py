@@ -18,11 +18,9 @@ mode 10; before it the crane is at rest and no row is recorded. The scenario end
 In ``lockstep`` mode each SYNC slot advances the plant by the nominal period; in ``realtime``
 mode by the wall time since the previous SYNC, so a late SYNC hurts the loop as on hardware.
 A SYNC counter (CiA 301, 1..0x1019) counts lost SYNC slots and rejects repeated SYNCs.
-
 The watchdog (no SYNC, or no RPDO in time, for N cycles, while enabled) starts the fault
-reaction and the drive sends an EMCY; if SYNCs have stopped, the drive keeps the crane
-running on its own timer to the end of the scenario, so the motion after the fault is still
-recorded.
+reaction and the drive sends an EMCY; if SYNCs have stopped, the drive runs the crane on its
+own timer to the end of the scenario, so the motion after the fault is still recorded.
 """
 
 from __future__ import annotations
@@ -38,7 +36,8 @@ from hil.canopen.network import Network
 from hil.config.scenario import Scenario
 from hil.cycle import MonotonicClock
 from hil.errors import FrameError
-from hil.nodes.cia402 import QUICK_STOP, Command, State, command_from_controlword
+from hil.nodes.cia402 import (QUICK_STOP, SWITCHED_ON_STATES, Command, State,
+                              command_from_controlword)
 from hil.nodes.devices import Devices
 from hil.nodes.servo import EMCY_COMMUNICATION
 from hil.nodes.watchdog import Watchdog
@@ -46,10 +45,6 @@ from hil.plant.disturbance import DisturbanceSignal
 from hil.plant.effects import clip
 from hil.plant.fmu import CranePlant
 from hil.rundir.schema import DRIVE
-
-# the states Disable voltage switches off (transitions 7, 9, 10, 12 to SWITCH ON DISABLED)
-_SWITCHED_ON = (State.READY_TO_SWITCH_ON, State.SWITCHED_ON, State.OPERATION_ENABLED,
-                State.QUICK_STOP_ACTIVE)
 
 
 @dataclass
@@ -95,8 +90,7 @@ class DriveNode:
                                        scenario.run.duration_s)
         self.eta_phi = DisturbanceSignal(scenario.disturbance.eta_phi, self.period,
                                          scenario.run.duration_s)
-        # N SYNCs missed in a row: none for N periods after the one that was due, with half
-        # a period of tolerance each (a SYNC 2 ms late on a stalling machine is not 3 lost)
+        # N SYNCs missed: none for N + 1/2 periods (a SYNC 2 ms late is not 3 lost)
         sync_timeout = (d.lockstep_sync_timeout_s if mode == "lockstep"
                         else (d.watchdog_cycles + 0.5) * self.period)
         self.watchdog = Watchdog(d.watchdog_cycles, sync_timeout)
@@ -106,7 +100,7 @@ class DriveNode:
         self.last_counter: int | None = None
         self.last_sync_wall = 0.0
         self.rpdo_fresh = False   # an RPDO arrived since the last SYNC
-        self._pending = None      # (pdo, values) of a synchronous RPDO, acts at the next SYNC
+        self._pending = None      # (pdo, values) of a synchronous RPDO: acts at the next SYNC
         self._last_controlword: int | None = None
         self.applied = 0.0        # force in effect [N]
         self.inputs = (0.0, 0.0, scenario.payload(0.0))
@@ -168,10 +162,9 @@ class DriveNode:
                 self._last_controlword = value
                 was = servo.sm.state
                 servo.controlword(value)
-                # the stop sequence of a master ends with Disable voltage, which switches off
-                # a drive that was switched on: the run is over. Disable voltage to a drive in
-                # FAULT is a master re-arming the Fault reset edge (a recovery), not the end.
-                if (self.exit_on_disable and self.started and new and was in _SWITCHED_ON
+                # a master's stop sequence ends with Disable voltage to a switched-on drive:
+                # the run is over (to a drive in FAULT it re-arms Fault reset: a recovery)
+                if (self.exit_on_disable and self.started and new and was in SWITCHED_ON_STATES
                         and command_from_controlword(value) is Command.DISABLE_VOLTAGE):
                     self.ended = True
             elif var.index == 0x6071:
@@ -360,11 +353,12 @@ class DriveNode:
             return
         if not self.started or self.over:
             return
-        # armed only while a force may be applied (as a CiA 402 drive's communication
-        # watchdog): the master's stop sequence disables the drive first
+        # the watchdog is armed only while a force may be applied (as a CiA 402 drive's):
+        # the master's stop sequence disables the drive first. SYNC lost while not enabled
+        # (a master gone in its stop sequence) trips nothing but the crane runs on too.
         if self.servo.force_enabled and self.watchdog.on_idle(now, self.last_sync_wall):
             self._trip()
-        if self.watchdog.tripped:
+        if self.watchdog.tripped or now - self.last_sync_wall >= self.watchdog.sync_timeout_s:
             self.own_timer = True
             self.event("own_timer", "SYNC lost: the drive runs the crane on its own timer")
             self._next_own_tick = self.last_sync_wall + self.period

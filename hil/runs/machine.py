@@ -149,16 +149,47 @@ def machine_result(samples: list[tuple[float, dict[str, dict[str, float]]]],
                          **info)
 
 
-class MachineSampler:
+class PeriodicSampler:
+    """Calls ``sample()`` on entering ``with``, every ``interval_s`` (on a fixed grid, never
+    in a burst after a stall) from a background thread, and once more on leaving."""
+
+    def __init__(self, interval_s: float, name: str):
+        self.interval_s = interval_s
+        self._name = name
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def sample(self) -> None:
+        raise NotImplementedError
+
+    def _loop(self) -> None:
+        t0 = time.monotonic()
+        k = 1
+        while not self._stop.wait(max(0.0, t0 + k * self.interval_s - time.monotonic())):
+            self.sample()
+            k = max(k + 1, int((time.monotonic() - t0) / self.interval_s) + 1)
+
+    def __enter__(self):
+        self.sample()
+        self._thread = threading.Thread(target=self._loop, name=self._name, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        self.sample()
+
+
+class MachineSampler(PeriodicSampler):
     """Samples /proc/stat every ``interval_s`` in a background thread while in ``with``."""
 
     def __init__(self, interval_s: float = 0.1, proc: str | Path = "/proc"):
-        self.interval_s = interval_s
+        super().__init__(interval_s, "machine-sampler")
         self.proc = Path(proc)
         self.samples: list[tuple[float, dict[str, dict[str, float]]]] = []
         self._hz = clock_ticks_per_s()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self._load_start = self._load_end = (0.0, 0.0, 0.0)
 
     def _read(self, name: str) -> str:
@@ -172,25 +203,12 @@ class MachineSampler:
         text = self._read("stat")
         self.samples.append((time.monotonic(), parse_proc_stat(text, self._hz)))
 
-    def _loop(self) -> None:
-        t0 = time.monotonic()
-        k = 1
-        while not self._stop.wait(max(0.0, t0 + k * self.interval_s - time.monotonic())):
-            self.sample()
-            k = max(k + 1, int((time.monotonic() - t0) / self.interval_s) + 1)
-
     def __enter__(self) -> MachineSampler:
         self._load_start = parse_loadavg(self._read("loadavg"))
-        self.sample()
-        self._thread = threading.Thread(target=self._loop, name="machine-sampler", daemon=True)
-        self._thread.start()
-        return self
+        return super().__enter__()
 
     def __exit__(self, *exc) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join()
-        self.sample()
+        super().__exit__(*exc)
         self._load_end = parse_loadavg(self._read("loadavg"))
 
     def result(self, schedulers: dict[str, str] | None = None) -> MachineResult:

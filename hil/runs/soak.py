@@ -23,7 +23,6 @@ import math
 import os
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -37,7 +36,7 @@ from hil.paths import CONFIGS
 from hil.rundir.files import read_summary, write_json
 from hil.rundir.machine import machine_lines, node_timing
 from hil.rundir.schema import RunDir
-from hil.runs.machine import MachineSampler, machine_summary
+from hil.runs.machine import MachineSampler, PeriodicSampler, machine_summary
 
 WARMUP_S = 10.0
 TARGET_MB = 20.0
@@ -90,18 +89,16 @@ def process_label(argv: list[str]) -> str:
     return Path(argv[0]).name if argv else "?"
 
 
-class RssSampler:
+class RssSampler(PeriodicSampler):
     """Samples the RSS of ``root_pid`` and its descendants every ``interval_s`` while in
     ``with``. ``series``: ``{(pid, start ticks): (label, [(s since start, MB), ...])}``."""
 
     def __init__(self, root_pid: int, interval_s: float = 1.0, proc: str | Path = "/proc"):
+        super().__init__(interval_s, "rss-sampler")
         self.root = root_pid
-        self.interval_s = interval_s
         self.proc = Path(proc)
         self.series: dict[tuple[int, int], tuple[str, list[tuple[float, float]]]] = {}
         self.t0 = time.monotonic()  # the series' time 0
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
 
     def _stat(self, pid: int) -> tuple[int, int, int] | None:
         try:
@@ -132,21 +129,9 @@ class RssSampler:
             points.append((now, kb * 1024 / 1e6))
             self.series[(pid, started)] = (label, points)
 
-    def _loop(self) -> None:
-        while not self._stop.wait(self.interval_s):
-            self.sample()
-
     def __enter__(self) -> RssSampler:
         self.t0 = time.monotonic()
-        self.sample()
-        self._thread = threading.Thread(target=self._loop, name="rss-sampler", daemon=True)
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join()
+        return super().__enter__()
 
 
 def rss_rows(series: dict, warmup_s: float = WARMUP_S, judged_span_s: float = 0.0,
