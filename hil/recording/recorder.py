@@ -4,8 +4,8 @@ Why a process: a writer *thread* shares the node's GIL and, in real-time mode, i
 SCHED_FIFO priority and CPU, so each block it sends delays the loop (measured here: the
 loop's record call at p99 15-23 us, max 0.5 ms, with a writer thread). With a process the
 loop only copies the row into the shared-memory ring (``hil.rundir.ring``), and the recorder,
-at normal priority, reads the ring every 20 ms with its own read position and sends blocks
-with ``rr.send_columns``. It is one more reader of the ring, next to the data writer that
+at normal priority, reads the ring every 20 ms with its own read position and sends the rows
+with ``rr.send_columns`` in blocks of up to 1000 rows or 1 s. It is one more reader of the ring, next to the data writer that
 streams the node's table to disk (``hil.rundir.writer``): the recording is optional, and
 neither depends on the other. Events it reads from ``NODE_events.jsonl``, which the node
 appends to as they happen.
@@ -36,6 +36,11 @@ from hil.rundir.ring import Ring, RingReader, consumer_priority
 from hil.rundir.sink import EventLog
 
 POLL_S = 0.02
+# Rows go to Rerun in blocks of SEND_ROWS or every SEND_S, whichever comes first: each
+# send_columns is one chunk per entity, and a file sink keeps an index entry per chunk until
+# the end (blocks of 20 rows grew the recorder by ~240 MB per 10 min at 1 kHz; of 1000, 7 MB)
+SEND_ROWS = 1000
+SEND_S = 1.0
 DISK_CHECK_S = 1.0
 DISK_RESERVE_BYTES = 256 * 2**20
 
@@ -128,16 +133,29 @@ def _serve(cfg: dict) -> None:
     wall0, hist, last = None, [], (0.0, 0)
     next_disk_check = time.monotonic()
     stopped = None
+    pending, pending_rows, next_send = [], 0, time.monotonic() + SEND_S
+
+    def send() -> None:
+        nonlocal wall0, pending, pending_rows
+        block = np.concatenate(pending)
+        if wall0 is None and wall_col is not None:
+            wall0 = block[0, wall_col]
+        send_block(rec, resolved, block, t_col, seq_col, wall_col, wall0 or 0.0)
+        pending, pending_rows = [], 0
+
     while True:
         closed = ring.closed or os.getppid() != cfg["parent"]  # before reading: none missed
         block = ring.read()
         if len(block):
-            if wall0 is None and wall_col is not None:
-                wall0 = block[0, wall_col]
-            send_block(rec, resolved, block, t_col, seq_col, wall_col, wall0 or 0.0)
+            pending.append(block)
+            pending_rows += len(block)
             if hist_col is not None:
-                hist.append(block[:, hist_col])
+                hist.append(block[:, hist_col].astype(np.float32))
             last = (float(block[-1, t_col]), int(block[-1, seq_col]))
+        now = time.monotonic()
+        if pending and (pending_rows >= SEND_ROWS or now >= next_send or closed):
+            send()
+            next_send = now + SEND_S
         for e in events.read():
             rec.set_time("sim_time", duration=e["t"])
             rec.set_time("cycle", sequence=int(e["cycle"]))
