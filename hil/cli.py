@@ -84,10 +84,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from hil.bus.transport import resolve_bus
     from hil.rundir.prepare import prepare_run_dir
     from hil.rundir.summary import summary_table
-    from hil.runs.orchestrator import run_hil
+    from hil.runs.orchestrator import check_bus_load, run_hil
 
     scenario = _load_scenario(args)
     bus = resolve_bus(args.bus)
+    check_bus_load(scenario, bus)  # a bitrate too low is refused before --out is touched
     prepare_run_dir(args.out)
     print(f"bus: {bus.name}" + (" (in a private network namespace)" if bus.private_netns else "")
           + f", mode: {args.mode}", file=sys.stderr)

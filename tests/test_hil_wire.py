@@ -90,8 +90,10 @@ def test_wire_timed_udp_bus_keeps_the_loop_and_lays_frames_one_at_a_time(tmp_pat
         assert np.array_equal(plain.signals[name], run.signals[name]), name
     frames = read_log(tmp_path / "frames.blf")
     # (the order is the arbitration's in the cycles; the stop sequence, last, is not cyclic)
-    assert all(c[:3] == [0x080, 0x181, 0x182] and c[3:] in ([], [0x201], [0x201, 0x201])
-               for c in pdo_cycles(frames)[:-3])
+    cycles = pdo_cycles(frames)
+    odd = [(i, c) for i, c in enumerate(cycles[:-3])
+           if not (c[:3] == [0x080, 0x181, 0x182] and c[3:] in ([], [0x201], [0x201, 0x201]))]
+    assert not odd, (len(cycles), odd[:5])
     ends = np.array([f.timestamp for f in frames])
     lengths = np.array([message_bits(f).total for f in frames]) / BITRATE
     assert np.all(np.diff(ends) >= lengths[1:] - 1e-6)

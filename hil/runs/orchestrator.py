@@ -204,6 +204,16 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     return failures
 
 
+def check_bus_load(scenario: Scenario, bus: BusConfig) -> tuple[float, str] | None:
+    """The load of one cycle's frames at ``bus.bitrate`` and its one-line description (None
+    for a bus without a bitrate); raises ``BusLoadError`` when the bitrate cannot carry a
+    cycle. ``crane-hil run`` calls it before it touches the run directory."""
+    if bus.bitrate is None:  # a real bus has one; an emulated bus only when wire-timed
+        return None
+    frames = cycle_frames(load_network(scenario.network))
+    return check_bitrate(frames, scenario.controller.period_s, bus.bitrate)
+
+
 def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             progress: Callable[[int, int], None] | None = None,
             record: bool = True) -> HilResult:
@@ -213,9 +223,8 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     the run could not start."""
     if mode not in MODES:
         raise RunError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
-    if bus.bitrate is not None:  # a real bus, or an emulated one that is wire-timed
-        frames = cycle_frames(load_network(scenario.network))
-        load, text = check_bitrate(frames, scenario.controller.period_s, bus.bitrate)
+    if (checked := check_bus_load(scenario, bus)) is not None:
+        load, text = checked
         _note(f"{'warning: ' if load > WARN_LOAD else ''}{bus.name}: {text}")
     rd = RunDir(out)
     out = rd.path
