@@ -447,3 +447,30 @@ def test_babbler_keeps_to_its_window_with_fixed_or_seeded_data():
     assert set(babble(data=(0xde, 0xad))) == {b"\xde\xad"}
     a, b = babble(seed=5), babble(seed=5)
     assert a[:90] == b[:90] and len(set(a)) > 50 and babble(seed=6)[:90] != a[:90]
+
+
+def test_babbler_sends_extended_and_remote_frames_and_their_rules():
+    from hil.bus.babble import Babbler
+
+    def frames(text):
+        fake = FakeBus()
+        Babbler(fake, parse_fault(f"{text},rate_hz=1000,end_s=0.02")).run()
+        assert len(fake.sent) >= 10
+        return fake.sent
+
+    ext = frames("babble:id=0x181,extended=true,dlc=2,data=0x37+0x02")
+    assert all(m.is_extended_id and not m.is_remote_frame and m.arbitration_id == 0x181
+               and bytes(m.data) == b"\x37\x02" for m in ext)
+    rtr = frames("babble:id=0x181,remote=true,dlc=8")
+    assert all(m.is_remote_frame and not m.is_extended_id and m.dlc == 8 and not m.data
+               for m in rtr)
+    assert frames("babble:id=0x1abcdef,extended=true,dlc=0")[0].arbitration_id == 0x1abcdef
+    for text, message in (("babble:id=0x800", "id (=0x800) must be an 11-bit ID (<= 0x7ff); "
+                                              "extended: true for more"),
+                          ("babble:id=0x20000000,extended=true",
+                           "id (=0x20000000) must be a 29-bit ID (<= 0x1fffffff)"),
+                          ("babble:remote=true,dlc=1,data=0x01",
+                           "data must not be given for remote frames (they carry none)")):
+        with pytest.raises(ConfigError) as info:
+            parse_fault(text)
+        assert str(info.value) == f"--fault {text!r}: {message}"

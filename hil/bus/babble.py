@@ -1,7 +1,8 @@
 """A babbling node: frames at a fixed ID and rate on a bus handle of its own.
 
-``Babbler(bus, spec, now)`` sends ``spec.dlc`` bytes at ``spec.id`` every ``1 / rate_hz`` s of
-wall time while ``now()`` is in [``start_s``, ``end_s``); ``start()`` runs it in a thread,
+``Babbler(bus, spec, now)`` sends ``spec.dlc`` bytes at ``spec.id`` (a standard ID, or an
+extended one; data frames, or remote frames) every ``1 / rate_hz`` s of wall time while
+``now()`` is in [``start_s``, ``end_s``); ``start()`` runs it in a thread,
 ``run(stop)`` in the caller's. ``bus`` is a ``NodeBus`` (or anything with ``send``) opened
 where the other nodes' bus is: in the run's namespace or process.
 
@@ -67,7 +68,9 @@ class Babbler:
         rng = random.Random(f"{spec.seed}:babble")
         fixed = None if spec.data is None else bytes(spec.data)
         period = 1.0 / spec.rate_hz
-        self._event(t, f"babble starts: 0x{spec.id:03x}, {spec.rate_hz:g} Hz, {spec.dlc} bytes")
+        kind = (" extended" if spec.extended else "") + (" remote" if spec.remote else "")
+        self._event(t, f"babble starts: 0x{spec.id:03x}{kind}, {spec.rate_hz:g} Hz, "
+                       f"{spec.dlc} bytes")
         t_window, k = wall(), 0
         while not stop.is_set() and now() < end:
             due = t_window + k * period
@@ -79,10 +82,12 @@ class Babbler:
                 behind = int(-early / period)
                 self.skipped += behind
                 k += behind
-            data = fixed if fixed is not None else rng.randbytes(spec.dlc)
+            data = (None if spec.remote else fixed if fixed is not None
+                    else rng.randbytes(spec.dlc))
             try:
                 self.bus.send(can.Message(arbitration_id=spec.id, data=data, dlc=spec.dlc,
-                                          is_extended_id=False))
+                                          is_extended_id=spec.extended,
+                                          is_remote_frame=spec.remote))
                 self.sent += 1
             except can.CanError:
                 self.errors += 1

@@ -26,6 +26,7 @@ DIRECTIONS = ("rx", "tx", "both")
 NODES = ("drive", "controller", "both")
 PROCESSES = ("drive", "controller", "logger")
 MAX_STANDARD_ID = 0x7FF
+MAX_EXTENDED_ID = 0x1FFFFFFF
 
 # A corrupted frame is lost and sent again: an error frame, then the frame once more. At
 # 1 Mbit/s one bit lasts 1 us. Error frame: a 6-bit error flag, up to 6 more bits where the
@@ -136,7 +137,8 @@ class Silence(FrameFault):
 @dataclass(frozen=True)
 class Babble:
     """A babbling node: frames at ``id``, ``rate_hz``, ``dlc`` bytes of ``data`` (None: random
-    bytes from ``seed``), during [``start_s``, ``end_s``) of the run's time."""
+    bytes from ``seed``), during [``start_s``, ``end_s``) of the run's time. ``extended``: a
+    29-bit ID; ``remote``: remote frames (a request for ``dlc`` bytes, no data)."""
 
     id: int = rule(">=", 0, default=0x000)  # 0x000: wins every arbitration on real CAN
     rate_hz: float = rule(">", 0, default=1000.0)
@@ -145,10 +147,16 @@ class Babble:
     start_s: float = rule(">=", 0, default=0.0)
     end_s: float | None = None
     seed: int = 0
+    extended: bool = False
+    remote: bool = False
 
     def check(self) -> list[str]:
-        problems = [] if self.id <= MAX_STANDARD_ID else [
-            f"id (={hex(self.id)}) must be a standard 11-bit ID (<= 0x{MAX_STANDARD_ID:03x})"]
+        limit = MAX_EXTENDED_ID if self.extended else MAX_STANDARD_ID
+        problems = [] if self.id <= limit else [
+            f"id (={hex(self.id)}) must be {'a 29' if self.extended else 'an 11'}-bit ID "
+            f"(<= 0x{limit:03x})" + ("" if self.extended else "; extended: true for more")]
+        if self.remote and self.data is not None:
+            problems.append("data must not be given for remote frames (they carry none)")
         if self.data is not None:
             if len(self.data) != self.dlc:
                 problems.append(f"data ({len(self.data)} bytes) must have dlc "
