@@ -280,8 +280,9 @@ def build_parser() -> argparse.ArgumentParser:
                                            "orchestrator starts it)")
     babble.add_argument("--bus", help=bus_help)
     babble.add_argument("--spec", required=True, help="the babble fault, as JSON")
-    babble.add_argument("--t0", type=float, required=True,
-                        help="the run's time zero on the monotonic clock")
+    babble.add_argument("--t0", type=float,
+                        help="the run's time zero on the monotonic clock (default: read from "
+                             "the first line of stdin, after it is ready)")
     babble.set_defaults(func=_cmd_babble)
 
     log = sub.add_parser("log", help="log every frame on a bus to a BLF file until SIGINT")

@@ -34,14 +34,17 @@ def node_command(prefix: list[str], *args: str) -> list[str]:
 
 
 class Child:
-    def __init__(self, name: str, cmd: list[str], out: Path):
+    """``stdin``: a pipe to the process (``tell``), else none."""
+
+    def __init__(self, name: str, cmd: list[str], out: Path, stdin: bool = False):
         self.name = name
         self.lines: queue.Queue = queue.Queue()
         self.stderr_path = RunDir(out).stderr(name)
         self._stderr = open(self.stderr_path, "w")
         env = dict(os.environ, **{PARENT_ENV: str(os.getpid())})
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._stderr,
-                                     stdin=subprocess.DEVNULL, text=True, bufsize=1, env=env,
+                                     stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
+                                     text=True, bufsize=1, env=env,
                                      start_new_session=True)
         self.done: dict = {}
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -71,6 +74,14 @@ class Child:
                 return item
         raise RunError(f"the {self.name} process did not report {key!r} "
                        f"(exit code {self.proc.poll()}): {self.last_error()}")
+
+    def tell(self, line: str) -> None:
+        """One line to the process's stdin (a process that is gone misses it)."""
+        try:
+            self.proc.stdin.write(line + "\n")
+            self.proc.stdin.flush()
+        except (BrokenPipeError, OSError, ValueError):
+            pass
 
     def last_error(self) -> str:
         if not self._stderr.closed:

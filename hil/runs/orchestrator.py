@@ -12,8 +12,11 @@ worst-case stuffing) are first checked against the period (``hil.bus.load``): a 
 cannot carry them stops the run before anything starts; above 70 % load the run is warned.
 
 Faults of the scenario (``faults:``): the frame faults act on each node's bus (the
-assembly wraps it); a babbling node runs as a process (a thread on the virtual bus) from the
-controller's time zero on; ``kill`` and ``pause`` signal a process at their time.
+assembly wraps it); a babbling node runs as a process (a thread on the virtual bus), started
+before time zero and babbling in its window of the controller's time; ``kill`` and ``pause``
+signal a process at their time (not on the virtual bus, whose nodes are threads). The
+summary counts what they injected in ``faults.injected`` (``babbler``: frames sent; per
+process: kills, pauses) and lists each signal with its time in ``faults.signals``.
 
 Ctrl-C or SIGTERM stop the run in order: the controller first (its stop sequence), then the
 drive, the logger; every file is flushed and the summary says ``interrupted``.
@@ -35,7 +38,7 @@ import threading
 import time
 from collections.abc import Callable
 from contextlib import ExitStack
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from hil.bus.babble import Babbler
@@ -46,10 +49,10 @@ from hil.bus.process_faults import ProcessFaults
 from hil.bus.transport import BusConfig, NodeBus
 from hil.canopen.dbc import cycle_frames
 from hil.canopen.network import load_network
-from hil.config.faults import Babble
+from hil.config.faults import PROCESS_FAULTS, Babble, kind_name
 from hil.config.loader import dump_yaml, to_data
 from hil.config.scenario import Scenario
-from hil.errors import RecordingError, RunError
+from hil.errors import ConfigError, RecordingError, RunError
 from hil.plant.build import fmu_path
 from hil.recording.rrd import merge_recordings
 from hil.rundir.files import write_run
@@ -83,9 +86,32 @@ def _babbles(scenario: Scenario) -> list[Babble]:
     return [f for f in scenario.faults if isinstance(f, Babble)]
 
 
+@dataclass
+class Injected:
+    """What the run itself injected, besides the nodes' buses: frames babbled, and the
+    signals sent to processes, (process, signal name, run time [s])."""
+
+    babbled: int = 0
+    signals: list = field(default_factory=list)
+
+    def into(self, scenario: Scenario, faults: dict) -> None:
+        """Adds them to a summary's ``faults``: counted in ``injected`` (by process, kind),
+        and each signal with its time in ``signals``."""
+        injected = faults["injected"]
+        if _babbles(scenario):
+            injected["babbler"] = {"babble": self.babbled}
+        for process, name, _ in self.signals:
+            kind = {"SIGKILL": "kill", "SIGSTOP": "pause"}.get(name)
+            if kind:
+                counts = injected.setdefault(process, {})
+                counts[kind] = counts.get(kind, 0) + 1
+        faults["signals"] = [{"process": p, "signal": n, "t": t} for p, n, t in self.signals]
+
+
 def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                    progress: Callable[[int, int], None] | None,
-                   recording_id: str | None, interrupts: Interrupts) -> list[str]:
+                   recording_id: str | None, interrupts: Interrupts,
+                   injected: Injected) -> list[str]:
     fmu_path()  # build once here, not in the drive process while the clock runs
     failures = []
     rd = RunDir(out)
@@ -116,6 +142,13 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             children.append(ctrl)
             _note(f"controller: {ctrl.wait_for('ready', 60).get('realtime')}")
             interrupts.on_stop(lambda: ctrl.signal(signal.SIGTERM))
+            # ready before time zero, so that a window from 0 s loses nothing to a start-up
+            babblers = [Child("babbler", node_command(prefix, "babble", "--bus", busf,
+                                                      "--spec", json.dumps(to_data(spec))),
+                              out, stdin=True) for spec in _babbles(scenario)]
+            children.extend(babblers)
+            for babbler in babblers:
+                babbler.wait_for("ready", 60)
             for child in (drive, ctrl, logger):
                 pf = ProcessFaults(child.name, child.proc, scenario.faults, run_time)
                 if pf:
@@ -133,10 +166,8 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                     t0["wall"] = item["started"]
                     for pf in faults:
                         pf.start()
-                    for spec in _babbles(scenario):
-                        children.append(Child("babbler", node_command(
-                            prefix, "babble", "--bus", busf, "--spec",
-                            json.dumps(to_data(spec)), "--t0", repr(t0["wall"])), out))
+                    for babbler in babblers:
+                        babbler.tell(repr(t0["wall"]))
                 if "progress" in item and progress is not None:
                     progress(*item["progress"])
             code = ctrl.proc.wait()
@@ -151,16 +182,20 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
         finally:
             for pf in faults:
                 pf.stop()
+                injected.signals += [(pf.process, name, t) for t, name in pf.sent]
             for child in reversed(children):
                 code = child.stop()
                 if child.name in ("logger", "babbler") and code not in (0, -15):
                     failures.append(f"{child.name} {exit_text(code)}: {child.last_error()}")
+                if child.name == "babbler":
+                    injected.babbled += child.done.get("sent", 0)
     return failures
 
 
 def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                  progress: Callable[[int, int], None] | None,
-                 recording_id: str | None, interrupts: Interrupts) -> list[str]:
+                 recording_id: str | None, interrupts: Interrupts,
+                 injected: Injected) -> list[str]:
     """The virtual bus: all three nodes in this process, one thread each."""
     rd = RunDir(out)
     bus = replace(bus, channel=f"{bus.channel}-{id(out)}-{time.monotonic_ns()}")
@@ -178,10 +213,13 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                                                 progress=progress))
         interrupts.on_stop(ctrl.stop_requested.set)
         stop_babble = threading.Event()
-        for spec in _babbles(scenario):
-            babbler = Babbler(stack.enter_context(NodeBus(bus)), spec,
-                              lambda: ctrl.t if ctrl.started else -1.0)
-            threading.Thread(target=babbler.run, args=(stop_babble,), daemon=True).start()
+        babblers = [Babbler(stack.enter_context(NodeBus(bus)), spec,
+                            lambda: ctrl.t if ctrl.started else -1.0)
+                    for spec in _babbles(scenario)]
+        babble_threads = [threading.Thread(target=b.run, args=(stop_babble,), daemon=True)
+                          for b in babblers]
+        for th in babble_threads:
+            th.start()
 
         def guarded(name, fn):
             try:
@@ -195,6 +233,9 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             th.start()
         guarded("controller", ctrl.run)
         stop_babble.set()
+        for th in babble_threads:
+            th.join(2.0)
+        injected.babbled = sum(b.sent for b in babblers)
         threads[1].join(10 + scenario.run.duration_s)
         if threads[1].is_alive():
             drive.stop_event.set()
@@ -213,6 +254,11 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     the run could not start."""
     if mode not in MODES:
         raise RunError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
+    signalled = [kind_name(f) for f in scenario.faults if isinstance(f, PROCESS_FAULTS)]
+    if signalled and bus.interface == "virtual":  # its nodes are threads of this process
+        raise ConfigError("faults", [f"process faults ({', '.join(sorted(set(signalled)))}) "
+                                     "signal the nodes' processes: not on the virtual bus, "
+                                     "whose nodes are threads"])
     if bus.bitrate is not None:  # a real bus, or an emulated one that is wire-timed
         frames = cycle_frames(load_network(scenario.network))
         load, text = check_bitrate(frames, scenario.controller.period_s, bus.bitrate)
@@ -226,10 +272,11 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     dump_yaml(bus, rd.bus)
     wall0 = time.monotonic()
     runner = _run_threads if bus.interface == "virtual" else _run_processes
+    injected = Injected()
     with Interrupts() as interrupts:
         with MachineSampler() as machine:
             failures = runner(scenario, bus, mode, out, progress,
-                              new_recording_id() if record else None, interrupts)
+                              new_recording_id() if record else None, interrupts, injected)
         wall = time.monotonic() - wall0
         if record:
             try:  # one recording of both sides; also repairs a file cut short by SIGKILL
@@ -239,6 +286,7 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
         signals, summary = hil_summary(out, scenario, mode=mode, bus=bus.name, wall_s=wall,
                                        failures=failures,
                                        interrupted=interrupts.signal_name)
+        injected.into(scenario, summary["faults"])
         gaps, loop, events = node_timing(out)
         summary["machine"] = machine_summary(machine.result(summary["run"].get("realtime")),
                                              gaps, loop[0] if loop else None, events)

@@ -117,9 +117,11 @@ def logger_main(bus_cfg: BusConfig, path: Path) -> int:
     return 0
 
 
-def babble_main(bus_cfg: BusConfig, spec_json: str, t0: float) -> int:
+def babble_main(bus_cfg: BusConfig, spec_json: str, t0: float | None) -> int:
     """A babbling node (a ``babble`` fault of the scenario): its window counts from ``t0``, the
-    controller's time zero on the system's monotonic clock."""
+    controller's time zero on the system's monotonic clock; None: ready first, then ``t0``
+    from the first line of stdin (the orchestrator starts it before time zero, so that a
+    window from 0 s is not lost to the start-up of a process)."""
     from hil.bus.babble import Babbler
     from hil.config.faults import Babble
     from hil.config.loader import load_dataclass
@@ -129,8 +131,14 @@ def babble_main(bus_cfg: BusConfig, spec_json: str, t0: float) -> int:
     stop = threading.Event()
     stop_on_signals(stop)
     with NodeBus(bus_cfg) as bus:
-        babbler = Babbler(bus, spec, lambda: time.monotonic() - t0)
         emit(ready="babbler", bus=bus_cfg.name)
+        if t0 is None:
+            line = sys.stdin.readline()
+            if not line.strip():  # the run ended (or never started) before its time zero
+                emit(done="babbler", sent=0, skipped=0)
+                return 0
+            t0 = float(line)
+        babbler = Babbler(bus, spec, lambda: time.monotonic() - t0)
         babbler.run(stop)
     emit(done="babbler", sent=babbler.sent, skipped=babbler.skipped)
     return 0
