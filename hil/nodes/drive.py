@@ -17,7 +17,8 @@ mode 10; before it the crane is at rest and no row is recorded. The scenario end
 ``run.duration_s`` later: after that the plant stays frozen and SYNCs are still answered.
 In ``lockstep`` mode each SYNC slot advances the plant by the nominal period; in ``realtime``
 mode by the wall time since the previous SYNC, so a late SYNC hurts the loop as on hardware.
-A SYNC counter (CiA 301, 1..0x1019) counts lost SYNC slots and rejects repeated SYNCs.
+A SYNC counter (CiA 301, 1..0x1019) counts lost SYNC slots; a repeated or old SYNC, or a
+second source's, steps nothing (``hil.nodes.sync``).
 
 The watchdog (no SYNC, or no RPDO in time, for N cycles, while enabled) starts the fault
 reaction and the drive sends an EMCY; if SYNCs have stopped, the drive keeps the crane
@@ -41,6 +42,7 @@ from hil.errors import FrameError
 from hil.nodes.cia402 import QUICK_STOP, Command, State, command_from_controlword
 from hil.nodes.devices import Devices
 from hil.nodes.servo import EMCY_COMMUNICATION
+from hil.nodes.sync import SyncGate
 from hil.nodes.watchdog import Watchdog
 from hil.plant.disturbance import DisturbanceSignal
 from hil.plant.effects import clip
@@ -99,8 +101,8 @@ class DriveNode:
         self.t = 0.0
         self.seq = -1
         self.started = self.ended = self.own_timer = self.over = False
-        self.last_counter: int | None = None
-        self.last_sync_wall = 0.0
+        self.sync = SyncGate(self.period, mode == "lockstep",
+                             lambda: self.servo.value(0x1019))  # which SYNCs step the crane
         self.rpdo_fresh = False   # an RPDO arrived since the last SYNC
         self._pending = None      # (pdo, values) of a synchronous RPDO, acts at the next SYNC
         self._last_controlword: int | None = None
@@ -183,13 +185,20 @@ class DriveNode:
         if len(data) > 1:
             raise FrameError(f"SYNC with {len(data)} data bytes (0 or 1)")
         counter = data[0] if data else None
-        if self._out_of_order(counter, now):
+        prev_wall = self.sync.last_wall
+        verdict = self.sync.judge(counter, now, self.started and not self.over
+                                  and not self.own_timer, self.rpdo_fresh)
+        for kind, text in verdict.rejected:  # counted and recorded, never fatal
+            rep.rejected_syncs += 1
+            self.event(kind, text)
+        if verdict.held:
+            self.event("sync_held", verdict.held)
+        if not verdict.slots:
             return
         rep.syncs += 1
         if self.devices.dirty:
             self.devices.rebuild()
         if self.own_timer:  # the own timer steps the crane; a SYNC gets the state reported
-            self.last_counter, self.last_sync_wall = counter, now
             self._apply_pending()
             self._report_state(*self.plant.outputs()[:2], counter)
             self.devices.send_tpdos()
@@ -197,8 +206,7 @@ class DriveNode:
                 self.own_timer = False
                 self.event("own_timer", "SYNC back and the drive enabled: the own timer stops")
             return
-        slots = self._slots(counter, now)
-        self.last_counter, prev_wall, self.last_sync_wall = counter, self.last_sync_wall, now
+        slots = verdict.slots
         on_time = True
         dt = 0.0
         if self.started and not self.over:
@@ -207,9 +215,9 @@ class DriveNode:
                 self.event("scenario_end", f"scenario over after {self.n_cycles} cycles: "
                                             "the crane stays where it is")
             else:
-                if slots > 1:
-                    rep.lost_syncs += slots - 1
-                    self.event("sync_lost", f"{slots - 1} SYNC slot(s) lost before "
+                if verdict.lost:
+                    rep.lost_syncs += verdict.lost
+                    self.event("sync_lost", f"{verdict.lost} SYNC slot(s) lost before "
                                              f"slot {self.seq + slots}")
                 self.seq += slots
                 dt = self.period * slots if self.mode == "lockstep" else now - prev_wall
@@ -231,46 +239,12 @@ class DriveNode:
         if self.started and not self.over and (dt > 0.0 or self.seq == 0):
             self._record(x, phi, x_dot, phi_dot, dt, on_time, now)
 
-    def _out_of_order(self, counter: int | None, now: float) -> bool:
-        """A SYNC that must not step the plant: the same counter again (a duplicate), a
-        counter behind the last one (an old SYNC, or a second master's), or, without a
-        counter in real time, a SYNC less than half a period after the last. Counted and
-        recorded, never fatal."""
-        rep = self.report
-        if self.last_counter is not None and counter is not None:
-            overflow = self.servo.value(0x1019) or 256
-            ahead = (counter - self.last_counter) % overflow
-            if ahead == 0 or ahead > overflow // 2:
-                kind = "sync_repeated" if ahead == 0 else "sync_out_of_order"
-                rep.rejected_syncs += 1
-                self.event(kind, f"SYNC counter {counter} after {self.last_counter}: ignored")
-                return True
-        elif (counter is None and self.mode == "realtime" and self.started
-              and now - self.last_sync_wall < 0.5 * self.period):
-            rep.rejected_syncs += 1
-            self.event("sync_early", f"SYNC {(now - self.last_sync_wall) * 1e6:.0f} us after "
-                                      "the last (a second source?): ignored")
-            return True
-        return False
-
     def _apply_pending(self) -> None:
         """A synchronous RPDO acts at the SYNC after it came."""
         if self._pending is not None:
             self._apply_rpdo(*self._pending)
             self._pending = None
         self.rpdo_fresh = False
-
-    def _slots(self, counter: int | None, now: float) -> int:
-        """SYNC slots since the last SYNC: from the counter (modulo 0x1019), else from the
-        wall time in real time (a SYNC without counter cannot tell a lost one otherwise)."""
-        if not self.started:
-            return 1
-        if counter is not None and self.last_counter is not None:
-            overflow = self.servo.value(0x1019) or 256
-            return (counter - self.last_counter) % overflow or overflow
-        if self.mode == "realtime":
-            return max(1, round((now - self.last_sync_wall) / self.period))
-        return 1
 
     def _report_state(self, x: float, phi: float, counter: int | None) -> None:
         scaling = self.devices.scaling
@@ -337,7 +311,7 @@ class DriveNode:
         if self.own_timer:
             due = self._next_own_tick
         elif self.started and not self.over:
-            due = self.last_sync_wall + self.watchdog.sync_timeout_s
+            due = self.sync.last_wall + self.watchdog.sync_timeout_s
         else:
             due = now + 0.1
         return max(0.0, min(due, heartbeat_due) - now)
@@ -353,12 +327,12 @@ class DriveNode:
             return
         # armed only while a force may be applied (as a CiA 402 drive's communication
         # watchdog): the master's stop sequence disables the drive first
-        if self.servo.force_enabled and self.watchdog.on_idle(now, self.last_sync_wall):
+        if self.servo.force_enabled and self.watchdog.on_idle(now, self.sync.last_wall):
             self._trip()
         if self.watchdog.tripped:
             self.own_timer = True
             self.event("own_timer", "SYNC lost: the drive runs the crane on its own timer")
-            self._next_own_tick = self.last_sync_wall + self.period
+            self._next_own_tick = self.sync.last_wall + self.period
             self.on_idle(now)
 
     def run(self, startup_timeout_s: float = 60.0) -> DriveReport:

@@ -136,19 +136,19 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                                                 mode, "--out", str(out), *rec_args), out)
             children.append(drive)
             _note(f"drive: {drive.wait_for('ready', 60).get('realtime')}")
-            ctrl = Child("controller", node_command(prefix, "controller", scen, "--bus", busf,
-                                                    "--mode", mode, "--out", str(out),
-                                                    *rec_args), out)
-            children.append(ctrl)
-            _note(f"controller: {ctrl.wait_for('ready', 60).get('realtime')}")
-            interrupts.on_stop(lambda: ctrl.signal(signal.SIGTERM))
-            # ready before time zero, so that a window from 0 s loses nothing to a start-up
+            # ready before the controller starts, so that a window from 0 s loses nothing
             babblers = [Child("babbler", node_command(prefix, "babble", "--bus", busf,
                                                       "--spec", json.dumps(to_data(spec))),
                               out, stdin=True) for spec in _babbles(scenario)]
             children.extend(babblers)
             for babbler in babblers:
                 babbler.wait_for("ready", 60)
+            ctrl = Child("controller", node_command(prefix, "controller", scen, "--bus", busf,
+                                                    "--mode", mode, "--out", str(out),
+                                                    *rec_args), out)
+            children.append(ctrl)
+            _note(f"controller: {ctrl.wait_for('ready', 60).get('realtime')}")
+            interrupts.on_stop(lambda: ctrl.signal(signal.SIGTERM))
             for child in (drive, ctrl, logger):
                 pf = ProcessFaults(child.name, child.proc, scenario.faults, run_time)
                 if pf:
