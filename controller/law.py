@@ -53,6 +53,12 @@ class SlidingModeLaw:
         self.reset_estimates()
         self.last = Sample()
 
+    def hold(self, periods: int = 1) -> None:
+        """No sample for ``periods`` periods (lost frames): the law is not stepped (its
+        caller holds the last command), and the next step's estimates span the gap."""
+        for f in (self._x_dot, self._phi_dot, self._sigma_dot):
+            f.skip(periods)
+
     def reset_estimates(self) -> None:
         """Forget the samples the estimates are made of (after a gap in the measurements:
         the next sample gives no velocity); the adaptive parameters stay."""

@@ -30,3 +30,24 @@ def test_reset():
     d.update(1.0)
     d.reset()
     assert d.update(5.0) == 0.0
+
+
+def test_a_skipped_sample_is_spanned_not_differentiated_as_a_jump():
+    T, tau = 1e-3, 5e-3
+    ramp = FilteredDifference(T, tau)  # a ramp of 0.5 m/s, settled
+    for k in range(200):
+        ramp.update(0.5 * k * T)
+    settled = ramp.value
+    ramp.skip(2)  # samples 200 and 201 lost
+    assert ramp.update(0.5 * 202 * T) == pytest.approx(settled, rel=1e-9)  # no spike
+    assert ramp.update(0.5 * 203 * T) == pytest.approx(0.5, rel=1e-6)
+    d, a = FilteredDifference(T, tau), math.exp(-T / tau)
+    d.update(0.0)
+    d.update(1e-3)
+    d.skip()
+    assert d.update(4e-3) == pytest.approx(a ** 2 * (1 - a) + (1 - a ** 2) * 1.5)
+    plain = FilteredDifference(T)
+    plain.skip()  # before the first sample: nothing to span
+    plain.update(0.0)
+    plain.skip(3)
+    assert plain.update(4e-3) == pytest.approx(1.0)
