@@ -120,6 +120,9 @@ class MasterParams:
     watchdog_cycles: int = rule(">=", 1, default=10)
     # how long the controller waits for the TPDOs of a SYNC, as a fraction of the period
     rx_deadline_fraction: float = rule(">", 0, default=0.6)
+    # lockstep, with frame faults in the scenario: the same in wall time (a TPDO they lose
+    # never comes); no TPDO at all for 1 s ends the run, node_lost (hil.nodes.controller)
+    lockstep_rx_timeout_s: float = rule(">", 0, default=0.1)
 
     def check(self) -> list[str]:
         if self.rx_deadline_fraction >= 1.0:

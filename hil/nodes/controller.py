@@ -9,8 +9,10 @@ as 0x6072), the units read back, NMT start. Then everything runs on one tick gri
    a fault reset if needed) at each SYNC, until the drive's TPDO reports OPERATION ENABLED.
    That SYNC is time zero, cycle k = 0;
 2. control, cycle k: send SYNC, read the TPDOs of this SYNC (drive: statusword, position;
-   encoder: angle) — in real time only until ``master.rx_deadline_fraction`` of the period, then
-   with the last values it has —, run the law, send the RPDO with the target force;
+   encoder: angle) — in real time only until ``master.rx_deadline_fraction`` of the period, in
+   lockstep until ``master.lockstep_rx_timeout_s`` of wall time if the scenario has frame
+   faults (else up to ``LOCKSTEP_LOST_S``); a TPDO that has not come by then is missing —,
+   run the law (on a missing sample: the last command again), send the RPDO;
 3. stop, within one period of the last cycle: Quick stop, then Disable voltage (by RPDO, at
    SYNCs), then NMT pre-operational.
 
@@ -32,6 +34,7 @@ from controller import make_law
 from hil.canopen.master import Master
 from hil.canopen.network import Network
 from hil.canopen.slave import NMT_PRE_OPERATIONAL
+from hil.config.faults import FRAME_FAULTS
 from hil.config.scenario import Scenario
 from hil.cycle import CycleTimer, MonotonicClock
 from hil.errors import FrameError, NodeError, StopRun
@@ -45,6 +48,7 @@ from hil.rundir.schema import CONTROLLER
 
 ENABLE_TIMEOUT_S = 5.0
 STOP_CYCLES = 20  # SYNCs the stop sequence may take before it is given up
+LOCKSTEP_LOST_S = 1.0  # lockstep: no TPDO at all for this long (wall time): node_lost
 
 
 @dataclass
@@ -101,6 +105,12 @@ class ControllerNode:
         self.on_start: Callable[[], None] | None = None  # called at time zero
         m = scenario.master
         self.rx_deadline = m.rx_deadline_fraction * self.period
+        # lockstep time is virtual: a TPDO is late only because a stalled machine delays it,
+        # lost only because a frame fault of the scenario loses (or holds) it; only then does
+        # the controller give up on it before LOCKSTEP_LOST_S
+        lossy = any(isinstance(f, FRAME_FAULTS) for f in scenario.faults)
+        self.lockstep_rx_timeout = m.lockstep_rx_timeout_s if lossy else LOCKSTEP_LOST_S
+        self.heard = 0.0  # when the last fresh TPDO came
         self.supervisor = Supervisor(m.on_fault, m.watchdog_cycles, self.period, self.event,
                                      lambda: self.watch.last_emcy() if self.watch else "")
         self.link: PlantLink | None = None
@@ -146,27 +156,28 @@ class ControllerNode:
         return tick.due + self.rx_deadline, tick.lateness_s
 
     def _receive(self, deadline: float | None, counter: int) -> tuple[bool, bool, int]:
-        """The TPDOs of the SYNC just sent, until both came or ``deadline`` (lockstep:
-        1 s, then ``NodeError``); other frames go to the heartbeat/EMCY consumer. Returns
+        """The TPDOs of the SYNC just sent, until both came or ``deadline`` (lockstep: None,
+        ``master.lockstep_rx_timeout_s`` of wall time; ``StopRun`` node_lost once no TPDO came
+        for ``LOCKSTEP_LOST_S``); other frames go to the heartbeat/EMCY consumer. Returns
         (drive TPDO, encoder TPDO, stale TPDOs) and keeps the values in ``self.x_m``,
         ``self.phi_m`` and ``self.statusword``."""
         link, watch, recv, now_fn = self.link, self.watch, self.bus.recv, self.clock.now
         tpdo_id, enc_id = link.tpdo_id, link.enc_id
         got_pos = got_ang = False
         stale = 0
-        limit = now_fn() + 1.0 if deadline is None else deadline
+        limit = now_fn() + self.lockstep_rx_timeout if deadline is None else deadline
         while not (got_pos and got_ang):
             remaining = limit - now_fn()
-            msg = recv(remaining) if remaining > 0 else None
+            msg = recv(remaining if remaining > 0 else 0.0)  # (a frame that came during a stall)
             if msg is None:
-                if deadline is None:
-                    raise StopRun("node_lost", f"no TPDO from the plant for SYNC tick "
-                                               f"{self.tick} within 1 s")
+                if deadline is None and now_fn() - self.heard >= LOCKSTEP_LOST_S:
+                    raise StopRun("node_lost", f"no TPDO from the plant for "
+                                               f"{now_fn() - self.heard:.1f} s (SYNC tick "
+                                               f"{self.tick}, lockstep)")
                 break
             mid = msg.arbitration_id
             if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
-                self._reject("extended" if msg.is_extended_id else "remote"
-                             if msg.is_remote_frame else "error", f"0x{mid:X}")
+                self._other(msg)
                 continue
             try:
                 if mid == tpdo_id:
@@ -181,14 +192,39 @@ class ControllerNode:
                         got_ang, self.phi_m = True, phi
                     else:
                         stale += 1
-                elif not watch.on_frame(mid, bytes(msg.data), now_fn()):
-                    self._reject("unknown_id", f"0x{mid:03X}")
+                else:
+                    self._other(msg)
             except FrameError as exc:
                 self._reject("malformed", str(exc))
             if deadline is not None and now_fn() >= deadline:
                 break
+        if got_pos or got_ang:
+            self.heard = now_fn()
         watch.check(now_fn())
         return got_pos, got_ang, stale
+
+    def _other(self, msg) -> None:
+        """A frame that is no TPDO of the plant's: a heartbeat or an EMCY, else rejected."""
+        mid = msg.arbitration_id
+        if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+            self._reject("extended" if msg.is_extended_id else "remote"
+                         if msg.is_remote_frame else "error", f"0x{mid:X}")
+        elif not self.watch.on_frame(mid, bytes(msg.data), self.clock.now()):
+            self._reject("unknown_id", f"0x{mid:03X}")
+
+    def _drain(self) -> int:
+        """Lockstep, before a SYNC: what came after the last receive gave up. A TPDO then
+        is of an earlier SYNC (later than ``master.lockstep_rx_timeout_s``, or a duplicate):
+        dropped, so that it is not taken for the next SYNC's, and counted stale."""
+        stale = 0
+        ids = (self.link.tpdo_id, self.link.enc_id)
+        while (msg := self.bus.recv(0.0)) is not None:
+            if msg.arbitration_id in ids and not (msg.is_extended_id or msg.is_remote_frame
+                                                  or msg.is_error_frame):
+                stale += 1
+            else:
+                self._other(msg)
+        return stale
 
     def _exchange(self, timer: CycleTimer, realtime: bool) -> bool:
         """One tick outside the control cycles: SYNC and the TPDOs. True when the drive's
@@ -245,6 +281,7 @@ class ControllerNode:
         realtime = self.mode == "realtime"
         timer = CycleTimer(self.period, self.clock)
         self.tick = -1
+        self.heard = self.clock.now()
         gc.collect()  # no collection from the first SYNC to the last: it takes milliseconds
         gc.freeze()
         gc.disable()
@@ -291,18 +328,23 @@ class ControllerNode:
         got_pos = got_ang = True
         stale = 0
         k = 0
+        u = 0.0  # the last command: held while the samples are missing
         while k < self.n_cycles:
             if self.stop_requested.is_set():
                 self.event("stop", f"stop requested at t = {k * period:.3f} s")
                 return False
             if k:  # cycle 0 is the SYNC that found the drive enabled
                 deadline, lateness = self._next_tick(timer, realtime)
-                k = self.tick - k0
+                k, skipped = self.tick - k0, self.tick - k0 - k  # k: the next cycle
                 rep.skipped_ticks = timer.skipped - skipped0  # ticks with no SYNC
                 if k >= self.n_cycles:
                     break
+                if skipped:  # no sample at the ticks skipped either
+                    law.hold(skipped)
+                late = 0 if realtime else self._drain()
                 t_sync = send(0x080, link.sync_data(self.tick))
                 got_pos, got_ang, stale = receive(deadline, link.counter(self.tick))
+                stale += late
                 t_rx = now_fn()
             self.t = t = k * period
             x_m, phi_m = self.x_m, self.phi_m
@@ -319,9 +361,14 @@ class ControllerNode:
             if recovering is None:
                 if sup.resumed:
                     law.reset_estimates()  # no velocity from the gap
-                u = law.step(x_m, phi_m, x_d, x_d_dot, x_d_ddot)
-                s = law.last
-                internals = (s.sigma, s.sigma_dot, s.x_dot, s.phi_dot, s.w_n, s.switching_n)
+                if missing:  # no sample: the last command again, the law not stepped
+                    law.hold()
+                    internals = (nan,) * 6
+                else:
+                    u = law.step(x_m, phi_m, x_d, x_d_dot, x_d_ddot)
+                    s = law.last
+                    internals = (s.sigma, s.sigma_dot, s.x_dot, s.phi_dot, s.w_n,
+                                 s.switching_n)
                 controlword = ENABLE_OPERATION
             else:  # the drive is down: no force, the controlword that brings it back
                 u, internals, controlword = 0.0, (nan,) * 6, recovering
