@@ -9,7 +9,8 @@ object dictionary holds. With the synchronous PDOs of the default network file, 
 2. act on the RPDO received since SYNC k-1 (controlword, target force: a synchronous RPDO
    acts at the next SYNC), and put into effect, until SYNC k+1, the target clipped to the
    max torque 0x6072, if the drive is OPERATION ENABLED in cyclic synchronous torque;
-3. send the TPDOs with the state at SYNC k (statusword after step 2).
+3. send the TPDOs with the state at SYNC k (statusword after step 2), once no other frame
+   is waiting: after a stall of the drive, only the last of the SYNCs waiting is answered.
 
 A command computed from the state at SYNC k therefore acts from SYNC k+1 on: one cycle of
 delay, as the MIL run models it. Time zero is the first SYNC at which the drive is enabled in
@@ -109,6 +110,7 @@ class DriveNode:
         self.applied = 0.0        # force in effect [N]
         self.inputs = (0.0, 0.0, scenario.payload(0.0))
         self._next_own_tick = math.inf
+        self.defer_answers = self.answer_due = False  # (_answer)
         self.devices = Devices(network, bus, self._send, self.event, self._transitions,
                                on_sync=self.on_sync, on_rpdo=self.on_rpdo)
         self.servo, self.encoder = self.devices.servo, self.devices.encoder
@@ -201,7 +203,7 @@ class DriveNode:
         if self.own_timer:  # the own timer steps the crane; a SYNC gets the state reported
             self._apply_pending()
             self._report_state(*self.plant.outputs()[:2], counter)
-            self.devices.send_tpdos()
+            self._answer()
             if self.servo.force_enabled:  # enabled again after a fault reset
                 self.own_timer = False
                 self.event("own_timer", "SYNC back and the drive enabled: the own timer stops")
@@ -235,9 +237,19 @@ class DriveNode:
         x, phi, x_dot, phi_dot = self.plant.outputs()
         self._put_into_effect(x_dot)
         self._report_state(x, phi, counter)
-        self.devices.send_tpdos()
+        self._answer()
         if self.started and not self.over and (dt > 0.0 or self.seq == 0):
             self._record(x, phi, x_dot, phi_dot, dt, on_time, now)
+
+    def _answer(self) -> None:
+        """The TPDOs of the SYNC just taken: at once, or, in ``run``, once no other frame is
+        waiting. A SYNC already waiting behind this one means the master has given up on its
+        TPDOs (it sends the next SYNC only then): answering both would hand it TPDOs of an
+        old SYNC as fresh ones after a stall of the drive, so only the last one is answered."""
+        if self.defer_answers:
+            self.answer_due = True
+        else:
+            self.devices.send_tpdos()
 
     def _apply_pending(self) -> None:
         """A synchronous RPDO acts at the SYNC after it came."""
@@ -345,21 +357,28 @@ class DriveNode:
         gc.collect()  # a full collection during the loop stalls it for 30-50 ms
         gc.freeze()
         gc.disable()
+        self.defer_answers = True
         try:
             while not self._finished():
                 now = clock.now()
                 heartbeat_due = self.devices.poll(now)
-                msg = self.bus.recv(self._timeout(now, heartbeat_due))
+                msg = self.bus.recv(0.0 if self.answer_due else
+                                    self._timeout(now, heartbeat_due))
                 now = clock.now()
                 if msg is not None:
                     self.on_frame(msg, now)
                     self.bus.own_ids = self.devices.own_ids
+                elif self.answer_due:  # nothing else waiting: the last SYNC's TPDOs
+                    self.answer_due = False
+                    self.devices.send_tpdos()
                 elif self.started:
                     self.on_idle(now)
                 elif now - started_wall > startup_timeout_s:
                     self.event("timeout", f"no master started the drive in "
                                            f"{startup_timeout_s} s")
                     break
+            if self.answer_due:
+                self.devices.send_tpdos()
             if self.stop_event.is_set() and self.servo.sm.state is State.OPERATION_ENABLED:
                 self.servo.controlword(QUICK_STOP)  # stopped from outside: the drive stops
                 self.event("stop", "stopped by a signal: quick stop")
