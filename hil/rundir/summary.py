@@ -150,8 +150,8 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
     said = ctrl.get("outcome") if ctrl.get("final", True) else None
     if interrupted:
         return "interrupted", f"stopped by {interrupted} after {cycles * period:.3f} s"
-    if said and said != "completed":
-        return said, ctrl.get("reason", "")
+    if said and said != "completed":  # a controller that crashed says failed, no reason
+        return said, ctrl.get("reason") or "; ".join(failures)
     killed = [f for f in failures if "was killed by" in f]
     if killed:
         return "node_lost", killed[0]
