@@ -1,7 +1,8 @@
 """Control metrics of a run, computed from its per-cycle signals.
 
 - rms_error_m: RMS of x - x_ref over the whole run;
-- final_error_m: |x - x_ref| at the last sample;
+- final_error_m: |x - x_ref| at the last sample, at t = last_t_s (the scenario's end only if
+  the data reach it: the table then says "final error", else "error at t = ...");
 - max_abs_error_after_settle_m, max_abs_sway_after_settle_rad: over t >= settle_time_s (NaN,
   not measured, for a run that ended before, such as a node killed early);
 - peak_force_n: max |force applied by the drive|; peak_command_n: max |force command|;
@@ -56,6 +57,7 @@ def control_metrics(signals: Table, period_s: float, settle_time_s: float,
         "all_finite": finite,
         "diverged": diverged,
         "covered_s": duration,
+        "last_t_s": float(t[-1]),
     }
 
 

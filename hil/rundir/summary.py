@@ -216,9 +216,13 @@ def summary_table(summary: dict) -> str:
         if run.get("coverage", 1.0) < 1.0:
             lines.append(f"  {'metrics cover':<26} {100 * run['coverage']:11.1f} % of the "
                          "scenario")
+    end_s = run.get("expected_cycles", 0) * run.get("period_s", 0.0)
+    last_s = summary.get("control", {}).get("last_t_s", end_s)
     for label, section, key, unit, scale in _ROWS:
         if key not in summary.get(section, {}):
             continue
+        if key == "final_error_m" and last_s < end_s - 1.5 * run["period_s"]:
+            label = f"error at t = {last_s:.3f} s"  # where the data end, not the scenario
         v = summary[section][key]
         text = f"{v:d}" if isinstance(v, int) else f"{v * scale:.4g}"
         lines.append(f"  {label:<26} {text:>12} {unit}")
