@@ -23,6 +23,7 @@ ends the run with a ``NodeError``. The law itself is the pure ``controller`` pac
 from __future__ import annotations
 
 import gc
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -144,6 +145,9 @@ class ControllerNode:
         self.bus.own_ids = frozenset({0x000, 0x080, self.link.rpdo_id,
                                       *(0x600 + n for n in self.link.nodes)})
         self.watch = Watch(self.link, self.network, self.clock.now(), self.event)
+        heartbeat_s = self.watch.limits.get(cfg.drive.params.node_id)
+        if heartbeat_s and self.mode == "realtime":  # (lockstep: LOCKSTEP_LOST_S decides)
+            self.supervisor.verdict_cycles = math.ceil(heartbeat_s / self.period)
         return self.link
 
     def _next_tick(self, timer: CycleTimer, realtime: bool) -> tuple[float | None, float]:

@@ -4,9 +4,16 @@ or end the run, and how the run ended (its outcome).
 Outcomes: ``completed`` (every cycle ran, no fault), ``drive_fault`` (the drive left
 OPERATION ENABLED: a fault, a quick stop of its own; with ``master.on_fault: recover`` the
 run goes on and the outcome still says so), ``node_lost`` (a node's heartbeat stopped, or
-the drive sent no valid TPDO for ``master.watchdog_cycles`` cycles), ``interrupted``
-(Ctrl-C, SIGTERM), ``failed`` (anything else). The exit code of a run says it
+the drive sent no valid TPDO for ``master.watchdog_cycles`` cycles and never again),
+``interrupted`` (Ctrl-C, SIGTERM), ``failed`` (anything else). The exit code of a run says it
 (``hil.cli``: 0 only for ``completed``).
+
+A drive that sends no valid TPDO for ``master.watchdog_cycles`` cycles may be gone, or only
+cut off for a while (a silent bus, a stalled process): the master cannot tell at once. With
+``stop`` and a heartbeat to judge by (``verdict_cycles``, its consumer time), it sends Quick
+stop and waits: the heartbeat consumer ends the run with node_lost if the node is gone, and
+a drive that answers again ends it with drive_fault (it reports its state: FAULT once its
+own watchdog tripped). Without one (lockstep) the run ends at once, node_lost.
 """
 
 from __future__ import annotations
@@ -14,8 +21,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from hil.errors import StopRun
-from hil.nodes.cia402 import (DISABLE_VOLTAGE, State, next_controlword_towards_operation_enabled,
-                              state_from_statusword)
+from hil.nodes.cia402 import (DISABLE_VOLTAGE, QUICK_STOP, State,
+                              next_controlword_towards_operation_enabled, state_from_statusword)
 
 OUTCOMES = ("completed", "drive_fault", "node_lost", "interrupted", "failed")
 # the exit code of a run with each outcome (2 stays a configuration error, nothing run)
@@ -28,9 +35,11 @@ class Supervisor:
     to send with no force (bringing the drive back), or raises ``StopRun``."""
 
     def __init__(self, on_fault: str, watchdog_cycles: int, period_s: float,
-                 event: Callable[[str, str], None], last_emcy: Callable[[], str] = lambda: ""):
+                 event: Callable[[str, str], None], last_emcy: Callable[[], str] = lambda: "",
+                 verdict_cycles: int = 0):
         self.on_fault = on_fault
         self.watchdog_cycles = watchdog_cycles
+        self.verdict_cycles = verdict_cycles  # stop: how long a silent drive may answer again
         self.period_s = period_s
         self._event = event
         self._last_emcy = last_emcy
@@ -51,17 +60,31 @@ class Supervisor:
 
     def cycle(self, k: int, got_drive: bool, statusword: int) -> int | None:
         self.resumed = False
+        was_silent = self.silent >= self.watchdog_cycles
         self.silent = 0 if got_drive else self.silent + 1
+        stop = self.on_fault == "stop"
         if self.silent == self.watchdog_cycles:
             reason = (f"the drive sent no valid TPDO for {self.silent} cycles from t = "
                       f"{(k - self.silent + 1) * self.period_s:.3f} s (master.watchdog_cycles)")
             self._event("master_watchdog", reason)
-            if self.on_fault == "stop":
+            if stop and not self.verdict_cycles:
                 raise StopRun("node_lost", reason)
             self.first_fault = self.first_fault or reason
             self.drive_faults += 1
         state = self._state_of(statusword)
         silent = self.silent >= self.watchdog_cycles
+        if stop and was_silent and not silent:  # it was there: it says what became of it
+            emcy = self._last_emcy()
+            raise StopRun("drive_fault", f"{self.first_fault}; it answered again at t = "
+                          f"{k * self.period_s:.3f} s: {state.name}"
+                          + (f" ({emcy})" if emcy else ""))
+        if stop and silent:  # Quick stop, until the heartbeat consumer or the drive tells
+            if self.silent >= self.watchdog_cycles + self.verdict_cycles:
+                raise StopRun("node_lost", f"{self.first_fault}, nor in the "
+                              f"{self.verdict_cycles * self.period_s * 1e3:.0f} ms after")
+            self.down = True
+            self.downtime_cycles += 1
+            return QUICK_STOP
         if state is State.OPERATION_ENABLED and not silent:
             if self.down:
                 self.down = False
