@@ -88,8 +88,8 @@ class DriveParams:
     on the 4.94 kg trolley and payload, far above what the 1 m move needs (~25 N), so it
     only clips the start-up transient (sigma(0) = -2 asks for ~2.6 kN, docs/paper.md).
     The master writes it to the drive as its max torque 0x6072, in per mille of the rated
-    force 0x6076. delay_cycles (MIL only): the command computed at sample k acts from sample
-    k + delay_cycles on (1 = a CiA 402 drive applying the target at the next SYNC).
+    force 0x6076. delay_cycles: the command computed at sample k acts from sample
+    k + delay_cycles on (1 = a CiA 402 drive applying the target at the next SYNC; HIL: >= 1).
     The resolutions of position, angle and force are those of the objects the frames carry,
     defined in the network file's object dictionaries (``hil.canopen.od``).
     """
@@ -155,6 +155,14 @@ class Scenario:
         if self.controller.period_s > self.run.duration_s:
             problems.append("controller.period_s must be <= run.duration_s")
         return problems + memory_problems(self)
+
+
+def hil_problems(scenario: Scenario) -> list[str]:
+    """What a scenario asks that only a MIL run can do (a HIL run refuses it, exit 2)."""
+    if scenario.drive.delay_cycles < 1:
+        return [f"drive.delay_cycles (={scenario.drive.delay_cycles}) must be >= 1 in a HIL "
+                "run: a drive applies a target at a SYNC after it came (0 is MIL only)"]
+    return []
 
 
 def _gib(n_bytes: float) -> str:

@@ -13,7 +13,9 @@ object dictionary holds. With the synchronous PDOs of the default network file, 
    is waiting: after a stall of the drive, only the last of the SYNCs waiting is answered.
 
 A command computed from the state at SYNC k therefore acts from SYNC k+1 on: one cycle of
-delay, as the MIL run models it. Time zero is the first SYNC at which the drive is enabled in
+delay, as the MIL run models it; ``drive.delay_cycles`` d > 1 holds each target d - 1 more
+SYNCs before it acts (as the MIL run does; d = 0 is MIL only, a drive cannot act before the
+command comes). Time zero is the first SYNC at which the drive is enabled in
 mode 10; before it the crane is at rest and no row is recorded. The scenario ends
 ``run.duration_s`` later: after that the plant stays frozen and SYNCs are still answered.
 In ``lockstep`` mode each SYNC slot advances the plant by the nominal period; in ``realtime``
@@ -37,16 +39,16 @@ from dataclasses import dataclass, field
 import can
 
 from hil.canopen.network import Network
-from hil.config.scenario import Scenario
+from hil.config.scenario import Scenario, hil_problems
 from hil.cycle import MonotonicClock
-from hil.errors import FrameError
+from hil.errors import ConfigError, FrameError
 from hil.nodes.cia402 import QUICK_STOP, Command, State, command_from_controlword
 from hil.nodes.devices import Devices
 from hil.nodes.servo import EMCY_COMMUNICATION
 from hil.nodes.sync import SyncGate
 from hil.nodes.watchdog import Watchdog
 from hil.plant.disturbance import DisturbanceSignal
-from hil.plant.effects import clip
+from hil.plant.effects import CommandDelay, clip
 from hil.plant.fmu import CranePlant
 from hil.rundir.schema import DRIVE
 
@@ -108,6 +110,9 @@ class DriveNode:
         self._pending = None      # (pdo, values) of a synchronous RPDO, acts at the next SYNC
         self._last_controlword: int | None = None
         self.applied = 0.0        # force in effect [N]
+        if problems := hil_problems(scenario):
+            raise ConfigError("scenario", problems)
+        self._delay = CommandDelay(d.delay_cycles - 1)  # the targets held after the first
         self.inputs = (0.0, 0.0, scenario.payload(0.0))
         self._next_own_tick = math.inf
         self.defer_answers = self.answer_due = False  # (_answer)
@@ -275,10 +280,11 @@ class DriveNode:
         if servo.force_enabled:
             res = self.devices.scaling.force_n_per_permille
             limit = servo.max_permille
-            pm = servo.target_permille
+            pm = self._delay.push(servo.target_permille)
             self.applied = clip(pm * res, limit * res)  # as the MIL run: clip(quantised)
         else:
             self.applied = self._reaction_force(x_dot)
+            self._delay.clear()  # enabled again: no target from before
         t = self.t
         self.inputs = (self.eta_x(t), self.eta_phi(t), self.sc.payload(t))
 

@@ -3,7 +3,8 @@
 - Encoders and frames carry integers: position in encoder increments, angle in measuring
   units, force in per mille of the rated force. ``quantise`` is the same round-to-nearest
   the frame codec applies, so a MIL run and a lockstep HIL run see identical numbers.
-- The drive applies a target at the SYNC after it arrived: ``CommandDelay``.
+- The drive applies a target at the SYNC after it arrived, or ``drive.delay_cycles`` SYNCs
+  later: ``CommandDelay``.
 - The drive clips the applied force to +-force_limit_n.
 """
 
@@ -33,3 +34,8 @@ class CommandDelay:
             return command
         self._queue.append(command)
         return self._queue.popleft()
+
+    def clear(self) -> None:
+        """Back to the start: 0 for the next ``cycles`` pushes."""
+        if self.cycles and any(self._queue):
+            self._queue = deque([0.0] * self.cycles)

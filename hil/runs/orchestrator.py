@@ -51,7 +51,7 @@ from hil.canopen.dbc import cycle_frames
 from hil.canopen.network import load_network
 from hil.config.faults import PROCESS_FAULTS, Babble, kind_name
 from hil.config.loader import dump_yaml, to_data
-from hil.config.scenario import Scenario
+from hil.config.scenario import Scenario, hil_problems
 from hil.errors import ConfigError, RecordingError, RunError
 from hil.plant.build import fmu_path
 from hil.recording.rrd import merge_recordings
@@ -254,6 +254,8 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     the run could not start."""
     if mode not in MODES:
         raise RunError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
+    if problems := hil_problems(scenario):
+        raise ConfigError("scenario", problems)
     signalled = [kind_name(f) for f in scenario.faults if isinstance(f, PROCESS_FAULTS)]
     if signalled and bus.interface == "virtual":  # its nodes are threads of this process
         raise ConfigError("faults", [f"process faults ({', '.join(sorted(set(signalled)))}) "
