@@ -188,6 +188,7 @@ FAULT_KINDS: dict[str, type] = {
     "corrupt": Corrupt, "silence": Silence, "babble": Babble, "kill": Kill, "pause": Pause,
 }
 FRAME_FAULTS = (Drop, Delay, Duplicate, Reorder, Corrupt, Silence)
+HOLDING_FAULTS = (Drop, Delay, Reorder, Corrupt, Silence)  # a frame comes late or never
 PROCESS_FAULTS = (Kill, Pause)
 
 

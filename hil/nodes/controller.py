@@ -35,7 +35,7 @@ from controller import make_law
 from hil.canopen.master import Master
 from hil.canopen.network import Network
 from hil.canopen.slave import NMT_PRE_OPERATIONAL
-from hil.config.faults import FRAME_FAULTS
+from hil.config.faults import HOLDING_FAULTS
 from hil.config.scenario import Scenario
 from hil.cycle import CycleTimer, MonotonicClock
 from hil.errors import FrameError, NodeError, StopRun
@@ -107,9 +107,9 @@ class ControllerNode:
         m = scenario.master
         self.rx_deadline = m.rx_deadline_fraction * self.period
         # lockstep time is virtual: a TPDO is late only because a stalled machine delays it,
-        # lost only because a frame fault of the scenario loses (or holds) it; only then does
-        # the controller give up on it before LOCKSTEP_LOST_S
-        lossy = any(isinstance(f, FRAME_FAULTS) for f in scenario.faults)
+        # lost only because a fault of the scenario loses or holds it (all frame faults but
+        # duplicate); only then does the controller give up on it before LOCKSTEP_LOST_S
+        lossy = any(isinstance(f, HOLDING_FAULTS) for f in scenario.faults)
         self.lockstep_rx_timeout = m.lockstep_rx_timeout_s if lossy else LOCKSTEP_LOST_S
         self.heard = 0.0  # when the last fresh TPDO came
         self.supervisor = Supervisor(m.on_fault, m.watchdog_cycles, self.period, self.event,
