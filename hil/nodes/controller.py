@@ -35,7 +35,7 @@ from controller import make_law
 from hil.canopen.master import Master
 from hil.canopen.network import Network
 from hil.canopen.slave import NMT_PRE_OPERATIONAL
-from hil.config.faults import HOLDING_FAULTS
+from hil.config.faults import FRAME_FAULTS, HOLDING_FAULTS
 from hil.config.scenario import Scenario
 from hil.cycle import CycleTimer, MonotonicClock
 from hil.errors import FrameError, NodeError, StopRun
@@ -111,6 +111,9 @@ class ControllerNode:
         # duplicate); only then does the controller give up on it before LOCKSTEP_LOST_S
         lossy = any(isinstance(f, HOLDING_FAULTS) for f in scenario.faults)
         self.lockstep_rx_timeout = m.lockstep_rx_timeout_s if lossy else LOCKSTEP_LOST_S
+        # ... and then (or with duplicates) a TPDO can come after its cycle: _drain
+        self.drains = mode == "lockstep" and any(isinstance(f, FRAME_FAULTS)
+                                                 for f in scenario.faults)
         self.heard = 0.0  # when the last fresh TPDO came
         self.supervisor = Supervisor(m.on_fault, m.watchdog_cycles, self.period, self.event,
                                      lambda: self.watch.last_emcy() if self.watch else "")
@@ -217,15 +220,22 @@ class ControllerNode:
             self._reject("unknown_id", f"0x{mid:03X}")
 
     def _drain(self) -> int:
-        """Lockstep, before a SYNC: what came after the last receive gave up. A TPDO then
-        is of an earlier SYNC (later than ``master.lockstep_rx_timeout_s``, or a duplicate):
-        dropped, so that it is not taken for the next SYNC's, and counted stale."""
+        """Lockstep with frame faults, before a SYNC: what came after the last receive gave
+        up. A TPDO then is of an earlier SYNC (later than ``master.lockstep_rx_timeout_s``, or
+        a duplicate): dropped, so that it is not taken for the next SYNC's, and counted stale.
+        (Without frame faults a TPDO waiting then can only be the drive's answer to a second
+        source's SYNC that came with the master's next counter: the answer to its slot.)"""
         stale = 0
-        ids = (self.link.tpdo_id, self.link.enc_id)
+        link = self.link
+        decode = {link.tpdo_id: link.tpdo_decode, link.enc_id: link.enc_decode}
         while (msg := self.bus.recv(0.0)) is not None:
-            if msg.arbitration_id in ids and not (msg.is_extended_id or msg.is_remote_frame
-                                                  or msg.is_error_frame):
-                stale += 1
+            if msg.arbitration_id in decode and not (msg.is_extended_id or msg.is_remote_frame
+                                                     or msg.is_error_frame):
+                try:
+                    decode[msg.arbitration_id](bytes(msg.data))
+                    stale += 1
+                except FrameError as exc:
+                    self._reject("malformed", str(exc))
             else:
                 self._other(msg)
         return stale
@@ -345,7 +355,7 @@ class ControllerNode:
                     break
                 if skipped:  # no sample at the ticks skipped either
                     law.hold(skipped)
-                late = 0 if realtime else self._drain()
+                late = self._drain() if self.drains else 0
                 t_sync = send(0x080, link.sync_data(self.tick))
                 got_pos, got_ang, stale = receive(deadline, link.counter(self.tick))
                 stale += late

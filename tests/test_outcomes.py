@@ -1,0 +1,222 @@
+"""End to end: what a HIL run does when things go wrong. Each test runs the trigger of a bug
+report through ``crane-hil run`` and asserts the fixed behaviour, in lockstep over the
+private-namespace UDP bus: lockstep is deterministic, so a run with faults that must change
+nothing equals the clean run of the same scenario. What is about time runs in real time:
+tests/test_outcomes_realtime.py. Unit-level tests of the same rules: tests/test_drive.py,
+test_sync.py, test_faults*.py, test_estimator.py.
+"""
+
+import json
+import subprocess
+import sys
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hil.bus.canlog import read_log
+from hil.bus.codec import FrameCodec
+from hil.rundir.files import read_node, read_signals
+from test_hil import ROOT, no_leaks, udp_usable  # noqa: F401 (no_leaks: autouse)
+
+pytestmark = pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2 for the "
+                                "private network namespace of the UDP bus")
+
+CODEC = FrameCodec.from_dbc()
+SHORT = "name: e2e\nrun: {duration_s: 2.0, settle_time_s: 1.0}\n"
+OP_ENABLED = 0x27  # statusword & 0x6F
+
+
+@dataclass
+class Run:
+    code: int
+    summary: dict
+    out: Path
+    stderr: str
+
+    def table(self, node: str):
+        return read_node(self.out, node).table
+
+    def events(self, node: str, kind: str | None = None) -> list[dict]:
+        return [e for e in read_node(self.out, node).events if kind in (None, e["kind"])]
+
+    @property
+    def signals(self):
+        return read_signals(self.out / "signals.csv")
+
+    @property
+    def faults(self) -> dict:
+        return self.summary["faults"]
+
+    def frames(self, can_id: int, extended=False, remote=False, dlc=None, data=None,
+               heard=False) -> int:
+        """Frames of that kind in the run's CAN log; ``heard``: only those before the
+        master's last RPDO (both nodes still listened: a window may outlast a fast run)."""
+        log = list(read_log(self.out / "frames.blf"))
+        end = max(f.timestamp for f in log if f.arbitration_id == 0x201 and f.dlc == 4
+                  and not f.is_extended_id) if heard else 1e300
+        return sum(1 for f in log if f.arbitration_id == can_id and f.timestamp < end
+                   and f.is_extended_id == extended and f.is_remote_frame == remote
+                   and (dlc is None or f.dlc == dlc) and (data is None or f.data == data))
+
+    def rejected(self, node: str, kind: str) -> int:
+        return self.faults["rejected_frames"][node].get(kind, 0)
+
+
+def crane_hil_run(directory: Path, name: str, *faults: str, scenario: str = SHORT,
+                  mode: str = "lockstep") -> Run:
+    """``crane-hil run`` of ``scenario`` with one ``--fault`` per fault, no recording."""
+    cfg = directory / f"{name}.yaml"
+    cfg.write_text(scenario)
+    out = directory / name
+    args = [a for f in faults for a in ("--fault", f)]
+    proc = subprocess.run([sys.executable, "-m", "hil.cli", "run", str(cfg), "--out", str(out),
+                           "--bus", "udp_multicast", "--mode", mode, "--no-recording", *args],
+                          cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert (out / "summary.json").exists(), proc.stderr[-3000:]
+    return Run(proc.returncode, json.loads((out / "summary.json").read_text()), out,
+               proc.stderr)
+
+
+@pytest.fixture(scope="module")
+def clean(tmp_path_factory) -> Run:
+    """The clean lockstep run of SHORT, which the runs with faults are compared with."""
+    run = crane_hil_run(tmp_path_factory.mktemp("clean"), "clean")
+    assert run.code == 0 and run.summary["run"]["outcome"] == "completed", run.stderr[-2000:]
+    return run
+
+
+def data(message: str, **values) -> str:
+    """A frame's payload as a --fault value (bytes joined by +)."""
+    return "+".join(hex(b) for b in CODEC.message(message).encode_values(values))
+
+
+def assert_same_signals(run: Run, clean: Run) -> None:
+    a, b = run.signals, clean.signals
+    assert a.array.shape == b.array.shape
+    for column in a.columns:
+        assert np.array_equal(a[column], b[column], equal_nan=True), column
+    assert run.summary["control"] == clean.summary["control"]
+
+
+def test_malformed_remote_and_extended_frames_are_rejected_never_used(tmp_path, clean):
+    """A 2-byte frame on 0x181 used to kill the controller; remote and extended-ID frames must
+    not pass for a TPDO (an extended 0x181 says x = 5 m) or an RPDO (an extended 0x201 says
+    Disable voltage)."""
+    forged_x = data("DRIVE_TPDO1", statusword=0x0237, position_actual_value=5.0,
+                    torque_actual_value=0.0)
+    disable = data("DRIVE_RPDO1", controlword=0x0000, target_torque=0.0)
+    window = "rate_hz=100,end_s=1.0"
+    run = crane_hil_run(tmp_path, "bad", f"babble:id=0x181,dlc=2,data=0x37+0x02,{window}",
+                        f"babble:id=0x181,remote=true,dlc=8,{window}",
+                        f"babble:id=0x181,extended=true,dlc=8,data={forged_x},{window}",
+                        f"babble:id=0x201,extended=true,dlc=4,data={disable},{window}")
+    assert CODEC.message("DRIVE_RPDO1").dlc == 4
+    assert run.code == 0 and run.summary["run"]["outcome"] == "completed", run.stderr[-2000:]
+    frames = {"short": dict(can_id=0x181, dlc=2), "remote": dict(can_id=0x181, remote=True),
+              "x": dict(can_id=0x181, extended=True), "off": dict(can_id=0x201, extended=True)}
+    sent = {k: run.frames(**f) for k, f in frames.items()}
+    heard = {k: run.frames(**f, heard=True) for k, f in frames.items()}
+    assert all(n >= 50 for n in heard.values()), heard
+    assert run.faults["injected"]["babbler"] == {"babble": sum(sent.values())}
+    # counted by kind at the node they were sent to (each node's bus drops its own IDs)
+    assert set(run.faults["rejected_frames"]["controller"]) == {"malformed", "remote",
+                                                                 "extended"}
+    assert set(run.faults["rejected_frames"]["drive"]) == {"extended"}
+    for frame, node, kind in (("short", "controller", "malformed"),
+                              ("remote", "controller", "remote"),
+                              ("x", "controller", "extended"), ("off", "drive", "extended")):
+        assert heard[frame] <= run.rejected(node, kind) <= sent[frame], frame
+    texts = [e["text"] for e in run.events("controller", "frame_rejected")]
+    assert "malformed: DRIVE_TPDO1: data is 2 bytes, expected 8" in texts
+    assert {"remote: 0x181", "extended: 0x181"} <= set(texts) and len(texts) == 30  # 10 a kind
+    assert [e["text"] for e in run.events("drive", "frame_rejected")][0] == "extended: 0x201"
+    # never used: the law never saw x = 5 m, the drive was never disabled, nothing changed
+    assert np.max(run.table("controller")["x_meas"]) < 1.0
+    drive = run.table("drive")
+    assert len(drive) == 2000 and np.all((drive["statusword"].astype(int) & 0x6F) == OP_ENABLED)
+    assert_same_signals(run, clean)
+
+
+def test_a_flood_of_unknown_and_malformed_frames_changes_nothing(tmp_path, clean):
+    """5 kHz of frames for 1.5 s: random bytes at an unknown ID, and frames of the wrong
+    length at the encoder's TPDO and the drive's RPDO."""
+    run = crane_hil_run(tmp_path, "flood", "babble:id=0x123,rate_hz=2500,end_s=1.5",
+                        "babble:id=0x182,rate_hz=1250,dlc=8,seed=1,end_s=1.5",
+                        "babble:id=0x201,rate_hz=1250,dlc=3,seed=2,end_s=1.5")
+    assert run.code == 0 and run.summary["run"]["outcome"] == "completed", run.stderr[-2000:]
+    c, f = run.summary["control"], clean.summary["control"]
+    print(f"rms error clean {f['rms_error_m'] * 1e3:.4f} mm, flood {c['rms_error_m'] * 1e3:.4f}"
+          f" mm; {run.faults['injected']['babbler']['babble']} frames babbled")
+    for key in ("rms_error_m", "max_abs_error_after_settle_m", "peak_command_n", "energy_j"):
+        assert c[key] == pytest.approx(f[key], rel=0.05), key
+    assert_same_signals(run, clean)  # lockstep: not only within 5 %, equal
+    frames = {"unknown": dict(can_id=0x123), "enc": dict(can_id=0x182, dlc=8),
+              "rpdo": dict(can_id=0x201, dlc=3)}
+    sent = {k: run.frames(**f) for k, f in frames.items()}
+    heard = {k: run.frames(**f, heard=True) for k, f in frames.items()}
+    assert sum(sent.values()) == run.faults["injected"]["babbler"]["babble"] >= 5000
+    assert set(run.faults["rejected_frames"]["controller"]) == {"unknown_id", "malformed"}
+    assert set(run.faults["rejected_frames"]["drive"]) == {"unknown_id", "malformed"}
+    for frame, node, kind in (("unknown", "controller", "unknown_id"),
+                              ("unknown", "drive", "unknown_id"),
+                              ("enc", "controller", "malformed"),
+                              ("rpdo", "drive", "malformed")):
+        assert heard[frame] <= run.rejected(node, kind) <= sent[frame], (frame, node)
+
+
+def test_duplicated_and_second_source_syncs_never_step_the_plant(tmp_path, clean):
+    """Every SYNC twice, and a second source's SYNCs without a counter and with one out of
+    1..240: the drive counts them and steps each slot once; the signals are not shifted."""
+    run = crane_hil_run(tmp_path, "syncs", "duplicate:ids=0x80",
+                        "babble:id=0x080,dlc=0,rate_hz=200,end_s=1.0",
+                        "babble:id=0x080,dlc=1,data=0xf5,rate_hz=200,end_s=1.0")
+    assert run.code == 0 and run.summary["run"]["outcome"] == "completed", run.stderr[-2000:]
+    assert_same_signals(run, clean)
+    faults = run.faults
+    duplicates = faults["injected"]["drive"]["duplicate"]
+    plain, wrong = run.frames(0x080, dlc=0), run.frames(0x080, data=b"\xf5")
+    heard = run.frames(0x080, dlc=0, heard=True), run.frames(0x080, data=b"\xf5", heard=True)
+    assert duplicates > 2000 and min(heard) >= 100
+    assert faults["injected"]["babbler"]["babble"] == plain + wrong
+    kinds = [e["kind"] for e in run.events("drive") if e["kind"].startswith("sync_")]
+    # the babbled SYNCs are duplicated too: every copy is refused
+    assert 2 * heard[0] <= kinds.count("sync_other_source") <= 2 * plain
+    assert 2 * heard[1] <= kinds.count("sync_invalid") <= 2 * wrong
+    masters = duplicates - (kinds.count("sync_other_source") + kinds.count("sync_invalid")) // 2
+    # (the last duplicate of the master's SYNCs may come after the drive has stopped)
+    assert masters - 1 <= kinds.count("sync_repeated") <= masters
+    assert faults["rejected_syncs"] == len(kinds) and faults["lost_syncs"] == 0
+    assert np.array_equal(run.table("drive")["seq"], np.arange(2000))
+
+
+def test_a_second_masters_syncs_with_a_counter_of_their_own_never_step_the_plant(tmp_path,
+                                                                                 clean):
+    """A second master's SYNCs carry a counter that is now behind the master's (an old SYNC:
+    counter - 1, - 2, ...), now ahead: behind ones are refused, and one ahead used to be
+    taken for lost slots (the plant jumped) and then to lock the master's SYNCs out."""
+    run = crane_hil_run(tmp_path, "second", "babble:id=0x080,dlc=1,data=0x05,rate_hz=200,"
+                                            "end_s=1.0")
+    assert run.code == 0 and run.summary["run"]["outcome"] == "completed", run.stderr[-2000:]
+    faults = run.faults
+    sent, heard = (run.frames(0x080, data=b"\x05", heard=h) for h in (False, True))
+    assert faults["injected"]["babbler"]["babble"] >= sent - 2 * 9  # (the master's 5s: 8-9)
+    assert faults["lost_syncs"] == 0
+    assert np.array_equal(run.table("drive")["seq"], np.arange(2000))  # no slot stepped twice
+    texts = [e["text"] for e in run.events("drive") if e["kind"].startswith("sync_")]
+    assert any(t.startswith("SYNC counter 5 after 6:") for t in texts)  # counter - 1
+    assert any("before the RPDO of its slot" in t for t in texts)  # a jump ahead
+    # each of the second master's SYNCs is refused, or (when it comes with the master's next
+    # counter) the master's own SYNC after it is: one refusal each
+    babbled = faults["injected"]["babbler"]["babble"]
+    assert babbled - (sent - heard) <= faults["rejected_syncs"] <= babbled
+    c, f = run.summary["control"], clean.summary["control"]
+    misses = run.summary["timing"]["deadline_misses"]
+    print(f"rms error clean {f['rms_error_m'] * 1e3:.6f} mm, second master "
+          f"{c['rms_error_m'] * 1e3:.6f} mm; deadline misses {misses}")
+    # a SYNC of the second master that comes with the master's next counter before the RPDO
+    # of the slot takes the slot (as on a real bus): that slot keeps the force before (a
+    # deadline miss); nothing else changes
+    assert misses <= 2
+    assert c["rms_error_m"] == pytest.approx(f["rms_error_m"], rel=1e-4)
