@@ -20,8 +20,8 @@ from hil.bus.codec import FrameCodec
 from hil.rundir.files import read_node, read_signals
 from test_hil import ROOT, no_leaks, udp_usable  # noqa: F401 (no_leaks: autouse)
 
-pytestmark = pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2 for the "
-                                "private network namespace of the UDP bus")
+needs_udp = pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2 for the "
+                               "private network namespace of the UDP bus")
 
 CODEC = FrameCodec.from_dbc()
 SHORT = "name: e2e\nrun: {duration_s: 2.0, settle_time_s: 1.0}\n"
@@ -100,6 +100,7 @@ def assert_same_signals(run: Run, clean: Run) -> None:
     assert run.summary["control"] == clean.summary["control"]
 
 
+@needs_udp
 def test_malformed_remote_and_extended_frames_are_rejected_never_used(tmp_path, clean):
     """A 2-byte frame on 0x181 used to kill the controller; remote and extended-ID frames must
     not pass for a TPDO (an extended 0x181 says x = 5 m) or an RPDO (an extended 0x201 says
@@ -139,6 +140,7 @@ def test_malformed_remote_and_extended_frames_are_rejected_never_used(tmp_path, 
     assert_same_signals(run, clean)
 
 
+@needs_udp
 def test_a_flood_of_unknown_and_malformed_frames_changes_nothing(tmp_path, clean):
     """5 kHz of frames for 1.5 s: random bytes at an unknown ID, and frames of the wrong
     length at the encoder's TPDO and the drive's RPDO."""
@@ -166,6 +168,7 @@ def test_a_flood_of_unknown_and_malformed_frames_changes_nothing(tmp_path, clean
         assert heard[frame] <= run.rejected(node, kind) <= sent[frame], (frame, node)
 
 
+@needs_udp
 def test_duplicated_and_second_source_syncs_never_step_the_plant(tmp_path, clean):
     """Every SYNC twice, and a second source's SYNCs without a counter and with one out of
     1..240: the drive counts them and steps each slot once; the signals are not shifted."""
@@ -191,6 +194,7 @@ def test_duplicated_and_second_source_syncs_never_step_the_plant(tmp_path, clean
     assert np.array_equal(run.table("drive")["seq"], np.arange(2000))
 
 
+@needs_udp
 def test_a_second_masters_syncs_with_a_counter_of_their_own_never_step_the_plant(tmp_path,
                                                                                  clean):
     """A second master's SYNCs carry a counter that is now behind the master's (an old SYNC:
@@ -220,3 +224,152 @@ def test_a_second_masters_syncs_with_a_counter_of_their_own_never_step_the_plant
     # deadline miss); nothing else changes
     assert misses <= 2
     assert c["rms_error_m"] == pytest.approx(f["rms_error_m"], rel=1e-4)
+
+
+LOSSY = SHORT + "master: {lockstep_rx_timeout_s: 0.05}\n"  # a lost TPDO costs 50 ms of wall
+
+
+def drops(run: Run, node: str) -> dict[int, int]:
+    """Frames the node's bus dropped, by CAN ID (one event each)."""
+    out: dict[int, int] = {}
+    for e in run.events(node, "fault_drop"):
+        can_id = int(e["text"].split()[0], 16)
+        out[can_id] = out.get(can_id, 0) + 1
+    return out
+
+
+@needs_udp
+def test_one_percent_loss_completes_and_both_sides_count_it(tmp_path, clean):
+    run = crane_hil_run(tmp_path, "loss", "drop:probability=0.01,end_s=1.5", scenario=LOSSY)
+    assert run.code == 0 and run.summary["run"]["outcome"] == "completed", run.stderr[-2000:]
+    faults, timing = run.faults, run.summary["timing"]
+    at_ctrl, at_drive = drops(run, "controller"), drops(run, "drive")
+    assert faults["injected"]["controller"] == {"drop": sum(at_ctrl.values())}
+    assert faults["injected"]["drive"] == {"drop": sum(at_drive.values())}
+    tpdos = at_ctrl.get(0x181, 0) + at_ctrl.get(0x182, 0)
+    syncs, rpdos = at_drive.get(0x080, 0), at_drive.get(0x201, 0)
+    held = len(run.events("drive", "sync_held"))
+    print(f"dropped: {tpdos} TPDOs at the controller, {syncs} SYNCs and {rpdos} RPDOs at the "
+          f"drive; missing TPDOs {timing['missing_tpdos']}, lost SYNC slots "
+          f"{faults['lost_syncs']} ({held} SYNCs held for the next), deadline misses "
+          f"{timing['deadline_misses']}, stale TPDOs {timing['stale_frames']}")
+    assert tpdos >= 10 and syncs >= 5 and rpdos >= 5
+    # the drive: a lost SYNC is a lost slot, a lost RPDO a deadline miss (unless the next
+    # SYNC was lost too); the controller: a lost TPDO is missing, and so are both TPDOs of a
+    # SYNC lost or held (a SYNC after a lost one waits for the next); a machine stall may
+    # add a few
+    assert syncs <= faults["lost_syncs"] <= syncs + faults["rejected_syncs"]
+    assert rpdos - syncs <= timing["deadline_misses"] <= rpdos
+    expected = tpdos + 2 * (syncs + held)
+    assert expected <= timing["missing_tpdos"] <= expected + 10
+    c, f = run.summary["control"], clean.summary["control"]
+    print(f"rms error clean {f['rms_error_m'] * 1e3:.4f} mm, 1 % loss "
+          f"{c['rms_error_m'] * 1e3:.4f} mm; max error after settle "
+          f"{f['max_abs_error_after_settle_m'] * 1e3:.3f} / "
+          f"{c['max_abs_error_after_settle_m'] * 1e3:.3f} mm")
+    assert c["all_finite"] and not c["diverged"]
+    assert c["rms_error_m"] <= 1.2 * f["rms_error_m"]
+    assert c["max_abs_error_after_settle_m"] <= 2 * f["max_abs_error_after_settle_m"] + 1e-3
+
+
+def peak_after_start(run: Run, column: str, t_s: float = 0.1) -> float:
+    """max |column| of the controller's rows from t_s on (the start-up transient left out:
+    sigma(0) = -2 asks for 2.6 kN)."""
+    table = run.table("controller")
+    return float(np.nanmax(np.abs(table[column][table["t"] >= t_s])))
+
+
+@needs_udp
+def test_missing_tpdos_do_not_make_the_law_differentiate_a_jump(tmp_path, clean):
+    """Bursts of lost drive TPDOs: the law used to take the held position as a new sample
+    (a velocity of 0, then of several samples in one period) and spike."""
+    run = crane_hil_run(tmp_path, "holes", "drop:ids=0x181,probability=0.01,burst=4,end_s=1.5",
+                        scenario=LOSSY)
+    assert run.code == 0 and run.summary["run"]["outcome"] == "completed", run.stderr[-2000:]
+    lost = drops(run, "controller").get(0x181, 0)
+    missing = run.summary["timing"]["missing_tpdos"]
+    assert lost >= 20 and lost <= missing <= lost + 4
+    c, f = run.summary["control"], clean.summary["control"]
+    peaks = {name: (peak_after_start(clean, column), peak_after_start(run, column))
+             for name, column in (("command [N]", "force_cmd"), ("sigma_dot [1/s]", "sigma_dot"),
+                                  ("x_dot estimate [m/s]", "x_dot_est"))}
+    print(f"{lost} drive TPDOs lost; peak command {f['peak_command_n']:.0f} N clean, "
+          f"{c['peak_command_n']:.0f} N with them; after 0.1 s (clean, lost): "
+          + ", ".join(f"{k} {a:.4g} / {b:.4g}" for k, (a, b) in peaks.items()))
+    # the estimates see no jump (before the fix: 605 1/s and 3.5 m/s, a peak of 4.3 kN); the
+    # command corrects what the trolley did in the gap, it does not spike
+    assert c["peak_command_n"] <= 1.05 * f["peak_command_n"]
+    assert peaks["sigma_dot [1/s]"][1] <= 1.5 * peaks["sigma_dot [1/s]"][0]
+    assert peaks["x_dot estimate [m/s]"][1] <= 1.5 * peaks["x_dot estimate [m/s]"][0]
+    assert peaks["command [N]"][1] <= 3 * peaks["command [N]"][0]
+    assert c["rms_error_m"] == pytest.approx(f["rms_error_m"], rel=0.02)
+
+
+# -- the summary of a run that went wrong: hand-made run directories ------------------------
+
+def summarise(directory: Path, **columns: np.ndarray) -> dict:
+    """hil_summary of a 1 s run of 1000 cycles at rest, on its reference, every other value 0,
+    but the ``columns`` given (drive: x, ...; controller: force_cmd, ...)."""
+    from hil.config.scenario import RunParams, Scenario
+    from hil.rundir.files import write_node
+    from hil.rundir.schema import CONTROLLER, DRIVE, Table
+    from hil.rundir.summary import hil_summary
+
+    n = 1000
+    for node, schema in (("drive", DRIVE), ("controller", CONTROLLER)):
+        table = Table(schema, np.zeros((n, len(schema.columns))))
+        table["seq"][:] = np.arange(n)
+        table["t"][:] = table["wall"][:] = np.arange(n) * 1e-3
+        for name, values in columns.items():
+            if name in schema.columns and (node == "drive") == (name in ("x", "phi")):
+                table[name][:] = values
+        counters = {"outcome": "completed", "final": True} if node == "controller" else {}
+        write_node(directory, node, table, [], counters)
+    return hil_summary(directory, Scenario(run=RunParams(duration_s=1.0, settle_time_s=0.5)),
+                       mode="lockstep", bus="test", wall_s=1.0, failures=[])[1]
+
+
+def test_a_value_that_is_nan_or_a_loop_that_diverged_fails_the_run(tmp_path):
+    # (data that end before run.settle_time_s: tests/test_stream.py)
+    ok = summarise(tmp_path / "ok")
+    assert ok["run"]["outcome"] == "completed" and ok["control"]["all_finite"]
+    x = np.zeros(1000)
+    x[500] = np.nan  # one row of the drive's table
+    s = summarise(tmp_path / "nan", x=x)
+    assert s["control"]["all_finite"] is False
+    assert (s["run"]["outcome"], s["run"]["reason"]) == ("failed",
+                                                         "a value became NaN or infinite")
+    command = np.zeros(1000)
+    command[-1] = np.inf
+    assert summarise(tmp_path / "inf", force_cmd=command)["control"]["all_finite"] is False
+    x = np.linspace(0.0, 12.0, 1000)  # 12 m away from the reference
+    s = summarise(tmp_path / "away", x=x)
+    assert s["control"]["diverged"] is True and s["control"]["all_finite"] is True
+    assert s["run"]["outcome"] == "failed" and "diverged" in s["run"]["reason"]
+    phi = np.full(1000, 1.7)  # the rope past horizontal
+    assert summarise(tmp_path / "over", phi=phi)["control"]["diverged"] is True
+
+
+# -- drive.delay_cycles in a HIL run -------------------------------------------------------
+
+def test_lockstep_hil_with_a_delay_of_two_cycles_equals_mil_with_it(tmp_path, crane_fmu):
+    from hil.bus.transport import resolve_bus
+    from hil.config.scenario import RunParams, Scenario
+    from hil.errors import ConfigError
+    from hil.runs.mil import run_mil
+    from hil.runs.orchestrator import run_hil
+
+    sc = Scenario(name="delay", run=RunParams(duration_s=1.0, settle_time_s=0.5))
+
+    def delayed(cycles):
+        return replace(sc, drive=replace(sc.drive, delay_cycles=cycles))
+
+    hil = run_hil(delayed(2), resolve_bus("virtual"), "lockstep", tmp_path / "two",
+                  record=False)
+    assert hil.outcome == "completed"
+    two, one, none = (run_mil(delayed(d), crane_fmu).signals for d in (2, 1, 0))
+    for column in hil.signals.columns:
+        assert np.array_equal(hil.signals[column], two[column]), column
+    assert not np.array_equal(two["x"], one["x"]) and not np.array_equal(two["x"], none["x"])
+    with pytest.raises(ConfigError, match=r"drive.delay_cycles \(=0\) must be >= 1 in a HIL"):
+        run_hil(delayed(0), resolve_bus("virtual"), "lockstep", tmp_path / "none")
