@@ -256,7 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
         node.add_argument("--network", help="CANopen network file (default: the scenario's network, configs/canopen/crane.yaml)")
         if name == "drive":
             node.add_argument("--keep-running", action="store_true",
-                              help="do not exit when the master disables the drive")
+                              help="do not exit when the master stops the drive (Quick stop, then "
+                                   "Disable voltage)")
         else:
             node.add_argument("--controller", choices=("afsmc", "smc"))
         node.set_defaults(func=func)

@@ -240,6 +240,22 @@ def test_quick_stop_and_disable_end_the_run(make_drive):
     assert node.ended and node._finished()
 
 
+def test_a_disable_voltage_that_re_arms_a_fault_reset_does_not_end_the_run(make_drive):
+    """A master recovering the drive (master.on_fault: recover) sends Disable voltage between
+    two Fault resets; only its stop sequence (Quick stop, then Disable voltage) ends the run."""
+    node, bus, clock = make_drive(watchdog_cycles=3)
+    configure(node, bus, clock)
+    c = enable(node, bus, clock)
+    for k in range(3):  # no RPDO: the watchdog trips
+        tick(node, bus, clock, c + k)
+    assert node.servo.sm.state is State.FAULT
+    for k, cw in enumerate((FAULT_RESET, DISABLE_VOLTAGE, SHUTDOWN, ENABLE_OPERATION)):
+        put(node, bus, clock, rpdo(cw, 0))
+        tick(node, bus, clock, c + 3 + k)
+        assert not node.ended, hex(cw)
+    assert node.servo.sm.state is State.OPERATION_ENABLED
+
+
 def test_sdo_abort_codes(make_drive):
     node, bus, clock = make_drive()
     cases = [(sdo_upload(DRIVE_ID, 0x2100, 0), 0x06020000),           # no such object

@@ -169,11 +169,12 @@ class DriveNode:
         servo = self.servo
         for var, value in zip(pdo.variables, values):
             if var.index == 0x6040:
-                new = value != self._last_controlword
-                self._last_controlword = value
+                last, self._last_controlword = self._last_controlword, value
                 servo.controlword(value)
-                # the stop sequence of a master ends with Disable voltage: the run is over
-                if (self.exit_on_disable and self.started and new
+                # a master's stop sequence ends with Disable voltage after Quick stop: the run
+                # is over (not so after a Fault reset, when a master re-arms its edge)
+                if (self.exit_on_disable and self.started and last is not None
+                        and command_from_controlword(last) is Command.QUICK_STOP
                         and command_from_controlword(value) is Command.DISABLE_VOLTAGE):
                     self.ended = True
             elif var.index == 0x6071:
