@@ -84,11 +84,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from hil.bus.transport import resolve_bus
     from hil.rundir.prepare import prepare_run_dir
     from hil.rundir.summary import summary_table
-    from hil.runs.orchestrator import check_bus_load, run_hil
+    from hil.runs.orchestrator import check_run, run_hil
 
     scenario = _load_scenario(args)
     bus = resolve_bus(args.bus)
-    check_bus_load(scenario, bus)  # a bitrate too low is refused before --out is touched
+    check_run(scenario, bus)  # refused before --out is touched: a bitrate too low, ...
     prepare_run_dir(args.out)
     print(f"bus: {bus.name}" + (" (in a private network namespace)" if bus.private_netns else "")
           + f", mode: {args.mode}", file=sys.stderr)
@@ -257,7 +257,8 @@ def build_parser() -> argparse.ArgumentParser:
         node.add_argument("--network", help="CANopen network file (default: the scenario's network, configs/canopen/crane.yaml)")
         if name == "drive":
             node.add_argument("--keep-running", action="store_true",
-                              help="do not exit when the master disables the drive")
+                              help="do not exit when the master stops the drive (Quick stop, then "
+                                   "Disable voltage)")
         else:
             node.add_argument("--controller", choices=("afsmc", "smc"))
         node.set_defaults(func=func)
@@ -281,8 +282,9 @@ def build_parser() -> argparse.ArgumentParser:
                                            "orchestrator starts it)")
     babble.add_argument("--bus", help=bus_help)
     babble.add_argument("--spec", required=True, help="the babble fault, as JSON")
-    babble.add_argument("--t0", type=float, required=True,
-                        help="the run's time zero on the monotonic clock")
+    babble.add_argument("--t0", type=float,
+                        help="the run's time zero on the monotonic clock (default: read from "
+                             "the first line of stdin, after it is ready)")
     babble.set_defaults(func=_cmd_babble)
 
     log = sub.add_parser("log", help="log every frame on a bus to a BLF file until SIGINT")

@@ -9,15 +9,20 @@ object dictionary holds. With the synchronous PDOs of the default network file, 
 2. act on the RPDO received since SYNC k-1 (controlword, target force: a synchronous RPDO
    acts at the next SYNC), and put into effect, until SYNC k+1, the target clipped to the
    max torque 0x6072, if the drive is OPERATION ENABLED in cyclic synchronous torque;
-3. send the TPDOs with the state at SYNC k (statusword after step 2).
+3. send the TPDOs with the state at SYNC k (statusword after step 2), once no other frame
+   is waiting: after a stall of the drive, only the last of the SYNCs waiting is answered.
 
 A command computed from the state at SYNC k therefore acts from SYNC k+1 on: one cycle of
-delay, as the MIL run models it. Time zero is the first SYNC at which the drive is enabled in
+delay, as the MIL run models it; ``drive.delay_cycles`` d > 1 holds each target d - 1 more
+SYNCs before it acts (as the MIL run does; d = 0 is MIL only, a drive cannot act before the
+command comes). Time zero is the first SYNC at which the drive is enabled in
 mode 10; before it the crane is at rest and no row is recorded. The scenario ends
 ``run.duration_s`` later: after that the plant stays frozen and SYNCs are still answered.
 In ``lockstep`` mode each SYNC slot advances the plant by the nominal period; in ``realtime``
 mode by the wall time since the previous SYNC, so a late SYNC hurts the loop as on hardware.
-A SYNC counter (CiA 301, 1..0x1019) counts lost SYNC slots and rejects repeated SYNCs.
+A SYNC counter (CiA 301, 1..0x1019) counts lost SYNC slots; a repeated or old SYNC, or a
+second source's, steps nothing (``hil.nodes.sync``).
+
 The watchdog (no SYNC, or no RPDO in time, for N cycles, while enabled) starts the fault
 reaction and the drive sends an EMCY; if SYNCs have stopped, the drive runs the crane on its
 own timer to the end of the scenario, so the motion after the fault is still recorded.
@@ -33,16 +38,17 @@ from dataclasses import dataclass, field
 import can
 
 from hil.canopen.network import Network
-from hil.config.scenario import Scenario
+from hil.config.scenario import Scenario, hil_problems
 from hil.cycle import MonotonicClock
-from hil.errors import FrameError
+from hil.errors import ConfigError, FrameError
 from hil.nodes.cia402 import (QUICK_STOP, SWITCHED_ON_STATES, Command, State,
                               command_from_controlword)
 from hil.nodes.devices import Devices
 from hil.nodes.servo import EMCY_COMMUNICATION
+from hil.nodes.sync import SyncGate
 from hil.nodes.watchdog import Watchdog
 from hil.plant.disturbance import DisturbanceSignal
-from hil.plant.effects import clip
+from hil.plant.effects import CommandDelay, clip
 from hil.plant.fmu import CranePlant
 from hil.rundir.schema import DRIVE
 
@@ -97,14 +103,18 @@ class DriveNode:
         self.t = 0.0
         self.seq = -1
         self.started = self.ended = self.own_timer = self.over = False
-        self.last_counter: int | None = None
-        self.last_sync_wall = 0.0
+        self.sync = SyncGate(self.period, mode == "lockstep",
+                             lambda: self.servo.value(0x1019))  # which SYNCs step the crane
         self.rpdo_fresh = False   # an RPDO arrived since the last SYNC
         self._pending = None      # (pdo, values) of a synchronous RPDO: acts at the next SYNC
         self._last_controlword: int | None = None
         self.applied = 0.0        # force in effect [N]
+        if problems := hil_problems(scenario):
+            raise ConfigError("scenario", problems)
+        self._delay = CommandDelay(d.delay_cycles - 1)  # the targets held after the first
         self.inputs = (0.0, 0.0, scenario.payload(0.0))
         self._next_own_tick = math.inf
+        self.defer_answers = self.answer_due = False  # (_answer)
         self.devices = Devices(network, bus, self._send, self.event, self._transitions,
                                on_sync=self.on_sync, on_rpdo=self.on_rpdo)
         self.servo, self.encoder = self.devices.servo, self.devices.encoder
@@ -183,22 +193,28 @@ class DriveNode:
         if len(data) > 1:
             raise FrameError(f"SYNC with {len(data)} data bytes (0 or 1)")
         counter = data[0] if data else None
-        if self._out_of_order(counter, now):
+        prev_wall = self.sync.last_wall
+        verdict = self.sync.judge(counter, now, self.started and not self.over
+                                  and not self.own_timer, self.rpdo_fresh)
+        for kind, text in verdict.rejected:  # counted and recorded, never fatal
+            rep.rejected_syncs += 1
+            self.event(kind, text)
+        if verdict.held:
+            self.event("sync_held", verdict.held)
+        if not verdict.slots:
             return
         rep.syncs += 1
         if self.devices.dirty:
             self.devices.rebuild()
         if self.own_timer:  # the own timer steps the crane; a SYNC gets the state reported
-            self.last_counter, self.last_sync_wall = counter, now
             self._apply_pending()
             self._report_state(*self.plant.outputs()[:2], counter)
-            self.devices.send_tpdos()
+            self._answer()
             if self.servo.force_enabled:  # enabled again after a fault reset
                 self.own_timer = False
                 self.event("own_timer", "SYNC back and the drive enabled: the own timer stops")
             return
-        slots = self._slots(counter, now)
-        self.last_counter, prev_wall, self.last_sync_wall = counter, self.last_sync_wall, now
+        slots = verdict.slots
         on_time = True
         dt = 0.0
         if self.started and not self.over:
@@ -207,9 +223,9 @@ class DriveNode:
                 self.event("scenario_end", f"scenario over after {self.n_cycles} cycles: "
                                             "the crane stays where it is")
             else:
-                if slots > 1:
-                    rep.lost_syncs += slots - 1
-                    self.event("sync_lost", f"{slots - 1} SYNC slot(s) lost before "
+                if verdict.lost:
+                    rep.lost_syncs += verdict.lost
+                    self.event("sync_lost", f"{verdict.lost} SYNC slot(s) lost before "
                                              f"slot {self.seq + slots}")
                 self.seq += slots
                 dt = self.period * slots if self.mode == "lockstep" else now - prev_wall
@@ -227,33 +243,21 @@ class DriveNode:
         x, phi, x_dot, phi_dot = self.plant.outputs()
         self._put_into_effect(x_dot)
         self._report_state(x, phi, counter)
-        self.devices.send_tpdos()
+        self._answer()
         if self.started and not self.over and (dt > 0.0 or self.seq == 0):
             self._record(x, phi, x_dot, phi_dot, dt, on_time, now)
 
-    def _out_of_order(self, counter: int | None, now: float) -> bool:
-        """A SYNC that must not step the plant: the same counter again (a duplicate), a
-        counter behind the last one (an old SYNC, or a second master's), or, without a
-        counter in real time, a SYNC less than half a period after the last. Counted and
-        recorded, never fatal."""
-        rep = self.report
-        # after SYNC was lost (the own timer runs), the next SYNC's counter is the new
-        # reference, whatever it is: the master skipped the slots it could not send
-        if self.last_counter is not None and counter is not None and not self.own_timer:
-            overflow = self.servo.value(0x1019) or 256
-            ahead = (counter - self.last_counter) % overflow
-            if ahead == 0 or ahead > overflow // 2:
-                kind = "sync_repeated" if ahead == 0 else "sync_out_of_order"
-                rep.rejected_syncs += 1
-                self.event(kind, f"SYNC counter {counter} after {self.last_counter}: ignored")
-                return True
-        elif (counter is None and self.mode == "realtime" and self.started
-              and now - self.last_sync_wall < 0.5 * self.period):
-            rep.rejected_syncs += 1
-            self.event("sync_early", f"SYNC {(now - self.last_sync_wall) * 1e6:.0f} us after "
-                                      "the last (a second source?): ignored")
-            return True
-        return False
+    def _answer(self) -> None:
+        """The TPDOs of the SYNC just taken: at once, or, in ``run``, once no other frame is
+        waiting (real time). A SYNC already waiting behind this one means the master has given
+        up on its TPDOs (it sends the next SYNC only then): answering both would hand it TPDOs
+        of an old SYNC as fresh ones after a stall of the drive, so only the last one is
+        answered. In lockstep every SYNC taken is answered: the master waits for the answer,
+        which may be to a second source's SYNC that took the slot."""
+        if self.defer_answers:
+            self.answer_due = True
+        else:
+            self.devices.send_tpdos()
 
     def _apply_pending(self) -> None:
         """A synchronous RPDO acts at the SYNC after it came."""
@@ -261,18 +265,6 @@ class DriveNode:
             self._apply_rpdo(*self._pending)
             self._pending = None
         self.rpdo_fresh = False
-
-    def _slots(self, counter: int | None, now: float) -> int:
-        """SYNC slots since the last SYNC: from the counter (modulo 0x1019), else from the
-        wall time in real time (a SYNC without counter cannot tell a lost one otherwise)."""
-        if not self.started:
-            return 1
-        if counter is not None and self.last_counter is not None:
-            overflow = self.servo.value(0x1019) or 256
-            return (counter - self.last_counter) % overflow or overflow
-        if self.mode == "realtime":
-            return max(1, round((now - self.last_sync_wall) / self.period))
-        return 1
 
     def _report_state(self, x: float, phi: float, counter: int | None) -> None:
         scaling = self.devices.scaling
@@ -291,10 +283,11 @@ class DriveNode:
         if servo.force_enabled:
             res = self.devices.scaling.force_n_per_permille
             limit = servo.max_permille
-            pm = servo.target_permille
+            pm = self._delay.push(servo.target_permille)
             self.applied = clip(pm * res, limit * res)  # as the MIL run: clip(quantised)
         else:
             self.applied = self._reaction_force(x_dot)
+            self._delay.clear()  # enabled again: no target from before
         t = self.t
         self.inputs = (self.eta_x(t), self.eta_phi(t), self.sc.payload(t))
 
@@ -339,7 +332,7 @@ class DriveNode:
         if self.own_timer:
             due = self._next_own_tick
         elif self.started and not self.over:
-            due = self.last_sync_wall + self.watchdog.sync_timeout_s
+            due = self.sync.last_wall + self.watchdog.sync_timeout_s
         else:
             due = now + 0.1
         return max(0.0, min(due, heartbeat_due) - now)
@@ -353,15 +346,15 @@ class DriveNode:
             return
         if not self.started or self.over:
             return
-        # the watchdog is armed only while a force may be applied (as a CiA 402 drive's):
-        # the master's stop sequence disables the drive first. SYNC lost while not enabled
-        # (a master gone in its stop sequence) trips nothing but the crane runs on too.
-        if self.servo.force_enabled and self.watchdog.on_idle(now, self.last_sync_wall):
+        # armed only while a force may be applied (as a CiA 402 drive's communication
+        # watchdog): the master's stop sequence disables the drive first
+        if self.servo.force_enabled and self.watchdog.on_idle(now, self.sync.last_wall):
             self._trip()
-        if self.watchdog.tripped or now - self.last_sync_wall >= self.watchdog.sync_timeout_s:
+        if self.watchdog.tripped or now - self.sync.last_wall >= self.watchdog.sync_timeout_s:
             self.own_timer = True
+            self.sync.lost()
             self.event("own_timer", "SYNC lost: the drive runs the crane on its own timer")
-            self._next_own_tick = self.last_sync_wall + self.period
+            self._next_own_tick = self.sync.last_wall + self.period
             self.on_idle(now)
 
     def run(self, startup_timeout_s: float = 60.0) -> DriveReport:
@@ -374,21 +367,28 @@ class DriveNode:
         gc.collect()  # a full collection during the loop stalls it for 30-50 ms
         gc.freeze()
         gc.disable()
+        self.defer_answers = self.mode == "realtime"
         try:
             while not self._finished():
                 now = clock.now()
                 heartbeat_due = self.devices.poll(now)
-                msg = self.bus.recv(self._timeout(now, heartbeat_due))
+                msg = self.bus.recv(0.0 if self.answer_due else
+                                    self._timeout(now, heartbeat_due))
                 now = clock.now()
                 if msg is not None:
                     self.on_frame(msg, now)
                     self.bus.own_ids = self.devices.own_ids
+                elif self.answer_due:  # nothing else waiting: the last SYNC's TPDOs
+                    self.answer_due = False
+                    self.devices.send_tpdos()
                 elif self.started:
                     self.on_idle(now)
                 elif now - started_wall > startup_timeout_s:
                     self.event("timeout", f"no master started the drive in "
                                            f"{startup_timeout_s} s")
                     break
+            if self.answer_due:
+                self.devices.send_tpdos()
             if self.stop_event.is_set() and self.servo.sm.state is State.OPERATION_ENABLED:
                 self.servo.controlword(QUICK_STOP)  # stopped from outside: the drive stops
                 self.event("stop", "stopped by a signal: quick stop")
