@@ -7,6 +7,7 @@ config, 1 otherwise); ``--debug`` shows the traceback.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -80,9 +81,18 @@ def _cmd_mil(args: argparse.Namespace) -> int:
     return 0
 
 
+def _stop_signals(handler) -> None:
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, handler)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    # SIGTERM stops a run as Ctrl-C does (exit 130), also before the run handles both
+    # itself (hil.runs.children.Interrupts: the summary then says interrupted)
+    _stop_signals(signal.default_int_handler)
     from hil.bus.transport import resolve_bus
     from hil.rundir.prepare import prepare_run_dir
+    from hil.rundir.schema import RunDir
     from hil.rundir.summary import summary_table
     from hil.runs.orchestrator import run_hil
 
@@ -94,9 +104,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     result = run_hil(scenario, bus, args.mode, args.out,
                      progress=ProgressBar(f"{args.mode} {scenario.name}"),
                      record=not args.no_recording)
+    _stop_signals(signal.SIG_IGN)  # the outcome is written: a signal now would belie it
     print(summary_table(result.summary))
-    extra = "" if args.no_recording else ", recording.rrd"
-    print(f"wrote {result.out}/summary.json, signals.csv, frames.blf{extra}")
+    rd = RunDir(result.out)  # an interrupted run may not have got as far as some of them
+    wrote = [p.name for p in (rd.summary, rd.signals, rd.frames, rd.recording) if p.exists()]
+    print(f"wrote {result.out}/{', '.join(wrote)}")
     return _outcome_exit(result.summary["run"])
 
 

@@ -94,6 +94,10 @@ class RunError(CraneHilError):
     """A process of the bench failed during a run."""
 
 
+class StartInterrupted(CraneHilError):
+    """A stop (Ctrl-C, SIGTERM) came while a run was starting: nothing more is started."""
+
+
 class StopRun(CraneHilError):
     """The controller ends its cycles: ``outcome`` (``hil.nodes.supervisor.OUTCOMES``) and
     ``reason``; raised inside the node, turned into its report's outcome."""

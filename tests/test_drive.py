@@ -240,6 +240,23 @@ def test_quick_stop_and_disable_end_the_run(make_drive):
     assert node.ended and node._finished()
 
 
+def test_a_master_gone_after_its_quick_stop_leaves_the_drive_waiting_not_spinning(make_drive):
+    """The stop sequence cut short after Quick stop (the controller killed): no SYNC comes,
+    the watchdog is not armed (no force), so the drive waits for frames as before time zero.
+    A wait of 0 would spin its loop at SCHED_FIFO and starve its CPU."""
+    node, bus, clock = make_drive(mode="realtime")
+    configure(node, bus, clock)
+    c = enable(node, bus, clock)
+    put(node, bus, clock, rpdo(QUICK_STOP, 0))
+    tick(node, bus, clock, c)
+    assert state(bus) is State.QUICK_STOP_ACTIVE
+    clock.advance(1.0)
+    now = clock.now()
+    assert node._timeout(now, node.devices.poll(now)) >= 0.05
+    node.on_idle(now)
+    assert not node.watchdog.tripped and not node.own_timer and not node._finished()
+
+
 def test_sdo_abort_codes(make_drive):
     node, bus, clock = make_drive()
     cases = [(sdo_upload(DRIVE_ID, 0x2100, 0), 0x06020000),           # no such object

@@ -14,6 +14,9 @@ as 0x6072), the units read back, NMT start. Then everything runs on one tick gri
 3. stop, within one period of the last cycle: Quick stop, then Disable voltage (by RPDO, at
    SYNCs), then NMT pre-operational.
 
+A stop request (``stop_requested``: SIGTERM, Ctrl-C) ends the cycles before the next one and
+runs step 3; during the start-up, the drive is not enabled (outcome ``interrupted``).
+
 Heartbeats and EMCYs of the nodes are consumed all along: a node whose heartbeat is overdue
 ends the run with a ``NodeError``. The law itself is the pure ``controller`` package.
 """
@@ -205,6 +208,8 @@ class ControllerNode:
         controlword, state = DISABLE_VOLTAGE, None
         deadline = self.clock.now() + ENABLE_TIMEOUT_S
         while self.clock.now() < deadline:
+            if self.stop_requested.is_set():  # the drive is not enabled for a run not to be
+                raise StopRun("interrupted", "stopped by a signal before time zero")
             self.report.enable_cycles += 1
             if self._exchange(timer, realtime):
                 new = state_from_statusword(self.statusword)
@@ -240,6 +245,10 @@ class ControllerNode:
         (``hil.nodes.supervisor``). A drive that cannot be configured or enabled raises
         ``NodeError`` (outcome failed)."""
         rep = self.report
+        if self.stop_requested.is_set():  # before anything was sent: nothing to stop
+            rep.outcome, rep.reason = "interrupted", "stopped by a signal before the start-up"
+            self.event("end", f"interrupted: {rep.reason}")
+            return rep
         rep.outcome = "failed"
         link = self.configure()
         realtime = self.mode == "realtime"

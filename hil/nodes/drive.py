@@ -336,9 +336,10 @@ class DriveNode:
         """How long to wait for the next frame before there is work without one."""
         if self.own_timer:
             due = self._next_own_tick
-        elif self.started and not self.over:
-            due = self.last_sync_wall + self.watchdog.sync_timeout_s
-        else:
+        elif self.started and not self.over and (self.servo.force_enabled
+                                                 or self.watchdog.tripped):
+            due = self.last_sync_wall + self.watchdog.sync_timeout_s  # on_idle's check
+        else:  # not armed (e.g. a master gone after its Quick stop): never a timeout of 0
             due = now + 0.1
         return max(0.0, min(due, heartbeat_due) - now)
 

@@ -51,11 +51,12 @@ def read_signals(path: str | Path) -> Table:
     """A signals.csv back as a table (columns as its header names them)."""
     path = Path(path)
     try:
-        header = path.read_text().split("\n", 1)[0]
+        header, _, rows = path.read_text().partition("\n")
     except OSError as exc:
         raise RunDirError(f"{path}: cannot read: {exc.strerror}") from exc
     columns = tuple(c.strip() for c in header.split(","))
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    # no rows: a run stopped before time zero
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2) if rows.strip() else np.empty(0)
     return Table(Schema("signals", columns), data.reshape(-1, len(columns)))
 
 

@@ -148,8 +148,11 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
     controller said of itself (its final counters), what the drive counted, and what the
     orchestrator saw of the processes."""
     said = ctrl.get("outcome") if ctrl.get("final", True) else None
-    if interrupted:
-        return "interrupted", f"stopped by {interrupted} after {cycles * period:.3f} s"
+    # a signal after the controller had ended its run on its own changed nothing of it
+    if interrupted and said in (None, "", "interrupted"):
+        when = (f"after {cycles * period:.3f} s" if cycles
+                else "during the start-up, before time zero")
+        return "interrupted", f"stopped by {interrupted} {when}"
     if said and said != "completed":
         return said, ctrl.get("reason", "")
     killed = [f for f in failures if "was killed by" in f]

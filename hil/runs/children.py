@@ -24,7 +24,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from hil.errors import RunError
+from hil.errors import RunError, StartInterrupted
 from hil.rundir.schema import RunDir
 from hil.runs.processes import PARENT_ENV
 
@@ -58,13 +58,18 @@ class Child:
             self.lines.put(item)
         self.lines.put(None)
 
-    def wait_for(self, key: str, timeout_s: float) -> dict:
+    def wait_for(self, key: str, timeout_s: float,
+                 cancel: threading.Event | None = None) -> dict:
+        """The first line with ``key``; ``RunError`` if the process ends or says nothing
+        in time, ``StartInterrupted`` as soon as ``cancel`` is set."""
         deadline = time.monotonic() + timeout_s
         while (remaining := deadline - time.monotonic()) > 0:
+            if cancel is not None and cancel.is_set():
+                raise StartInterrupted(f"interrupted while waiting for the {self.name}")
             try:
-                item = self.lines.get(timeout=remaining)
+                item = self.lines.get(timeout=min(remaining, 0.05))
             except queue.Empty:
-                break
+                continue
             if item is None:
                 break
             if key in item:

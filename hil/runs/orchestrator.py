@@ -16,7 +16,8 @@ assembly wraps it); a babbling node runs as a process (a thread on the virtual b
 controller's time zero on; ``kill`` and ``pause`` signal a process at their time.
 
 Ctrl-C or SIGTERM stop the run in order: the controller first (its stop sequence), then the
-drive, the logger; every file is flushed and the summary says ``interrupted``.
+drive, the logger; every file is flushed and the summary says ``interrupted``. During the
+start-up nothing more is started, and the drive is not enabled.
 
 The run directory gets ``scenario.yaml`` and ``bus.yaml`` (exactly what ran), ``frames.blf``
 (every frame), the nodes' files (``drive.arrow``, ``controller.arrow``, streamed while they
@@ -49,7 +50,7 @@ from hil.canopen.network import load_network
 from hil.config.faults import Babble
 from hil.config.loader import dump_yaml, to_data
 from hil.config.scenario import Scenario
-from hil.errors import RecordingError, RunError
+from hil.errors import RecordingError, RunError, StartInterrupted
 from hil.plant.build import fmu_path
 from hil.recording.rrd import merge_recordings
 from hil.rundir.files import write_run
@@ -93,7 +94,12 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     rec_args = ["--recording-id", recording_id] if recording_id else ["--no-recording"]
     duration = scenario.run.duration_s
     with ExitStack() as stack:
-        prefix = stack.enter_context(PrivateNetns()).prefix if bus.private_netns else []
+        prefix = []
+        if bus.private_netns:
+            netns = stack.enter_context(PrivateNetns())
+            prefix = netns.prefix
+            for name in netns.deleted:
+                _note(f"deleted the network namespace {name}, left by a run that was killed")
         children: list[Child] = []
         faults: list[ProcessFaults] = []
         t0 = {"wall": None}  # the controller's time zero, when it says so
@@ -101,20 +107,21 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
         def run_time() -> float:
             return time.monotonic() - t0["wall"] if t0["wall"] is not None else -1.0
 
+        stopped = interrupts.requested  # a stop during the start-up starts nothing more
         try:
             logger = Child("logger", node_command(prefix, "log", "--bus", busf, "--out",
                                                   str(rd.frames)), out)
             children.append(logger)
-            logger.wait_for("ready", 30)
+            logger.wait_for("ready", 30, stopped)
             drive = Child("drive", node_command(prefix, "drive", scen, "--bus", busf, "--mode",
                                                 mode, "--out", str(out), *rec_args), out)
             children.append(drive)
-            _note(f"drive: {drive.wait_for('ready', 60).get('realtime')}")
+            _note(f"drive: {drive.wait_for('ready', 60, stopped).get('realtime')}")
             ctrl = Child("controller", node_command(prefix, "controller", scen, "--bus", busf,
                                                     "--mode", mode, "--out", str(out),
                                                     *rec_args), out)
             children.append(ctrl)
-            _note(f"controller: {ctrl.wait_for('ready', 60).get('realtime')}")
+            _note(f"controller: {ctrl.wait_for('ready', 60, stopped).get('realtime')}")
             interrupts.on_stop(lambda: ctrl.signal(signal.SIGTERM))
             for child in (drive, ctrl, logger):
                 pf = ProcessFaults(child.name, child.proc, scenario.faults, run_time)
@@ -148,6 +155,8 @@ def _run_processes(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                     failures.append(f"drive {exit_text(code)}: {drive.last_error()}")
             except subprocess.TimeoutExpired:
                 failures.append("drive did not finish: stopped")
+        except StartInterrupted:
+            pass  # what started is stopped below; the summary says interrupted
         finally:
             for pf in faults:
                 pf.stop()
@@ -231,9 +240,11 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             failures = runner(scenario, bus, mode, out, progress,
                               new_recording_id() if record else None, interrupts)
         wall = time.monotonic() - wall0
-        if record:
+        parts = [rd.node_recording(n) for n in NODES]
+        recorded = any(p.exists() and p.stat().st_size for p in parts)
+        if record and (recorded or not interrupts.signal_name):  # else stopped before any
             try:  # one recording of both sides; also repairs a file cut short by SIGKILL
-                merge_recordings([rd.node_recording(n) for n in NODES], rd.recording)
+                merge_recordings(parts, rd.recording)
             except RecordingError as exc:
                 failures.append(f"recording: cannot merge the nodes' recordings: {exc}")
         signals, summary = hil_summary(out, scenario, mode=mode, bus=bus.name, wall_s=wall,
