@@ -26,6 +26,7 @@ from hil.bus.transport import resolve_bus
 from hil.config.scenario import load_scenario
 from hil.nodes.cia402 import DISABLE_VOLTAGE, ENABLE_OPERATION, QUICK_STOP, State, \
     state_from_statusword
+from hil.recording.rrd import read_recording, rerun_cli, rerun_env
 from hil.rundir.files import read_node, read_signals, read_summary
 from hil.runs.orchestrator import run_hil
 from conftest import network_variant
@@ -36,7 +37,6 @@ UDP = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("ip"),
 # not about watchdogs: a stall of this loaded machine must not end the run before the signal
 SCENARIO = ("name: interrupt\nrun: {duration_s: 8.0, settle_time_s: 1.0}\n"
             "drive: {watchdog_cycles: 1000}\nmaster: {watchdog_cycles: 1000}\nnetwork: ")
-
 
 _RUNS: list[subprocess.Popen] = []
 
@@ -89,14 +89,13 @@ def _processes_of(out: Path) -> list[str]:
     return found
 
 
-def _nothing_left(proc: subprocess.Popen, out: Path, within_s: float = 5.0) -> float:
-    """No process of the run after ``within_s``, no namespace of its pid; the seconds it took."""
+def _nothing_left(proc: subprocess.Popen, out: Path, within_s: float = 5.0) -> None:
+    """No process of the run after ``within_s``, no namespace of its pid."""
     t0 = time.monotonic()
     while _processes_of(out) and time.monotonic() - t0 < within_s:
         time.sleep(0.05)
     assert not _processes_of(out), f"left running: {_processes_of(out)}"
     assert not [n for n in list_namespaces() if netns.creator_pid(n) == proc.pid]
-    return time.monotonic() - t0
 
 
 def _readable(out: Path) -> dict:
@@ -112,8 +111,6 @@ def _readable(out: Path) -> dict:
     if (out / "frames.blf").exists():
         read_log(out / "frames.blf")  # python-can's BLFReader, to the end of the file
     if (out / "recording.rrd").exists():
-        from hil.recording.rrd import read_recording, rerun_cli, rerun_env
-
         read_recording(out / "recording.rrd")  # rerun.chunk's reader
         verify = subprocess.run([rerun_cli(), "rrd", "verify", str(out / "recording.rrd")],
                                 capture_output=True, text=True, env=rerun_env(), timeout=60)
@@ -167,8 +164,6 @@ def test_a_signal_mid_run_stops_both_nodes_in_order_and_keeps_every_file(tmp_pat
     ends = [w for i, w in enumerate(words) if i == 0 or w != words[i - 1]]
     assert ends[-3:] == [ENABLE_OPERATION, QUICK_STOP, DISABLE_VOLTAGE]
     assert (frames[-1].arbitration_id, bytes(frames[-1].data)) == (0x000, bytes((0x80, 0)))
-    from hil.recording.rrd import read_recording
-
     rec = read_recording(out / "recording.rrd")
     assert len(rec["/plant/x"]["cycle"]) == len(drive.table)
     assert len(rec["/controller/force_cmd"]["cycle"]) == len(ctrl.table)
@@ -205,6 +200,24 @@ def test_a_signal_during_the_start_up_ends_truthfully(tmp_path, when):
         assert (name in stdout) == (out / name).exists(), name  # "wrote" says what is there
 
 
+def test_a_signal_that_comes_while_the_stop_events_lock_is_held_still_stops_the_node():
+    """As when a burst of SIGTERMs comes (a logger orphaned by a SIGKILL of its run got four,
+    nested): the handler runs inside the code it interrupted, here one that holds the stop
+    event's lock (``stop.wait()``, or the handler of the signal before in ``stop.set()``)."""
+    child = ("import signal, threading\nfrom hil.runs.processes import stop_on_signals\n"
+             "stop = threading.Event()\nstop_on_signals(stop)\nwith stop._cond:\n"
+             "    signal.getsignal(signal.SIGTERM)(signal.SIGTERM, None)\n"
+             "print(stop.wait(10))\n")
+    proc = subprocess.Popen([sys.executable, "-c", child], cwd=ROOT, stdout=subprocess.PIPE,
+                            text=True)
+    _RUNS.append(proc)
+    try:
+        out, _ = proc.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        pytest.fail("the signal handler waited for the lock its own thread holds")
+    assert (proc.returncode, out) == (0, "True\n")
+
+
 def test_the_outcome_is_interrupted_only_if_the_signal_cut_the_run_short():
     from hil.rundir.summary import run_outcome
 
@@ -222,6 +235,10 @@ def test_the_outcome_is_interrupted_only_if_the_signal_cut_the_run_short():
     assert outcome({"outcome": "completed", "final": True}, 2000) == ("completed", "")
     assert outcome({"outcome": "drive_fault", "reason": "EMCY", "final": True}, 900) == (
         "drive_fault", "EMCY")
+    # without a signal: a tick skipped (the controller late) is no cycle missing
+    done = {"outcome": "completed", "final": True, "skipped_ticks": 3}
+    assert run_outcome(done, faults, [], "", 1997, 2000, {}, 1e-3) == ("completed", "")
+    assert run_outcome(done, faults, [], "", 1996, 2000, {}, 1e-3)[0] == "failed"
 
 
 @pytest.mark.parametrize("when", ["before the start-up", "before time zero"])
@@ -229,17 +246,14 @@ def test_a_stop_requested_before_time_zero_never_enables_the_drive(tmp_path, whe
     """The controller alone, on the virtual bus: stopped before it sends anything, or after
     it configured the drive, it ends interrupted and the drive never reaches time zero."""
     import threading
-
     from hil.bus.transport import BusConfig, NodeBus
     from hil.runs.assembly import node_session
-
     sc = load_scenario(ROOT / "configs" / "paper_fig3.yaml")
     cfg = BusConfig(channel=f"stop-{os.getpid()}-{when}")
     with NodeBus(cfg) as b_drive, NodeBus(cfg) as b_ctrl, \
             node_session("drive", sc, b_drive, "lockstep", tmp_path) as drive, \
             node_session("controller", sc, b_ctrl, "lockstep", tmp_path) as ctrl:
-        thread = threading.Thread(target=drive.run, daemon=True)
-        thread.start()
+        (thread := threading.Thread(target=drive.run, daemon=True)).start()
         if when == "before the start-up":
             ctrl.stop_requested.set()
         else:
@@ -370,7 +384,8 @@ def test_three_clean_realtime_runs_in_a_row_end_without_a_watchdog_trip(tmp_path
                  + [e["t"] for e in ctrl.events if e["kind"] == "master_watchdog"])
         if s["run"]["outcome"] == "completed":
             assert not trips and s["faults"]["watchdog_trips"] == 0
-            assert s["faults"]["emcy"] == [] and s["run"]["cycles"] == 2000
+            assert s["faults"]["emcy"] == []
+            assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 2000
             clean += 1
         else:
             assert trips and all(_stall_covers(s["machine"], t, watchdog_s) for t in trips), \

@@ -40,7 +40,10 @@ def _ip(*args: str) -> None:
 
 def list_namespaces() -> list[str]:
     """Names of this bench's namespaces that exist now (for leak checks)."""
-    out = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    try:
+        out = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    except FileNotFoundError:
+        return []  # no iproute2: no namespace either (PrivateNetns says what is missing)
     return [line.split()[0] for line in out.splitlines() if line.startswith(PREFIX)]
 
 

@@ -168,7 +168,8 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
         return "drive_fault", f"the drive's watchdog tripped at t = " \
             f"{faults['drive_events'][0]['t']:.3f} s: {first}" if faults["drive_events"] \
             else "the drive's watchdog tripped"
-    if cycles < expected:
+    # a tick the controller skipped (it was more than a period late) is counted, not run
+    if cycles + int(ctrl.get("skipped_ticks", 0)) < expected:
         return "failed", f"the run stopped early: {cycles} of {expected} cycles"
     if control and not control.get("all_finite", True):
         return "failed", "a value became NaN or infinite"

@@ -41,8 +41,25 @@ def emit(**payload) -> None:
 
 
 def stop_on_signals(stop: threading.Event) -> None:
-    def handler(signum, frame):
+    """SIGTERM and SIGINT set ``stop``, from a thread of its own: the handler runs in the
+    main thread between two bytecodes, maybe inside a ``stop.wait()`` or inside the handler
+    of the signal before (signals can come in a burst: the parent-death signal comes again
+    each time a thread of the new parent ends), where ``stop.set()`` would wait for the
+    event's lock forever. The handler only writes a byte, which takes no lock."""
+    r, w = os.pipe()
+    os.set_blocking(w, False)
+
+    def setter() -> None:
+        os.read(r, 1)
         stop.set()
+
+    threading.Thread(target=setter, name="stop-on-signal", daemon=True).start()
+
+    def handler(signum, frame):
+        try:
+            os.write(w, b"\0")
+        except BlockingIOError:
+            pass  # the pipe is full of signals already
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
