@@ -209,7 +209,11 @@ def test_a_second_masters_syncs_with_a_counter_of_their_own_never_step_the_plant
     assert faults["lost_syncs"] == 0
     assert np.array_equal(run.table("drive")["seq"], np.arange(2000))  # no slot stepped twice
     texts = [e["text"] for e in run.events("drive") if e["kind"].startswith("sync_")]
-    assert any(t.startswith("SYNC counter 5 after 6:") for t in texts)  # counter - 1
+    # behind the master's (5 after 6 .. 124 of 240: an old SYNC) refused: which ones come
+    # depends on where the babble falls in the cycles
+    behind = [t for t in texts if t.startswith("SYNC counter 5 after ")
+              and 5 < int(t.split()[4].rstrip(":")) < 5 + 240 // 2]
+    assert behind and all("ignored" in t for t in behind)
     # a jump ahead (5 after 2..4) is never taken: no lost slots above. Whether one comes
     # depends on where the 200 Hz babble falls in the cycles (tests/test_sync.py has each)
     jumps = sum("before the RPDO of its slot" in t for t in texts)

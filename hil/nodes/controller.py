@@ -16,6 +16,9 @@ as 0x6072), the units read back, NMT start. Then everything runs on one tick gri
 3. stop, within one period of the last cycle: Quick stop, then Disable voltage (by RPDO, at
    SYNCs), then NMT pre-operational.
 
+A stop request (``stop_requested``: SIGTERM, Ctrl-C) ends the cycles before the next one and
+runs step 3; during the start-up, the drive is not enabled (outcome ``interrupted``).
+
 Heartbeats and EMCYs of the nodes are consumed all along: a node whose heartbeat is overdue
 ends the run with a ``NodeError``. The law itself is the pure ``controller`` package.
 """
@@ -27,7 +30,6 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import can
 
@@ -42,6 +44,7 @@ from hil.errors import FrameError, NodeError, StopRun
 from hil.nodes.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, QUICK_STOP, State,
                               next_controlword_towards_operation_enabled, state_from_statusword)
 from hil.nodes.link import PlantLink, Watch
+from hil.nodes.reports import ControllerReport
 from hil.nodes.servo import MODE_CST
 from hil.nodes.supervisor import Supervisor
 from hil.rundir.schema import CONTROLLER
@@ -49,23 +52,6 @@ from hil.rundir.schema import CONTROLLER
 ENABLE_TIMEOUT_S = 5.0
 STOP_CYCLES = 20  # SYNCs the stop sequence may take before it is given up
 LOCKSTEP_LOST_S = 1.0  # lockstep: no TPDO at all for this long (wall time): node_lost
-
-
-@dataclass
-class ControllerReport:
-    events: list = field(default_factory=list)  # (wall, t, kind, text)
-    cycles: int = 0   # rows recorded
-    stale_frames: int = 0
-    missing_tpdos: int = 0
-    skipped_ticks: int = 0
-    enable_cycles: int = 0
-    emcy: int = 0
-    drive_faults: int = 0
-    recoveries: int = 0
-    downtime_cycles: int = 0
-    rejected_frames: dict = field(default_factory=dict)  # by kind
-    outcome: str = ""     # hil.nodes.supervisor.OUTCOMES, and why
-    reason: str = ""
 
 
 class ControllerNode:
@@ -253,6 +239,8 @@ class ControllerNode:
         controlword, state = DISABLE_VOLTAGE, None
         deadline = self.clock.now() + ENABLE_TIMEOUT_S
         while self.clock.now() < deadline:
+            if self.stop_requested.is_set():  # the drive is not enabled for a run not to be
+                raise StopRun("interrupted", "stopped by a signal before time zero")
             self.report.enable_cycles += 1
             if self._exchange(timer, realtime):
                 new = state_from_statusword(self.statusword)
@@ -288,6 +276,10 @@ class ControllerNode:
         (``hil.nodes.supervisor``). A drive that cannot be configured or enabled raises
         ``NodeError`` (outcome failed)."""
         rep = self.report
+        if self.stop_requested.is_set():  # before anything was sent: nothing to stop
+            rep.outcome, rep.reason = "interrupted", "stopped by a signal before the start-up"
+            self.event("end", f"interrupted: {rep.reason}")
+            return rep
         rep.outcome = "failed"
         link = self.configure()
         realtime = self.mode == "realtime"

@@ -33,7 +33,6 @@ from __future__ import annotations
 import gc
 import math
 import threading
-from dataclasses import dataclass, field
 
 import can
 
@@ -44,6 +43,7 @@ from hil.errors import ConfigError, FrameError
 from hil.nodes.cia402 import (QUICK_STOP, SWITCHED_ON_STATES, Command, State,
                               command_from_controlword)
 from hil.nodes.devices import Devices
+from hil.nodes.reports import DriveReport
 from hil.nodes.servo import EMCY_COMMUNICATION
 from hil.nodes.sync import SyncGate
 from hil.nodes.watchdog import Watchdog
@@ -51,20 +51,6 @@ from hil.plant.disturbance import DisturbanceSignal
 from hil.plant.effects import CommandDelay, clip
 from hil.plant.fmu import CranePlant
 from hil.rundir.schema import DRIVE
-
-
-@dataclass
-class DriveReport:
-    events: list = field(default_factory=list)  # (wall, t, kind, text)
-    cycles: int = 0   # rows recorded
-    deadline_misses: int = 0
-    watchdog_trips: int = 0
-    syncs: int = 0
-    lost_syncs: int = 0
-    rejected_syncs: int = 0   # repeated, out of order, or too early: they step nothing
-    frames_in: int = 0
-    rejected_frames: dict = field(default_factory=dict)  # by kind
-    sdo_requests: int = 0
 
 
 class DriveNode:

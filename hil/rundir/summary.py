@@ -148,8 +148,11 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
     controller said of itself (its final counters), what the drive counted, and what the
     orchestrator saw of the processes."""
     said = ctrl.get("outcome") if ctrl.get("final", True) else None
-    if interrupted:
-        return "interrupted", f"stopped by {interrupted} after {cycles * period:.3f} s"
+    # a signal after the controller had ended its run on its own changed nothing of it
+    if interrupted and said in (None, "", "interrupted"):
+        when = (f"after {cycles * period:.3f} s" if cycles
+                else "during the start-up, before time zero")
+        return "interrupted", f"stopped by {interrupted} {when}"
     if said and said != "completed":  # a controller that crashed says failed, no reason
         return said, ctrl.get("reason") or "; ".join(failures)
     killed = [f for f in failures if "was killed by" in f]
@@ -165,7 +168,8 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
         return "drive_fault", f"the drive's watchdog tripped at t = " \
             f"{faults['drive_events'][0]['t']:.3f} s: {first}" if faults["drive_events"] \
             else "the drive's watchdog tripped"
-    if cycles < expected:
+    # a tick the controller skipped (it was more than a period late) is counted, not run
+    if cycles + int(ctrl.get("skipped_ticks", 0)) < expected:
         return "failed", f"the run stopped early: {cycles} of {expected} cycles"
     if control and not control.get("all_finite", True):
         return "failed", "a value became NaN or infinite"
