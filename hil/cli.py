@@ -195,6 +195,13 @@ def _cmd_soak(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     import importlib
 
+    if args.which is None:
+        from hil.bench.suite import run_suite
+
+        run_suite(args.out or Path("bench") / "suite.json", quick=args.quick)
+        return 0
+    if args.quick:
+        raise CraneHilError("--quick is for the whole suite (crane-hil bench --quick)")
     out = args.out or Path("bench") / f"{args.which}.json"
     module = importlib.import_module(f"hil.bench.{args.which}")
     getattr(module, f"bench_{args.which}")(out)
@@ -315,12 +322,18 @@ def build_parser() -> argparse.ArgumentParser:
                       help="directory (default runs/soak): soak.json, scenario.yaml, run/")
     soak.set_defaults(func=_cmd_soak)
 
-    bench = sub.add_parser("bench", help="benchmarks: print a table, write JSON")
-    bench.add_argument("which", choices=("mil", "hil", "codec", "recording", "faults"),
-                       help="mil: MIL cost per cycle vs the plant; hil: real-time 60 s and "
-                            "lockstep over the UDP bus; codec: frame codec vs cantools; "
-                            "recording: cost of recording on the loop thread")
-    bench.add_argument("--out", type=Path, help="JSON file (default bench/WHICH.json)")
+    bench = sub.add_parser("bench", help="benchmarks: print a table, write JSON; without a "
+                                         "name, the whole suite and its targets")
+    bench.add_argument("which", nargs="?", choices=("mil", "hil", "codec", "recording", "faults"),
+                       help="one benchmark alone: mil: MIL cost per cycle vs the plant; hil: "
+                            "real-time 60 s and lockstep over the UDP bus; codec: frame codec "
+                            "vs cantools; recording: cost of recording on the loop thread; "
+                            "faults: the fault wrapper per frame (default: the whole suite)")
+    bench.add_argument("--quick", action="store_true",
+                       help="the suite with short runs and few repeats (a smoke test, about "
+                            "a minute)")
+    bench.add_argument("--out", type=Path, help="JSON file (default bench/suite.json, or "
+                                                "bench/WHICH.json)")
     bench.set_defaults(func=_cmd_bench)
     return p
 

@@ -2,7 +2,8 @@
 
 - ``codec``, ``layout``: the frame codec, compiled once from ``configs/crane.dbc``;
 - ``transport``: bus configs and ``NodeBus`` (python-can: socketcan, udp_multicast, virtual);
-- ``netns``: the private network namespace of the UDP multicast bus;
+- ``netns``: the private network namespace of the UDP multicast bus; ``udp``: its hot
+  path (python-can's socket read and written directly, in python-can's wire format);
 - ``canlog``: the bus logger (BLF);
 - ``faults``: fault injection on a node's bus (drop, delay, duplicate, reorder, corrupt,
   silence), ``babble``: a babbling node, ``process_faults``: SIGKILL / SIGSTOP to a process

@@ -13,13 +13,31 @@ import can
 
 
 class FrameLogger:
-    """Receives from ``bus`` until ``stop`` is set; ``count`` frames written."""
+    """Receives from ``bus`` until ``stop`` is set; ``count`` frames written.
 
-    def __init__(self, bus, path: str | Path):
+    The logger needs every frame and its time, not each frame the moment it comes: it takes
+    what is queued, then sleeps ``batch_s`` while the frames queue up (in the kernel's socket
+    buffer, 8 MB, or the virtual bus's queue), so it wakes up ``1 / batch_s`` times a second
+    instead of once per frame. On a machine with two CPUs, a wake-up per frame took CPU time
+    from the nodes in every cycle. The timestamps are the receive times either way (the
+    kernel's, or the sender's, or the wire timeline's)."""
+
+    BATCH_S = 0.01
+
+    def __init__(self, bus, path: str | Path, batch_s: float = BATCH_S):
         self.bus = bus
         self.path = Path(path)
         self.stop = threading.Event()
         self.count = 0
+        self.batch_s = batch_s
+
+    def _drain(self, writer, first) -> None:
+        msg, recv = first, self.bus.recv
+        while msg is not None:
+            msg.channel = None  # one bus: BLF channel 1 (names like vcan0 don't map)
+            writer.on_message_received(msg)
+            self.count += 1
+            msg = recv(0.0)
 
     def run(self) -> int:
         writer = can.BLFWriter(str(self.path))
@@ -27,13 +45,9 @@ class FrameLogger:
             while not self.stop.is_set():
                 msg = self.bus.recv(0.05)
                 if msg is not None:
-                    msg.channel = None  # one bus: BLF channel 1 (names like vcan0 don't map)
-                    writer.on_message_received(msg)
-                    self.count += 1
-            while (msg := self.bus.recv(0.0)) is not None:  # what is still queued
-                msg.channel = None
-                writer.on_message_received(msg)
-                self.count += 1
+                    self._drain(writer, msg)
+                    self.stop.wait(self.batch_s)
+            self._drain(writer, self.bus.recv(0.0))  # what is still queued
         finally:
             writer.stop()
         return self.count

@@ -144,8 +144,16 @@ class NodeBus:
             raise
         self._recv = self.bus.recv
         self.send = self.bus.send
+        self.frames = None
+        if cfg.interface == "udp_multicast":  # python-can's socket, read and written directly
+            from hil.bus.udp import UdpFrames
+
+            self.frames = UdpFrames(self.bus, frozenset() if cfg.wire_timed else self._own_ids)
+            self._recv, self.send = self.frames.recv, self.frames.send
+            if not cfg.wire_timed:
+                self.recv = self.frames.recv  # it drops the own frames before unpacking them
         if cfg.wire_timed:
-            self.wire = WireTimedBus(self.bus, cfg.bitrate, self._own_ids,
+            self.wire = WireTimedBus(self.frames or self.bus, cfg.bitrate, self._own_ids,
                                      spin_s=200e-6 if precise_delivery else 0.0)
             self.recv = self.wire.recv  # over the method: without a bitrate, recv is as it was
 
@@ -158,6 +166,8 @@ class NodeBus:
         self._own_ids = frozenset(ids)
         if self.wire is not None:
             self.wire.own_ids = self._own_ids
+        elif self.frames is not None:
+            self.frames.own_ids = self._own_ids
 
     RECEIVE_BUFFER_BYTES = 8 << 20
 

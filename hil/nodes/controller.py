@@ -52,6 +52,7 @@ class ControllerReport:
     events: list = field(default_factory=list)  # (wall, t, kind, text)
     cycles: int = 0   # rows recorded
     stale_frames: int = 0
+    late_tpdos: int = 0   # answers to an earlier SYNC that came after their deadline
     missing_tpdos: int = 0
     skipped_ticks: int = 0
     enable_cycles: int = 0
@@ -145,11 +146,19 @@ class ControllerNode:
         self.tick = tick.index
         return tick.due + self.rx_deadline, tick.lateness_s
 
-    def _receive(self, deadline: float | None, counter: int) -> tuple[bool, bool, int]:
+    def _receive(self, deadline: float | None, counter: int,
+                 sent_wall: float = 0.0) -> tuple[bool, bool, int]:
         """The TPDOs of the SYNC just sent, until both came or ``deadline`` (lockstep:
         1 s, then ``NodeError``); other frames go to the heartbeat/EMCY consumer. Returns
         (drive TPDO, encoder TPDO, stale TPDOs) and keeps the values in ``self.x_m``,
-        ``self.phi_m`` and ``self.statusword``."""
+        ``self.phi_m`` and ``self.statusword``.
+
+        Stale is a TPDO that does not answer this SYNC: its SYNC counter echo (0x2000)
+        differs, or (real time) it was received before the SYNC was sent (``sent_wall``, on
+        the clock of the frames' receive timestamps): a late answer to an earlier SYNC, which
+        came after that cycle's deadline. Without this check such a TPDO would pass for this
+        cycle's, and the loop would run one cycle behind from then on, unnoticed. Late ones
+        are also counted as ``late_tpdos``."""
         link, watch, recv, now_fn = self.link, self.watch, self.bus.recv, self.clock.now
         tpdo_id, enc_id = link.tpdo_id, link.enc_id
         got_pos = got_ang = False
@@ -169,7 +178,10 @@ class ControllerNode:
                              if msg.is_remote_frame else "error", f"0x{mid:X}")
                 continue
             try:
-                if mid == tpdo_id:
+                if (mid == tpdo_id or mid == enc_id) and 0.0 < msg.timestamp < sent_wall:
+                    stale += 1
+                    self.report.late_tpdos += 1
+                elif mid == tpdo_id:
                     sw, x, fresh = link.drive_values(bytes(msg.data), counter)
                     if fresh:
                         got_pos, self.x_m, self.statusword = True, x, sw
@@ -194,8 +206,10 @@ class ControllerNode:
         """One tick outside the control cycles: SYNC and the TPDOs. True when the drive's
         TPDO came."""
         deadline, _ = self._next_tick(timer, realtime)
+        sent_wall = time.time() if realtime else 0.0
         self.t_sync = self._send(0x080, self.link.sync_data(self.tick))
-        got_pos, self.got_ang, _ = self._receive(deadline, self.link.counter(self.tick))
+        got_pos, self.got_ang, _ = self._receive(deadline, self.link.counter(self.tick),
+                                                 sent_wall)
         self.t_rx = self.clock.now()
         return got_pos
 
@@ -281,6 +295,7 @@ class ControllerNode:
             self.period
         rpdo_id, rpdo_data, send = link.rpdo_id, link.rpdo_data, self._send
         receive, now_fn, recorder = self._receive, self.clock.now, self.recorder
+        wall = time.time if realtime else float  # float(): 0.0, no check in lockstep
         nan = float("nan")
         k0 = self.tick  # the tick whose TPDOs said enabled: cycle 0
         skipped0 = timer.skipped
@@ -301,8 +316,9 @@ class ControllerNode:
                 rep.skipped_ticks = timer.skipped - skipped0  # ticks with no SYNC
                 if k >= self.n_cycles:
                     break
+                sent_wall = wall()
                 t_sync = send(0x080, link.sync_data(self.tick))
-                got_pos, got_ang, stale = receive(deadline, link.counter(self.tick))
+                got_pos, got_ang, stale = receive(deadline, link.counter(self.tick), sent_wall)
                 t_rx = now_fn()
             self.t = t = k * period
             x_m, phi_m = self.x_m, self.phi_m

@@ -94,6 +94,7 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
                                                else sync_period),
         "deadline_misses": int(drive.counters.get("deadline_misses", 0)),
         "stale_frames": int(ctrl.counters.get("stale_frames", 0)),
+        "late_tpdos": int(ctrl.counters.get("late_tpdos", 0)),
         "missing_tpdos": int(ctrl.counters.get("missing_tpdos", 0)),
         "skipped_ticks": int(ctrl.counters.get("skipped_ticks", 0)),
     }
@@ -139,7 +140,57 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
             "failures": failures,
         },
     }
+    if mode == "realtime":
+        summary["realtime"] = cycle_quality(c, timing)
     return signals, summary
+
+
+# The control metrics a real-time run is compared on with the lockstep run of its scenario.
+EFFECT_KEYS = ("rms_error_m", "final_error_m", "max_abs_error_after_settle_m",
+               "max_abs_sway_after_settle_rad", "peak_force_n", "chattering_n_per_s",
+               "energy_j")
+
+
+def cycle_quality(controller: Table | None, timing: dict) -> dict:
+    """What the ticks of a real-time run ran on (the ``realtime`` section of its summary).
+
+    Every tick due is one of three: a cycle on complete and fresh measurements (both TPDOs
+    of its own SYNC by the receive deadline), a cycle on stale or missing data (the law ran
+    on the last values it had), or a tick skipped (more than a period late: no SYNC, the
+    drive held the force). The three add up to ``ticks``; each is also a % of it. The TPDO
+    counts: ``missing`` (not there by the deadline), ``late`` (an answer to an earlier SYNC
+    that came after its deadline), ``stale`` (not of this SYNC: late, or a counter echo
+    that differs), of ``tpdos_expected`` (two per cycle run)."""
+    missing = controller["missing"] if controller is not None else np.array([])
+    cycles = len(missing)
+    on_old = int(np.count_nonzero(missing))
+    skipped = int(timing["skipped_ticks"])
+    ticks = cycles + skipped
+
+    def pct(n: int) -> float:
+        return 100.0 * n / ticks if ticks else math.nan
+
+    return {
+        "ticks": ticks,
+        "cycles_fresh": cycles - on_old, "cycles_fresh_pct": pct(cycles - on_old),
+        "cycles_stale_or_missing": on_old, "cycles_stale_or_missing_pct": pct(on_old),
+        "cycles_skipped": skipped, "cycles_skipped_pct": pct(skipped),
+        "tpdos_expected": 2 * cycles, "tpdos_missing": int(timing["missing_tpdos"]),
+        "tpdos_late": int(timing["late_tpdos"]), "tpdos_stale": int(timing["stale_frames"]),
+        "deadline_misses_at_drive": int(timing["deadline_misses"]),
+    }
+
+
+def control_effect(control: dict, reference: dict) -> dict:
+    """Each of ``EFFECT_KEYS`` of a real-time run next to the lockstep run's (``reference``:
+    the control metrics of the same scenario in lockstep, or of its MIL run, which a lockstep
+    run equals bit for bit): ``{key: {realtime, lockstep, ratio}}``."""
+    out = {}
+    for key in EFFECT_KEYS:
+        if key in control and key in reference:
+            a, b = float(control[key]), float(reference[key])
+            out[key] = {"realtime": a, "lockstep": b, "ratio": a / b if b else math.nan}
+    return out
 
 
 def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
@@ -196,10 +247,25 @@ _TIMING = (
 _COUNTS = (
     ("deadline misses", "timing", "deadline_misses"),
     ("stale TPDOs", "timing", "stale_frames"),
+    ("late TPDOs (of them)", "timing", "late_tpdos"),
     ("missing TPDOs", "timing", "missing_tpdos"),
     ("skipped ticks", "timing", "skipped_ticks"),
     ("watchdog trips", "faults", "watchdog_trips"),
 )
+
+
+def _realtime_lines(rt: dict | None) -> list[str]:
+    if not rt:
+        return []
+    lines = [f"  {'ticks: fresh / old / skip':<26} {rt['cycles_fresh_pct']:7.3f} % / "
+             f"{rt['cycles_stale_or_missing_pct']:.3f} % / {rt['cycles_skipped_pct']:.3f} % "
+             f"of {rt['ticks']}"]
+    for key, effect in rt.get("control_effect", {}).items():
+        if key in ("rms_error_m", "max_abs_error_after_settle_m",
+                   "max_abs_sway_after_settle_rad"):
+            lines.append(f"  {key + ' / lockstep':<26} {effect['ratio']:12.3f} x "
+                         f"({effect['realtime']:.4g} vs {effect['lockstep']:.4g})")
+    return lines
 
 
 def summary_table(summary: dict) -> str:
@@ -230,7 +296,9 @@ def summary_table(summary: dict) -> str:
                 lines.append(f"  {label + ' p50/p99/max':<26} {p['p50']:6.0f} /{p['p99']:6.0f} "
                              f"/{p['max']:7.0f} us")
         for label, section, key in _COUNTS:
-            lines.append(f"  {label:<26} {summary[section][key]:>12d}")
+            if key in summary[section]:
+                lines.append(f"  {label:<26} {summary[section][key]:>12d}")
+    lines += _realtime_lines(summary.get("realtime"))
     faults = summary.get("faults", {})
     for label, key in (("drive faults", "drive_faults"), ("lost SYNC slots", "lost_syncs"),
                        ("SYNCs ignored", "rejected_syncs")):

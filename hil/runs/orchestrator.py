@@ -48,17 +48,18 @@ from hil.canopen.dbc import cycle_frames
 from hil.canopen.network import load_network
 from hil.config.faults import Babble
 from hil.config.loader import dump_yaml, to_data
-from hil.config.scenario import Scenario
+from hil.config.scenario import Scenario, memory_problems
 from hil.errors import RecordingError, RunError
 from hil.plant.build import fmu_path
 from hil.recording.rrd import merge_recordings
 from hil.rundir.files import write_run
 from hil.rundir.machine import node_timing
 from hil.rundir.schema import NODES, RunDir, Table
-from hil.rundir.summary import hil_summary
+from hil.rundir.summary import control_effect, hil_summary
 from hil.runs.assembly import new_recording_id, node_session
 from hil.runs.children import Child, Interrupts, exit_text, node_command
 from hil.runs.machine import MachineSampler, machine_summary
+from hil.runs.mil import run_mil
 
 MODES = ("lockstep", "realtime")
 
@@ -204,6 +205,22 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     return failures
 
 
+def lockstep_reference(scenario: Scenario, control: dict) -> dict:
+    """The control effect of real time: the run's control metrics next to the lockstep run's
+    of the same scenario. A lockstep run equals the MIL run bit for bit, so the in-process MIL
+    run (about 20 us a cycle) stands in for it; one that would not fit in memory is left out
+    and says so."""
+    problems = memory_problems(scenario, mil=True)
+    if problems:
+        return {"lockstep_reference": {"source": "none", "reason": problems[0]}}
+    t0 = time.perf_counter()
+    reference = run_mil(scenario, fmu_path()).summary["control"]
+    return {"lockstep_reference": {"source": "MIL run of the same scenario (a lockstep run "
+                                             "equals it bit for bit)",
+                                   "wall_s": time.perf_counter() - t0, "control": reference},
+            "control_effect": control_effect(control, reference) if control else {}}
+
+
 def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             progress: Callable[[int, int], None] | None = None,
             record: bool = True) -> HilResult:
@@ -242,5 +259,7 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
         gaps, loop, events = node_timing(out)
         summary["machine"] = machine_summary(machine.result(summary["run"].get("realtime")),
                                              gaps, loop[0] if loop else None, events)
+        if "realtime" in summary:
+            summary["realtime"].update(lockstep_reference(scenario, summary["control"]))
         write_run(out, signals, summary)
     return HilResult(signals, summary, out)

@@ -1,0 +1,167 @@
+"""The UDP multicast bus's hot path: python-can's socket read and written directly.
+
+python-can's ``UdpMulticastBus`` costs about 15 us per frame received and 5 us per frame
+sent on top of the system calls (a ``select`` before every read, the ancillary data parsed
+field by field, ``msgpack`` into a dict, ``Message(check=True)``, the bus's filter and
+logging layers), and every node also receives its own frames back, which it then drops. At
+four frames a cycle per node that is most of a lockstep cycle (``crane-hil bench``).
+
+``UdpFrames`` speaks the same wire format on the same socket, so it and python-can (the
+logger, canopen's master during the start-up, a node of someone else) interoperate frame
+for frame:
+
+- ``send(msg)``: the bytes python-can's ``pack_message`` gives (a test checks it byte for
+  byte), from a template per identifier for the classical data frames the nodes send, else
+  through ``pack_message`` itself; one ``sendto``;
+- ``recv(timeout)``: first a read that does not wait (``MSG_DONTWAIT``: a frame already
+  queued costs one system call), only then a ``select`` for the time left; the kernel's
+  receive timestamp, as python-can takes it; a frame whose identifier is in ``own_ids`` is
+  dropped before it is unpacked (the identifier sits at a fixed offset of python-can's
+  encoding; anything else is unpacked in full).
+
+It depends on internals of python-can's UDP bus (its socket and send destination) and says
+so with the installed version if they move (``hil.errors.internal``).
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+import struct
+import time
+
+import can
+import msgpack
+from can.interfaces.udp_multicast.utils import pack_message
+
+from hil.errors import BusError, internal
+
+_TIMESPEC = struct.Struct("@ll")
+_FLOAT = struct.Struct(">d")
+# python-can's pack_message: a map of 11 keys, in this order, the timestamp first
+_HEAD = b"\x8b\xa9timestamp\xcb"  # then the float64 timestamp (8 bytes)
+_ARB = b"\xaearbitration_id"  # at offset 20; the identifier's encoding at 35
+_ID_AT = len(_HEAD) + 8 + len(_ARB)
+
+
+def _peek_id(data: bytes) -> int | None:
+    """The arbitration id of a frame packed by python-can, without unpacking it (None when
+    the bytes are laid out otherwise)."""
+    if data[:12] != _HEAD or data[20:_ID_AT] != _ARB:
+        return None
+    b = data[_ID_AT]
+    if b < 0x80:
+        return b
+    if b == 0xCC:
+        return data[_ID_AT + 1]
+    if b == 0xCD:
+        return data[_ID_AT + 1] << 8 | data[_ID_AT + 2]
+    if b == 0xCE:
+        return int.from_bytes(data[_ID_AT + 1:_ID_AT + 5], "big")
+    return None
+
+
+class _Template:
+    """``pack_message`` of a classical standard data frame of one identifier, with channel
+    None: the bytes around the timestamp and the data, which are the only parts that vary."""
+
+    def __init__(self, arbitration_id: int):
+        probe = can.Message(arbitration_id=arbitration_id, data=b"", is_extended_id=False,
+                            timestamp=0.0)
+        packed = pack_message(probe)
+        d_key = msgpack.packb("data") + msgpack.packb(b"", use_bin_type=True)
+        self.middle = packed[len(_HEAD) + 8:packed.index(b"\xa3dlc")] + b"\xa3dlc"
+        self.tail = packed[packed.index(d_key) + len(d_key):]
+
+    def pack(self, timestamp: float, data: bytes) -> bytes:
+        n = len(data)
+        return b"".join((_HEAD, _FLOAT.pack(timestamp), self.middle, bytes((n,)),
+                         b"\xa4data\xc4", bytes((n,)), data, self.tail))
+
+
+class UdpFrames:
+    """``recv``/``send`` on the socket of a python-can ``UdpMulticastBus`` (``bus``)."""
+
+    MAX_DATAGRAM = 4096
+
+    def __init__(self, bus, own_ids: frozenset[int] = frozenset()):
+        multicast = getattr(bus, "_multicast", None)
+        sock = getattr(multicast, "_socket", None)
+        dest = getattr(multicast, "_send_destination", None)
+        if not isinstance(sock, socket.socket) or dest is None:
+            raise internal("python-can", can.__version__,
+                           "UdpMulticastBus._multicast._socket/_send_destination")
+        if not getattr(multicast, "timestamp_nanosecond", False):
+            raise BusError("this kernel gives no SO_TIMESTAMPNS receive timestamps")
+        self.bus = bus
+        self.own_ids = frozenset(own_ids)
+        self._sock = sock
+        self._dest = dest
+        self._anc = socket.CMSG_SPACE(_TIMESPEC.size)
+        self._templates: dict[int, _Template] = {}
+        sock.settimeout(None)  # blocking: a read with MSG_DONTWAIT never waits, select does
+        self._sendto = sock.sendto
+        self._recvmsg = sock.recvmsg
+
+    # -- send ------------------------------------------------------------------------------
+    def pack(self, msg) -> bytes:
+        """What python-can's ``pack_message(msg)`` gives."""
+        data = msg.data
+        if (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame or msg.is_fd
+                or msg.channel is not None or msg.dlc != len(data) or len(data) > 8
+                or msg.bitrate_switch or msg.error_state_indicator):
+            return pack_message(msg)
+        template = self._templates.get(msg.arbitration_id)
+        if template is None:
+            template = self._templates[msg.arbitration_id] = _Template(msg.arbitration_id)
+        return template.pack(msg.timestamp, bytes(data))
+
+    def send(self, msg, timeout: float | None = None) -> None:
+        try:
+            self._sendto(self.pack(msg), self._dest)
+        except OSError as exc:
+            raise can.CanOperationError("failed to send via socket") from exc
+
+    # -- receive ---------------------------------------------------------------------------
+    def _read(self, flags: int):
+        """(datagram, timestamp) or None when nothing is queued (``MSG_DONTWAIT``)."""
+        try:
+            data, anc, _, _ = self._recvmsg(self.MAX_DATAGRAM, self._anc, flags)
+        except BlockingIOError:
+            return None
+        if anc:
+            sec, nsec = _TIMESPEC.unpack(anc[0][2])
+            return data, sec + nsec * 1e-9
+        return data, time.time()
+
+    def recv(self, timeout: float | None = None):
+        """The next frame whose identifier is not in ``own_ids``, or None after ``timeout``
+        seconds (None: wait for ever)."""
+        own, read, sock = self.own_ids, self._read, self._sock
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            got = read(socket.MSG_DONTWAIT)
+            if got is None:
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0:
+                    return None
+                if not select.select((sock,), (), (), left)[0]:
+                    return None
+                continue
+            data, stamp = got
+            if own and _peek_id(data) in own:
+                continue
+            try:
+                fields = msgpack.unpackb(data, raw=False)
+                fields["timestamp"] = stamp
+                msg = can.Message(check=True, **fields)
+            except Exception as exc:  # noqa: BLE001 - as python-can reports it
+                raise can.CanOperationError("could not unpack received message") from exc
+            if msg.is_fd:  # a classical bus (fd=False) ignores FD frames, as python-can does
+                continue
+            if own and msg.arbitration_id in own:
+                continue
+            return msg
+
+    def shutdown(self) -> None:
+        self.bus.shutdown()
