@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import platform
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from hil.config.scenario import PlantParams, load_scenario
@@ -78,9 +79,16 @@ def print_mil(result: dict) -> None:
           f"target <= {TARGET_RATIO}x {met}")
 
 
-def bench_mil(out: Path, repeats: int = 5) -> dict:
+def bench_mil(out: Path, repeats: int = 5, duration_s: float | None = None) -> dict:
+    """``duration_s``: cut the scenarios (and the plant-alone loops) to this length (a smoke
+    test); default their own 10 s."""
     fmu = fmu_path()
     scenarios = {name: load_scenario(CONFIGS / f"{name}.yaml") for name in PAPER}
+    if duration_s is not None:
+        scenarios = {name: replace(s, run=replace(s.run, duration_s=duration_s,
+                                                  settle_time_s=duration_s / 2))
+                     for name, s in scenarios.items()}
+    n = 10000 if duration_s is None else max(100, int(duration_s * 1000))
     best: dict[str, float] = {}
 
     def keep(case: str, us: float) -> None:
@@ -89,8 +97,8 @@ def bench_mil(out: Path, repeats: int = 5) -> dict:
     for _ in range(repeats):
         for name, s in scenarios.items():
             keep(name, run_mil(s, fmu).summary["run"]["us_per_cycle"])
-        keep(PLANT, _plant_alone_us(fmu))
-        keep(SIMULATE_FMU, _simulate_fmu_us(fmu))
+        keep(PLANT, _plant_alone_us(fmu, n))
+        keep(SIMULATE_FMU, _simulate_fmu_us(fmu, n))
     result = {
         "benchmark": "mil",
         "machine": platform.node(),

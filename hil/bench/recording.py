@@ -79,9 +79,11 @@ def _sink(tmp: Path, node: str, columns: tuple[str, ...], consumers: str, cycles
     return sink
 
 
-def bench_recording(out: Path, cycles: int = 5000, realtime: bool = True) -> dict:
+def bench_recording(out: Path, cycles: int = 5000, realtime: bool = True,
+                    settle_s: float = 1.0) -> dict:
     """Cost of ``NodeSink.record`` on the loop thread in a 1 kHz loop, for both nodes' rows,
-    with each set of consumers (``CONSUMERS``) reading the ring meanwhile."""
+    with each set of consumers (``CONSUMERS``) reading the ring meanwhile, once they had
+    ``settle_s`` to start (Rerun imported)."""
     from controller.afsmc import Afsmc
 
     policy, affinity = os.sched_getscheduler(0), os.sched_getaffinity(0)
@@ -95,7 +97,7 @@ def bench_recording(out: Path, cycles: int = 5000, realtime: bool = True) -> dic
                 for consumers in CONSUMERS:
                     sink = _sink(Path(tmp), node, columns, consumers, cycles)
                     try:
-                        time.sleep(1.0)  # the consumers are up (Rerun imported) and reading
+                        time.sleep(settle_s)  # the consumers are up and reading
                         stats = _loop(sink.record, len(columns), cycles)
                         hot = _hot_us(sink.record, len(columns))
                     finally:

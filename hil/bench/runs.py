@@ -152,6 +152,27 @@ def wire_rtt_s(frames, bitrate: float) -> float:
     return float(np.median(per_cycle)) if per_cycle else float("nan")
 
 
+def host_split_us(frames, bitrate: float | None = None) -> dict:
+    """Where the round trip goes on the host, from a CAN log's timestamps (median over the
+    cycles): ``drive_response``, the SYNC to the start of the drive's TPDO (unemulated: the
+    drive's wake-up and its work; wire-timed: its work alone, since the drive, already
+    awake, gets the SYNC at its end of frame), and ``tpdo_gap``, the drive's TPDO to the
+    encoder's. On a wire-timed log (``bitrate``) a timestamp is the end of frame, so the
+    TPDO's start is its end of frame less its length."""
+    response, gap = [], []
+    for cycle in split_cycles(frames):
+        by_id = {f.arbitration_id: f for f in cycle}
+        if not {0x080, 0x181, 0x182} <= set(by_id):
+            continue
+        sync, tpdo, enc = by_id[0x080], by_id[0x181], by_id[0x182]
+        start = tpdo.timestamp - (message_bits(tpdo).to_end_of_frame / bitrate if bitrate
+                                  else 0.0)
+        response.append(start - sync.timestamp)
+        gap.append(enc.timestamp - tpdo.timestamp)
+    return {"drive_response": float(np.median(response)) * 1e6 if response else float("nan"),
+            "tpdo_gap": float(np.median(gap)) * 1e6 if gap else float("nan")}
+
+
 def wire_section(tmp: Path, seconds: float, plain: dict) -> dict:
     """The 1 Mbit/s round trip against the model: its frames' wire time plus the unemulated
     round trip (``plain``: the 1 kHz real-time row over the same transport, same run)."""
@@ -162,8 +183,23 @@ def wire_section(tmp: Path, seconds: float, plain: dict) -> dict:
     unemulated = plain["rtt_us"]["p50"]
     model = wire_us + unemulated
     measured = timed["rtt_us"]["p50"]
+    plain_split = host_split_us(read_log(tmp / "realtime-udp_multicast-1000hz" / "frames.blf"))
+    timed_split = host_split_us(read_log(out / "frames.blf"), bitrate)
+    # the unemulated round trip = drive_response + tpdo_gap + the controller's side (its
+    # wake-up for the last TPDO and its reading it); the wire-timed one hides what overlaps
+    # the wire time: the drive's wake-up (during the SYNC's frame), the gap between the
+    # TPDOs (during the drive TPDO's frame) and the controller's wake-up (the same)
+    controller_side = unemulated - plain_split["drive_response"] - plain_split["tpdo_gap"]
+    drive_wakeup = plain_split["drive_response"] - timed_split["drive_response"]
     return {"bitrate": bitrate, "run": timed, "wire_us": wire_us,
             "unemulated_rtt_p50_us": unemulated, "model_rtt_us": model,
             "measured_rtt_p50_us": measured, "ratio_to_model": measured / model,
             "added_by_the_wire_us": measured - unemulated,
-            "added_ratio_to_wire": (measured - unemulated) / wire_us}
+            "added_ratio_to_wire": (measured - unemulated) / wire_us,
+            "host_split_us": {"unemulated": {**plain_split, "controller_side": controller_side},
+                              "wire_timed": timed_split,
+                              "drive_wakeup_hidden": drive_wakeup,
+                              "hidden_total": drive_wakeup + plain_split["tpdo_gap"]
+                              + controller_side,
+                              "model_less_hidden_us": model - drive_wakeup
+                              - plain_split["tpdo_gap"] - controller_side}}

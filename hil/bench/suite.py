@@ -56,23 +56,43 @@ class Plan:
     realtime_2k_s: float
     wire_s: float
     mil_repeats: int
+    mil_s: float | None  # None: the scenarios' own 10 s
     codec_loops: int
     codec_repeats: int
     recording_cycles: int
+    recording_settle_s: float
     fault_frames: int
     fault_repeats: int
 
 
 FULL = Plan(lockstep_s=10.0, realtime_1k_s=30.0, realtime_2k_s=15.0, wire_s=10.0,
-            mil_repeats=5, codec_loops=100_000, codec_repeats=5, recording_cycles=5000,
-            fault_frames=20_000, fault_repeats=5)
+            mil_repeats=5, mil_s=None, codec_loops=100_000, codec_repeats=5, recording_cycles=5000,
+            recording_settle_s=1.0, fault_frames=20_000, fault_repeats=5)
 QUICK = Plan(lockstep_s=0.5, realtime_1k_s=1.0, realtime_2k_s=0.5, wire_s=0.5,
-             mil_repeats=1, codec_loops=2000, codec_repeats=2, recording_cycles=300,
-             fault_frames=1000, fault_repeats=1)
+             mil_repeats=1, mil_s=2.0, codec_loops=2000, codec_repeats=2, recording_cycles=300,
+             recording_settle_s=0.2, fault_frames=1000, fault_repeats=1)
 
 
 def _heading(name: str) -> None:
     print(f"\n== {name} " + "=" * max(0, 70 - len(name)), flush=True)
+
+
+class _Clock:
+    """The wall time of each section of the suite (``section_wall_s``)."""
+
+    def __init__(self):
+        self.times: dict[str, float] = {}
+        self._name, self._t = "", 0.0
+
+    def section(self, name: str) -> None:
+        self.stop()
+        _heading(name)
+        self._name, self._t = name, time.monotonic()
+
+    def stop(self) -> None:
+        if self._name:
+            self.times[self._name] = time.monotonic() - self._t
+            self._name = ""
 
 
 def _target(name: str, figure: str, value, limit: str, holds: bool | None) -> dict:
@@ -141,7 +161,7 @@ def print_targets(rows: list[dict]) -> None:
 
 
 def _recording(out: Path, plan: Plan) -> dict:
-    r = bench_recording(out, cycles=plan.recording_cycles)
+    r = bench_recording(out, cycles=plan.recording_cycles, settle_s=plan.recording_settle_s)
     floors = {row["node"]: row for row in r["rows"] if row["consumers"] == "(empty call)"}
     for row in r["rows"]:
         row["p99_ratio_to_empty_call"] = row["p99_us"] / floors[row["node"]]["p99_us"]
@@ -199,35 +219,39 @@ def run_suite(out: Path, quick: bool = False) -> dict:
     t0 = time.monotonic()
     r: dict = {"benchmark": "suite", "quick": quick, "scenario": SCENARIO,
                "plan": plan.__dict__}
+    clock = _Clock()
     with tempfile.TemporaryDirectory(prefix="crane-hil-bench-") as tmp_name, \
             MachineSampler() as sampler:
         tmp = Path(tmp_name)
-        _heading("mil")
-        r["mil"] = bench_mil(tmp / "mil.json", repeats=plan.mil_repeats)
-        _heading("codec")
+        clock.section("mil")
+        r["mil"] = bench_mil(tmp / "mil.json", repeats=plan.mil_repeats,
+                             duration_s=plan.mil_s)
+        clock.section("codec")
         r["codec"] = _codec(tmp / "codec.json", plan)
-        _heading("faults")
+        clock.section("faults")
         r["faults"] = _faults(tmp / "faults.json", plan)
-        _heading("recording")
+        clock.section("recording")
         r["recording"] = _recording(tmp / "recording.json", plan)
-        _heading("lockstep")
+        clock.section("lockstep")
         r["lockstep"] = lockstep_section(tmp, plan.lockstep_s)
         print_lockstep(r["lockstep"])
         if udp_usable():
-            _heading("realtime")
+            clock.section("realtime")
             r["realtime"] = realtime_section(tmp, plan.realtime_1k_s, plan.realtime_2k_s)
             print_realtime(r["realtime"])
         else:
             r["realtime"] = {"rows": [], "skipped": "needs root and iproute2"}
-        _heading("bus_load")
+        clock.section("bus_load")
         r["bus_load"] = _bus_load(tmp, r["lockstep"], 1e-3)
         plain = next((row for row in r["realtime"]["rows"] if row["rate_hz"] == 1000), None)
         if plain is not None:
             r["bus_load"]["wire_rtt"] = wire_section(tmp, plan.wire_s, plain)
             print_wire(r["bus_load"]["wire_rtt"])
+        clock.stop()
     r["floor"] = {f"{row['rate_hz']} Hz": row["floor"] for row in r["realtime"]["rows"]}
     r["machine"] = _machine(sampler, r)
     r["wall_s"] = time.monotonic() - t0
+    r["section_wall_s"] = clock.times
     r["targets"] = targets(r)
     print_targets(r["targets"])
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -248,7 +272,8 @@ def _json_nan_free(r: dict) -> str:
             return [clean(x) for x in v]
         return v
 
-    order = ("benchmark", "quick", "wall_s", "scenario", "plan", *SECTIONS, "targets")
+    order = ("benchmark", "quick", "wall_s", "section_wall_s", "scenario", "plan", *SECTIONS,
+             "targets")
     return json.dumps(clean({k: r[k] for k in order}), indent=2, default=str) + "\n"
 
 
@@ -295,3 +320,11 @@ def print_wire(w: dict) -> None:
           f" us = wire {w['wire_us']:.0f} + unemulated {w['unemulated_rtt_p50_us']:.0f}; "
           f"measured / model {w['ratio_to_model']:.2f}; the wire added "
           f"{w['added_by_the_wire_us']:.0f} us = {w['added_ratio_to_wire']:.2f} x its time")
+    h = w["host_split_us"]
+    u = h["unemulated"]
+    print(f"  unemulated RTT = drive response {u['drive_response']:.0f} + TPDO gap "
+          f"{u['tpdo_gap']:.0f} + controller side {u['controller_side']:.0f} us; wire-timed "
+          f"drive response {h['wire_timed']['drive_response']:.0f} us (its wake-up, "
+          f"{h['drive_wakeup_hidden']:.0f} us, is hidden under the SYNC's frame)")
+    print(f"  hidden under the wire time: {h['hidden_total']:.0f} us; model less it: "
+          f"{h['model_less_hidden_us']:.0f} us against {w['measured_rtt_p50_us']:.0f} measured")

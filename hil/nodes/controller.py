@@ -97,6 +97,7 @@ class ControllerNode:
         self.tick = -1
         self.t_sync = self.t_rx = 0.0
         self.got_ang = False
+        self.late = 0  # late TPDOs among the stale ones of the last receive window
         self.stop_requested = threading.Event()  # Ctrl-C, SIGTERM: stop, then end the run
         self.started = False  # from time zero on (cycle 0)
         self.on_start: Callable[[], None] | None = None  # called at time zero
@@ -157,12 +158,12 @@ class ControllerNode:
         differs, or (real time) it was received before the SYNC was sent (``sent_wall``, on
         the clock of the frames' receive timestamps): a late answer to an earlier SYNC, which
         came after that cycle's deadline. Without this check such a TPDO would pass for this
-        cycle's, and the loop would run one cycle behind from then on, unnoticed. Late ones
-        are also counted as ``late_tpdos``."""
+        cycle's, and the loop would run one cycle behind from then on, unnoticed. How many of
+        the stale ones were late: ``self.late``."""
         link, watch, recv, now_fn = self.link, self.watch, self.bus.recv, self.clock.now
         tpdo_id, enc_id = link.tpdo_id, link.enc_id
         got_pos = got_ang = False
-        stale = 0
+        stale = late = 0
         limit = now_fn() + 1.0 if deadline is None else deadline
         while not (got_pos and got_ang):
             remaining = limit - now_fn()
@@ -180,7 +181,7 @@ class ControllerNode:
             try:
                 if (mid == tpdo_id or mid == enc_id) and 0.0 < msg.timestamp < sent_wall:
                     stale += 1
-                    self.report.late_tpdos += 1
+                    late += 1
                 elif mid == tpdo_id:
                     sw, x, fresh = link.drive_values(bytes(msg.data), counter)
                     if fresh:
@@ -200,6 +201,7 @@ class ControllerNode:
             if deadline is not None and now_fn() >= deadline:
                 break
         watch.check(now_fn())
+        self.late = late
         return got_pos, got_ang, stale
 
     def _exchange(self, timer: CycleTimer, realtime: bool) -> bool:
@@ -328,6 +330,7 @@ class ControllerNode:
                 self.event("missing", f"SYNC {k}: {missing} TPDO(s) not received in time")
             if stale:
                 rep.stale_frames += stale
+                rep.late_tpdos += self.late
                 self.event("stale", f"SYNC {k}: {stale} stale TPDO(s)")
             recovering = sup.cycle(k, got_pos, self.statusword)
             x_d, x_d_dot, x_d_ddot = ref(t)
