@@ -40,6 +40,8 @@ from hil.bench.mil import bench_mil
 from hil.bench.recording import bench_recording
 from hil.bench.runs import (SCENARIO, lockstep_section, realtime_section, udp_usable,
                             wire_section)
+from hil.bench.tables import (heading, print_budget, print_lockstep, print_realtime,
+                              print_targets, print_wire)
 from hil.bus.load import BITRATES, dbc_cycle_frames, log_load, bus_load
 from hil.runs.machine import MachineSampler, machine_summary
 
@@ -73,10 +75,6 @@ QUICK = Plan(lockstep_s=0.5, realtime_1k_s=1.0, realtime_2k_s=0.5, wire_s=0.5,
              recording_settle_s=0.2, fault_frames=1000, fault_repeats=1)
 
 
-def _heading(name: str) -> None:
-    print(f"\n== {name} " + "=" * max(0, 70 - len(name)), flush=True)
-
-
 class _Clock:
     """The wall time of each section of the suite (``section_wall_s``)."""
 
@@ -86,7 +84,7 @@ class _Clock:
 
     def section(self, name: str) -> None:
         self.stop()
-        _heading(name)
+        heading(name)
         self._name, self._t = name, time.monotonic()
 
     def stop(self) -> None:
@@ -145,21 +143,6 @@ def targets(r: dict) -> list[dict]:
     return out
 
 
-def _fmt(value) -> str:
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return str(value)
-
-
-def print_targets(rows: list[dict]) -> None:
-    _heading("targets")
-    print(f"{'target':<26} {'figure':<52} {'value':>12} {'limit':>24}  holds")
-    for t in rows:
-        verdict = {True: "yes", False: "NO", None: "not measured"}[t["holds"]]
-        print(f"{t['target']:<26} {t['figure']:<52} {_fmt(t['value']):>12} "
-              f"{t['limit']:>24}  {verdict}")
-
-
 def _recording(out: Path, plan: Plan) -> dict:
     r = bench_recording(out, cycles=plan.recording_cycles, settle_s=plan.recording_settle_s)
     floors = {row["node"]: row for row in r["rows"] if row["consumers"] == "(empty call)"}
@@ -198,6 +181,36 @@ def _bus_load(tmp: Path, lockstep: dict, period_s: float) -> dict:
                           "ratio_to_worst_case": load.bits_max / worst.bits_max}
     print(worst.table(BITRATES))
     return section
+
+
+CYCLE_MESSAGES = ("SYNC", "DRIVE_TPDO1", "ENCODER_TPDO1", "DRIVE_RPDO1")
+
+
+def cycle_budget(r: dict) -> dict:
+    """Where the time of one lockstep cycle over UDP goes, from the figures of this run (us
+    per cycle): the FMU step (the plant alone, our fast path), the codec (one encode and one
+    decode of each of the cycle's four frames), the law (its compute time in the 1 kHz run,
+    p50), recording (a row of each node into its ring, p50, with both consumers), and the
+    rest of the cycle: the transport (a send and the receives of every frame, own echoes
+    included, the waits and the wake-ups of both processes) and the nodes' own work."""
+    plant = next(row["us_per_step"] for row in r["mil"]["rows"]
+                 if row["case"].startswith("plant alone, CranePlant"))
+    codec = {row["message"]: row["ours_us"] for row in r["codec"]["rows"]}
+    law = next((row["compute_us"]["p50"] for row in r["realtime"]["rows"]
+                if row["rate_hz"] == 1000), None)
+    rec = sum(row["p50_us"] for row in r["recording"]["rows"]
+              if row["consumers"] == "writer+recorder")
+    parts = {"fmu": plant, "codec": sum(codec.get(m, 0.0) for m in CYCLE_MESSAGES),
+             "law": law if law is not None else r["mil"]["mil_max_us_per_cycle"] - plant,
+             "recording": rec}
+    out = {"parts_us": parts, "mil_us": r["lockstep"]["mil_us_per_cycle"]}
+    for row in r["lockstep"]["rows"]:
+        key = f"{row['bus']}{'' if row['recording'] else ' (no recording)'}"
+        rest = row["us_per_cycle"] - sum(parts.values())
+        out[key] = {"us_per_cycle": row["us_per_cycle"], "rest_us": rest,
+                    "shares": {k: v / row["us_per_cycle"] for k, v in
+                               {**parts, "transport and the rest": rest}.items()}}
+    return out
 
 
 def _machine(sampler: MachineSampler, r: dict) -> dict:
@@ -252,6 +265,9 @@ def run_suite(out: Path, quick: bool = False) -> dict:
     r["machine"] = _machine(sampler, r)
     r["wall_s"] = time.monotonic() - t0
     r["section_wall_s"] = clock.times
+    heading("cycle")
+    r["cycle"] = cycle_budget(r)
+    print_budget(r["cycle"])
     r["targets"] = targets(r)
     print_targets(r["targets"])
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -273,58 +289,5 @@ def _json_nan_free(r: dict) -> str:
         return v
 
     order = ("benchmark", "quick", "wall_s", "section_wall_s", "scenario", "plan", *SECTIONS,
-             "targets")
+             "cycle", "targets")
     return json.dumps(clean({k: r[k] for k in order}), indent=2, default=str) + "\n"
-
-
-def print_lockstep(s: dict) -> None:
-    print(f"MIL of the same scenario: {s['mil_us_per_cycle']:.1f} us/cycle")
-    print(f"{'bus':<14} {'rec':<4} {'cycles/s':>9} {'us/cycle':>9} {'/ MIL':>7} "
-          f"{'rtt p50':>8} {'= MIL':>6} {'frames':>7}")
-    for row in s["rows"]:
-        print(f"{row['bus']:<14} {'yes' if row['recording'] else 'no':<4} "
-              f"{row['cycles_per_s']:9.0f} {row['us_per_cycle']:9.1f} "
-              f"{row['ratio_to_mil']:6.1f}x {row['rtt_us']['p50']:8.0f} "
-              f"{'yes' if row['equals_mil'] else 'NO':>6} {row['frames_logged']:>7}")
-    if "udp_recording_cost_ratio" in s:
-        print(f"UDP with / without recording: {s['udp_recording_cost_ratio']:.2f}x per cycle")
-
-
-def print_realtime(s: dict) -> None:
-    for row in s["rows"]:
-        late, q = row["sync_lateness_us"], row["quality"]
-        print(f"{row['rate_hz']} Hz over {row['bus']}, {row['sim_s']:g} s, "
-              f"{row['outcome']}: {row['scheduling'].get('controller', '')}")
-        for name, f in row.get("floor", {}).items():
-            fl = f["lateness_us"]
-            print(f"  floor {name:<10} lateness p50/p99/p99.9/max {fl['p50']:6.1f} "
-                  f"{fl['p99']:6.1f} {fl['p99.9']:7.1f} {fl['max']:8.1f} us, skipped "
-                  f"{f['skipped_ticks']}  ({f['scheduling']})")
-        ratio = row.get("lateness_ratio_to_floor", {})
-        print(f"  SYNC lateness p50/p99/p99.9/max {late['p50']:6.1f} {late['p99']:6.1f} "
-              f"{late['p99.9']:7.1f} {late['max']:8.1f} us; / controller floor "
-              + " ".join(f"{ratio.get(k, float('nan')):.2f}x" for k in
-                         ("p50", "p99", "p99.9", "max")))
-        print(f"  ticks {q['ticks']}: fresh {q['cycles_fresh_pct']:.3f} %, stale or missing "
-              f"{q['cycles_stale_or_missing_pct']:.3f} %, skipped {q['cycles_skipped_pct']:.3f}"
-              f" %; TPDOs missing {q['tpdos_missing']}, late {q['tpdos_late']} of "
-              f"{q['tpdos_expected']}; RTT p50 {row['rtt_us']['p50']:.0f} us; steal "
-              f"{row['steal_pct']:.2g} %")
-        for key, e in q.get("control_effect", {}).items():
-            print(f"  {key:<32} {e['realtime']:10.4g} vs lockstep {e['lockstep']:10.4g}  "
-                  f"{e['ratio']:6.3f}x")
-
-
-def print_wire(w: dict) -> None:
-    print(f"1 Mbit/s: RTT p50 {w['measured_rtt_p50_us']:.0f} us; model {w['model_rtt_us']:.0f}"
-          f" us = wire {w['wire_us']:.0f} + unemulated {w['unemulated_rtt_p50_us']:.0f}; "
-          f"measured / model {w['ratio_to_model']:.2f}; the wire added "
-          f"{w['added_by_the_wire_us']:.0f} us = {w['added_ratio_to_wire']:.2f} x its time")
-    h = w["host_split_us"]
-    u = h["unemulated"]
-    print(f"  unemulated RTT = drive response {u['drive_response']:.0f} + TPDO gap "
-          f"{u['tpdo_gap']:.0f} + controller side {u['controller_side']:.0f} us; wire-timed "
-          f"drive response {h['wire_timed']['drive_response']:.0f} us (its wake-up, "
-          f"{h['drive_wakeup_hidden']:.0f} us, is hidden under the SYNC's frame)")
-    print(f"  hidden under the wire time: {h['hidden_total']:.0f} us; model less it: "
-          f"{h['model_less_hidden_us']:.0f} us against {w['measured_rtt_p50_us']:.0f} measured")

@@ -86,6 +86,7 @@ class Slave:
         self.tpdos: list[Pdo] = []
         self.rpdos: dict[int, Pdo] = {}  # by COB-ID
         self._heartbeat_due: float | None = None
+        self._values: dict[tuple[int, int], object] = {}  # decoded by value()
         self.sdo_requests = 0
         self.emcy_sent = 0
 
@@ -102,17 +103,29 @@ class Slave:
         return obj[sub]
 
     def value(self, index: int, sub: int = 0):
-        """What the object holds now (stored, else its EDS default)."""
+        """What the object holds now (stored, else its EDS default).
+
+        Kept once decoded (the drive reads some objects at every SYNC and every heartbeat
+        poll: each read is a dictionary walk and a decode, a few us); the kept values are
+        dropped whenever the store can change: a write of the device's own (``store``), an
+        SDO request (``on_sdo``), a reset (``boot``)."""
+        try:
+            return self._values[index, sub]
+        except KeyError:
+            pass
         var = self.variable(index, sub)
         try:
-            return var.decode_raw(self.local.data_store[index][sub])
+            value = var.decode_raw(self.local.data_store[index][sub])
         except KeyError:
-            return var.value if var.value is not None else var.default
+            value = var.value if var.value is not None else var.default
+        self._values[index, sub] = value
+        return value
 
     def store(self, index: int, sub: int, value) -> None:
         """Stores a value without the write checks (the device's own writes)."""
         var = self.variable(index, sub)
         self.local.data_store.setdefault(index, {})[sub] = var.encode_raw(value)
+        self._values.clear()
 
     def read_object(self, index: int, sub: int):
         """A live value for an SDO read (None: the stored one)."""
@@ -149,6 +162,7 @@ class Slave:
         else:
             for index in [i for i in self.local.data_store if 0x1000 <= i <= 0x1FFF]:
                 del self.local.data_store[index]
+        self._values.clear()
         self.on_reset(application)
         self.tpdos, self.rpdos = [], {}
         self._send(0x700 + self.node_id, b"\x00")
@@ -199,7 +213,10 @@ class Slave:
         if self.nmt_state in (STOPPED, INITIALISING):
             return  # a stopped device does not answer SDO
         self.sdo_requests += 1
-        self.local.sdo.on_request(self.sdo_cob_id, data, timestamp)
+        try:
+            self.local.sdo.on_request(self.sdo_cob_id, data, timestamp)
+        finally:
+            self._values.clear()  # a download stored a value (after its write callbacks)
 
     def emcy(self, code: int, register: int, data: bytes = b"") -> None:
         """An EMCY (not in STOPPED); code 0 is 'error reset / no error'."""

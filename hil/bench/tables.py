@@ -1,0 +1,87 @@
+"""The tables ``crane-hil bench`` prints, one per section, and the targets table that ends
+its output (the figures are those of the suite's JSON, ``hil.bench.suite``)."""
+
+from __future__ import annotations
+
+
+def heading(name: str) -> None:
+    print(f"\n== {name} " + "=" * max(0, 70 - len(name)), flush=True)
+
+
+def fmt(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def print_targets(rows: list[dict]) -> None:
+    heading("targets")
+    print(f"{'target':<26} {'figure':<52} {'value':>12} {'limit':>24}  holds")
+    for t in rows:
+        verdict = {True: "yes", False: "NO", None: "not measured"}[t["holds"]]
+        print(f"{t['target']:<26} {t['figure']:<52} {fmt(t['value']):>12} "
+              f"{t['limit']:>24}  {verdict}")
+
+
+def print_budget(b: dict) -> None:
+    parts = b["parts_us"]
+    print("one cycle: " + ", ".join(f"{k} {v:.1f} us" for k, v in parts.items())
+          + f" (MIL, all in one process: {b['mil_us']:.1f} us)")
+    for key, row in b.items():
+        if isinstance(row, dict) and "shares" in row:
+            print(f"  lockstep {key:<28} {row['us_per_cycle']:7.1f} us: transport and the "
+                  f"rest {row['rest_us']:7.1f} us "
+                  f"({100 * row['shares']['transport and the rest']:.0f} %)")
+
+
+def print_lockstep(s: dict) -> None:
+    print(f"MIL of the same scenario: {s['mil_us_per_cycle']:.1f} us/cycle")
+    print(f"{'bus':<14} {'rec':<4} {'cycles/s':>9} {'us/cycle':>9} {'/ MIL':>7} "
+          f"{'rtt p50':>8} {'= MIL':>6} {'frames':>7}")
+    for row in s["rows"]:
+        print(f"{row['bus']:<14} {'yes' if row['recording'] else 'no':<4} "
+              f"{row['cycles_per_s']:9.0f} {row['us_per_cycle']:9.1f} "
+              f"{row['ratio_to_mil']:6.1f}x {row['rtt_us']['p50']:8.0f} "
+              f"{'yes' if row['equals_mil'] else 'NO':>6} {row['frames_logged']:>7}")
+    if "udp_recording_cost_ratio" in s:
+        print(f"UDP with / without recording: {s['udp_recording_cost_ratio']:.2f}x per cycle")
+
+
+def print_realtime(s: dict) -> None:
+    for row in s["rows"]:
+        late, q = row["sync_lateness_us"], row["quality"]
+        print(f"{row['rate_hz']} Hz over {row['bus']}, {row['sim_s']:g} s, "
+              f"{row['outcome']}: {row['scheduling'].get('controller', '')}")
+        for name, f in row.get("floor", {}).items():
+            fl = f["lateness_us"]
+            print(f"  floor {name:<10} lateness p50/p99/p99.9/max {fl['p50']:6.1f} "
+                  f"{fl['p99']:6.1f} {fl['p99.9']:7.1f} {fl['max']:8.1f} us, skipped "
+                  f"{f['skipped_ticks']}  ({f['scheduling']})")
+        ratio = row.get("lateness_ratio_to_floor", {})
+        print(f"  SYNC lateness p50/p99/p99.9/max {late['p50']:6.1f} {late['p99']:6.1f} "
+              f"{late['p99.9']:7.1f} {late['max']:8.1f} us; / controller floor "
+              + " ".join(f"{ratio.get(k, float('nan')):.2f}x" for k in
+                         ("p50", "p99", "p99.9", "max")))
+        print(f"  ticks {q['ticks']}: fresh {q['cycles_fresh_pct']:.3f} %, stale or missing "
+              f"{q['cycles_stale_or_missing_pct']:.3f} %, skipped {q['cycles_skipped_pct']:.3f}"
+              f" %; TPDOs missing {q['tpdos_missing']}, late {q['tpdos_late']} of "
+              f"{q['tpdos_expected']}; RTT p50 {row['rtt_us']['p50']:.0f} us; steal "
+              f"{row['steal_pct']:.2g} %")
+        for key, e in q.get("control_effect", {}).items():
+            print(f"  {key:<32} {e['realtime']:10.4g} vs lockstep {e['lockstep']:10.4g}  "
+                  f"{e['ratio']:6.3f}x")
+
+
+def print_wire(w: dict) -> None:
+    print(f"1 Mbit/s: RTT p50 {w['measured_rtt_p50_us']:.0f} us; model {w['model_rtt_us']:.0f}"
+          f" us = wire {w['wire_us']:.0f} + unemulated {w['unemulated_rtt_p50_us']:.0f}; "
+          f"measured / model {w['ratio_to_model']:.2f}; the wire added "
+          f"{w['added_by_the_wire_us']:.0f} us = {w['added_ratio_to_wire']:.2f} x its time")
+    h = w["host_split_us"]
+    u = h["unemulated"]
+    print(f"  unemulated RTT = drive response {u['drive_response']:.0f} + TPDO gap "
+          f"{u['tpdo_gap']:.0f} + controller side {u['controller_side']:.0f} us; wire-timed "
+          f"drive response {h['wire_timed']['drive_response']:.0f} us (its wake-up, "
+          f"{h['drive_wakeup_hidden']:.0f} us, is hidden under the SYNC's frame)")
+    print(f"  hidden under the wire time: {h['hidden_total']:.0f} us; model less it: "
+          f"{h['model_less_hidden_us']:.0f} us against {w['measured_rtt_p50_us']:.0f} measured")
