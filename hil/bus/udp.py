@@ -138,6 +138,8 @@ class UdpFrames:
         """The next frame whose identifier is not in ``own_ids``, or None after ``timeout``
         seconds (None: wait for ever)."""
         own, read, sock = self.own_ids, self._read, self._sock
+        if sock.gettimeout() is not None:  # python-can's send with a timeout sets one
+            sock.settimeout(None)  # (with one, a read would wait before MSG_DONTWAIT)
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             got = read(socket.MSG_DONTWAIT)

@@ -254,17 +254,23 @@ _COUNTS = (
 )
 
 
+def _num(value, spec: str) -> str:
+    """A figure of a summary, also one read back from JSON (where NaN is null)."""
+    return format(math.nan if value is None else value, spec)
+
+
 def _realtime_lines(rt: dict | None) -> list[str]:
     if not rt:
         return []
-    lines = [f"  {'ticks: fresh / old / skip':<26} {rt['cycles_fresh_pct']:7.3f} % / "
-             f"{rt['cycles_stale_or_missing_pct']:.3f} % / {rt['cycles_skipped_pct']:.3f} % "
-             f"of {rt['ticks']}"]
+    lines = [f"  {'ticks: fresh / old / skip':<26} {_num(rt['cycles_fresh_pct'], '7.3f')} % / "
+             f"{_num(rt['cycles_stale_or_missing_pct'], '.3f')} % / "
+             f"{_num(rt['cycles_skipped_pct'], '.3f')} % of {rt['ticks']}"]
     for key, effect in rt.get("control_effect", {}).items():
         if key in ("rms_error_m", "max_abs_error_after_settle_m",
                    "max_abs_sway_after_settle_rad"):
-            lines.append(f"  {key + ' / lockstep':<26} {effect['ratio']:12.3f} x "
-                         f"({effect['realtime']:.4g} vs {effect['lockstep']:.4g})")
+            lines.append(f"  {key + ' / lockstep':<26} {_num(effect['ratio'], '12.3f')} x "
+                         f"({_num(effect['realtime'], '.4g')} vs "
+                         f"{_num(effect['lockstep'], '.4g')})")
     return lines
 
 
