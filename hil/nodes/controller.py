@@ -43,7 +43,7 @@ from hil.cycle import CycleTimer, MonotonicClock
 from hil.errors import FrameError, NodeError, StopRun
 from hil.nodes.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, QUICK_STOP, State,
                               next_controlword_towards_operation_enabled, state_from_statusword)
-from hil.nodes.link import PlantLink, Watch
+from hil.nodes.link import PlantLink, Watch, drain
 from hil.nodes.reports import ControllerReport
 from hil.nodes.servo import MODE_CST
 from hil.nodes.supervisor import Supervisor
@@ -85,6 +85,7 @@ class ControllerNode:
         self.t, self.tick = 0.0, -1
         self.t_sync = self.t_rx = 0.0
         self.got_ang = False
+        self.late = 0  # late TPDOs among the stale ones of the last receive window
         self.stop_requested = threading.Event()  # Ctrl-C, SIGTERM: stop, then end the run
         self.started = False  # from time zero on (cycle 0)
         self.on_start: Callable[[], None] | None = None  # called at time zero
@@ -146,16 +147,24 @@ class ControllerNode:
         self.tick = tick.index
         return tick.due + self.rx_deadline, tick.lateness_s
 
-    def _receive(self, deadline: float | None, counter: int) -> tuple[bool, bool, int]:
+    def _receive(self, deadline: float | None, counter: int,
+                 sent_wall: float = 0.0) -> tuple[bool, bool, int]:
         """The TPDOs of the SYNC just sent, until both came or ``deadline`` (lockstep: None,
         ``master.lockstep_rx_timeout_s`` of wall time; ``StopRun`` node_lost once no TPDO came
         for ``LOCKSTEP_LOST_S``); other frames go to the heartbeat/EMCY consumer. Returns
         (drive TPDO, encoder TPDO, stale TPDOs) and keeps the values in ``self.x_m``,
-        ``self.phi_m`` and ``self.statusword``."""
+        ``self.phi_m`` and ``self.statusword``.
+
+        Stale is a TPDO that does not answer this SYNC: its SYNC counter echo (0x2000)
+        differs, or (real time) it was received before the SYNC was sent (``sent_wall``, on
+        the clock of the frames' receive timestamps): a late answer to an earlier SYNC, which
+        came after that cycle's deadline. Without this check such a TPDO would pass for this
+        cycle's, and the loop would run one cycle behind from then on, unnoticed. How many of
+        the stale ones were late: ``self.late``."""
         link, watch, recv, now_fn = self.link, self.watch, self.bus.recv, self.clock.now
         tpdo_id, enc_id = link.tpdo_id, link.enc_id
         got_pos = got_ang = False
-        stale = 0
+        stale = late = 0
         limit = now_fn() + self.lockstep_rx_timeout if deadline is None else deadline
         while not (got_pos and got_ang):
             remaining = limit - now_fn()
@@ -171,7 +180,10 @@ class ControllerNode:
                 self._other(msg)
                 continue
             try:
-                if mid == tpdo_id:
+                if (mid == tpdo_id or mid == enc_id) and 0.0 < msg.timestamp < sent_wall:
+                    stale += 1
+                    late += 1
+                elif mid == tpdo_id:
                     sw, x, fresh = link.drive_values(bytes(msg.data), counter)
                     if fresh:
                         got_pos, self.x_m, self.statusword = True, x, sw
@@ -192,6 +204,7 @@ class ControllerNode:
         if got_pos or got_ang:
             self.heard = now_fn()
         watch.check(now_fn())
+        self.late = late
         return got_pos, got_ang, stale
 
     def _other(self, msg) -> None:
@@ -209,27 +222,16 @@ class ControllerNode:
         a duplicate): dropped, so that it is not taken for the next SYNC's, and counted stale.
         (Without frame faults a TPDO waiting then can only be the drive's answer to a second
         source's SYNC that came with the master's next counter: the answer to its slot.)"""
-        stale = 0
-        link = self.link
-        decode = {link.tpdo_id: link.tpdo_decode, link.enc_id: link.enc_decode}
-        while (msg := self.bus.recv(0.0)) is not None:
-            if msg.arbitration_id in decode and not (msg.is_extended_id or msg.is_remote_frame
-                                                     or msg.is_error_frame):
-                try:
-                    decode[msg.arbitration_id](bytes(msg.data))
-                    stale += 1
-                except FrameError as exc:
-                    self._reject("malformed", str(exc))
-            else:
-                self._other(msg)
-        return stale
+        return drain(self.bus, self.link, self._other, self._reject)
 
     def _exchange(self, timer: CycleTimer, realtime: bool) -> bool:
         """One tick outside the control cycles: SYNC and the TPDOs. True when the drive's
         TPDO came."""
         deadline, _ = self._next_tick(timer, realtime)
+        sent_wall = time.time() if realtime else 0.0
         self.t_sync = self._send(0x080, self.link.sync_data(self.tick))
-        got_pos, self.got_ang, _ = self._receive(deadline, self.link.counter(self.tick))
+        got_pos, self.got_ang, _ = self._receive(deadline, self.link.counter(self.tick),
+                                                 sent_wall)
         self.t_rx = self.clock.now()
         return got_pos
 
@@ -322,6 +324,7 @@ class ControllerNode:
             self.period
         rpdo_id, rpdo_data, send = link.rpdo_id, link.rpdo_data, self._send
         receive, now_fn, recorder = self._receive, self.clock.now, self.recorder
+        wall = time.time if realtime else float  # float(): 0.0, no check in lockstep
         nan = float("nan")
         k0 = self.tick  # the tick whose TPDOs said enabled: cycle 0
         skipped0 = timer.skipped
@@ -345,10 +348,11 @@ class ControllerNode:
                     break
                 if skipped:  # no sample at the ticks skipped either
                     law.hold(skipped)
-                late = self._drain() if self.drains else 0
+                drained = self._drain() if self.drains else 0
+                sent_wall = wall()
                 t_sync = send(0x080, link.sync_data(self.tick))
-                got_pos, got_ang, stale = receive(deadline, link.counter(self.tick))
-                stale += late
+                got_pos, got_ang, stale = receive(deadline, link.counter(self.tick), sent_wall)
+                stale += drained
                 t_rx = now_fn()
             self.t = t = k * period
             x_m, phi_m = self.x_m, self.phi_m
@@ -358,6 +362,7 @@ class ControllerNode:
                 self.event("missing", f"SYNC {k}: {missing} TPDO(s) not received in time")
             if stale:
                 rep.stale_frames += stale
+                rep.late_tpdos += self.late
                 self.event("stale", f"SYNC {k}: {stale} stale TPDO(s)")
             recovering = sup.cycle(k, got_pos, self.statusword)
             x_d, x_d_dot, x_d_ddot = ref(t)

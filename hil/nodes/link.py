@@ -8,16 +8,17 @@ dictionary's units (``Scaling``). A TPDO that also maps 0x2000 echoes the SYNC c
 tells a stale TPDO from a fresh one.
 
 ``Watch`` is the heartbeat and EMCY consumer: the time each node was last heard, its NMT
-state, and the EMCYs it sent.
+state, and the EMCYs it sent. ``drain`` empties the receive queue of TPDOs that came too late.
 """
 
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 
 from hil.canopen.master import Configured, NodeLink
 from hil.canopen.pdo import Pdo
-from hil.errors import NodeError, StopRun
+from hil.errors import FrameError, NodeError, StopRun
 
 _EMCY = struct.Struct("<HB5s")
 NMT_STATE_NAMES = {0x00: "boot-up", 0x04: "STOPPED", 0x05: "OPERATIONAL",
@@ -140,3 +141,22 @@ class Watch:
             return ""
         nid, code, register = self.emcy[-1]
         return f"EMCY 0x{code:04X} from {self.names[nid]}"
+
+
+def drain(bus, link: PlantLink, other: Callable, reject: Callable[[str, str], None]) -> int:
+    """Reads what waits on ``bus`` without waiting: the plant's TPDOs are decoded (a
+    malformed one goes to ``reject``) and dropped, every other frame goes to ``other``.
+    Returns how many TPDOs were dropped."""
+    dropped = 0
+    decode = {link.tpdo_id: link.tpdo_decode, link.enc_id: link.enc_decode}
+    while (msg := bus.recv(0.0)) is not None:
+        if msg.arbitration_id in decode and not (msg.is_extended_id or msg.is_remote_frame
+                                                 or msg.is_error_frame):
+            try:
+                decode[msg.arbitration_id](bytes(msg.data))
+                dropped += 1
+            except FrameError as exc:
+                reject("malformed", str(exc))
+        else:
+            other(msg)
+    return dropped

@@ -29,6 +29,7 @@ class ControllerReport:
     events: list = field(default_factory=list)  # (wall, t, kind, text)
     cycles: int = 0   # rows recorded
     stale_frames: int = 0
+    late_tpdos: int = 0   # answers to an earlier SYNC that came after their deadline
     missing_tpdos: int = 0
     skipped_ticks: int = 0
     enable_cycles: int = 0
