@@ -90,11 +90,19 @@ class CycleTimer:
 
 
 def try_realtime(priority: int = 50, cpu: int | None = None) -> str:
-    """Asks for SCHED_FIFO (and a CPU) for this process; returns what it got, in words."""
+    """Asks for SCHED_FIFO (and a CPU) for this process; returns what it got, in words.
+
+    With ``SCHED_RESET_ON_FORK``: a process or thread this one starts afterwards (the data
+    writer, the recorder, canopen's notifier) begins at SCHED_OTHER. Inheriting the loop's
+    priority and CPU, each consumer process used to run its start-up (~0.15-0.25 s of Python
+    imports) at the loop's priority on the loop's CPU: a SCHED_FIFO task is not preempted
+    by one of equal priority, so the loop could not run meanwhile (stalls of 145-250 ms).
+    """
     notes = []
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        notes.append(f"SCHED_FIFO priority {priority}")
+        os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK,
+                              os.sched_param(priority))
+        notes.append(f"SCHED_FIFO priority {priority} (not inherited)")
     except (PermissionError, OSError, AttributeError) as exc:
         notes.append(f"SCHED_OTHER (SCHED_FIFO refused: {exc.__class__.__name__}: {exc})")
     if cpu is not None and hasattr(os, "sched_setaffinity"):

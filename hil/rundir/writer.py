@@ -8,11 +8,14 @@ The process drops the real-time priority and CPU pinning it inherits, reads the 
 ``POLL_S``, writes a block every ``BLOCK_ROWS`` rows or ``BLOCK_S`` seconds, whichever comes
 first, and writes the counters the node copies into the ring's header to ``NODE.json`` every
 ``COUNTERS_S`` (``"final": false``; the node side writes the final file at its end).
+Between two reads of the ring it waits on the node's event pipe (``sink.EventChannel``) and
+appends what comes to ``NODE_events.jsonl`` at once.
 
 It runs in a session of its own (Ctrl-C in a terminal does not reach it) and notices when
 its node is gone (its parent changes, e.g. after a SIGKILL): it then writes what is still in
 the ring, closes the file properly and exits. At the end it releases the reserved space it
-did not use (``ftruncate``) and prints one JSON line: the rows written and lost.
+did not use (``ftruncate``) and prints one JSON line: the rows written and lost. The event
+pipe it reads to its end first (the node closed it, or died).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import select
 import shutil
 import subprocess
 import sys
@@ -76,9 +80,11 @@ class DataWriter:
     """The node side of the data writer: reserves the space, starts the process."""
 
     def __init__(self, ring: Ring, table_path: Path, counters_path: Path, node: str,
-                 expected_rows: int, *, realtime: str = ""):
+                 expected_rows: int, *, realtime: str = "",
+                 events: tuple[int, int] | None = None):
         """``expected_rows``: the rows the run will have (the reservation); ``realtime``:
-        what scheduling the node got, for ``NODE.json``."""
+        what scheduling the node got, for ``NODE.json``; ``events``: the read end of the
+        node's event pipe and the events file, both open (``sink.EventChannel``)."""
         self.node = node
         self.table_path = Path(table_path)
         self.reserved = reserve_bytes(len(ring.columns), expected_rows)
@@ -87,11 +93,11 @@ class DataWriter:
             reserve(fd, self.reserved, f"{node}'s data", self.table_path)
             config = {"node": node, "columns": list(ring.columns), "ring_fd": ring.fd,
                       "table_fd": fd, "counters": str(counters_path), "realtime": realtime,
-                      "parent": os.getpid()}
+                      "parent": os.getpid(), "events": events}
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "hil.rundir.writer", json.dumps(config)],
-                pass_fds=(ring.fd, fd), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                text=True, start_new_session=True)
+                pass_fds=(ring.fd, fd, *(events or ())), stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE, text=True, start_new_session=True)
         except BaseException:
             os.close(fd)
             self.table_path.unlink(missing_ok=True)
@@ -124,6 +130,53 @@ class DataWriter:
 
 
 # -- the writer process --------------------------------------------------------------------
+class _EventDrain:
+    """The writer's end of a node's event pipe: complete lines go into the events file."""
+
+    def __init__(self, pipe_fd: int | None, file_fd: int | None):
+        self.pipe, self.file = pipe_fd, file_fd
+        self.ended = pipe_fd is None
+        self._partial = b""
+
+    def wait(self, timeout_s: float) -> None:
+        """Until an event comes, at most ``timeout_s``."""
+        if self.ended:
+            time.sleep(timeout_s)
+        else:
+            select.select([self.pipe], [], [], timeout_s)
+
+    def drain(self) -> None:
+        while not self.ended:
+            try:
+                data = os.read(self.pipe, 1 << 16)
+            except BlockingIOError:
+                return
+            if not data:  # every write end is closed
+                self.ended = True
+                break
+            data = self._partial + data
+            cut = data.rfind(b"\n") + 1
+            self._write(data[:cut])
+            self._partial = data[cut:]
+
+    def finish(self, timeout_s: float = 10.0) -> None:
+        """Reads the pipe to its end, then closes both files."""
+        deadline = time.monotonic() + timeout_s
+        self.drain()
+        while not self.ended and (remaining := deadline - time.monotonic()) > 0:
+            self.wait(remaining)
+            self.drain()
+        self._write(self._partial)
+        for fd in (self.pipe, self.file):
+            if fd is not None:
+                os.close(fd)
+
+    def _write(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(self.file, view):]
+
+
 def _serve(cfg: dict) -> None:
     consumer_priority()
     ring = RingReader(cfg["ring_fd"])
@@ -131,12 +184,14 @@ def _serve(cfg: dict) -> None:
     counters_path = Path(cfg["counters"])
     parent = cfg["parent"]
     out = StreamFile(fd, cfg["node"], tuple(cfg["columns"]))
+    events = _EventDrain(*(cfg.get("events") or (None, None)))
     pending: list = []
     n_pending = 0
     last_block, last_counters = time.monotonic(), -COUNTERS_S
     counters: dict = {}
     while True:
         closed = ring.closed or os.getppid() != parent  # before reading: nothing is missed
+        events.drain()
         block = ring.read()
         if len(block):
             pending.append(block)
@@ -158,7 +213,8 @@ def _serve(cfg: dict) -> None:
                                                   "final": False})
         if closed:
             break
-        time.sleep(POLL_S)
+        events.wait(POLL_S)
+    events.finish()
     os.ftruncate(fd, out.close())  # the unused rest of the reservation goes back
     os.fsync(fd)
     os.close(fd)
