@@ -24,7 +24,7 @@ from hil.bus.transport import BusConfig, NodeBus
 from hil.canopen.dbc import dbc_text
 from hil.canopen.network import load_network
 from hil.canopen.od import scaling_of
-from hil.config.scenario import PlantParams, RunParams, Scenario, load_scenario
+from hil.config.scenario import DriveParams, PlantParams, RunParams, Scenario, load_scenario
 from hil.nodes.drive import DriveNode
 from hil.plant.fmu import CranePlant
 from hil.runs.assembly import node_session
@@ -106,8 +106,12 @@ def _open_loop_positions(crane_fmu, forces_n):
 
 
 def _at_rest_scenario() -> Scenario:
+    # canopen's master sends no RPDO at the SYNCs its producer sends while it enables the
+    # drive (``node.state = ...`` waits for the state by TPDO): the drive's watchdog, which
+    # wants an RPDO at every SYNC, is set for such a master here (on a slow machine more
+    # than 3 SYNCs pass before the producer stops)
     return Scenario(run=RunParams(duration_s=10.0, settle_time_s=1.0),
-                    plant=PlantParams(phi0_rad=0.0))
+                    plant=PlantParams(phi0_rad=0.0), drive=DriveParams(watchdog_cycles=1000))
 
 
 def _check_master_result(out, crane_fmu):

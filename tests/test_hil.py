@@ -25,7 +25,7 @@ from hil.bus.canlog import read_log
 from hil.bus.codec import FrameCodec
 from hil.runs.mil import run_mil
 from hil.rundir.files import read_node
-from hil.rundir.schema import SIGNALS
+from hil.rundir.schema import NODES, SIGNALS
 from hil.rundir.summary import summary_table
 from hil.bus.netns import list_namespaces
 from hil.runs.orchestrator import run_hil
@@ -336,7 +336,9 @@ def test_a_short_realtime_run_completes_on_vcan0(tmp_path):
     r = run_hil(sc, resolve_bus("socketcan"), "realtime", tmp_path / "run")
     s = r.summary
     assert s["run"]["bus"] == "socketcan:vcan0" and s["run"]["mode"] == "realtime"
-    assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 400
+    events = {n: [(round(e["t"], 4), e["kind"], e["text"]) for e in read_node(r.out, n).events
+                  if e["kind"] not in ("sdo", "state", "nmt", "identity")][:20] for n in NODES}
+    assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 400, (s["run"], events)
     assert s["timing"]["sync_lateness_us"]["n"] == s["run"]["cycles"]
     assert (tmp_path / "run" / "recording.rrd").exists()
     assert (tmp_path / "run" / "frames.blf").exists()
