@@ -465,3 +465,38 @@ def test_a_drive_left_in_quick_stop_without_sync_runs_on_and_finishes(make_drive
         node.on_idle(clock.now())
     assert node._finished()
     assert node.recorder.rows[-1][COL["t"]] == pytest.approx(0.029, abs=1e-6)
+
+
+def test_a_drive_that_stays_behind_still_answers_every_half_period(make_drive):
+    """Real time: a SYNC is answered once no frame waits, and after a stall only the last
+    one. On a machine too slow for the drive (the emulated SocketCAN guest) a frame always
+    waits: the drive used to answer its first SYNC and never again, and the master never
+    saw it enabled. Now the last SYNC taken is answered half a period after the first one
+    left unanswered."""
+    node, bus, clock = make_drive(mode="realtime", duration_s=1.0)
+    frames = [sdo_download(node_id, index, sub, value, size)  # configure(), inside run()
+              for node_id, index, sub, value, size in ((DRIVE_ID, 0x6060, 0, 10, 1),
+                                                        (DRIVE_ID, 0x1019, 0, 240, 1),
+                                                        (DRIVE_ID, 0x1400, 2, 1, 1),
+                                                        (DRIVE_ID, 0x1800, 2, 1, 1),
+                                                        (ENCODER_ID, 0x1800, 2, 1, 1))]
+    frames.append(nmt(NMT_START))
+    for k in range(1, 41):  # SYNC and RPDO each period; each frame takes 0.4 periods
+        frames += [sync(k), rpdo(SHUTDOWN if k < 20 else ENABLE_OPERATION, 0)]
+    bus.inbox.extend(frames)
+    recv = bus.recv
+
+    def slow_recv(timeout):
+        msg = recv(timeout)
+        if msg is None:
+            node.stop_event.set()  # the backlog is over: end the loop
+        clock.advance(0.4 * T)
+        return msg
+
+    bus.recv = slow_recv
+    node.run()
+    answers = bus.frames(0x181)
+    # 40 SYNCs in 32 periods of frames (80 of them, 0.4 periods each): an answer to a SYNC
+    # at least every other SYNC (its TPDOs, event-driven before NMT start, come once more)
+    assert 20 <= len(answers) <= 41, len(answers)
+    assert state(bus) is State.OPERATION_ENABLED  # the master could see it come up

@@ -100,7 +100,8 @@ class DriveNode:
         self._delay = CommandDelay(d.delay_cycles - 1)  # the targets held after the first
         self.inputs = (0.0, 0.0, scenario.payload(0.0))
         self._next_own_tick = math.inf
-        self.defer_answers = self.answer_due = False  # (_answer)
+        self.defer_answers = False  # (_answer)
+        self.answer_due = 0.0       # since when an answer waits (0: none)
         self.devices = Devices(network, bus, self._send, self.event, self._transitions,
                                on_sync=self.on_sync, on_rpdo=self.on_rpdo)
         self.servo, self.encoder = self.devices.servo, self.devices.encoder
@@ -238,12 +239,18 @@ class DriveNode:
         waiting (real time). A SYNC already waiting behind this one means the master has given
         up on its TPDOs (it sends the next SYNC only then): answering both would hand it TPDOs
         of an old SYNC as fresh ones after a stall of the drive, so only the last one is
-        answered. In lockstep every SYNC taken is answered: the master waits for the answer,
-        which may be to a second source's SYNC that took the slot."""
-        if self.defer_answers:
-            self.answer_due = True
-        else:
+        answered. A drive that stays behind (frames always waiting) answers the last SYNC it
+        took half a period after the first unanswered one. In lockstep every SYNC taken is
+        answered: the master waits for it, which may be to a second source's that took the
+        slot."""
+        if not self.defer_answers:
             self.devices.send_tpdos()
+        elif not self.answer_due:
+            self.answer_due = self.clock.now()
+
+    def _send_answer(self) -> None:
+        self.answer_due = 0.0
+        self.devices.send_tpdos()
 
     def _apply_pending(self) -> None:
         """A synchronous RPDO acts at the SYNC after it came."""
@@ -364,9 +371,10 @@ class DriveNode:
                 if msg is not None:
                     self.on_frame(msg, now)
                     self.bus.own_ids = self.devices.own_ids
+                    if self.answer_due and now - self.answer_due >= 0.5 * self.period:
+                        self._send_answer()  # behind for long: the last SYNC's TPDOs now
                 elif self.answer_due:  # nothing else waiting: the last SYNC's TPDOs
-                    self.answer_due = False
-                    self.devices.send_tpdos()
+                    self._send_answer()
                 elif self.started:
                     self.on_idle(now)
                 elif now - started_wall > startup_timeout_s:
@@ -374,7 +382,7 @@ class DriveNode:
                                            f"{startup_timeout_s} s")
                     break
             if self.answer_due:
-                self.devices.send_tpdos()
+                self._send_answer()
             if self.stop_event.is_set() and self.servo.sm.state is State.OPERATION_ENABLED:
                 self.servo.controlword(QUICK_STOP)  # stopped from outside: the drive stops
                 self.event("stop", "stopped by a signal: quick stop")
