@@ -329,16 +329,21 @@ def test_the_vcan0_log_equals_the_udp_log(tmp_path_factory):
 @pytest.mark.socketcan
 def test_a_short_realtime_run_completes_on_vcan0(tmp_path):
     """The guest is emulated and slow: no timing thresholds, only that it completes and
-    measures."""
-    # the emulated guest stalls for longer than the default 300 ms heartbeat consumer time
-    sc = replace(scenario("paper_fig3", duration_s=0.4),
+    measures. Its round trip (about 1.3 ms) is longer than the receive deadline of a 1 kHz
+    cycle (0.6 ms), so every TPDO would be late: the run is at 200 Hz."""
+    # the emulated guest stalls for longer than the default 300 ms heartbeat consumer time,
+    # and for longer than the watchdogs' 3 and 10 cycles
+    sc = scenario("paper_fig3", duration_s=0.5)
+    sc = replace(sc, controller=replace(sc.controller, period_s=0.005),
+                 drive=replace(sc.drive, watchdog_cycles=1000),
+                 master=replace(sc.master, watchdog_cycles=1000),
                  network=str(network_variant(tmp_path, heartbeat_ms=2000)))
     r = run_hil(sc, resolve_bus("socketcan"), "realtime", tmp_path / "run")
     s = r.summary
     assert s["run"]["bus"] == "socketcan:vcan0" and s["run"]["mode"] == "realtime"
     events = {n: [(round(e["t"], 4), e["kind"], e["text"]) for e in read_node(r.out, n).events
                   if e["kind"] not in ("sdo", "state", "nmt", "identity")][:20] for n in NODES}
-    assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 400, (s["run"], events)
+    assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 100, (s["run"], events)
     assert s["timing"]["sync_lateness_us"]["n"] == s["run"]["cycles"]
     assert (tmp_path / "run" / "recording.rrd").exists()
     assert (tmp_path / "run" / "frames.blf").exists()
