@@ -43,11 +43,15 @@ from hil.runs.processes import REALTIME
 SCENARIO = "paper_fig4"
 
 
-def scenario(seconds: float, period_s: float = 1e-3):
+def scenario(seconds: float, period_s: float = 1e-3, on_fault: str | None = None):
+    """The benchmark's scenario; ``on_fault``: the master's fault policy, if not the
+    scenario's (the real-time runs recover, so that a machine stall that trips a watchdog
+    costs its downtime, which is counted, rather than the rest of the measurement)."""
     base = load_scenario(CONFIGS / f"{SCENARIO}.yaml")
     return replace(base, run=replace(base.run, duration_s=seconds,
                                      settle_time_s=min(base.run.settle_time_s, seconds / 2)),
-                   controller=replace(base.controller, period_s=period_s))
+                   controller=replace(base.controller, period_s=period_s),
+                   master=replace(base.master, on_fault=on_fault or base.master.on_fault))
 
 
 def udp_usable() -> bool:
@@ -113,7 +117,8 @@ def realtime_run(tmp: Path, seconds: float, period_s: float, bus_name: str = "ud
     """One real-time run; first the floor of each node, for as long, when ``with_floor``."""
     floor = floors(period_s, seconds, REALTIME) if with_floor else {}
     out = tmp / f"realtime-{bus_name}-{round(1 / period_s)}hz"
-    r = run_hil(scenario(seconds, period_s), resolve_bus(bus_name), "realtime", out)
+    r = run_hil(scenario(seconds, period_s, "recover"), resolve_bus(bus_name), "realtime",
+                out)
     s = r.summary
     ctrl = read_node(out, "controller").table
     late = percentiles(ctrl["sync_lateness_us"], POINTS) if ctrl is not None else {}
@@ -123,7 +128,11 @@ def realtime_run(tmp: Path, seconds: float, period_s: float, bus_name: str = "ud
            "rtt_us": percentiles(ctrl["rtt_us"], POINTS) if ctrl is not None else {},
            "compute_us": s["timing"]["compute_us"], "quality": s.get("realtime", {}),
            "skipped_ticks": s["timing"]["skipped_ticks"],
+           "coverage": s["run"]["coverage"], "reason": s["run"]["reason"],
            "watchdog_trips": s["faults"]["watchdog_trips"],
+           "drive_faults": s["faults"]["drive_faults"],
+           "recoveries": s["faults"]["recoveries"],
+           "downtime_cycles": round(s["faults"]["downtime_s"] / period_s),
            "steal_pct": s["machine"]["steal_pct"],
            "longest_gaps": s["machine"]["gaps"]}
     if floor:

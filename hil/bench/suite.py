@@ -98,6 +98,16 @@ def _target(name: str, figure: str, value, limit: str, holds: bool | None) -> di
             "holds": holds}
 
 
+def not_fresh_pct(row: dict) -> float | None:
+    """% of a real-time run's ticks not run on fresh data: on stale or missing data, or with
+    the drive down after a fault (the law not applied) until it was recovered. None for a
+    run that did not cover its scenario (it ended early: its ticks are not the run's)."""
+    q = row["quality"]
+    if row.get("coverage", 0.0) < 0.999 or not q.get("ticks"):
+        return None
+    return 100.0 * (q["cycles_stale_or_missing"] + row.get("downtime_cycles", 0)) / q["ticks"]
+
+
 def targets(r: dict) -> list[dict]:
     """Each target of the bench, judged on the figures of this run (None: not measured)."""
     out = []
@@ -112,21 +122,21 @@ def targets(r: dict) -> list[dict]:
     out.append(_target("lockstep equals MIL", "every transport, every column, ==", equal,
                        "bit for bit", equal))
     for row in r["realtime"]["rows"]:
-        hz, q = row["rate_hz"], row["quality"]
-        old = q.get("cycles_stale_or_missing_pct")
+        hz = row["rate_hz"]
+        old = not_fresh_pct(row)
         if hz == 1000:
             ratio = row["lateness_ratio_to_floor"]["p99"]
             out.append(_target("1 kHz SYNC lateness", "p99 / floor p99 (same run)", ratio,
                                "<= 2", ratio <= 2.0))
-            out.append(_target("1 kHz stale or missing", "% of ticks", old, "<= 0.1 %",
-                               old is not None and old <= 0.1))
+            out.append(_target("1 kHz stale or missing", "% of ticks, downtime too", old,
+                               "<= 0.1 %", old is not None and old <= 0.1))
             skipped, floor_skipped = row["skipped_ticks"], row["floor_skipped_ticks"]
             out.append(_target("1 kHz skipped ticks", "skipped (floor skipped)",
                                f"{skipped} ({floor_skipped})", "0 unless the floor skips",
                                skipped == 0 or floor_skipped > 0))
         else:
-            out.append(_target(f"{hz / 1000:g} kHz stale or missing", "% of ticks", old,
-                               "<= 1 %", old is not None and old <= 1.0))
+            out.append(_target(f"{hz / 1000:g} kHz stale or missing", "% of ticks, downtime "
+                               "too", old, "<= 1 %", old is not None and old <= 1.0))
     rec = r["recording"]
     out.append(_target("recording cost", "p99 us per row on the loop (worst row)",
                        rec["worst_p99_us"], "<= 10 us", rec["worst_p99_us"] <= 10.0))

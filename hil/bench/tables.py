@@ -52,6 +52,9 @@ def print_realtime(s: dict) -> None:
         late, q = row["sync_lateness_us"], row["quality"]
         print(f"{row['rate_hz']} Hz over {row['bus']}, {row['sim_s']:g} s, "
               f"{row['outcome']}: {row['scheduling'].get('controller', '')}")
+        if row.get("reason"):
+            print(f"  {row['reason']} (coverage {row.get('coverage', float('nan')):.3f}, "
+                  f"{row.get('downtime_cycles', 0)} cycles down)")
         for name, f in row.get("floor", {}).items():
             fl = f["lateness_us"]
             print(f"  floor {name:<10} lateness p50/p99/p99.9/max {fl['p50']:6.1f} "
