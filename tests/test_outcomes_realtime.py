@@ -27,7 +27,8 @@ def disturbed(run: Run, before_s: float) -> str:
     for node, kinds in (("drive", ("watchdog",)),
                         ("controller", ("master_watchdog", "drive_fault"))):
         for e in run.events(node):
-            if e["kind"] in kinds and e["t"] < before_s:
+            # (the fault's own trip has the time of the last slot before it: not before)
+            if e["kind"] in kinds and e["t"] < before_s - 2 * T:
                 return f"{node} at {e['t']:.3f} s: {e['text']}"
     return ""
 
@@ -72,7 +73,11 @@ def test_a_50_ms_silence_trips_the_drive_and_ends_the_run_as_a_drive_fault(tmp_p
     ctrl = run.table("controller")
     down = (ctrl["t"] >= 1.0 + 10 * T) & (ctrl["t"] < 1.045)
     assert down.sum() >= 25 and np.all(ctrl["force_cmd"][down] == 0.0)
-    assert run.faults["injected"]["drive"] == {"silence": 3}  # one SYNC, its RPDO... (rx)
+    # the silence, at each node's own time: the controller sends nothing for 50 ms (a SYNC
+    # and an RPDO each ms); the drive, whose time stops with its SYNCs, sees its edges only
+    injected = run.faults["injected"]
+    assert 90 <= injected["controller"]["silence"] <= 102
+    assert set(injected["drive"]) == {"silence"} and injected["drive"]["silence"] <= 5
     assert any(e["text"] == "stop: drive reports FAULT" for e in run.events("controller"))
 
 
@@ -156,7 +161,8 @@ def test_a_drive_paused_for_50_ms_trips_the_masters_watchdog_and_is_counted(tmp_
           f"master watchdog at {[round(e['t'], 3) for e in watchdog]}, {s['run']['reason']}")
     assert len(watchdog) == 1 and missing >= 35
     assert s["faults"]["drive_faults"] >= 1 and s["faults"]["recoveries"] >= 1
-    assert s["timing"]["missing_tpdos"] >= 2 * missing
+    # both TPDOs of each cycle in the pause; the first and the last may have got one
+    assert s["timing"]["missing_tpdos"] >= 2 * missing - 2
     drive = run.table("drive")
     gaps = np.diff(drive["wall"])
     assert np.max(gaps) >= 0.045  # the drive's own table shows the pause
