@@ -5,9 +5,10 @@ SCHED_FIFO priority and CPU, so each block it sends delays the loop (measured he
 loop's record call at p99 15-23 us, max 0.5 ms, with a writer thread). With a process the
 loop only copies the row into the shared-memory ring (``hil.rundir.ring``), and the recorder,
 at normal priority, reads the ring every 20 ms with its own read position and sends the rows
-with ``rr.send_columns`` in blocks of up to 1000 rows or 1 s. It is one more reader of the ring, next to the data writer that
-streams the node's table to disk (``hil.rundir.writer``): the recording is optional, and
-neither depends on the other. Events it reads from ``NODE_events.jsonl``, which the node
+with ``rr.send_columns`` in blocks of up to ``SEND_ROWS`` rows or ``SEND_S``. It is one more
+reader of the ring, next to the data writer that streams the node's table to disk
+(``hil.rundir.writer``): the recording is optional, and neither depends on the other. Events
+it reads from ``NODE_events.jsonl``, which the node
 appends to as they happen.
 
 If the node dies, even by SIGKILL, the recorder notices (its parent changes), sends what is
@@ -38,9 +39,11 @@ from hil.rundir.sink import EventLog
 POLL_S = 0.02
 # Rows go to Rerun in blocks of SEND_ROWS or every SEND_S, whichever comes first: each
 # send_columns is one chunk per entity, and a file sink keeps an index entry per chunk until
-# the end (blocks of 20 rows grew the recorder by ~240 MB per 10 min at 1 kHz; of 1000, 7 MB)
-SEND_ROWS = 1000
-SEND_S = 1.0
+# the end, about 0.8 kB each: in a 10-minute soak at 1 kHz, blocks of 1000 rows grew the
+# controller's recorder (46 columns) by 21.7 MB (of 20 rows, by ~240 MB). A recorder killed
+# with its node still sends what the ring holds; one killed alone loses its last block.
+SEND_ROWS = 5000
+SEND_S = 5.0
 DISK_CHECK_S = 1.0
 DISK_RESERVE_BYTES = 256 * 2**20
 
