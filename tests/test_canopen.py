@@ -2,6 +2,7 @@
 the simulated drive, the bench's controller runs a drive built on canopen's LocalNode; the
 shipped EDS load in canopen; the DBC is the network file's; heartbeat loss ends a run."""
 
+import contextlib
 import json
 import os
 import re
@@ -114,6 +115,22 @@ def _at_rest_scenario() -> Scenario:
                     plant=PlantParams(phi0_rad=0.0), drive=DriveParams(watchdog_cycles=1000))
 
 
+@contextlib.contextmanager
+def _drive_running(crane_fmu, cfg: BusConfig, finish_s: float = 0.0):
+    """The simulated drive at rest, in lockstep, in a thread on ``cfg``'s bus, for the body
+    of the ``with``; then ``finish_s`` for it to end its run by itself before it is stopped."""
+    with NodeBus(cfg) as drive_bus:
+        node = DriveNode(_at_rest_scenario(), crane_fmu, load_network(), drive_bus, "lockstep")
+        thread = threading.Thread(target=node.run, daemon=True)
+        thread.start()
+        try:
+            yield node
+        finally:
+            thread.join(finish_s)
+            node.stop_event.set()
+            thread.join(5)
+
+
 def _check_master_result(out, crane_fmu):
     assert out["device_type"] == 0x00020192 and out["identity"][1] == 0x402
     assert out["nmt_after_boot"] == "PRE-OPERATIONAL"
@@ -127,16 +144,9 @@ def _check_master_result(out, crane_fmu):
 
 def test_canopens_master_runs_the_simulated_drive_on_the_virtual_bus(crane_fmu):
     channel = f"canopen-master-{os.getpid()}"
-    with NodeBus(BusConfig(interface="virtual", channel=channel)) as drive_bus:
-        node = DriveNode(_at_rest_scenario(), crane_fmu, load_network(), drive_bus, "lockstep")
-        thread = threading.Thread(target=node.run, daemon=True)
-        thread.start()
-        try:
-            out = run_master(can.Bus(interface="virtual", channel=channel), FORCES)
-        finally:
-            thread.join(5)
-            node.stop_event.set()
-            thread.join(5)
+    with _drive_running(crane_fmu, BusConfig(interface="virtual", channel=channel),
+                        finish_s=5) as node:
+        out = run_master(can.Bus(interface="virtual", channel=channel), FORCES)
     assert node.ended  # Disable voltage after the run
     _check_master_result(out, crane_fmu)
     assert node.report.rejected_frames.get("malformed", 0) == 0
@@ -175,16 +185,9 @@ def test_canopens_master_runs_the_simulated_drive_over_udp(crane_fmu, tmp_path):
 
 @pytest.mark.socketcan
 def test_canopens_master_runs_the_simulated_drive_on_vcan0(crane_fmu):
-    with NodeBus(BusConfig(interface="socketcan", channel="vcan0")) as drive_bus:
-        node = DriveNode(_at_rest_scenario(), crane_fmu, load_network(), drive_bus, "lockstep")
-        thread = threading.Thread(target=node.run, daemon=True)
-        thread.start()
-        try:
-            out = run_master(can.Bus(interface="socketcan", channel="vcan0"), FORCES)
-        finally:
-            thread.join(10)
-            node.stop_event.set()
-            thread.join(5)
+    with _drive_running(crane_fmu, BusConfig(interface="socketcan", channel="vcan0"),
+                        finish_s=10):
+        out = run_master(can.Bus(interface="socketcan", channel="vcan0"), FORCES)
     _check_master_result(out, crane_fmu)
 
 
@@ -270,15 +273,8 @@ def test_probe_reads_identity_modes_and_pdo_mapping_of_each_node(crane_fmu):
     from hil.canopen.probe import probe, table
 
     channel = f"probe-{os.getpid()}"
-    with NodeBus(BusConfig(interface="virtual", channel=channel)) as drive_bus:
-        node = DriveNode(_at_rest_scenario(), crane_fmu, load_network(), drive_bus, "lockstep")
-        thread = threading.Thread(target=node.run, daemon=True)
-        thread.start()
-        try:
-            infos = probe(can.Bus(interface="virtual", channel=channel), listen_s=0.5)
-        finally:
-            node.stop_event.set()
-            thread.join(5)
+    with _drive_running(crane_fmu, BusConfig(interface="virtual", channel=channel)):
+        infos = probe(can.Bus(interface="virtual", channel=channel), listen_s=0.5)
     assert [i.node_id for i in infos] == [1, 2]
     drive, enc = infos
     assert drive.values["device type"] == "0x00020192 (CiA 402 drive)"

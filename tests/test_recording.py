@@ -183,18 +183,24 @@ def test_rerun_cli_runs_with_analytics_disabled():
     assert str(ROOT / ".cache") in out.stdout  # the bench's own config, not the user's
 
 
+def _web_view(run_dir: Path, port: int) -> subprocess.Popen:
+    """``crane-hil view RUN --web`` on ``port`` (gRPC on the next one) of a short MIL run,
+    in a session of its own."""
+    from hil.plant.build import fmu_path
+
+    write_mil(run_dir, run_mil(short("paper_fig3", 0.2), fmu_path()))
+    return subprocess.Popen([sys.executable, "-m", "hil.cli", "view", str(run_dir), "--web",
+                             "--port", str(port), "--grpc-port", str(port + 1)],
+                            cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, start_new_session=True)
+
+
 def test_view_web_serves_on_loopback_only(tmp_path):
     import socket
     import time
 
-    from hil.plant.build import fmu_path
-
-    write_mil(tmp_path, run_mil(short("paper_fig3", 0.2), fmu_path()))
     port = 19000 + os.getpid() % 500
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "view", str(tmp_path), "--web",
-                             "--port", str(port), "--grpc-port", str(port + 1)],
-                            cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True, start_new_session=True)
+    proc = _web_view(tmp_path, port)
     try:
         assert proc.stdout.readline().startswith(f"web viewer: http://127.0.0.1:{port}/")
         deadline = time.monotonic() + 30
@@ -233,14 +239,8 @@ def test_view_web_stops_on_ctrl_c_and_leaves_nothing(tmp_path):
     import socket
     import time
 
-    from hil.plant.build import fmu_path
-
-    write_mil(tmp_path, run_mil(short("paper_fig3", 0.2), fmu_path()))
     port = 19500 + os.getpid() % 400
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "view", str(tmp_path), "--web",
-                             "--port", str(port), "--grpc-port", str(port + 1)],
-                            cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True, start_new_session=True)
+    proc = _web_view(tmp_path, port)
     try:
         assert proc.stdout.readline().startswith(f"web viewer: http://127.0.0.1:{port}/")
         assert len(group_pids(proc.pid)) >= 3  # us, the rerun wrapper, the rerun binary
