@@ -14,6 +14,7 @@ identifier first (``timeline.py``). Without it they deliver as fast as the host 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -104,6 +105,15 @@ def _receive_socket(bus, interface: str):
     return sock
 
 
+def message_sender(send: Callable) -> Callable[[int, bytes], None]:
+    """``send_frame(cob_id, data)`` over a bus's ``send(msg)``: a classical data frame."""
+    import can
+
+    def send_frame(cob_id: int, data: bytes) -> None:
+        send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
+    return send_frame
+
+
 class NodeBus:
     """A python-can bus for one node: ``recv`` drops the frames whose IDs the node sends.
 
@@ -144,12 +154,14 @@ class NodeBus:
             raise
         self._recv = self.bus.recv
         self.send = self.bus.send
+        self.send_frame = message_sender(self.bus.send)
         self.frames = None
         if cfg.interface == "udp_multicast":  # python-can's socket, read and written directly
             from hil.bus.udp import UdpFrames
 
             self.frames = UdpFrames(self.bus, frozenset() if cfg.wire_timed else self._own_ids)
             self._recv, self.send = self.frames.recv, self.frames.send
+            self.send_frame = self.frames.send_frame
             if not cfg.wire_timed:
                 self.recv = self.frames.recv  # it drops the own frames before unpacking them
         if cfg.wire_timed:
@@ -224,3 +236,9 @@ class NodeBus:
     def __exit__(self, *exc) -> None:
         self.shutdown()
 
+
+def frame_sender(bus) -> Callable[[int, bytes], None]:
+    """How a node sends a classical data frame on ``bus``: a ``NodeBus``'s ``send_frame`` (on
+    the UDP bus without a ``can.Message``), else a message through ``bus.send`` (a python-can
+    bus, or a wrapper such as the fault injector's, which must see every frame)."""
+    return bus.send_frame if isinstance(bus, NodeBus) else message_sender(bus.send)

@@ -10,14 +10,16 @@ four frames a cycle per node that is most of a lockstep cycle (``crane-hil bench
 logger, canopen's master during the start-up, a node of someone else) interoperate frame
 for frame:
 
-- ``send(msg)``: the bytes python-can's ``pack_message`` gives (a test checks it byte for
-  byte), from a template per identifier for the classical data frames the nodes send, else
-  through ``pack_message`` itself; one ``sendto``;
+- ``send(msg)``: the bytes python-can's ``pack_message`` gives (tests/test_udp.py checks
+  them byte for byte), from a template per identifier for the classical data frames the
+  nodes send, else through ``pack_message`` itself; one ``sendto``; ``send_frame(cob_id,
+  data)`` the same for a classical data frame, without building a ``can.Message``;
 - ``recv(timeout)``: first a read that does not wait (``MSG_DONTWAIT``: a frame already
   queued costs one system call), only then a ``select`` for the time left; the kernel's
   receive timestamp, as python-can takes it; a frame whose identifier is in ``own_ids`` is
   dropped before it is unpacked (the identifier sits at a fixed offset of python-can's
-  encoding; anything else is unpacked in full).
+  encoding); a classical data frame laid out byte for byte as the template of its
+  identifier gives its data without msgpack; anything else is unpacked in full.
 
 It depends on internals of python-can's UDP bus (its socket and send destination) and says
 so with the installed version if they move (``hil.errors.internal``).
@@ -42,6 +44,8 @@ _FLOAT = struct.Struct(">d")
 _HEAD = b"\x8b\xa9timestamp\xcb"  # then the float64 timestamp (8 bytes)
 _ARB = b"\xaearbitration_id"  # at offset 20; the identifier's encoding at 35
 _ID_AT = len(_HEAD) + 8 + len(_ARB)
+_DATA_AT = len(_HEAD) + 8  # the template's middle part
+_DATA_KEYS = [b"\xa4data\xc4" + bytes((n,)) for n in range(9)]
 
 
 def _peek_id(data: bytes) -> int | None:
@@ -77,6 +81,17 @@ class _Template:
         n = len(data)
         return b"".join((_HEAD, _FLOAT.pack(timestamp), self.middle, bytes((n,)),
                          b"\xa4data\xc4", bytes((n,)), data, self.tail))
+
+    def data(self, packed: bytes) -> bytes | None:
+        """The data bytes of ``packed`` if it is laid out as this template (after the head),
+        else None."""
+        k = _DATA_AT + len(self.middle)
+        if packed[_DATA_AT:k] != self.middle:
+            return None
+        n = packed[k]
+        if n > 8 or packed[k + 1:k + 8] != _DATA_KEYS[n] or packed[k + 8 + n:] != self.tail:
+            return None
+        return packed[k + 8:k + 8 + n]
 
 
 class UdpFrames:
@@ -122,6 +137,17 @@ class UdpFrames:
         except OSError as exc:
             raise can.CanOperationError("failed to send via socket") from exc
 
+    def send_frame(self, cob_id: int, data: bytes) -> None:
+        """``send`` of ``can.Message(arbitration_id=cob_id, data=data, is_extended_id=False)``
+        without the message (the nodes' cyclic frames: about 4 us less a frame)."""
+        template = self._templates.get(cob_id)
+        if template is None:
+            template = self._templates[cob_id] = _Template(cob_id)
+        try:
+            self._sendto(template.pack(0.0, data), self._dest)
+        except OSError as exc:
+            raise can.CanOperationError("failed to send via socket") from exc
+
     # -- receive ---------------------------------------------------------------------------
     def _read(self, flags: int):
         """(datagram, timestamp) or None when nothing is queued (``MSG_DONTWAIT``)."""
@@ -151,8 +177,17 @@ class UdpFrames:
                     return None
                 continue
             data, stamp = got
-            if own and _peek_id(data) in own:
+            cob_id = _peek_id(data)
+            if own and cob_id in own:
                 continue
+            if cob_id is not None and cob_id <= 0x7FF:  # a classical frame as the nodes send
+                template = self._templates.get(cob_id)
+                if template is None:
+                    template = self._templates[cob_id] = _Template(cob_id)
+                payload = template.data(data)
+                if payload is not None:
+                    return can.Message(timestamp=stamp, arbitration_id=cob_id, data=payload,
+                                       is_extended_id=False, check=False)
             try:
                 fields = msgpack.unpackb(data, raw=False)
                 fields["timestamp"] = stamp

@@ -1,0 +1,93 @@
+"""The UDP bus's hot path (hil.bus.udp) against python-can's own wire format: what it sends is
+byte for byte what ``pack_message`` gives, and what it receives is the message python-can's
+``unpack_message`` makes, by the template or by msgpack. One UDP socket on 127.0.0.1 that
+sends to itself (unicast: nothing leaves the host) stands in for the multicast socket."""
+
+import socket
+import time
+from types import SimpleNamespace
+
+import can
+import pytest
+from can.interfaces.udp_multicast.bus import SO_TIMESTAMPNS
+from can.interfaces.udp_multicast.utils import pack_message, unpack_message
+
+from hil.bus.udp import UdpFrames, _peek_id, _Template
+
+FIELDS = ("arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame", "channel",
+          "dlc", "data", "is_fd", "bitrate_switch", "error_state_indicator")
+
+
+@pytest.fixture
+def frames():
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    multicast = SimpleNamespace(_socket=sock, _send_destination=sock.getsockname(),
+                                timestamp_nanosecond=True)
+    yield UdpFrames(SimpleNamespace(_multicast=multicast))
+    sock.close()
+
+
+def same(a: can.Message, b: can.Message) -> bool:
+    return all(getattr(a, f) == getattr(b, f) for f in FIELDS)
+
+
+@pytest.mark.parametrize("cob_id", [0x000, 0x07F, 0x080, 0x0FF, 0x181, 0x201, 0x701, 0x7FF])
+@pytest.mark.parametrize("n", range(9))
+def test_a_template_packs_what_python_can_packs_and_reads_its_data_back(cob_id, n):
+    data = bytes(range(1, n + 1))
+    msg = can.Message(arbitration_id=cob_id, data=data, is_extended_id=False, timestamp=12.5)
+    packed = pack_message(msg)
+    template = _Template(cob_id)
+    assert template.pack(12.5, data) == packed
+    assert template.data(packed) == data
+    assert _peek_id(packed) == cob_id
+
+
+@pytest.mark.parametrize("msg", [
+    can.Message(arbitration_id=0x181, data=b"\1\2", is_extended_id=True),
+    can.Message(arbitration_id=0x181, is_remote_frame=True, dlc=2, is_extended_id=False),
+    can.Message(arbitration_id=0x181, data=b"\1\2", is_extended_id=False, channel="can0"),
+    can.Message(arbitration_id=0x181, data=bytes(12), is_extended_id=False, is_fd=True),
+    can.Message(arbitration_id=0x181, data=b"\1\2", is_extended_id=False, is_error_frame=True),
+], ids=["extended", "remote", "channel", "fd", "error"])
+def test_a_frame_laid_out_otherwise_is_no_template_match(msg):
+    assert _Template(0x181).data(pack_message(msg)) is None
+
+
+def test_sent_frames_are_python_cans_bytes(frames):
+    msg = can.Message(arbitration_id=0x201, data=b"\x0f\x00\x10\x27", is_extended_id=False)
+    sock = frames._sock
+    frames.send(msg)
+    assert sock.recv(4096) == pack_message(msg)
+    frames.send_frame(0x201, b"\x0f\x00\x10\x27")
+    assert sock.recv(4096) == pack_message(msg)  # (timestamp 0.0, as a new Message has)
+
+
+@pytest.mark.parametrize("msg", [
+    can.Message(arbitration_id=0x181, data=b"\x37\x02\x10\x00\x00\x00\x05\x00",
+                is_extended_id=False),
+    can.Message(arbitration_id=0x080, data=b"", is_extended_id=False),
+    can.Message(arbitration_id=0x123456, data=b"\1\2\3", is_extended_id=True),
+    can.Message(arbitration_id=0x601, data=b"\x40\x00\x10\x00\0\0\0\0", is_extended_id=False,
+                channel="vcan0"),
+    can.Message(arbitration_id=0x181, dlc=3, is_remote_frame=True, is_extended_id=False),
+], ids=["tpdo", "sync", "extended", "channel", "remote"])
+def test_received_frames_are_what_python_can_unpacks(frames, msg):
+    before = time.time()
+    frames._sock.sendto(pack_message(msg), frames._dest)
+    got = frames.recv(1.0)
+    assert same(got, unpack_message(pack_message(msg)))
+    assert before - 1.0 < got.timestamp < time.time() + 1.0  # the kernel's receive time
+
+
+def test_own_frames_are_dropped_and_fd_frames_ignored(frames):
+    frames.own_ids = frozenset({0x080})
+    frames.send_frame(0x080, b"\x01")
+    frames.send(can.Message(arbitration_id=0x181, data=bytes(12), is_fd=True,
+                            is_extended_id=False))
+    frames.send_frame(0x181, b"\x02")
+    got = frames.recv(1.0)
+    assert (got.arbitration_id, bytes(got.data)) == (0x181, b"\x02")
+    assert frames.recv(0.0) is None
