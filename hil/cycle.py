@@ -9,8 +9,10 @@ fewer SYNCs, as a late master would, and counts the skip. Tests drive it with ``
 
 from __future__ import annotations
 
+import gc
 import os
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 
@@ -113,3 +115,18 @@ def try_realtime(priority: int = 50, cpu: int | None = None) -> str:
         except OSError as exc:
             notes.append(f"not pinned ({exc})")
     return ", ".join(notes)
+
+
+@contextmanager
+def no_collection():
+    """No garbage collection inside (a loop's run): a full collection in a 1 kHz loop stalls
+    it for 30-50 ms. Collects first and freezes what survives, so nothing of the set-up is
+    scanned again; collection is back on at the end."""
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+        gc.unfreeze()

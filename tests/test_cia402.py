@@ -220,3 +220,25 @@ def test_master_sequence_reaches_operation_enabled(state, previous):
 def test_master_controlword_values():
     assert (SHUTDOWN, SWITCH_ON, ENABLE_OPERATION, DISABLE_VOLTAGE, QUICK_STOP,
             DISABLE_OPERATION, FAULT_RESET) == (0x06, 0x07, 0x0F, 0x00, 0x02, 0x07, 0x80)
+
+
+def test_a_repeated_controlword_acts_as_if_applied_in_full():
+    """The drive applies the RPDO's controlword at every SYNC; a repeat of one that changed
+    nothing returns at once. Random sequences of controlwords and faults give the same states
+    and transitions as a machine that always evaluates in full."""
+    import random
+
+    words = [SHUTDOWN, SWITCH_ON, ENABLE_OPERATION, DISABLE_OPERATION, DISABLE_VOLTAGE,
+             QUICK_STOP, FAULT_RESET, 0x0000, 0x0007 | 0x0080]
+    rng = random.Random(7)
+    for _ in range(200):
+        fast, full = Cia402(), Cia402()
+        for _ in range(60):
+            if rng.random() < 0.05:
+                assert fast.fault("test") == full.fault("test")
+                assert fast.fault_reaction_done() == full.fault_reaction_done()
+                continue
+            cw = rng.choice(words) if rng.random() < 0.3 else fast._previous_controlword
+            full._unmoved = None  # never the shortcut
+            assert fast.apply_controlword(cw) == full.apply_controlword(cw)
+            assert fast.state is full.state and fast.statusword == full.statusword

@@ -198,6 +198,7 @@ class Cia402:
     def __init__(self, *, powered: bool = True) -> None:
         self._state = S.NOT_READY_TO_SWITCH_ON
         self._previous_controlword = 0
+        self._unmoved: State | None = None  # the state the last controlword did not change
         self.fault_reason: str | None = None
         self.warning = False                 # statusword bit 7
         self.target_reached = False          # statusword bit 10
@@ -243,15 +244,21 @@ class Cia402:
 
     def apply_controlword(self, controlword: int) -> list[Transition]:
         """Act on a controlword received from the master; invalid commands do nothing."""
+        if controlword == self._previous_controlword and self._state is self._unmoved:
+            return []  # (every cycle) the same as last time, which did nothing from this state
         command = command_from_controlword(controlword)
         rising_reset = bool(controlword & ~self._previous_controlword & _FAULT_RESET_BIT)
         self._previous_controlword = controlword
         if command is Command.FAULT_RESET:
             if self._state is S.FAULT and rising_reset:
                 self.fault_reason = None
+                self._unmoved = None
                 return [self._go(15, S.SWITCH_ON_DISABLED)]
-            return []
-        return [self._go(n, to) for n, to in _TABLE.get((self._state, command), ())]
+            transitions = []
+        else:
+            transitions = [self._go(n, to) for n, to in _TABLE.get((self._state, command), ())]
+        self._unmoved = None if transitions else self._state
+        return transitions
 
     def fault(self, reason: str) -> list[Transition]:
         """A fault is detected: any state -> FAULT_REACTION_ACTIVE (13).

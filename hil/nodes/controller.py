@@ -25,26 +25,25 @@ ends the run with a ``NodeError``. The law itself is the pure ``controller`` pac
 
 from __future__ import annotations
 
-import gc
 import math
 import threading
 import time
 from collections.abc import Callable
 
-import can
 
 from controller import make_law
+from hil.bus.transport import frame_sender
 from hil.canopen.master import Master
 from hil.canopen.network import Network
 from hil.canopen.slave import NMT_PRE_OPERATIONAL
 from hil.config.faults import FRAME_FAULTS, HOLDING_FAULTS
 from hil.config.scenario import Scenario
-from hil.cycle import CycleTimer, MonotonicClock
+from hil.cycle import CycleTimer, MonotonicClock, no_collection
 from hil.errors import FrameError, NodeError, StopRun
 from hil.nodes.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, QUICK_STOP, State,
                               next_controlword_towards_operation_enabled, state_from_statusword)
 from hil.nodes.link import PlantLink, Watch, drain
-from hil.nodes.reports import ControllerReport
+from hil.nodes.reports import ControllerReport, count_rejected
 from hil.nodes.servo import MODE_CST
 from hil.nodes.supervisor import Supervisor
 from hil.rundir.schema import CONTROLLER
@@ -71,6 +70,7 @@ class ControllerNode:
         self.network = network
         self.mode = mode
         self.bus = bus
+        self._send_frame = frame_sender(bus)
         self.clock = clock if clock is not None else MonotonicClock()
         self.progress = progress
         self.period = scenario.controller.period_s
@@ -106,14 +106,11 @@ class ControllerNode:
         self.watch: Watch | None = None
 
     def _send(self, cob_id: int, data: bytes) -> float:
-        self.bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
+        self._send_frame(cob_id, data)
         return self.clock.now()
 
     def _reject(self, kind: str, text: str) -> None:
-        rejected = self.report.rejected_frames
-        rejected[kind] = rejected.get(kind, 0) + 1
-        if rejected[kind] <= 10:  # the first ones of each kind are logged, all are counted
-            self.event("frame_rejected", f"{kind}: {text}")
+        count_rejected(self.report.rejected_frames, kind, text, self.event)
 
     def event(self, kind: str, text: str) -> None:
         self.report.events.append((self.clock.now(), self.t, kind, text))
@@ -288,10 +285,7 @@ class ControllerNode:
         timer = CycleTimer(self.period, self.clock)
         self.tick = -1
         self.heard = self.clock.now()
-        gc.collect()  # no collection from the first SYNC to the last: it takes milliseconds
-        gc.freeze()
-        gc.disable()
-        try:
+        with no_collection():  # from the first SYNC to the last
             try:
                 timer.start()
                 self.enable(timer, realtime)
@@ -306,9 +300,6 @@ class ControllerNode:
                 self.stop(timer, realtime)
             except StopRun as lost:  # a node that is gone does not confirm the stop
                 self.event("stop", f"stop sequence not confirmed: {lost.reason}")
-        finally:
-            gc.enable()
-            gc.unfreeze()
         sup = self.supervisor
         rep.drive_faults, rep.recoveries, rep.downtime_cycles = (sup.drive_faults,
                                                                  sup.recoveries,

@@ -6,22 +6,23 @@ heartbeat (``hil.canopen.slave``); PDOs exist only in OPERATIONAL and follow the
 object dictionary holds. With the synchronous PDOs of the default network file, on SYNC k:
 
 1. advance the FMU to SYNC k's time, with the force in effect since SYNC k-1;
-2. act on the RPDO received since SYNC k-1 (controlword, target force: a synchronous RPDO
-   acts at the next SYNC), and put into effect, until SYNC k+1, the target clipped to the
-   max torque 0x6072, if the drive is OPERATION ENABLED in cyclic synchronous torque;
-3. send the TPDOs with the state at SYNC k (statusword after step 2), once no other frame
-   is waiting: after a stall of the drive, only the last of the SYNCs waiting is answered.
+2. act on the RPDO received since SYNC k-1 (a synchronous RPDO acts at the next SYNC): the
+   controlword, the target force;
+3. put into effect, until SYNC k+1, the target clipped to the max torque 0x6072, if the
+   drive is OPERATION ENABLED in cyclic synchronous torque;
+4. send the TPDOs with the state at SYNC k (statusword after step 2, torque actual after
+   step 3), once no other frame is waiting: after a stall of the drive, only the last of
+   the SYNCs waiting is answered; then (not in the master's round trip) the disturbances
+   until SYNC k+1 and the row.
 
-A command computed from the state at SYNC k therefore acts from SYNC k+1 on: one cycle of
-delay, as the MIL run models it; ``drive.delay_cycles`` d > 1 holds each target d - 1 more
-SYNCs before it acts (as the MIL run does; d = 0 is MIL only, a drive cannot act before the
-command comes). Time zero is the first SYNC at which the drive is enabled in
-mode 10; before it the crane is at rest and no row is recorded. The scenario ends
-``run.duration_s`` later: after that the plant stays frozen and SYNCs are still answered.
-In ``lockstep`` mode each SYNC slot advances the plant by the nominal period; in ``realtime``
-mode by the wall time since the previous SYNC, so a late SYNC hurts the loop as on hardware.
-A SYNC counter (CiA 301, 1..0x1019) counts lost SYNC slots; a repeated or old SYNC, or a
-second source's, steps nothing (``hil.nodes.sync``).
+A command computed from the state at SYNC k thus acts from SYNC k+1 on: one cycle of delay,
+as in the MIL run; ``drive.delay_cycles`` d > 1 holds each target d - 1 more SYNCs (as MIL
+does; d = 0 is MIL only). Time zero is the first SYNC at which the drive is enabled in mode
+10 (before it: the crane at rest, no row); ``run.duration_s`` later the plant stays frozen
+and SYNCs are still answered. A SYNC slot advances the plant by the nominal period in
+``lockstep``, by the wall time since the last SYNC in ``realtime`` (a late SYNC hurts as on
+hardware). A SYNC counter (CiA 301, 1..0x1019) counts lost slots; a repeated or old SYNC, or
+a second source's, steps nothing (``hil.nodes.sync``).
 
 The watchdog (no SYNC, or no RPDO in time, for N cycles, while enabled) starts the fault
 reaction and the drive sends an EMCY; if SYNCs have stopped, the drive runs the crane on its
@@ -30,20 +31,19 @@ own timer to the end of the scenario, so the motion after the fault is still rec
 
 from __future__ import annotations
 
-import gc
 import math
 import threading
+from contextlib import closing
 
-import can
-
+from hil.bus.transport import frame_sender
 from hil.canopen.network import Network
 from hil.config.scenario import Scenario, hil_problems
-from hil.cycle import MonotonicClock
+from hil.cycle import MonotonicClock, no_collection
 from hil.errors import ConfigError, FrameError
 from hil.nodes.cia402 import (QUICK_STOP, SWITCHED_ON_STATES, Command, State,
                               command_from_controlword)
 from hil.nodes.devices import Devices
-from hil.nodes.reports import DriveReport
+from hil.nodes.reports import DriveReport, count_rejected
 from hil.nodes.servo import EMCY_COMMUNICATION
 from hil.nodes.sync import SyncGate
 from hil.nodes.watchdog import Watchdog
@@ -78,16 +78,14 @@ class DriveNode:
         self.t_end = (self.n_cycles - 1) * self.period
         self.plant = CranePlant(fmu_path, scenario.plant.fmu_start_values(),
                                 scenario.payload(0.0))
-        self.eta_x = DisturbanceSignal(scenario.disturbance.eta_x, self.period,
-                                       scenario.run.duration_s)
-        self.eta_phi = DisturbanceSignal(scenario.disturbance.eta_phi, self.period,
-                                         scenario.run.duration_s)
+        self.eta_x, self.eta_phi = (DisturbanceSignal(eta, self.period, scenario.run.duration_s)
+                                    for eta in (scenario.disturbance.eta_x,
+                                                scenario.disturbance.eta_phi))
         # N SYNCs missed: none for N + 1/2 periods (a SYNC 2 ms late is not 3 lost)
         sync_timeout = (d.lockstep_sync_timeout_s if mode == "lockstep"
                         else (d.watchdog_cycles + 0.5) * self.period)
         self.watchdog = Watchdog(d.watchdog_cycles, sync_timeout)
-        self.t = 0.0
-        self.seq = -1
+        self.t, self.seq = 0.0, -1
         self.started = self.ended = self.own_timer = self.over = False
         self.sync = SyncGate(self.period, mode == "lockstep",
                              lambda: self.servo.value(0x1019))  # which SYNCs step the crane
@@ -102,14 +100,13 @@ class DriveNode:
         self._next_own_tick = math.inf
         self.defer_answers = False  # (_answer)
         self.answer_due = 0.0       # since when an answer waits (0: none)
+        self._unfinished = None     # (_finish_sync)
+        self._send = frame_sender(bus)  # (cob_id, data)
         self.devices = Devices(network, bus, self._send, self.event, self._transitions,
                                on_sync=self.on_sync, on_rpdo=self.on_rpdo)
         self.servo, self.encoder = self.devices.servo, self.devices.encoder
 
     # -- frames -----------------------------------------------------------------------
-    def _send(self, cob_id: int, data: bytes) -> None:
-        self.bus.send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
-
     def event(self, kind: str, text: str) -> None:
         self.report.events.append((self.clock.now(), self.t, kind, text))
         if self.recorder is not None:
@@ -124,13 +121,12 @@ class DriveNode:
                 self.event("watchdog", "re-armed: the drive is enabled again")
 
     def _reject(self, kind: str, text: str) -> None:
-        rejected = self.report.rejected_frames
-        rejected[kind] = rejected.get(kind, 0) + 1
-        if rejected[kind] <= 10:  # the first ones of each kind are logged, all are counted
-            self.event("frame_rejected", f"{kind}: {text}")
+        count_rejected(self.report.rejected_frames, kind, text, self.event)
 
     def on_frame(self, msg, now: float) -> None:
         self.report.frames_in += 1
+        if self._unfinished is not None:  # a frame before the last SYNC's answer
+            self._finish_sync()
         if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
             kind = ("extended" if msg.is_extended_id else
                     "remote" if msg.is_remote_frame else "error")
@@ -201,9 +197,7 @@ class DriveNode:
                 self.own_timer = False
                 self.event("own_timer", "SYNC back and the drive enabled: the own timer stops")
             return
-        slots = verdict.slots
-        on_time = True
-        dt = 0.0
+        slots, on_time, dt = verdict.slots, True, 0.0
         if self.started and not self.over:
             if self.seq + slots >= self.n_cycles:
                 self.over = True
@@ -224,25 +218,33 @@ class DriveNode:
                 if self.watchdog.on_sync(on_time or not self.servo.force_enabled):
                     self._trip()
         self._apply_pending()
-        if not self.started and self.servo.force_enabled:
-            self.started, self.seq, self.t = True, 0, 0.0  # time zero
-            self.event("start", "enabled in cyclic synchronous torque: time zero")
         x, phi, x_dot, phi_dot = self.plant.outputs()
         self._put_into_effect(x_dot)
         self._report_state(x, phi, counter)
+        self._unfinished = (x, phi, x_dot, phi_dot, dt, on_time, now)
         self._answer()
+        if not self.defer_answers:
+            self._finish_sync()
+
+    def _finish_sync(self) -> None:
+        """The end of step 4 of the last SYNC, once its TPDOs are out (or another frame came)."""
+        x, phi, x_dot, phi_dot, dt, on_time, now = self._unfinished
+        self._unfinished = None
+        if not self.started and self.servo.force_enabled:
+            self.started, self.seq, self.t = True, 0, 0.0  # time zero
+            self.event("start", "enabled in cyclic synchronous torque: time zero")
+        self._take_inputs()
         if self.started and not self.over and (dt > 0.0 or self.seq == 0):
             self._record(x, phi, x_dot, phi_dot, dt, on_time, now)
 
     def _answer(self) -> None:
         """The TPDOs of the SYNC just taken: at once, or, in ``run``, once no other frame is
-        waiting (real time). A SYNC already waiting behind this one means the master has given
-        up on its TPDOs (it sends the next SYNC only then): answering both would hand it TPDOs
-        of an old SYNC as fresh ones after a stall of the drive, so only the last one is
-        answered. A drive that stays behind (frames always waiting) answers the last SYNC it
-        took half a period after the first unanswered one. In lockstep every SYNC taken is
-        answered: the master waits for it, which may be to a second source's that took the
-        slot."""
+        waiting (real time). A SYNC waiting behind this one means the master gave up on its
+        TPDOs (it sends the next SYNC only then): answering both would hand it TPDOs of an old
+        SYNC as fresh ones after a stall of the drive, so only the last one is answered. A
+        drive that stays behind (frames always waiting) answers the last SYNC it took half a
+        period after the first unanswered one. In lockstep every SYNC taken is answered (the
+        master waits for it, which may be to a second source's that took the slot)."""
         if not self.defer_answers:
             self.devices.send_tpdos()
         elif not self.answer_due:
@@ -251,6 +253,8 @@ class DriveNode:
     def _send_answer(self) -> None:
         self.answer_due = 0.0
         self.devices.send_tpdos()
+        if self._unfinished is not None:
+            self._finish_sync()
 
     def _apply_pending(self) -> None:
         """A synchronous RPDO acts at the SYNC after it came."""
@@ -281,6 +285,8 @@ class DriveNode:
         else:
             self.applied = self._reaction_force(x_dot)
             self._delay.clear()  # enabled again: no target from before
+
+    def _take_inputs(self) -> None:  # the disturbances and the payload until the next SYNC
         t = self.t
         self.inputs = (self.eta_x(t), self.eta_phi(t), self.sc.payload(t))
 
@@ -313,6 +319,7 @@ class DriveNode:
         self._advance(self.period)
         x, phi, x_dot, phi_dot = self.plant.outputs()
         self._put_into_effect(x_dot)
+        self._take_inputs()
         self._record(x, phi, x_dot, phi_dot, self.period, False, now)
 
     # -- main loop --------------------------------------------------------------------------
@@ -356,25 +363,24 @@ class DriveNode:
         clock = self.clock
         started_wall = clock.now()
         self.devices.power_on()
-        self.bus.own_ids = self.devices.own_ids
-        gc.collect()  # a full collection during the loop stalls it for 30-50 ms
-        gc.freeze()
-        gc.disable()
+        self.bus.own_ids = own = self.devices.own_ids
         self.defer_answers = self.mode == "realtime"
-        try:
+        with no_collection(), closing(self.plant):
             while not self._finished():
-                now = clock.now()
-                heartbeat_due = self.devices.poll(now)
-                msg = self.bus.recv(0.0 if self.answer_due else
-                                    self._timeout(now, heartbeat_due))
+                if self.answer_due:  # the TPDOs wait only for what is queued already
+                    if (msg := self.bus.recv(0.0)) is None:
+                        self._send_answer()
+                        continue
+                else:
+                    now = clock.now()
+                    msg = self.bus.recv(self._timeout(now, self.devices.poll(now)))
                 now = clock.now()
                 if msg is not None:
                     self.on_frame(msg, now)
-                    self.bus.own_ids = self.devices.own_ids
+                    if self.devices.own_ids is not own:  # (rebuilt)
+                        self.bus.own_ids = own = self.devices.own_ids
                     if self.answer_due and now - self.answer_due >= 0.5 * self.period:
                         self._send_answer()  # behind for long: the last SYNC's TPDOs now
-                elif self.answer_due:  # nothing else waiting: the last SYNC's TPDOs
-                    self._send_answer()
                 elif self.started:
                     self.on_idle(now)
                 elif now - started_wall > startup_timeout_s:
@@ -386,9 +392,5 @@ class DriveNode:
             if self.stop_event.is_set() and self.servo.sm.state is State.OPERATION_ENABLED:
                 self.servo.controlword(QUICK_STOP)  # stopped from outside: the drive stops
                 self.event("stop", "stopped by a signal: quick stop")
-        finally:
-            gc.enable()
-            gc.unfreeze()
-            self.plant.close()
         self.report.sdo_requests = sum(s.sdo_requests for s in self.devices.slaves)
         return self.report

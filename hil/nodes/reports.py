@@ -3,7 +3,16 @@ the node's JSON file (``hil.rundir``), from which the summary is made."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+
+
+def count_rejected(rejected: dict[str, int], kind: str, text: str,
+                   event: Callable[[str, str], None]) -> None:
+    """A frame rejected, counted by kind; the first ten of each kind are events too."""
+    rejected[kind] = rejected.get(kind, 0) + 1
+    if rejected[kind] <= 10:
+        event("frame_rejected", f"{kind}: {text}")
 
 
 @dataclass

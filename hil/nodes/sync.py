@@ -39,6 +39,9 @@ class Verdict:
     held: str = ""  # why the SYNC is held (lockstep), if it is
 
 
+_NEXT = Verdict(slots=1)  # what judge says of the master's next SYNC (shared: read, not changed)
+
+
 class SyncGate:
     """``judge(counter, now, stepping, rpdo_fresh)`` for each SYNC received. ``overflow()``:
     the drive's 0x1019 as it is now; ``lockstep``: the run's mode; ``period_s``: the SYNC
@@ -58,9 +61,15 @@ class SyncGate:
               rpdo_fresh: bool) -> Verdict:
         """``stepping``: the drive steps the crane at SYNCs (time zero passed, the scenario
         not over, no own timer); ``rpdo_fresh``: an RPDO came since the last SYNC taken."""
+        overflow = self.overflow()
+        last = self.last_counter
+        # the master's next SYNC, the one case of every cycle: taken without more ado
+        if (counter is not None and last is not None and self._held is None
+                and counter == last % (overflow or 256) + 1):
+            self.last_counter, self.last_wall, self._paired = counter, now, rpdo_fresh
+            return _NEXT
         if self._with_counter is None:
             self._with_counter = counter is not None
-        overflow = self.overflow()
         if (counter is not None) != self._with_counter:
             return self._reject("sync_other_source", f"SYNC {self._text(counter)} where the "
                                 "master's have " + ("a counter" if self._with_counter else
