@@ -230,9 +230,19 @@ def test_a_second_masters_syncs_with_a_counter_of_their_own_never_step_the_plant
           f"second master {taken}, jumps refused {jumps}")
     # a SYNC of the second master that comes with the master's next counter before the RPDO
     # of the slot takes the slot (as on a real bus): that slot keeps the force before (a
-    # deadline miss); nothing else changes
+    # deadline miss); nothing else changes: up to the first miss the plant is the clean
+    # run's bit for bit, and each missed slot holds the force of the slot before
     assert misses <= taken
-    assert c["rms_error_m"] == pytest.approx(f["rms_error_m"], rel=1e-4)
+    drive, drive_clean = run.table("drive"), clean.table("drive")
+    missed = np.flatnonzero(~drive["rpdo_on_time"].astype(bool))
+    assert len(missed) == misses
+    first = missed[0] if misses else len(drive["seq"])
+    for col in ("x", "phi", "force_applied"):
+        assert np.array_equal(drive[col][:first], drive_clean[col][:first]), col
+    assert all(drive["force_applied"][k] == drive["force_applied"][k - 1] for k in missed)
+    # a force held for a slot where the sliding-mode law switches moves the RMS error by up
+    # to ~1e-3 (seen: 8e-4 for one miss)
+    assert c["rms_error_m"] == pytest.approx(f["rms_error_m"], rel=1e-4 if not misses else 1e-2)
 
 
 LOSSY = SHORT + "master: {lockstep_rx_timeout_s: 0.05}\n"  # a lost TPDO costs 50 ms of wall
