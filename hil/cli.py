@@ -215,6 +215,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         return 0
     if args.quick:
         raise CraneHilError("--quick is for the whole suite (crane-hil bench --quick)")
+    if args.against is not None:
+        if args.which != "hil":
+            raise CraneHilError("--against compares `crane-hil bench hil` only")
+        from hil.bench.against import bench_against
+
+        result = bench_against(args.against, args.out or Path("bench") / "hil_against.json",
+                               rounds=args.rounds)
+        return 0 if result["holds"] else 1
     out = args.out or Path("bench") / f"{args.which}.json"
     module = importlib.import_module(f"hil.bench.{args.which}")
     getattr(module, f"bench_{args.which}")(out)
@@ -349,6 +357,12 @@ def build_parser() -> argparse.ArgumentParser:
                             "a minute)")
     bench.add_argument("--out", type=Path, help="JSON file (default bench/suite.json, or "
                                                 "bench/WHICH.json)")
+    bench.add_argument("--against", metavar="REV",
+                       help="hil only: also run the benchmark of git commit REV (from a "
+                            "temporary worktree), alternating with this checkout's, and print "
+                            "each figure's ratio; exit 1 if one is over 10 %% worse")
+    bench.add_argument("--rounds", type=int, default=3,
+                       help="with --against: runs of each (default 3); medians are compared")
     bench.set_defaults(func=_cmd_bench)
     return p
 

@@ -1,0 +1,130 @@
+"""``crane-hil bench hil --against REV``: the HIL benchmark of this checkout and of commit REV,
+side by side on one machine in one run, with the ratio of each figure.
+
+Timing figures of a shared machine drift between runs by more than the differences sought
+between two commits: so the two run alternately, ``rounds`` times (A B, B A, A B, ...), and
+each figure is compared as the median of its rounds. REV is checked out in a temporary git
+worktree (its own FMU is built there) and run with this checkout's Python environment
+(``PYTHONPATH``); the worktree is removed at the end. A figure holds when this checkout's is
+at most ``TOLERANCE`` above REV's (for cycles per second: at most that much below); equal
+figures hold (0 misses against 0).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from hil.errors import CraneHilError
+from hil.paths import REPO_ROOT
+
+TOLERANCE = 0.10
+# (row key, figure, better when: "lower" or "higher")
+FIGURES = (("deadline_misses", "misses", "lower"),
+           ("sync_lateness_p99_us", "SYNC lateness p99 [us]", "lower"),
+           ("rtt_p50_us", "RTT p50 [us]", "lower"),
+           ("rtt_p99_us", "RTT p99 [us]", "lower"),
+           ("stale_frames", "stale TPDOs", "lower"),
+           ("loop_cycles_per_s", "cycles/s", "higher"))
+
+
+def _git(*args: str) -> str:
+    try:
+        done = subprocess.run(["git", "-C", str(REPO_ROOT), *args], check=True,
+                              capture_output=True, text=True)
+    except FileNotFoundError as exc:
+        raise CraneHilError("--against needs git") from exc
+    except subprocess.CalledProcessError as exc:
+        raise CraneHilError(f"git {' '.join(args)}: {exc.stderr.strip()}") from exc
+    return done.stdout.strip()
+
+
+def _row_name(row: dict) -> str:
+    return f"{row['bus']} {row['mode']} {'recorded' if row['recording'] else 'not recorded'}"
+
+
+def _bench_once(tree: Path, out: Path) -> list[dict]:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    done = subprocess.run([sys.executable, "-m", "hil.cli", "bench", "hil", "--out", str(out)],
+                          cwd=tree, env=env, capture_output=True, text=True)
+    if done.returncode != 0 or not out.is_file():
+        raise CraneHilError(f"`crane-hil bench hil` of {tree} failed (exit {done.returncode}): "
+                            f"{(done.stderr or done.stdout).strip()[-800:]}")
+    return json.loads(out.read_text())["rows"]
+
+
+def holds(current: float, previous: float, better: str) -> bool:
+    """Whether ``current`` is within ``TOLERANCE`` of ``previous`` or better."""
+    if current == previous:
+        return True
+    if better == "lower":
+        return current <= previous * (1 + TOLERANCE)
+    return current >= previous * (1 - TOLERANCE)
+
+
+def compare(current: list[list[dict]], previous: list[list[dict]]) -> list[dict]:
+    """Per row and figure: each round's values, their medians, the ratio and whether it
+    holds. ``current``, ``previous``: the rows of each round."""
+    out = []
+    for i, row in enumerate(current[0]):
+        realtime = row["mode"] == "realtime"
+        for key, label, better in FIGURES:
+            if (key == "loop_cycles_per_s") == realtime:
+                continue  # real time: timing figures; lockstep: speed
+            a = [r[i][key] for r in current]
+            b = [r[i][key] for r in previous]
+            ma, mb = statistics.median(a), statistics.median(b)
+            out.append({"row": _row_name(row), "figure": label, "current": a, "previous": b,
+                        "current_median": ma, "previous_median": mb,
+                        "ratio": ma / mb if mb else (1.0 if ma == mb else float("inf")),
+                        "holds": holds(ma, mb, better)})
+    return out
+
+
+def bench_against(rev: str, out: Path, rounds: int = 3) -> dict:
+    if rounds < 1:
+        raise CraneHilError("--rounds must be at least 1")
+    sha = _git("rev-parse", "--verify", f"{rev}^{{commit}}")
+    head = _git("rev-parse", "HEAD")
+    dirty = bool(_git("status", "--porcelain", "--untracked-files=no"))
+    results: dict[str, list[list[dict]]] = {"current": [], "previous": []}
+    with tempfile.TemporaryDirectory(prefix="crane-hil-against-") as tmp:
+        tree = Path(tmp) / "tree"
+        _git("worktree", "add", "--detach", str(tree), sha)
+        try:
+            trees = {"current": REPO_ROOT, "previous": tree}
+            for r in range(rounds):
+                order = ("current", "previous") if r % 2 == 0 else ("previous", "current")
+                for which in order:
+                    print(f"round {r + 1}/{rounds}: {which} "
+                          f"({head[:8] if which == 'current' else sha[:8]})", flush=True)
+                    results[which].append(_bench_once(trees[which],
+                                                      Path(tmp) / f"{which}-{r}.json"))
+        finally:
+            _git("worktree", "remove", "--force", str(tree))
+    figures = compare(results["current"], results["previous"])
+    result = {"benchmark": "hil_against", "current": head + (" (modified)" if dirty else ""),
+              "previous": sha, "rounds": rounds, "tolerance": TOLERANCE, "figures": figures,
+              "rows": results, "holds": all(f["holds"] for f in figures)}
+    print_against(result)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {out}")
+    return result
+
+
+def print_against(result: dict) -> None:
+    print(f"\n`crane-hil bench hil`: {result['current'][:8]} (this checkout) against "
+          f"{result['previous'][:8]}, {result['rounds']} round(s) each, alternating; medians")
+    print(f"{'row':<34} {'figure':<24} {'this':>9} {'against':>9} {'ratio':>6}  holds")
+    for f in result["figures"]:
+        print(f"{f['row']:<34} {f['figure']:<24} {f['current_median']:>9.1f} "
+              f"{f['previous_median']:>9.1f} {f['ratio']:>6.2f}  "
+              f"{'yes' if f['holds'] else 'NO'}")
+    print("within 10 % of the other commit (or better): "
+          + ("every figure" if result["holds"] else "NOT every figure"))
