@@ -233,3 +233,27 @@ def test_the_clock_offset_survives_a_thread_switch_between_two_readings():
     bus = WireTimedBus(ScriptedBus(FakeClock(), []), BITRATE, clock=Switchy(),
                        wall=lambda: next(walls))
     assert bus._offset(0.0) == pytest.approx(1000.0, abs=1e-9)
+
+
+def test_a_refresh_of_the_clock_offset_with_no_close_pair_keeps_the_offset():
+    # a node at normal priority preempted between the readings of every pair: its refresh
+    # would move the offset (and every later arrival) by tens of microseconds
+    readings = iter([0.0, 1e-6, 1e-6, 2e-6, 2e-6, 3e-6,  # first refresh: 1 us pairs
+                     0.2, 0.20005, 0.20005, 0.2001, 0.2001, 0.20015,  # 50 us pairs: kept
+                     0.3, 0.300001, 0.300001, 0.300002, 0.300002, 0.300003])  # 1 us: taken
+    walls = iter([1000.0000005, 1000.0000015, 1000.0000025,
+                  1000.20004, 1000.20009, 1000.20014,
+                  1000.3000105, 1000.3000115, 1000.3000125])
+
+    class Preempted:
+        def now(self):
+            return next(readings)
+
+        def sleep_until(self, t):
+            pass
+
+    bus = WireTimedBus(ScriptedBus(FakeClock(), []), BITRATE, clock=Preempted(),
+                       wall=lambda: next(walls))
+    assert bus._offset(0.0) == pytest.approx(1000.0, abs=1e-9)
+    assert bus._offset(0.2) == pytest.approx(1000.0, abs=1e-9)  # not 1000.000015
+    assert bus._offset(0.3) == pytest.approx(1000.00001, abs=1e-9)  # a close pair again

@@ -148,20 +148,26 @@ class WireTimedBus:
         self._offset_at = -math.inf
 
     OFFSET_REFRESH_S = 0.1  # an NTP slew (<= 500 ppm) moves the offset < 50 us meanwhile
+    OFFSET_PAIR_MAX_S = 5e-6  # a refresh whose closest pair is wider is not taken
 
     def _offset(self, now: float) -> float:
         """Frame timestamps minus clock time. Measured as wall time between two clock
         readings, keeping the closest of three pairs: a thread switch between two readings
-        (the virtual bus's nodes are threads) would shift every arrival by its length."""
+        (the virtual bus's nodes are threads) would shift every arrival by its length. A
+        refresh whose closest pair is still wider than ``OFFSET_PAIR_MAX_S`` (a node at
+        normal priority, preempted by the loops) keeps the offset it has and tries again at
+        the next call: an offset that moved by tens of microseconds between two frames put
+        the later one first (a SYNC ahead of the RPDO sent before it)."""
         if now - self._offset_at > self.OFFSET_REFRESH_S:
-            best = math.inf
+            best, offset = math.inf, self._offset_s
             for _ in range(3):
                 before = self.clock.now()
                 wall = self._wall()
                 after = self.clock.now()
                 if after - before < best:
-                    best, self._offset_s = after - before, wall - (before + after) / 2
-            self._offset_at = now
+                    best, offset = after - before, wall - (before + after) / 2
+            if best <= self.OFFSET_PAIR_MAX_S or self._offset_at == -math.inf:
+                self._offset_s, self._offset_at = offset, now
         return self._offset_s
 
     def _add(self, msg, now: float) -> None:
