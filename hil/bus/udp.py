@@ -139,7 +139,7 @@ class UdpFrames:
 
     def send_frame(self, cob_id: int, data: bytes) -> None:
         """``send`` of ``can.Message(arbitration_id=cob_id, data=data, is_extended_id=False)``
-        without the message (the nodes' cyclic frames: about 4 us less a frame)."""
+        without the message (the nodes' cyclic frames: 5.1 instead of 8.1 us a frame)."""
         template = self._templates.get(cob_id)
         if template is None:
             template = self._templates[cob_id] = _Template(cob_id)
