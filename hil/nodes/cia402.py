@@ -250,11 +250,10 @@ class Cia402:
         rising_reset = bool(controlword & ~self._previous_controlword & _FAULT_RESET_BIT)
         self._previous_controlword = controlword
         if command is Command.FAULT_RESET:
+            transitions = []
             if self._state is S.FAULT and rising_reset:
                 self.fault_reason = None
-                self._unmoved = None
-                return [self._go(15, S.SWITCH_ON_DISABLED)]
-            transitions = []
+                transitions.append(self._go(15, S.SWITCH_ON_DISABLED))
         else:
             transitions = [self._go(n, to) for n, to in _TABLE.get((self._state, command), ())]
         self._unmoved = None if transitions else self._state

@@ -66,7 +66,7 @@ class SyncGate:
         # the master's next SYNC, the one case of every cycle: taken without more ado
         if (counter is not None and last is not None and self._held is None
                 and counter == last % (overflow or 256) + 1):
-            self.last_counter, self.last_wall, self._paired = counter, now, rpdo_fresh
+            self._remember(counter, now, rpdo_fresh)
             return _NEXT
         if self._with_counter is None:
             self._with_counter = counter is not None
@@ -134,8 +134,12 @@ class SyncGate:
               held: int = 0, verdict: Verdict | None = None) -> Verdict:
         verdict = verdict or Verdict()
         verdict.slots, verdict.lost = slots, slots - 1 - held
-        self.last_counter, self.last_wall, self._paired = counter, now, rpdo_fresh
+        self._remember(counter, now, rpdo_fresh)
         return verdict
+
+    def _remember(self, counter: int | None, now: float, rpdo_fresh: bool) -> None:
+        """The SYNC taken: the reference for the next one."""
+        self.last_counter, self.last_wall, self._paired = counter, now, rpdo_fresh
 
     @staticmethod
     def _reject(kind: str, text: str, verdict: Verdict | None = None) -> Verdict:
