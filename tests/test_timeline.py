@@ -217,43 +217,40 @@ def test_node_bus_is_wire_timed_only_with_a_bitrate_on_an_emulated_bus():
         load_dataclass(BusConfig, {"interface": "virtual", "bitrate": 0})
 
 
+def offset_bus(clock: list[float], wall: list[float]) -> WireTimedBus:
+    """A wire-timed bus whose clock and wall clock give these readings, one per call."""
+    readings, walls = iter(clock), iter(wall)
+    scripted = SimpleNamespace(now=lambda: next(readings), sleep_until=lambda t: None)
+    return WireTimedBus(ScriptedBus(FakeClock(), []), BITRATE, clock=scripted,
+                        wall=lambda: next(walls))
+
+
 def test_the_clock_offset_survives_a_thread_switch_between_two_readings():
     # timestamps are wall time, the timeline runs on the monotonic clock: a thread switch of
     # 2 ms between reading the two must not shift every arrival by 1 ms
-    true = iter([0.0, 0.002, 0.002, 0.002, 0.002, 0.002, 0.002, 0.002, 0.002])
-    walls = iter([1000.002, 1000.002, 1000.002])
-
-    class Switchy:
-        def now(self):
-            return next(true)
-
-        def sleep_until(self, t):
-            pass
-
-    bus = WireTimedBus(ScriptedBus(FakeClock(), []), BITRATE, clock=Switchy(),
-                       wall=lambda: next(walls))
+    bus = offset_bus(clock=[0.0, 0.002, 0.002, 0.002, 0.002, 0.002, 0.002, 0.002, 0.002],
+                     wall=[1000.002, 1000.002, 1000.002])
     assert bus._offset(0.0) == pytest.approx(1000.0, abs=1e-9)
 
 
 def test_a_refresh_of_the_clock_offset_with_no_close_pair_keeps_the_offset():
     # a node at normal priority preempted between the readings of every pair: its refresh
     # would move the offset (and every later arrival) by tens of microseconds
-    readings = iter([0.0, 1e-6, 1e-6, 2e-6, 2e-6, 3e-6,  # first refresh: 1 us pairs
-                     0.2, 0.20005, 0.20005, 0.2001, 0.2001, 0.20015,  # 50 us pairs: kept
-                     0.3, 0.300001, 0.300001, 0.300002, 0.300002, 0.300003])  # 1 us: taken
-    walls = iter([1000.0000005, 1000.0000015, 1000.0000025,
-                  1000.20004, 1000.20009, 1000.20014,
-                  1000.3000105, 1000.3000115, 1000.3000125])
-
-    class Preempted:
-        def now(self):
-            return next(readings)
-
-        def sleep_until(self, t):
-            pass
-
-    bus = WireTimedBus(ScriptedBus(FakeClock(), []), BITRATE, clock=Preempted(),
-                       wall=lambda: next(walls))
+    bus = offset_bus(clock=[0.0, 1e-6,  # first measurement: a 1 us pair, taken at once
+                            0.2, 0.20005, 0.20005, 0.2001, 0.2001, 0.20015,  # 50 us: kept
+                            0.3, 0.300001],  # a 1 us pair: taken
+                     wall=[1000.0000005, 1000.20004, 1000.20009, 1000.20014, 1000.3000105])
     assert bus._offset(0.0) == pytest.approx(1000.0, abs=1e-9)
     assert bus._offset(0.2) == pytest.approx(1000.0, abs=1e-9)  # not 1000.000015
     assert bus._offset(0.3) == pytest.approx(1000.00001, abs=1e-9)  # a close pair again
+
+
+def test_the_first_clock_offset_waits_for_a_close_pair():
+    # four pairs preempted for 1 ms each (their midpoints 0.5 ms off), then a close one
+    clock, wall = [], []
+    for k in range(4):
+        clock += [k * 0.01, k * 0.01 + 0.001]
+        wall.append(1000.0 + k * 0.01)  # read right after the first reading of the pair
+    clock += [0.05, 0.050001]
+    wall.append(1000.0500005)
+    assert offset_bus(clock, wall)._offset(0.0) == pytest.approx(1000.0, abs=1e-9)

@@ -156,17 +156,21 @@ class WireTimedBus:
         (the virtual bus's nodes are threads) would shift every arrival by its length. A
         refresh whose closest pair is still wider than ``OFFSET_PAIR_MAX_S`` (a node at
         normal priority, preempted by the loops) keeps the offset it has and tries again at
-        the next call: an offset that moved by tens of microseconds between two frames put
-        the later one first (a SYNC ahead of the RPDO sent before it)."""
+        the next call, and the first measurement tries up to 100 pairs for a close one: an
+        offset that moved by tens of microseconds between two frames put the later one first
+        (a SYNC ahead of the RPDO sent before it, in the log or at the drive)."""
         if now - self._offset_at > self.OFFSET_REFRESH_S:
+            first = self._offset_at == -math.inf
             best, offset = math.inf, self._offset_s
-            for _ in range(3):
+            for _ in range(100 if first else 3):  # the first: until a close pair, if it can
                 before = self.clock.now()
                 wall = self._wall()
                 after = self.clock.now()
                 if after - before < best:
                     best, offset = after - before, wall - (before + after) / 2
-            if best <= self.OFFSET_PAIR_MAX_S or self._offset_at == -math.inf:
+                if best <= self.OFFSET_PAIR_MAX_S:
+                    break
+            if best <= self.OFFSET_PAIR_MAX_S or first:
                 self._offset_s, self._offset_at = offset, now
         return self._offset_s
 
