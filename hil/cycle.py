@@ -27,11 +27,23 @@ class MonotonicClock:
         return time.monotonic()
 
     def sleep_until(self, deadline: float) -> None:
-        remaining = deadline - time.monotonic() - self.spin_s
+        now = self.now
+        remaining = deadline - now() - self.spin_s
         if remaining > 0:
             time.sleep(remaining)
-        while time.monotonic() < deadline:
+        while now() < deadline:
             pass
+
+
+class FrameClock(MonotonicClock):
+    """The clock of python-can's frame timestamps: ``time.time`` (CLOCK_REALTIME), sleeping
+    then spinning. For code that compares receive timestamps with the time now (the wire-timed
+    bus): no offset between two clocks to measure, so none to get wrong. A step of the system
+    time (``date -s``, an NTP step, not a slew) moves it; runs are seconds to minutes long."""
+
+    @staticmethod
+    def now() -> float:
+        return time.time()
 
 
 class FakeClock:

@@ -54,7 +54,7 @@ class ScriptedBus:
 
 def wired(frames, own=frozenset()):
     clock = FakeClock(T0)
-    bus = WireTimedBus(ScriptedBus(clock, frames), BITRATE, own, clock=clock, wall=clock.now)
+    bus = WireTimedBus(ScriptedBus(clock, frames), BITRATE, own, clock=clock)
     return bus, clock
 
 
@@ -174,6 +174,11 @@ def test_delivery_and_timeouts_are_on_time_on_the_real_clock():
             t_got = time.monotonic()
             assert got is not None and got.data == msg.data
             wire = (frame_bits(0x181, bytes([k] * 8)) - 3) / BITRATE
+            # stamped at the sender's send, delivered at its end of frame on that clock
+            sent = tx.recv(0.1)
+            # (a float of epoch seconds resolves 0.24 us)
+            assert got.timestamp == pytest.approx(sent.timestamp + wire, abs=0.5e-6)
+            assert time.time() >= got.timestamp
             late_us.append((t_got - t_send - wire) * 1e6)
             t0 = time.monotonic()
             assert rx.recv(0.002) is None
@@ -217,40 +222,35 @@ def test_node_bus_is_wire_timed_only_with_a_bitrate_on_an_emulated_bus():
         load_dataclass(BusConfig, {"interface": "virtual", "bitrate": 0})
 
 
-def offset_bus(clock: list[float], wall: list[float]) -> WireTimedBus:
-    """A wire-timed bus whose clock and wall clock give these readings, one per call."""
-    readings, walls = iter(clock), iter(wall)
-    scripted = SimpleNamespace(now=lambda: next(readings), sleep_until=lambda t: None)
-    return WireTimedBus(ScriptedBus(FakeClock(), []), BITRATE, clock=scripted,
-                        wall=lambda: next(walls))
+def test_frames_read_together_keep_the_order_and_gaps_of_their_timestamps():
+    # a node preempted for 300 us reads an RPDO and the SYNC sent 5 us after it in one go:
+    # the timeline lays them by their timestamps (the RPDO on an idle bus at once, the SYNC
+    # behind it), not by when they were read; no other clock enters the arrivals
+    rpdo, sync = frame(0x201, bytes(8), t=0.0), frame(0x080, b"\x01", t=5 * US)
+    clock = FakeClock(T0 + 300 * US)
+    bus = WireTimedBus(ScriptedBus(clock, [rpdo, sync]), BITRATE, clock=clock)
+    first, second = bus.recv(1.0), bus.recv(1.0)
+    assert (first, second) == (rpdo, sync)
+    assert first.timestamp == pytest.approx(end_of_frame(0.0, rpdo), abs=1e-12)
+    assert second.timestamp == pytest.approx(T0 + bits(rpdo) / BITRATE
+                                             + (bits(sync) - 3) / BITRATE, abs=1e-12)
 
 
-def test_the_clock_offset_survives_a_thread_switch_between_two_readings():
-    # timestamps are wall time, the timeline runs on the monotonic clock: a thread switch of
-    # 2 ms between reading the two must not shift every arrival by 1 ms
-    bus = offset_bus(clock=[0.0, 0.002, 0.002, 0.002, 0.002, 0.002, 0.002, 0.002, 0.002],
-                     wall=[1000.002, 1000.002, 1000.002])
-    assert bus._offset(0.0) == pytest.approx(1000.0, abs=1e-9)
+def test_a_frame_stamped_after_the_decision_time_waits_for_the_next_decision():
+    # the time is read before the queue: a frame read then but stamped later (here: 1 us
+    # after the time read) is not taken as ready at that time
+    early = frame(0x300, bytes(8), t=0.0)
+    late = frame(0x100, bytes(8), t=1 * US)
+    clock = FakeClock(T0)
+    rx = ScriptedBus(clock, [early, late])
+    recv = rx.recv
 
+    def recv_late(timeout):  # the second frame reaches the queue while the first is read
+        got = recv(timeout)
+        if got is early:
+            clock.t = T0 + 1 * US
+        return got
 
-def test_a_refresh_of_the_clock_offset_with_no_close_pair_keeps_the_offset():
-    # a node at normal priority preempted between the readings of every pair: its refresh
-    # would move the offset (and every later arrival) by tens of microseconds
-    bus = offset_bus(clock=[0.0, 1e-6,  # first measurement: a 1 us pair, taken at once
-                            0.2, 0.20005, 0.20005, 0.2001, 0.2001, 0.20015,  # 50 us: kept
-                            0.3, 0.300001],  # a 1 us pair: taken
-                     wall=[1000.0000005, 1000.20004, 1000.20009, 1000.20014, 1000.3000105])
-    assert bus._offset(0.0) == pytest.approx(1000.0, abs=1e-9)
-    assert bus._offset(0.2) == pytest.approx(1000.0, abs=1e-9)  # not 1000.000015
-    assert bus._offset(0.3) == pytest.approx(1000.00001, abs=1e-9)  # a close pair again
-
-
-def test_the_first_clock_offset_waits_for_a_close_pair():
-    # four pairs preempted for 1 ms each (their midpoints 0.5 ms off), then a close one
-    clock, wall = [], []
-    for k in range(4):
-        clock += [k * 0.01, k * 0.01 + 0.001]
-        wall.append(1000.0 + k * 0.01)  # read right after the first reading of the pair
-    clock += [0.05, 0.050001]
-    wall.append(1000.0500005)
-    assert offset_bus(clock, wall)._offset(0.0) == pytest.approx(1000.0, abs=1e-9)
+    rx.recv = recv_late
+    bus = WireTimedBus(rx, BITRATE, clock=clock)
+    assert [bus.recv(1.0), bus.recv(1.0)] == [early, late]  # 0x300 was alone at T0: it won

@@ -20,9 +20,12 @@ Limits of the model:
   wire time plus what the unemulated bus measures;
 - arbitration sees a frame only once it has arrived: a frame that a real node would have
   queued in time but that arrives late here loses a slot it would have won;
-- each receiver decides on its own arrival times, which differ by microseconds from node to
-  node, so two nodes can order two nearly simultaneous frames differently (a real bus has one
-  order); the deliveries of each node stay consistent with its own timeline;
+- each receiver lays its own timeline, from the same timestamps (UDP in one namespace: the
+  kernel stamps a datagram once for all the sockets it reaches; the virtual bus: the
+  sender's clock), so the nodes' timelines agree; they can differ only when a frame, stamped
+  before a node's decision, reached its socket after it (microseconds of kernel or thread
+  latency between stamping and queueing): two nodes may then order two nearly simultaneous
+  frames differently (a real bus has one order);
 - no error frames, no retransmissions, no bit timing inside a frame; a sender's ``send``
   returns at once (the frame waits for the bus in the model, not in the sender);
 - classical frames only: anything else (a CAN FD frame on the virtual bus) takes the slot of
@@ -38,11 +41,10 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-import time
 from collections import deque
 
 from hil.bus.wire import INTERMISSION_BITS, MAX_DATA, frame_bits_max, message_bits
-from hil.cycle import MonotonicClock
+from hil.cycle import FrameClock
 
 
 class BusTimeline:
@@ -129,67 +131,42 @@ class WireTimedBus:
     ``hil.cycle.MonotonicClock`` does), so it returns within tens of microseconds of the
     time. ``spin_s=0`` for a node that needs no precise wake-up (the logger): frames then
     come late by a sleep's wake-up latency, in order and with their exact timestamps.
-    ``clock``: ``now()`` and ``sleep_until()`` (default: the monotonic clock); ``wall``:
-    the clock of the frames' timestamps (python-can: ``time.time``)."""
+    ``clock``: ``now()`` and ``sleep_until()`` on the clock of the frames' timestamps
+    (default: ``hil.cycle.FrameClock``, python-can's ``time.time``). The timeline runs on
+    the timestamps themselves: no offset to another clock enters the arrivals, so nothing but
+    the timestamps orders them (an offset re-measured between two frames 10 us apart, off by
+    more than that, once laid a SYNC ahead of the RPDO sent before it)."""
 
     POLL_S = 10e-6  # how often the last ``spin_s`` before a timeout polls the bus
 
     def __init__(self, bus, bitrate: float, own_ids: frozenset[int] = frozenset(), *,
-                 spin_s: float = 200e-6, clock=None, wall=time.time):
+                 spin_s: float = 200e-6, clock=None):
         self.bus = bus
         self.bitrate = bitrate
         self.own_ids = own_ids
         self.timeline = BusTimeline(bitrate)
-        self.clock = clock if clock is not None else MonotonicClock(spin_s)
+        self.clock = clock if clock is not None else FrameClock(spin_s)
         self.spin_s = spin_s
-        self._wall = wall
         self.send = bus.send
-        self._offset_s = 0.0
-        self._offset_at = -math.inf
-
-    OFFSET_REFRESH_S = 0.1  # an NTP slew (<= 500 ppm) moves the offset < 50 us meanwhile
-    OFFSET_PAIR_MAX_S = 5e-6  # a refresh whose closest pair is wider is not taken
-
-    def _offset(self, now: float) -> float:
-        """Frame timestamps minus clock time. Measured as wall time between two clock
-        readings, keeping the closest of three pairs: a thread switch between two readings
-        (the virtual bus's nodes are threads) would shift every arrival by its length. A
-        refresh whose closest pair is still wider than ``OFFSET_PAIR_MAX_S`` (a node at
-        normal priority, preempted by the loops) keeps the offset it has and tries again at
-        the next call, and the first measurement tries up to 100 pairs for a close one: an
-        offset that moved by tens of microseconds between two frames put the later one first
-        (a SYNC ahead of the RPDO sent before it, in the log or at the drive)."""
-        if now - self._offset_at > self.OFFSET_REFRESH_S:
-            first = self._offset_at == -math.inf
-            best, offset = math.inf, self._offset_s
-            for _ in range(100 if first else 3):  # the first: until a close pair, if it can
-                before = self.clock.now()
-                wall = self._wall()
-                after = self.clock.now()
-                if after - before < best:
-                    best, offset = after - before, wall - (before + after) / 2
-                if best <= self.OFFSET_PAIR_MAX_S:
-                    break
-            if best <= self.OFFSET_PAIR_MAX_S or first:
-                self._offset_s, self._offset_at = offset, now
-        return self._offset_s
 
     def _add(self, msg, now: float) -> None:
-        arrival = msg.timestamp - self._offset(now) if msg.timestamp else now
+        arrival = msg.timestamp or now
         try:
             bits = message_bits(msg).total
         except ValueError:  # not a classical frame (CAN FD, or DLC and data disagree)
             bits = frame_bits_max(MAX_DATA, extended=bool(msg.is_extended_id))
-        # a frame cannot arrive after it was read (clock offset noise)
-        self.timeline.add(min(arrival, now), msg.arbitration_id, bits, msg,
+        self.timeline.add(arrival, msg.arbitration_id, bits, msg,
                           deliver=msg.arbitration_id not in self.own_ids)
 
     def _drain(self) -> float:
-        """Adds every frame already received; returns the clock time after it."""
+        """Adds every frame already received; returns the time read before reading them, so
+        that every frame stamped by then has been added (a frame stamped after it waits for
+        the next decision)."""
+        now = self.clock.now()
         recv = self.bus.recv
         while (msg := recv(0.0)) is not None:
-            self._add(msg, self.clock.now())
-        return self.clock.now()
+            self._add(msg, now)
+        return now
 
     def _wait_for_frame(self, deadline: float | None):
         """The next frame from the bus, or None at ``deadline``: a blocking wait, then polling
@@ -219,7 +196,7 @@ class WireTimedBus:
             done = timeline.pop_delivered(now)
             if done is not None:
                 end_of_frame, msg = done
-                msg.timestamp = end_of_frame + self._offset(now)
+                msg.timestamp = end_of_frame
                 return msg
             if deadline is not None and now >= deadline:
                 return None
