@@ -191,6 +191,31 @@ def test_delivery_and_timeouts_are_on_time_on_the_real_clock():
     assert 0 <= statistics.median(timeout_late_us) < 50, timeout_late_us
 
 
+def test_two_receivers_lay_the_same_timeline_from_the_same_timestamps():
+    # every node keeps its own timeline; with no clock offset of its own in the arrivals they
+    # agree to the bit: same order, same end-of-frame timestamps (bursts that contend)
+    import can
+
+    channel = f"timeline-{time.monotonic_ns()}"
+    tx = can.Bus(interface="virtual", channel=channel)
+    rx = [WireTimedBus(can.Bus(interface="virtual", channel=channel), BITRATE)
+          for _ in range(2)]
+    seen = [[], []]
+    try:
+        for burst in range(20):
+            for ident in (0x201, 0x080, 0x182, 0x181)[burst % 3:]:
+                tx.send(can.Message(arbitration_id=ident, data=bytes([burst] * 8),
+                                    is_extended_id=False))
+            for got, bus in zip(seen, rx):
+                while (msg := bus.recv(0.005)) is not None:
+                    got.append((msg.arbitration_id, msg.data[0], msg.timestamp))
+    finally:
+        tx.shutdown()
+        for bus in rx:
+            bus.shutdown()
+    assert len(seen[0]) == 20 * 4 - 7 * 1 - 6 * 2 and seen[0] == seen[1]
+
+
 def test_node_bus_is_wire_timed_only_with_a_bitrate_on_an_emulated_bus():
     import can
 
