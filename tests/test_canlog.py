@@ -1,0 +1,82 @@
+"""The bus logger (hil/bus/canlog.py): every frame it receives lands in the BLF file, in the
+order of the timestamps, whatever order the socket handed them over in."""
+
+import can
+import pytest
+
+from hil.bus.canlog import FrameLogger, read_log
+
+
+class ScriptedBus:
+    """Hands over ``batches`` of frames, one batch per blocking ``recv`` (then ``recv(0)``
+    gives the rest of the batch); when they are done it sets the logger's stop, or raises
+    ``fail``. ``wall`` moves to each batch's time as the batch is handed over."""
+
+    def __init__(self, batches, wall, fail=None):
+        self.batches = [list(b) for b in batches]
+        self.current: list = []
+        self.wall = wall
+        self.fail = fail
+        self.logger = None
+
+    def recv(self, timeout):
+        if timeout == 0.0:
+            return self.current.pop(0) if self.current else None
+        if not self.batches:
+            if self.fail is not None:
+                raise self.fail
+            self.logger.stop.set()
+            return None
+        at, self.current = self.batches.pop(0)
+        self.wall[0] = at
+        return self.current.pop(0) if self.current else None  # (an empty batch: a timeout)
+
+
+T0 = 1.8e9  # an epoch time (BLF keeps the start as a calendar date, the rest relative to it)
+
+
+def frame(ident, t):
+    """A frame stamped ``t`` s after T0."""
+    return can.Message(arbitration_id=ident, data=bytes(8), is_extended_id=False,
+                       timestamp=T0 + t)
+
+
+def logged(tmp_path, batches, fail=None, hold_s=FrameLogger.HOLD_S):
+    batches = [(T0 + at, b) for at, b in batches]
+    total = sum(len(b) for _, b in batches)
+    wall = [0.0]
+    bus = ScriptedBus(batches, wall, fail)
+    logger = FrameLogger(bus, tmp_path / "frames.blf", batch_s=0.0, hold_s=hold_s,
+                         wall=lambda: wall[0])
+    bus.logger = logger
+    if fail is None:
+        assert logger.run() == total
+    else:
+        with pytest.raises(type(fail)):
+            logger.run()
+    return [(f.arbitration_id, round(f.timestamp - T0, 6)) for f in read_log(logger.path)]
+
+
+def test_frames_handed_over_out_of_order_are_written_in_timestamp_order(tmp_path):
+    # the RPDO (sent on another CPU in answer to the encoder TPDO) reached the socket first,
+    # and in the batch before it; the SYNC after it and a frame of the same timestamp keep
+    # the order they came in
+    batches = [(0.0001, [frame(0x080, 0.0), frame(0x181, 0.00005), frame(0x201, 0.0003)]),
+               (0.0004, [frame(0x182, 0.0002), frame(0x080, 0.001), frame(0x701, 0.001)])]
+    assert logged(tmp_path, batches) == [(0x080, 0.0), (0x181, 0.00005), (0x182, 0.0002),
+                                         (0x201, 0.0003), (0x080, 0.001), (0x701, 0.001)]
+
+
+def test_a_frame_later_than_the_hold_is_written_where_it_came(tmp_path):
+    # held 0.5 s: written at the timeout 0.6 s later; a frame stamped before it that comes
+    # after that can only follow it, and is not lost
+    batches = [(0.05, [frame(0x181, 0.0), frame(0x080, 0.05)]), (0.6, []),
+               (1.0, [frame(0x182, 0.02), frame(0x080, 0.9)])]
+    assert logged(tmp_path, batches) == [(0x181, 0.0), (0x080, 0.05), (0x182, 0.02),
+                                         (0x080, 0.9)]
+
+
+def test_the_frames_held_are_written_when_the_bus_fails(tmp_path):
+    batches = [(0.0, [frame(0x182, 0.0002), frame(0x181, 0.0001)])]
+    got = logged(tmp_path, batches, fail=can.CanOperationError("bus gone"))
+    assert got == [(0x181, 0.0001), (0x182, 0.0002)]
