@@ -22,9 +22,7 @@ class MonotonicClock:
     def __init__(self, spin_s: float = 200e-6):
         self.spin_s = spin_s
 
-    @staticmethod
-    def now() -> float:
-        return time.monotonic()
+    now = staticmethod(time.monotonic)  # the C function itself: no Python frame per reading
 
     def sleep_until(self, deadline: float) -> None:
         now = self.now
@@ -41,9 +39,7 @@ class FrameClock(MonotonicClock):
     bus): no offset between two clocks to measure, so none to get wrong. A step of the system
     time (``date -s``, an NTP step, not a slew) moves it; runs are seconds to minutes long."""
 
-    @staticmethod
-    def now() -> float:
-        return time.time()
+    now = staticmethod(time.time)
 
 
 class FakeClock:

@@ -71,9 +71,8 @@ class FrameLogger:
                 msg = self.bus.recv(0.05)
                 if msg is not None:
                     self._take(msg)
-                self._write(writer, self._wall() - self.hold_s)
-                if msg is not None:
                     self.stop.wait(self.batch_s)
+                self._write(writer, self._wall() - self.hold_s)
             self._take(self.bus.recv(0.0))  # what is still queued
         finally:
             self._write(writer, math.inf)
