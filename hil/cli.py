@@ -115,7 +115,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _outcome_exit(run: dict) -> int:
     """The exit code of a run's outcome; anything but completed says so on stderr."""
-    from hil.nodes.supervisor import EXIT_CODES
+    from hil.control.supervisor import EXIT_CODES
 
     if run["outcome"] != "completed":
         print(f"error: {run['outcome']}: {run['reason']}", file=sys.stderr)

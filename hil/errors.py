@@ -99,7 +99,7 @@ class StartInterrupted(CraneHilError):
 
 
 class StopRun(CraneHilError):
-    """The controller ends its cycles: ``outcome`` (``hil.nodes.supervisor.OUTCOMES``) and
+    """The controller ends its cycles: ``outcome`` (``hil.control.supervisor.OUTCOMES``) and
     ``reason``; raised inside the node, turned into its report's outcome."""
 
     def __init__(self, outcome: str, reason: str):

@@ -26,7 +26,7 @@ from hil.canopen.dbc import dbc_text
 from hil.canopen.network import load_network
 from hil.canopen.od import scaling_of
 from hil.config.scenario import DriveParams, PlantParams, RunParams, Scenario, load_scenario
-from hil.nodes.drive import DriveNode
+from hil.drive.node import DriveNode
 from hil.plant.fmu import CranePlant
 from hil.runs.assembly import node_session
 from hil.rundir.files import read_node

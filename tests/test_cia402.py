@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from hil.nodes import cia402
-from hil.nodes.cia402 import (DISABLE_OPERATION, DISABLE_VOLTAGE, ENABLE_OPERATION, FAULT_RESET,
+from hil.canopen import cia402
+from hil.canopen.cia402 import (DISABLE_OPERATION, DISABLE_VOLTAGE, ENABLE_OPERATION, FAULT_RESET,
                         POWER_UP, QUICK_STOP, SHUTDOWN, SWITCH_ON, Command, Cia402,
                         State, command_from_controlword,
                         next_controlword_towards_operation_enabled, state_from_statusword)

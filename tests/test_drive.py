@@ -12,9 +12,9 @@ from fakebus import (NMT_PRE_OP, NMT_RESET_COMM, NMT_START, NMT_STOP, FakeBus, R
 from hil.canopen.network import load_network
 from hil.config.scenario import RunParams, Scenario
 from hil.cycle import FakeClock
-from hil.nodes.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, FAULT_RESET, QUICK_STOP,
+from hil.canopen.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, FAULT_RESET, QUICK_STOP,
                               SHUTDOWN, State, state_from_statusword)
-from hil.nodes.drive import DriveNode
+from hil.drive.node import DriveNode
 from hil.rundir.schema import DRIVE
 
 T = 1e-3

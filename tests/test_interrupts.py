@@ -24,7 +24,7 @@ from hil.bus.codec import FrameCodec
 from hil.bus.netns import PrivateNetns, delete_stale, list_namespaces, stale_namespaces
 from hil.bus.transport import resolve_bus
 from hil.config.scenario import load_scenario
-from hil.nodes.cia402 import DISABLE_VOLTAGE, ENABLE_OPERATION, QUICK_STOP, State, \
+from hil.canopen.cia402 import DISABLE_VOLTAGE, ENABLE_OPERATION, QUICK_STOP, State, \
     state_from_statusword
 from hil.recording.rrd import read_recording, rerun_cli, rerun_env
 from hil.rundir.files import read_node, read_signals, read_summary

@@ -1,11 +1,11 @@
-"""The controller's view of the drive, cycle by cycle (``hil.nodes.supervisor``): what it
+"""The controller's view of the drive, cycle by cycle (``hil.control.supervisor``): what it
 does when the drive faults or goes silent, and the outcome it gives the run."""
 
 import pytest
 
 from hil.errors import StopRun
-from hil.nodes.cia402 import QUICK_STOP
-from hil.nodes.supervisor import Supervisor
+from hil.canopen.cia402 import QUICK_STOP
+from hil.control.supervisor import Supervisor
 
 T = 1e-3
 ENABLED, FAULT = 0x0237, 0x0218  # statuswords: OPERATION ENABLED, FAULT

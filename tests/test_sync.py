@@ -1,9 +1,9 @@
-"""The drive's SYNC consumer (``hil.nodes.sync``) alone: which SYNCs step the crane, and by
+"""The drive's SYNC consumer (``hil.drive.sync``) alone: which SYNCs step the crane, and by
 how many slots; the drive's own tests (tests/test_drive.py) run it behind the frames."""
 
 import pytest
 
-from hil.nodes.sync import SyncGate
+from hil.drive.sync import SyncGate
 
 T = 1e-3
 

@@ -1,6 +1,6 @@
 """The drive's communication watchdog (pure bookkeeping)."""
 
-from hil.nodes.watchdog import Watchdog
+from hil.drive.watchdog import Watchdog
 
 
 def test_trips_after_n_syncs_without_rpdo():

@@ -201,7 +201,9 @@ class NodeBus:
 
     @staticmethod
     def _check_socketcan(channel: str) -> None:
-        if not hasattr(__import__("socket"), "AF_CAN"):
+        import socket
+
+        if not hasattr(socket, "AF_CAN"):
             raise BusError("this Python/kernel has no AF_CAN sockets: SocketCAN is unavailable")
         iface = Path("/sys/class/net") / channel
         if not iface.exists():

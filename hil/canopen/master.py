@@ -14,7 +14,7 @@ network file, and scanning a bus (``crane-hil probe``).
    and every PDO as the device now holds it, compiled into codecs;
 4. NMT start.
 
-Then the notifier stops and the controller's loop reads the bus itself (``hil.nodes``).
+Then the notifier stops and the controller's loop reads the bus itself (``hil.control``).
 """
 
 from __future__ import annotations
@@ -27,10 +27,10 @@ from dataclasses import dataclass, field
 import canopen
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
+from hil.canopen.cia301 import NMT_RESET_COMMUNICATION, NMT_START, PDO_INVALID
 from hil.canopen.network import Network, NodeParams, pdo_cob_id
 from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling
 from hil.canopen.pdo import Pdo, compile_pdo, entry, mapped_variables
-from hil.canopen.slave import NMT_RESET_COMMUNICATION, NMT_START, PDO_INVALID
 from hil.errors import NodeError
 
 PROFILES = {"drive": 402, "encoder": 406}

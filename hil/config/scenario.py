@@ -121,7 +121,7 @@ class MasterParams:
     # how long the controller waits for the TPDOs of a SYNC, as a fraction of the period
     rx_deadline_fraction: float = rule(">", 0, default=0.6)
     # lockstep, with frame faults in the scenario: the same in wall time (a TPDO they lose
-    # never comes); no TPDO at all for 1 s ends the run, node_lost (hil.nodes.controller)
+    # never comes); no TPDO at all for 1 s ends the run, node_lost (hil.control.node)
     lockstep_rx_timeout_s: float = rule(">", 0, default=0.1)
 
     def check(self) -> list[str]:

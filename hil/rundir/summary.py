@@ -195,7 +195,7 @@ def control_effect(control: dict, reference: dict) -> dict:
 
 def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
                 cycles: int, expected: int, control: dict, period: float) -> tuple[str, str]:
-    """How a HIL run ended (``hil.nodes.supervisor.OUTCOMES``) and why, from what the
+    """How a HIL run ended (``hil.control.supervisor.OUTCOMES``) and why, from what the
     controller said of itself (its final counters), what the drive counted, and what the
     orchestrator saw of the processes."""
     said = ctrl.get("outcome") if ctrl.get("final", True) else None

@@ -10,6 +10,6 @@
 - ``soak``: ``crane-hil soak``: a long real-time run and the RSS of each of its processes.
 
 May import everything below it: ``hil.errors``, ``hil.paths``, ``hil.cycle``, ``hil.plant``,
-``hil.config``, ``hil.bus``, ``hil.canopen``, ``hil.rundir``, ``hil.nodes``,
+``hil.config``, ``hil.bus``, ``hil.canopen``, ``hil.rundir``, ``hil.drive``, ``hil.control``,
 ``hil.recording``.
 """

@@ -26,8 +26,8 @@ from controller import make_law
 from hil.bus.faults import FaultyBus, with_faults
 from hil.canopen.network import load_network
 from hil.config.scenario import Scenario
-from hil.nodes.controller import ControllerNode
-from hil.nodes.drive import DriveNode
+from hil.control.node import ControllerNode
+from hil.drive.node import DriveNode
 from hil.plant.build import fmu_path
 from hil.recording.recorder import Recorder
 from hil.rundir.files import write_json

@@ -31,7 +31,7 @@ from controller import make_law
 from hil.canopen.network import load_network
 from hil.canopen.od import scaling_of
 from hil.config.scenario import Scenario
-from hil.nodes.cia402 import ENABLE_OPERATION, SHUTDOWN, Cia402
+from hil.canopen.cia402 import ENABLE_OPERATION, SHUTDOWN, Cia402
 from hil.plant.disturbance import DisturbanceSignal
 from hil.plant.effects import CommandDelay, clip, quantise
 from hil.plant.fmu import CranePlant

@@ -8,7 +8,7 @@ SIGTERM and SIGINT end each one cleanly: the controller runs its stop sequence (
 Disable voltage) and ends with outcome ``interrupted``; the drive quick-stops if it is still
 enabled; every file is flushed. A process started by the orchestrator gets SIGTERM when the
 orchestrator dies (``PR_SET_PDEATHSIG``), so nothing is left running after a SIGKILL of it.
-The controller's exit code is its outcome's (``hil.nodes.supervisor.EXIT_CODES``).
+The controller's exit code is its outcome's (``hil.control.supervisor.EXIT_CODES``).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from hil.bus.canlog import FrameLogger
 from hil.bus.transport import BusConfig, NodeBus
 from hil.config.scenario import Scenario
 from hil.cycle import try_realtime
-from hil.nodes.supervisor import EXIT_CODES
+from hil.control.supervisor import EXIT_CODES
 from hil.runs.assembly import new_recording_id, node_session
 
 PARENT_ENV = "CRANE_HIL_PARENT"  # the orchestrator's pid, set for the processes it starts

@@ -80,6 +80,10 @@ S = State
 POWER_UP = Transition(0, None, S.NOT_READY_TO_SWITCH_ON)
 
 # --- controlword values a master sends ---
+# Modes of operation (0x6060/0x6061) and their bit in supported drive modes (0x6502).
+MODE_CST = 10   # cyclic synchronous torque
+MODE_BITS = {1: 0, 2: 1, 3: 2, 4: 3, 6: 5, 7: 6, 8: 7, 9: 8, 10: 9}
+
 SHUTDOWN = 0x06
 SWITCH_ON = 0x07
 ENABLE_OPERATION = 0x0F

@@ -35,17 +35,18 @@ from controller import make_law
 from hil.bus.transport import frame_sender
 from hil.canopen.master import Master
 from hil.canopen.network import Network
-from hil.canopen.slave import NMT_PRE_OPERATIONAL
+from hil.canopen.cia301 import NMT_PRE_OPERATIONAL
 from hil.config.faults import FRAME_FAULTS, HOLDING_FAULTS
 from hil.config.scenario import Scenario
 from hil.cycle import CycleTimer, MonotonicClock, no_collection
 from hil.errors import FrameError, NodeError, StopRun
-from hil.nodes.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, QUICK_STOP, State,
+from hil.canopen.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, QUICK_STOP, State,
                               next_controlword_towards_operation_enabled, state_from_statusword)
-from hil.nodes.link import PlantLink, Watch, drain
-from hil.nodes.reports import ControllerReport, count_rejected
-from hil.nodes.servo import MODE_CST
-from hil.nodes.supervisor import Supervisor
+from hil.control.link import PlantLink, Watch, drain
+from hil.bus.rejected import count_rejected
+from hil.control.report import ControllerReport
+from hil.canopen.cia402 import MODE_CST
+from hil.control.supervisor import Supervisor
 from hil.rundir.schema import CONTROLLER
 
 ENABLE_TIMEOUT_S = 5.0
@@ -272,7 +273,7 @@ class ControllerNode:
     # -- the cycle ------------------------------------------------------------------------
     def run(self) -> ControllerReport:
         """Brings the plant up and runs the scenario; returns the report with its outcome
-        (``hil.nodes.supervisor``). A drive that cannot be configured or enabled raises
+        (``hil.control.supervisor``). A drive that cannot be configured or enabled raises
         ``NodeError`` (outcome failed)."""
         rep = self.report
         if self.stop_requested.is_set():  # before anything was sent: nothing to stop

@@ -22,7 +22,7 @@ does; d = 0 is MIL only). Time zero is the first SYNC at which the drive is enab
 and SYNCs are still answered. A SYNC slot advances the plant by the nominal period in
 ``lockstep``, by the wall time since the last SYNC in ``realtime`` (a late SYNC hurts as on
 hardware). A SYNC counter (CiA 301, 1..0x1019) counts lost slots; a repeated or old SYNC, or
-a second source's, steps nothing (``hil.nodes.sync``).
+a second source's, steps nothing (``hil.drive.sync``).
 
 The watchdog (no SYNC, or no RPDO in time, for N cycles, while enabled) starts the fault
 reaction and the drive sends an EMCY; if SYNCs have stopped, the drive runs the crane on its
@@ -40,13 +40,14 @@ from hil.canopen.network import Network
 from hil.config.scenario import Scenario, hil_problems
 from hil.cycle import MonotonicClock, no_collection
 from hil.errors import ConfigError, FrameError
-from hil.nodes.cia402 import (QUICK_STOP, SWITCHED_ON_STATES, Command, State,
+from hil.canopen.cia402 import (QUICK_STOP, SWITCHED_ON_STATES, Command, State,
                               command_from_controlword)
-from hil.nodes.devices import Devices
-from hil.nodes.reports import DriveReport, count_rejected
-from hil.nodes.servo import EMCY_COMMUNICATION
-from hil.nodes.sync import SyncGate
-from hil.nodes.watchdog import Watchdog
+from hil.drive.devices import Devices
+from hil.bus.rejected import count_rejected
+from hil.drive.report import DriveReport
+from hil.canopen.cia301 import EMCY_COMMUNICATION
+from hil.drive.sync import SyncGate
+from hil.drive.watchdog import Watchdog
 from hil.plant.disturbance import DisturbanceSignal
 from hil.plant.effects import CommandDelay, clip
 from hil.plant.fmu import CranePlant

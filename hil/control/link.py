@@ -16,13 +16,12 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable
 
+from hil.canopen.cia301 import NMT_STATE_NAMES
 from hil.canopen.master import Configured, NodeLink
 from hil.canopen.pdo import Pdo
 from hil.errors import FrameError, NodeError, StopRun
 
 _EMCY = struct.Struct("<HB5s")
-NMT_STATE_NAMES = {0x00: "boot-up", 0x04: "STOPPED", 0x05: "OPERATIONAL",
-                   0x7F: "PRE-OPERATIONAL"}
 
 
 def _pdo_with(link: NodeLink, pdos: list[Pdo], index: int, what: str) -> Pdo:

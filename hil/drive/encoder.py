@@ -17,7 +17,8 @@ import math
 
 from canopen.sdo import SdoAbortedError
 
-from hil.canopen.slave import ABORT_VALUE_HIGH, ABORT_VALUE_LOW, Slave
+from hil.canopen.cia301 import ABORT_VALUE_HIGH, ABORT_VALUE_LOW
+from hil.canopen.slave import Slave
 
 
 class RotaryEncoder(Slave):

@@ -14,9 +14,9 @@ from collections.abc import Callable
 from hil.canopen.network import Network
 from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling, import_od
 from hil.canopen.pdo import Pdo
-from hil.canopen.slave import OPERATIONAL
-from hil.nodes.encoder import RotaryEncoder
-from hil.nodes.servo import ServoDrive
+from hil.canopen.cia301 import OPERATIONAL
+from hil.drive.encoder import RotaryEncoder
+from hil.drive.servo import ServoDrive
 
 
 class Devices:

@@ -22,15 +22,12 @@ from __future__ import annotations
 
 from canopen.sdo import SdoAbortedError
 
-from hil.canopen.slave import (ABORT_VALUE_HIGH, ABORT_VALUE_LOW, ABORT_VALUE_RANGE,
-                               OPERATIONAL, Slave)
-from hil.nodes.cia402 import Cia402, State
+from hil.canopen.cia301 import (ABORT_VALUE_HIGH, ABORT_VALUE_LOW, ABORT_VALUE_RANGE,
+                                EMCY_COMMUNICATION, EMCY_SYNC_LOST, ERROR_REGISTER_COMMUNICATION,
+                                OPERATIONAL)
+from hil.canopen.cia402 import MODE_BITS, MODE_CST, Cia402, State
+from hil.canopen.slave import Slave
 
-MODE_CST = 10
-MODE_BITS = {1: 0, 2: 1, 3: 2, 4: 3, 6: 5, 7: 6, 8: 7, 9: 8, 10: 9}  # 0x6060 -> 0x6502 bit
-EMCY_COMMUNICATION = 0x8130       # CiA 301: life guard / heartbeat error (watchdog)
-EMCY_SYNC_LOST = 0x8700           # CiA 301: sync controller: SYNC lost (heartbeat-like)
-ERROR_REGISTER_COMMUNICATION = 0x11  # generic + communication
 
 
 class ServoDrive(Slave):

@@ -21,7 +21,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from hil.errors import StopRun
-from hil.nodes.cia402 import (DISABLE_VOLTAGE, QUICK_STOP, State,
+from hil.canopen.cia402 import (DISABLE_VOLTAGE, QUICK_STOP, State,
                               next_controlword_towards_operation_enabled, state_from_statusword)
 
 OUTCOMES = ("completed", "drive_fault", "node_lost", "interrupted", "failed")

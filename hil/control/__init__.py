@@ -1,0 +1,13 @@
+"""The master's side of the wire: the controller node that runs the law and is the CANopen
+master of the plant's devices. It knows those devices only through the network file, their EDS
+files and the frames on the bus, so the same code faces the simulated drive or a real one.
+
+- ``node``: the controller node: bring-up, SYNC, the law each cycle, the stop sequence;
+- ``link``: its view of the configured devices: TPDO decoding, heartbeat and EMCY consumer;
+- ``supervisor``: what the controller makes of the drive each cycle, and the run's outcome;
+- ``report``: what the controller counts and returns from ``run()``.
+
+May import: ``hil.errors``, ``hil.cycle``, ``hil.config``, ``hil.bus``, ``hil.canopen`` (not
+``hil.canopen.slave``), ``hil.rundir.schema``, ``controller``; python-can, canopen. Never
+``hil.drive`` nor ``hil.plant``.
+"""

@@ -1,0 +1,22 @@
+"""What the drive counts during a run: its report, returned by ``DriveNode.run()`` and
+written into the node's JSON file (``hil.rundir``), from which the summary is made."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class DriveReport:
+    """The drive's counters and events."""
+
+    events: list = field(default_factory=list)  # (wall, t, kind, text)
+    cycles: int = 0   # rows recorded
+    deadline_misses: int = 0
+    watchdog_trips: int = 0
+    syncs: int = 0
+    lost_syncs: int = 0
+    rejected_syncs: int = 0   # repeated, out of order, or too early: they step nothing
+    frames_in: int = 0
+    rejected_frames: dict = field(default_factory=dict)  # by kind
+    sdo_requests: int = 0
