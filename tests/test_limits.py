@@ -87,7 +87,7 @@ def test_the_grid_figure_holds_for_a_noisy_channel():
     n = 200_000
     tracemalloc.start()
     try:
-        signal = DisturbanceSignal(channel, 1e-3, n * 1e-3)
+        signal = DisturbanceSignal(channel, 1e-3, n + 2)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()

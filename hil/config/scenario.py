@@ -17,7 +17,7 @@ from controller.params import ControllerParams, nested, rule
 from controller.reference import PROFILES
 from hil.config.faults import FAULT_KINDS
 from hil.config.loader import load_yaml, variant, variant_list
-from hil.plant.disturbance import DisturbanceChannel, PayloadSchedule
+from hil.plant.disturbance import DisturbanceChannel, DisturbanceSignal, PayloadSchedule
 
 
 MAX_DURATION_S = 24 * 3600.0
@@ -147,6 +147,33 @@ class Scenario:
     # the CANopen network (master, nodes, EDS, PDO mappings): a path, else in configs/
     network: str = "canopen/crane.yaml"
 
+    # The run's timing: every node, the MIL run, the sinks and the summary read it here.
+    @property
+    def period_s(self) -> float:
+        """The control period, [s]: one SYNC, one step of the plant, one row."""
+        return self.controller.period_s
+
+    @property
+    def n_cycles(self) -> int:
+        """The cycles of a run: ``run.duration_s`` in periods, rounded to the nearest."""
+        return int(round(self.run.duration_s / self.controller.period_s))
+
+    @property
+    def end_time_s(self) -> float:
+        """The plant time of the last cycle, [s] (cycle k is at k * period_s)."""
+        return (self.n_cycles - 1) * self.controller.period_s
+
+    @property
+    def grid_points(self) -> int:
+        """The points of the disturbance grid: every cycle and some past the end."""
+        return int(math.ceil(self.run.duration_s / self.controller.period_s)) + 2
+
+    def disturbance_signals(self) -> tuple[DisturbanceSignal, DisturbanceSignal]:
+        """eta_x and eta_phi on the scenario's grid: the MIL run and the drive make them here,
+        so their noise (whose scale depends on the grid's length) agrees bit for bit."""
+        return tuple(DisturbanceSignal(channel, self.period_s, self.grid_points)
+                     for channel in (self.disturbance.eta_x, self.disturbance.eta_phi))
+
     def check(self) -> list[str]:
         problems = []
         if self.run.settle_time_s >= self.run.duration_s:
@@ -176,12 +203,12 @@ def memory_problems(scenario: Scenario, *, mil: bool = False) -> list[str]:
     period, duration = scenario.controller.period_s, scenario.run.duration_s
     where = f"run.duration_s (={duration:g}) at controller.period_s (={period:g})"
     limit = f"more than the limit of {_gib(MEMORY_LIMIT_BYTES)}"
-    grid_points = math.ceil(duration / period) + 2  # as DisturbanceSignal makes it
+    grid_points = scenario.grid_points
     grid = DISTURBANCE_CHANNELS * grid_points * GRID_BYTES_PER_POINT
     if grid > MEMORY_LIMIT_BYTES:
         return [f"{where}: the disturbance grid ({DISTURBANCE_CHANNELS} x {grid_points} points "
                 f"x {GRID_BYTES_PER_POINT} B) would take {_gib(grid)}, {limit}"]
-    cycles = round(duration / period)
+    cycles = scenario.n_cycles
     if mil and cycles * MIL_BYTES_PER_CYCLE > MEMORY_LIMIT_BYTES:
         return [f"{where}: a MIL run of {cycles} cycles ({MIL_BYTES_PER_CYCLE} B each) would "
                 f"take {_gib(cycles * MIL_BYTES_PER_CYCLE)}, {limit}"]

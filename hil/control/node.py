@@ -75,7 +75,7 @@ class ControllerNode:
         self.clock = clock if clock is not None else MonotonicClock()
         self.progress = progress
         self.period = scenario.controller.period_s
-        self.n_cycles = int(round(scenario.run.duration_s / self.period))
+        self.n_cycles = scenario.n_cycles
         self.law = law if law is not None else make_law(scenario.controller)
         # the law's adaptive parameters follow the fixed columns
         self.schema = CONTROLLER.extended(self.law.adaptive_names)

@@ -48,7 +48,6 @@ from hil.drive.report import DriveReport
 from hil.canopen.cia301 import EMCY_COMMUNICATION
 from hil.drive.sync import SyncGate
 from hil.drive.watchdog import Watchdog
-from hil.plant.disturbance import DisturbanceSignal
 from hil.plant.effects import CommandDelay, clip
 from hil.plant.fmu import CranePlant
 from hil.rundir.schema import DRIVE
@@ -75,13 +74,11 @@ class DriveNode:
         self.stop_event = threading.Event()
         d = scenario.drive
         self.period = scenario.controller.period_s
-        self.n_cycles = int(round(scenario.run.duration_s / self.period))
-        self.t_end = (self.n_cycles - 1) * self.period
+        self.n_cycles = scenario.n_cycles
+        self.t_end = scenario.end_time_s
         self.plant = CranePlant(fmu_path, scenario.plant.fmu_start_values(),
                                 scenario.payload(0.0))
-        self.eta_x, self.eta_phi = (DisturbanceSignal(eta, self.period, scenario.run.duration_s)
-                                    for eta in (scenario.disturbance.eta_x,
-                                                scenario.disturbance.eta_phi))
+        self.eta_x, self.eta_phi = scenario.disturbance_signals()
         # N SYNCs missed: none for N + 1/2 periods (a SYNC 2 ms late is not 3 lost)
         sync_timeout = (d.lockstep_sync_timeout_s if mode == "lockstep"
                         else (d.watchdog_cycles + 0.5) * self.period)

@@ -104,11 +104,12 @@ class DisturbanceChannel:
 class DisturbanceSignal:
     """Evaluates a channel at any time; noise is precomputed on the control-period grid."""
 
-    def __init__(self, channel: DisturbanceChannel, period_s: float, duration_s: float):
+    def __init__(self, channel: DisturbanceChannel, period_s: float, n_points: int):
+        """``n_points``: the grid's length (``Scenario.grid_points``); the noise's scale
+        depends on it, so runs that must agree (MIL and the drive) take it from there."""
         self.channel = channel
         self.period_s = period_s
-        n = int(math.ceil(duration_s / period_s)) + 2  # the scale depends on n: callers
-        # that must agree (MIL and the drive) pass the same duration
+        n = n_points
         self.noise = np.zeros(n)
         for c in channel.components:
             if isinstance(c, NoiseComponent) and c.std > 0:

@@ -74,7 +74,7 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
     signals = join_signals(drive.table, ctrl.table)
     both = np.isfinite(signals["x"]) & np.isfinite(signals["force_cmd"])
     period = scenario.controller.period_s
-    expected = int(round(scenario.run.duration_s / period))
+    expected = scenario.n_cycles
     finite = (_finite(drive.table, ("x", "phi", "x_dot", "phi_dot", "force_applied"))
               and _finite(ctrl.table, ("force_cmd",)))
     control = (control_metrics(signals.where(both), period, scenario.run.settle_time_s,

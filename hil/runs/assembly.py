@@ -44,7 +44,7 @@ def new_recording_id() -> str:
 def expected_rows(scenario: Scenario) -> int:
     """The rows a node's table will have: one per cycle of the scenario, and some margin
     (the disk reservation; a longer run still gets every row, the file just grows)."""
-    n = int(round(scenario.run.duration_s / scenario.controller.period_s))
+    n = scenario.n_cycles
     return n + n // 20 + 100
 
 

@@ -32,7 +32,6 @@ from hil.canopen.network import load_network
 from hil.canopen.od import scaling_of
 from hil.config.scenario import Scenario
 from hil.canopen.cia402 import ENABLE_OPERATION, SHUTDOWN, Cia402
-from hil.plant.disturbance import DisturbanceSignal
 from hil.plant.effects import CommandDelay, clip, quantise
 from hil.plant.fmu import CranePlant
 from hil.recording.rrd import write_recording
@@ -62,10 +61,6 @@ class RunResult:
     controller: Table
 
 
-def n_cycles(scenario: Scenario) -> int:
-    return int(round(scenario.run.duration_s / scenario.controller.period_s))
-
-
 def _operation_enabled_statusword() -> int:
     """What a drive enabled throughout reports: a CiA 402 drive after Shutdown, Enable."""
     sm = Cia402()
@@ -77,13 +72,12 @@ def _operation_enabled_statusword() -> int:
 def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> RunResult:
     """Runs the scenario in-process; ``progress(k, n)`` is called about every 1000 cycles."""
     period = scenario.controller.period_s
-    n = n_cycles(scenario)
+    n = scenario.n_cycles
     law = make_law(scenario.controller)
     ref = scenario.reference
     drive = scenario.drive
     # Plant-side inputs are pure functions of t_k: evaluate them on the grid up front.
-    eta_x = DisturbanceSignal(scenario.disturbance.eta_x, period, scenario.run.duration_s)
-    eta_phi = DisturbanceSignal(scenario.disturbance.eta_phi, period, scenario.run.duration_s)
+    eta_x, eta_phi = scenario.disturbance_signals()
     inputs = list(zip(eta_x.on_grid(n), eta_phi.on_grid(n),
                       [scenario.payload(k * period) for k in range(n)]))
     delay = CommandDelay(drive.delay_cycles)
