@@ -8,9 +8,13 @@ inside functions):
     plant/                 the crane FMU: build, runner, disturbances, what the drive does
     config/                YAML into frozen dataclasses; the scenario
     bus/                   CAN: frame codec from the DBC, transports, namespace, CAN log
-    canopen/               CiA 301/402/406: network file, EDS, PDOs, slave and master services
+    canopen/               CiA 301/402/406: profiles (cia301, cia402), network file, EDS, PDOs,
+                           slave and master services
     rundir/                the run directory: table schemas, files, metrics, summaries
-    nodes/                 the CAN nodes: drive (with CiA 402 and watchdog), controller
+    drive/                 the plant's side of the wire: the simulated drive and encoder,
+                           SYNC consumer, watchdog (never imported by control/)
+    control/               the master's side: the controller node, its view of the
+                           devices, the supervisor and the run's outcome
     recording/             Rerun: the recorder process, layouts, merge, read back, viewer
     report/                PNG figures and tables of run directories
     runs/                  MIL, node assembly, node processes, the HIL orchestrator

@@ -1,6 +1,6 @@
 """A scenario file: the plant, the payload, disturbances, reference, controller and drive.
 
-Defaults are the paper's (Sec. IV); see configs/*.yaml and the README's config reference.
+Defaults are the paper's (Sec. IV); see configs/*.yaml and docs/config.md.
 
 A scenario is also checked against what a run of it would hold in memory (``memory_problems``):
 a run longer than ``MAX_DURATION_S``, or one whose disturbance grid (every run) or MIL rows (a
