@@ -43,7 +43,7 @@ def test_cli_prints_one_line_for_every_project_error(exc_class, monkeypatch, cap
     def boom(args):
         raise exc
 
-    monkeypatch.setattr(cli, "_cmd_fmu_build", boom)
+    monkeypatch.setattr(cli.fmu, "run", boom)
     code = cli.main(["fmu", "build"])
     err = capsys.readouterr().err
     assert code == (2 if issubclass(exc_class, errors.ConfigError) else 1)

@@ -1,0 +1,50 @@
+"""The ``crane-hil`` command line.
+
+Errors the project raises on purpose print as one ``error: ...`` line (exit 2 for a bad
+config, 1 otherwise); ``--debug`` shows the traceback.
+
+Each command is a module of this package with two functions, ``add_parser(subparsers)`` and
+``run(args) -> int`` (cantools' ``subparsers/`` is the model); ``COMMANDS`` lists them in
+the order ``--help`` shows them. A command module imports what its command needs inside
+``run``, so that a command loads only its own libraries (``crane-hil view`` no FMU, the node
+processes no plotting).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from hil.cli import (babble, bench, controller, dbc, drive, fmu, log, mil, probe, report, run,
+                     soak, view)
+from hil.errors import ConfigError, CraneHilError
+
+COMMANDS = (fmu, mil, run, drive, controller, probe, dbc, babble, log, report, view, soak, bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="crane-hil", description=__doc__.splitlines()[0])
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = p.add_subparsers(dest="command", required=True)
+    for command in COMMANDS:
+        command.add_parser(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except CraneHilError as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130

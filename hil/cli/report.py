@@ -1,0 +1,22 @@
+"""``crane-hil report``: the PNG figures of run directories."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_parser(subparsers) -> None:
+    report = subparsers.add_parser("report", help="PNG figures (paper Fig. 3-5, timing, "
+                                                  "controller comparison) of run directories")
+    report.add_argument("dirs", nargs="+", type=Path, help="run directories")
+    report.add_argument("--out", type=Path,
+                        help="directory for the figures (default: FIRST_DIR/report)")
+    report.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from hil.report.write import write_report
+
+    write_report(args.dirs, args.out)
+    return 0

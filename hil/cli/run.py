@@ -1,0 +1,71 @@
+"""``crane-hil run``: the HIL run over CAN, drive and controller as processes (threads on
+the virtual bus); its exit code is the run's outcome (``hil.control.supervisor.EXIT_CODES``)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+from hil.cli.common import BUS_HELP, CONTROLLERS, MODES, NETWORK_HELP, ProgressBar, load_scenario
+
+
+def add_parser(subparsers) -> None:
+    run_ = subparsers.add_parser("run", help="HIL run over CAN: drive and controller processes")
+    run_.add_argument("config", type=Path, help="scenario YAML")
+    run_.add_argument("--out", type=Path, required=True, help="run directory to write")
+    run_.add_argument("--bus", help=BUS_HELP)
+    run_.add_argument("--mode", choices=MODES, default="realtime",
+                      help="realtime: SYNC every period of wall time (default); lockstep: "
+                           "deterministic, as fast as the bus allows")
+    run_.add_argument("--fault", action="append", metavar="KIND:KEY=VALUE,...",
+                      help="inject a fault (repeatable), e.g. drop:ids=0x181,probability=0.01; "
+                           "see docs/faults.md")
+    run_.add_argument("--network", help=NETWORK_HELP)
+    run_.add_argument("--controller", choices=CONTROLLERS,
+                      help="override controller.kind of the config")
+    run_.add_argument("--no-recording", action="store_true",
+                      help="write no Rerun recording (to measure what recording costs)")
+    run_.set_defaults(func=run)
+
+
+def _stop_signals(handler) -> None:
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, handler)
+
+
+def run(args: argparse.Namespace) -> int:
+    # SIGTERM stops a run as Ctrl-C does (exit 130), also before the run handles both
+    # itself (hil.runs.children.Interrupts: the summary then says interrupted)
+    _stop_signals(signal.default_int_handler)
+    from hil.bus.transport import resolve_bus
+    from hil.rundir.prepare import prepare_run_dir
+    from hil.rundir.schema import RunDir
+    from hil.rundir.summary import summary_table
+    from hil.runs.orchestrator import check_run, run_hil
+
+    scenario = load_scenario(args)
+    bus = resolve_bus(args.bus)
+    check_run(scenario, bus)  # refused before --out is touched: a bitrate too low, ...
+    prepare_run_dir(args.out)
+    print(f"bus: {bus.name}" + (" (in a private network namespace)" if bus.private_netns else "")
+          + f", mode: {args.mode}", file=sys.stderr)
+    result = run_hil(scenario, bus, args.mode, args.out,
+                     progress=ProgressBar(f"{args.mode} {scenario.name}"),
+                     record=not args.no_recording)
+    _stop_signals(signal.SIG_IGN)  # the outcome is written: a signal now would belie it
+    print(summary_table(result.summary))
+    rd = RunDir(result.out)  # an interrupted run may not have got as far as some of them
+    wrote = [p.name for p in (rd.summary, rd.signals, rd.frames, rd.recording) if p.exists()]
+    print(f"wrote {result.out}/{', '.join(wrote)}")
+    return _outcome_exit(result.summary["run"])
+
+
+def _outcome_exit(run_: dict) -> int:
+    """The exit code of a run's outcome; anything but completed says so on stderr."""
+    from hil.control.supervisor import EXIT_CODES
+
+    if run_["outcome"] != "completed":
+        print(f"error: {run_['outcome']}: {run_['reason']}", file=sys.stderr)
+    return EXIT_CODES[run_["outcome"]]
