@@ -31,21 +31,7 @@ def bench_hil(out: Path, realtime_s: float = 60.0, lockstep_s: float = 10.0) -> 
                                            settle_time_s=min(6.0, seconds / 2)))
             r = run_hil(sc, resolve_bus(bus_name), mode,
                         Path(tmp) / f"{bus_name}-{mode}-{record}", record=record)
-            t, run = r.summary["timing"], r.summary["run"]
-            rows.append({
-                "bus": bus_name, "mode": mode, "recording": record, "sim_s": seconds,
-                "cycles": run["cycles"],
-                "loop_cycles_per_s": run["loop_cycles_per_s"],
-                "deadline_misses": t["deadline_misses"],
-                "deadline_miss_pct": 100.0 * t["deadline_misses"] / max(run["cycles"], 1),
-                "sync_lateness_p99_us": t["sync_lateness_us"]["p99"],
-                "sync_lateness_max_us": t["sync_lateness_us"]["max"],
-                "rtt_p50_us": t["rtt_us"]["p50"], "rtt_p99_us": t["rtt_us"]["p99"],
-                "compute_p99_us": t["compute_us"]["p99"],
-                "missing_tpdos": t["missing_tpdos"], "stale_frames": t["stale_frames"],
-                "skipped_ticks": t["skipped_ticks"],
-                "realtime": run["realtime"]["controller"],
-            })
+            rows.append(_row(bus_name, mode, seconds, record, r.summary))
     rt, ls = rows[0], rows[1]
     result = {
         "benchmark": "hil",
@@ -61,6 +47,35 @@ def bench_hil(out: Path, realtime_s: float = 60.0, lockstep_s: float = 10.0) -> 
             "lockstep_cycles_per_s": ls["loop_cycles_per_s"] >= 3000.0,
         },
     }
+    _print_table(rows)
+    print("targets:", ", ".join(f"{k} {'met' if v else 'NOT met'}"
+                                for k, v in result["target_met"].items()))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2, default=str) + "\n")
+    print(f"wrote {out}")
+    return result
+
+
+def _row(bus_name: str, mode: str, seconds: float, record: bool, summary: dict) -> dict:
+    """One run's figures, from its summary."""
+    t, run = summary["timing"], summary["run"]
+    return {
+        "bus": bus_name, "mode": mode, "recording": record, "sim_s": seconds,
+        "cycles": run["cycles"],
+        "loop_cycles_per_s": run["loop_cycles_per_s"],
+        "deadline_misses": t["deadline_misses"],
+        "deadline_miss_pct": 100.0 * t["deadline_misses"] / max(run["cycles"], 1),
+        "sync_lateness_p99_us": t["sync_lateness_us"]["p99"],
+        "sync_lateness_max_us": t["sync_lateness_us"]["max"],
+        "rtt_p50_us": t["rtt_us"]["p50"], "rtt_p99_us": t["rtt_us"]["p99"],
+        "compute_p99_us": t["compute_us"]["p99"],
+        "missing_tpdos": t["missing_tpdos"], "stale_frames": t["stale_frames"],
+        "skipped_ticks": t["skipped_ticks"],
+        "realtime": run["realtime"]["controller"],
+    }
+
+
+def _print_table(rows: list[dict]) -> None:
     head = (f"{'bus':<14} {'mode':<9} {'rec':<4} {'cycles':>7} {'cyc/s':>8} {'miss %':>7} "
             f"{'late p99':>9} {'late max':>9} {'rtt p50':>8} {'rtt p99':>8} {'stale':>6}")
     print(head)
@@ -70,9 +85,3 @@ def bench_hil(out: Path, realtime_s: float = 60.0, lockstep_s: float = 10.0) -> 
               f"{r['deadline_miss_pct']:>7.3f} {r['sync_lateness_p99_us']:>9.1f} "
               f"{r['sync_lateness_max_us']:>9.1f} {r['rtt_p50_us']:>8.1f} "
               f"{r['rtt_p99_us']:>8.1f} {r['stale_frames']:>6}")
-    print("targets:", ", ".join(f"{k} {'met' if v else 'NOT met'}"
-                                for k, v in result["target_met"].items()))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2, default=str) + "\n")
-    print(f"wrote {out}")
-    return result
