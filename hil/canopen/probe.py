@@ -88,19 +88,7 @@ def probe(bus, only: int | None = None, listen_s: float = 1.0) -> list[NodeInfo]
     net = canopen.Network(bus)
     net.connect()
     try:
-        states: dict[int, int] = {}
-
-        def heard(can_id, data, ts):
-            if len(data) == 1:
-                states[can_id - 0x700] = data[0]
-
-        for nid in range(1, 128):
-            net.subscribe(0x700 + nid, heard)
-        if only is None:
-            net.scanner.search()
-        else:
-            net.send_message(0x600 + only, b"\x40\x00\x10\x00\x00\x00\x00\x00")
-        time.sleep(listen_s)
+        states = _listen(net, only, listen_s)
         found = sorted(set(net.scanner.nodes) | set(states))
         if only is not None:
             found = [n for n in found if n == only] or [only]
@@ -109,45 +97,74 @@ def probe(bus, only: int | None = None, listen_s: float = 1.0) -> list[NodeInfo]
             node = canopen.RemoteNode(nid, canopen.ObjectDictionary())
             node.sdo.RESPONSE_TIMEOUT = 0.5
             net.add_node(node)
-            info = NodeInfo(nid, NMT.get(states.get(nid), "no heartbeat"))
-            device = _u(_read(node, 0x1000))
-            if device is None:
-                info.values["device type"] = "no SDO answer"
-                infos.append(info)
-                continue
-            profile = device & 0xFFFF
-            info.values["device type"] = (f"0x{device:08X} "
-                                          f"({PROFILES.get(profile, f'profile {profile}')})")
-            ident = [_u(_read(node, 0x1018, s)) for s in (1, 2, 3, 4)]
-            info.values["identity"] = ", ".join(
-                f"{k} 0x{v:08X}" for k, v in zip(("vendor", "product", "revision", "serial"),
-                                                 ident) if v is not None)
-            name = _read(node, 0x1008)
-            if name is not None:
-                info.values["name"] = name.decode(errors="replace").rstrip("\0")
-            hb = _u(_read(node, 0x1017))
-            if hb is not None:
-                info.values["heartbeat"] = f"{hb} ms" if hb else "off"
-            if profile == 402:
-                modes = _u(_read(node, 0x6502))
-                if modes is not None:
-                    info.values["supported modes"] = ", ".join(
-                        m for bit, m in MODES.items() if modes >> bit & 1) or "none"
-                mode = _read(node, 0x6061)
-                if mode is not None:
-                    info.values["mode"] = str(struct.unpack("<b", mode[:1])[0])
-                for index, what in ((0x6076, "rated torque"), (0x6072, "max torque")):
-                    v = _u(_read(node, index))
-                    if v is not None:
-                        info.values[what] = f"{v}" + (" mN(m)" if index == 0x6076 else
-                                                      " per mille")
-            info.pdos = _pdos(node, "TPDO") + _pdos(node, "RPDO")
-            infos.append(info)
+            infos.append(_node_info(node, NMT.get(states.get(nid), "no heartbeat")))
         return infos
     finally:
         if net.notifier is not None:
             net.notifier.stop(1.0)
             net.notifier = None
+
+
+def _listen(net, only: int | None, listen_s: float) -> dict[int, int]:
+    """Asks every node id (or ``only``) for its device type and listens ``listen_s`` for the
+    answers and for heartbeats; returns the NMT state each heartbeat said, by node id."""
+    states: dict[int, int] = {}
+
+    def heard(can_id, data, ts):
+        if len(data) == 1:
+            states[can_id - 0x700] = data[0]
+
+    for nid in range(1, 128):
+        net.subscribe(0x700 + nid, heard)
+    if only is None:
+        net.scanner.search()
+    else:
+        net.send_message(0x600 + only, b"\x40\x00\x10\x00\x00\x00\x00\x00")
+    time.sleep(listen_s)
+    return states
+
+
+def _node_info(node, nmt: str) -> NodeInfo:
+    """What one node says of itself (CiA 301 objects, a drive's CiA 402 ones, its PDOs)."""
+    info = NodeInfo(node.id, nmt)
+    device = _u(_read(node, 0x1000))
+    if device is None:
+        info.values["device type"] = "no SDO answer"
+        return info
+    profile = device & 0xFFFF
+    info.values["device type"] = (f"0x{device:08X} "
+                                  f"({PROFILES.get(profile, f'profile {profile}')})")
+    ident = [_u(_read(node, 0x1018, s)) for s in (1, 2, 3, 4)]
+    info.values["identity"] = ", ".join(
+        f"{k} 0x{v:08X}" for k, v in zip(("vendor", "product", "revision", "serial"),
+                                         ident) if v is not None)
+    name = _read(node, 0x1008)
+    if name is not None:
+        info.values["name"] = name.decode(errors="replace").rstrip("\0")
+    hb = _u(_read(node, 0x1017))
+    if hb is not None:
+        info.values["heartbeat"] = f"{hb} ms" if hb else "off"
+    if profile == 402:
+        info.values.update(_drive_values(node))
+    info.pdos = _pdos(node, "TPDO") + _pdos(node, "RPDO")
+    return info
+
+
+def _drive_values(node) -> dict[str, str]:
+    """A CiA 402 drive's supported modes 0x6502, mode 0x6061, rated and max torque."""
+    values = {}
+    modes = _u(_read(node, 0x6502))
+    if modes is not None:
+        values["supported modes"] = ", ".join(
+            m for bit, m in MODES.items() if modes >> bit & 1) or "none"
+    mode = _read(node, 0x6061)
+    if mode is not None:
+        values["mode"] = str(struct.unpack("<b", mode[:1])[0])
+    for index, what in ((0x6076, "rated torque"), (0x6072, "max torque")):
+        v = _u(_read(node, index))
+        if v is not None:
+            values[what] = f"{v}" + (" mN(m)" if index == 0x6076 else " per mille")
+    return values
 
 
 def table(infos: list[NodeInfo], bus_name: str) -> str:
