@@ -138,91 +138,112 @@ def _check_rule(path: str, value: Any, rule: tuple[str, Any], problems: list[str
 def _convert(path: str, value: Any, tp: Any, meta: Any, problems: list[str]) -> Any:
     """Converts one YAML value to type ``tp``; appends problems and returns _MISSING on error."""
     if meta and "variants" in meta:
-        if meta.get("list"):
-            if not isinstance(value, list):
-                problems.append(f"{path} must be a list")
-                return _MISSING
-            items = [_convert(f"{path}[{i}]", v, None, {"variants": meta["variants"]}, problems)
-                     for i, v in enumerate(value)]
-            return _MISSING if any(i is _MISSING for i in items) else tuple(items)
-        choices = meta["variants"]
-        if not isinstance(value, dict) or "kind" not in value:
-            problems.append(f"{path} must be a mapping with a 'kind' key "
-                            f"(one of: {', '.join(choices)})")
-            return _MISSING
-        kind = value["kind"]
-        if kind not in choices:
-            problems.append(f"{path}.kind (={_fmt(kind)}) must be one of {', '.join(choices)}")
-            return _MISSING
-        rest = {k: v for k, v in value.items() if k != "kind"}
-        return _load(choices[kind], rest, path, problems)
-
+        return _variant(path, value, meta, problems)
     origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
     if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        inner = [a for a in args if a is not type(None)]
-        for alternative in inner[1:]:  # the first type that takes the value
-            scratch: list[str] = []
-            converted = _convert(path, value, alternative, None, scratch)
-            if not scratch and type(value) is alternative:
-                return converted
-        return _convert(path, value, inner[0], None, problems)
+        return _union(path, value, typing.get_args(tp), problems)
     if dataclasses.is_dataclass(tp):
         return _load(tp, value, path, problems)
     if origin is dict:
-        if not isinstance(value, dict):
-            problems.append(f"{path} must be a mapping")
-            return _MISSING
-        key_type, value_type = args
-        out = {}
-        for k, v in value.items():
-            key = _convert(f"{path} key {_fmt(k)}", k, key_type, None, problems)
-            item = _convert(f"{path}.{k}", v, value_type, None, problems)
-            if key is not _MISSING and item is not _MISSING:
-                out[key] = item
-        return out if len(out) == len(value) else _MISSING
+        return _mapping(path, value, typing.get_args(tp), problems)
     if origin in (tuple, list):
-        if not isinstance(value, list | tuple):
+        return _sequence(path, value, origin, typing.get_args(tp), problems)
+    if tp in _SCALARS:
+        return _scalar(path, value, tp, problems)
+    raise TypeError(f"unsupported config type {tp!r} at {path}")
+
+
+def _variant(path: str, value: Any, meta: dict, problems: list[str]) -> Any:
+    """One of several dataclasses, picked by the value's ``kind`` (a list of them for a
+    ``variant_list`` field)."""
+    choices = meta["variants"]
+    if meta.get("list"):
+        if not isinstance(value, list):
             problems.append(f"{path} must be a list")
             return _MISSING
-        if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
-            elem = [args[0]] * len(value)
-        elif origin is tuple:
-            if len(value) != len(args):
-                problems.append(f"{path} must have {len(args)} elements, not {len(value)}")
-                return _MISSING
-            elem = list(args)
-        else:
-            elem = [args[0]] * len(value)
-        items = [_convert(f"{path}[{i}]", v, t, None, problems)
-                 for i, (v, t) in enumerate(zip(value, elem))]
+        items = [_variant(f"{path}[{i}]", v, {"variants": choices}, problems)
+                 for i, v in enumerate(value)]
         return _MISSING if any(i is _MISSING for i in items) else tuple(items)
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            problems.append(f"{path} (={_fmt(value)}) must be a number")
+    if not isinstance(value, dict) or "kind" not in value:
+        problems.append(f"{path} must be a mapping with a 'kind' key "
+                        f"(one of: {', '.join(choices)})")
+        return _MISSING
+    kind = value["kind"]
+    if kind not in choices:
+        problems.append(f"{path}.kind (={_fmt(kind)}) must be one of {', '.join(choices)}")
+        return _MISSING
+    rest = {k: v for k, v in value.items() if k != "kind"}
+    return _load(choices[kind], rest, path, problems)
+
+
+def _union(path: str, value: Any, args: tuple, problems: list[str]) -> Any:
+    """``A | B | None``: None if allowed, else the first type after A that takes the value as
+    it is, else A (whose problems are the ones reported)."""
+    if value is None and type(None) in args:
+        return None
+    inner = [a for a in args if a is not type(None)]
+    for alternative in inner[1:]:
+        scratch: list[str] = []
+        converted = _convert(path, value, alternative, None, scratch)
+        if not scratch and type(value) is alternative:
+            return converted
+    return _convert(path, value, inner[0], None, problems)
+
+
+def _mapping(path: str, value: Any, args: tuple, problems: list[str]) -> Any:
+    if not isinstance(value, dict):
+        problems.append(f"{path} must be a mapping")
+        return _MISSING
+    key_type, value_type = args
+    out = {}
+    for k, v in value.items():
+        key = _convert(f"{path} key {_fmt(k)}", k, key_type, None, problems)
+        item = _convert(f"{path}.{k}", v, value_type, None, problems)
+        if key is not _MISSING and item is not _MISSING:
+            out[key] = item
+    return out if len(out) == len(value) else _MISSING
+
+
+def _sequence(path: str, value: Any, origin: type, args: tuple, problems: list[str]) -> Any:
+    """A list or tuple (``tuple[T, ...]``, or a fixed ``tuple[A, B]``), always as a tuple."""
+    if not isinstance(value, list | tuple):
+        problems.append(f"{path} must be a list")
+        return _MISSING
+    if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+        elem = [args[0]] * len(value)
+    elif origin is tuple:
+        if len(value) != len(args):
+            problems.append(f"{path} must have {len(args)} elements, not {len(value)}")
             return _MISSING
+        elem = list(args)
+    else:
+        elem = [args[0]] * len(value)
+    items = [_convert(f"{path}[{i}]", v, t, None, problems)
+             for i, (v, t) in enumerate(zip(value, elem))]
+    return _MISSING if any(i is _MISSING for i in items) else tuple(items)
+
+
+# A scalar type -> whether a YAML value is one, and what it must be otherwise.
+_SCALARS = {
+    float: (lambda v: not isinstance(v, bool) and isinstance(v, int | float), "a number"),
+    int: (lambda v: not isinstance(v, bool) and isinstance(v, int), "an integer"),
+    bool: (lambda v: isinstance(v, bool), "true or false"),
+    str: (lambda v: isinstance(v, str), "a string"),
+}
+
+
+def _scalar(path: str, value: Any, tp: type, problems: list[str]) -> Any:
+    """A number (finite, as a float), an integer, a boolean or a string."""
+    takes, what = _SCALARS[tp]
+    if not takes(value):
+        problems.append(f"{path} (={_fmt(value)}) must be {what}")
+        return _MISSING
+    if tp is float:
         if not math.isfinite(value):
             problems.append(f"{path} (={_fmt(value)}) must be finite")
             return _MISSING
         return float(value)
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            problems.append(f"{path} (={_fmt(value)}) must be an integer")
-            return _MISSING
-        return value
-    if tp is bool:
-        if not isinstance(value, bool):
-            problems.append(f"{path} (={_fmt(value)}) must be true or false")
-            return _MISSING
-        return value
-    if tp is str:
-        if not isinstance(value, str):
-            problems.append(f"{path} (={_fmt(value)}) must be a string")
-            return _MISSING
-        return value
-    raise TypeError(f"unsupported config type {tp!r} at {path}")
+    return value
 
 
 def _load(cls: type, data: Any, path: str, problems: list[str]) -> Any:
