@@ -114,76 +114,117 @@ def _low_disk(cfg: dict) -> str | None:
             f"{size / 1e6:.0f} MB (the node's data goes on)")
 
 
+class _Blocks:
+    """The rows read from the ring and not yet sent; they go to Rerun as one block of up to
+    ``SEND_ROWS`` rows, or after ``SEND_S``. Also keeps the SYNC lateness column for the
+    histogram at the end, and the time and cycle of the last row."""
+
+    def __init__(self, rec, resolved, columns: tuple[str, ...]):
+        from hil.recording.layout import LATENESS_COLUMN
+
+        self.rec, self.resolved = rec, resolved
+        self.t_col, self.seq_col = columns.index("t"), columns.index("seq")
+        self.wall_col = columns.index("wall") if "wall" in columns else None
+        self.hist_col = columns.index(LATENESS_COLUMN) if LATENESS_COLUMN in columns else None
+        self.wall0 = None
+        self.hist: list[np.ndarray] = []
+        self.last = (0.0, 0)
+        self.pending: list[np.ndarray] = []
+        self.pending_rows = 0
+        self.next_send = time.monotonic() + SEND_S
+
+    def add(self, block: np.ndarray) -> None:
+        self.pending.append(block)
+        self.pending_rows += len(block)
+        if self.hist_col is not None:
+            self.hist.append(block[:, self.hist_col].astype(np.float32))
+        self.last = (float(block[-1, self.t_col]), int(block[-1, self.seq_col]))
+
+    def send_due(self, now: float, closed: bool) -> None:
+        """Sends the pending rows if a block is full, its time has come, or the ring closed."""
+        if self.pending and (self.pending_rows >= SEND_ROWS or now >= self.next_send or closed):
+            self._send()
+            self.next_send = now + SEND_S
+
+    def _send(self) -> None:
+        from hil.recording.rrd import send_block
+
+        block = np.concatenate(self.pending)
+        if self.wall0 is None and self.wall_col is not None:
+            self.wall0 = block[0, self.wall_col]
+        send_block(self.rec, self.resolved, block, self.t_col, self.seq_col, self.wall_col,
+                   self.wall0 or 0.0)
+        self.pending, self.pending_rows = [], 0
+
+
+def _event_level(kind: str) -> str:
+    return ("WARN" if kind in ("deadline_miss", "stale", "missing") else
+            "ERROR" if kind in ("watchdog", "emcy", "own_timer") else "INFO")
+
+
+def _follow(cfg: dict, ring: RingReader, events: _EventTail, rec, blocks: _Blocks) -> str | None:
+    """Reads the ring and the events every ``POLL_S`` until the ring is closed or the node is
+    gone (everything read then is sent), or the disk runs low: returns why it stopped then."""
+    import rerun as rr
+
+    node = cfg["node"]
+    next_disk_check = time.monotonic()
+    while True:
+        closed = ring.closed or os.getppid() != cfg["parent"]  # before reading: none missed
+        block = ring.read()
+        if len(block):
+            blocks.add(block)
+        blocks.send_due(time.monotonic(), closed)
+        for e in events.read():
+            rec.set_time("sim_time", duration=e["t"])
+            rec.set_time("cycle", sequence=int(e["cycle"]))
+            rec.log(f"events/{node}", rr.TextLog(f"[{e['kind']}] {e['text']}",
+                                                 level=_event_level(e["kind"])))
+        if time.monotonic() >= next_disk_check:
+            next_disk_check += DISK_CHECK_S
+            if stopped := _low_disk(cfg):
+                return stopped
+        if closed:
+            return None
+        time.sleep(POLL_S)
+
+
+def _log_stopped(cfg: dict, rec, last: tuple[float, int], why: str) -> None:
+    """Recording stopped for want of disk: said on stderr, in the recording at the last row,
+    and in the node's events (``recording_stopped``)."""
+    import rerun as rr
+
+    node = cfg["node"]
+    print(f"crane-hil recorder ({node}): {why}", file=sys.stderr, flush=True)
+    rec.set_time("sim_time", duration=last[0])
+    rec.set_time("cycle", sequence=last[1])
+    rec.log(f"events/{node}", rr.TextLog(f"[recorder] {why}", level="ERROR"))
+    log = EventLog(Path(cfg["events"]), truncate=False)
+    log.append(last[0], last[1], "recording_stopped", why)
+    log.close()
+
+
 def _serve(cfg: dict) -> None:
     consumer_priority()
     ring = RingReader(cfg["ring_fd"])
     events = _EventTail(Path(cfg["events"]))
     import rerun as rr
 
-    from hil.recording.layout import (APP_ID, LATENESS_COLUMN, LAYOUTS, default_blueprint,
+    from hil.recording.layout import (APP_ID, LAYOUTS, default_blueprint,
                                       log_lateness_histogram, resolve)
-    from hil.recording.rrd import send_block, warm_up
+    from hil.recording.rrd import warm_up
 
     warm_up()
     columns = tuple(cfg["columns"])
     node = cfg["node"]
     rec = rr.RecordingStream(APP_ID, recording_id=cfg["recording_id"])
     rec.save(cfg["path"], default_blueprint=default_blueprint() if cfg["blueprint"] else None)
-    resolved = resolve(LAYOUTS[node], columns)
-    t_col, seq_col = columns.index("t"), columns.index("seq")
-    wall_col = columns.index("wall") if "wall" in columns else None
-    hist_col = columns.index(LATENESS_COLUMN) if LATENESS_COLUMN in columns else None
-    wall0, hist, last = None, [], (0.0, 0)
-    next_disk_check = time.monotonic()
-    stopped = None
-    pending, pending_rows, next_send = [], 0, time.monotonic() + SEND_S
-
-    def send() -> None:
-        nonlocal wall0, pending, pending_rows
-        block = np.concatenate(pending)
-        if wall0 is None and wall_col is not None:
-            wall0 = block[0, wall_col]
-        send_block(rec, resolved, block, t_col, seq_col, wall_col, wall0 or 0.0)
-        pending, pending_rows = [], 0
-
-    while True:
-        closed = ring.closed or os.getppid() != cfg["parent"]  # before reading: none missed
-        block = ring.read()
-        if len(block):
-            pending.append(block)
-            pending_rows += len(block)
-            if hist_col is not None:
-                hist.append(block[:, hist_col].astype(np.float32))
-            last = (float(block[-1, t_col]), int(block[-1, seq_col]))
-        now = time.monotonic()
-        if pending and (pending_rows >= SEND_ROWS or now >= next_send or closed):
-            send()
-            next_send = now + SEND_S
-        for e in events.read():
-            rec.set_time("sim_time", duration=e["t"])
-            rec.set_time("cycle", sequence=int(e["cycle"]))
-            kind = e["kind"]
-            level = ("WARN" if kind in ("deadline_miss", "stale", "missing") else
-                     "ERROR" if kind in ("watchdog", "emcy", "own_timer") else "INFO")
-            rec.log(f"events/{node}", rr.TextLog(f"[{kind}] {e['text']}", level=level))
-        if time.monotonic() >= next_disk_check:
-            next_disk_check += DISK_CHECK_S
-            stopped = _low_disk(cfg)
-            if stopped:
-                break
-        if closed:
-            break
-        time.sleep(POLL_S)
+    blocks = _Blocks(rec, resolve(LAYOUTS[node], columns), columns)
+    stopped = _follow(cfg, ring, events, rec, blocks)
     if stopped:
-        print(f"crane-hil recorder ({node}): {stopped}", file=sys.stderr, flush=True)
-        rec.set_time("sim_time", duration=last[0])
-        rec.set_time("cycle", sequence=last[1])
-        rec.log(f"events/{node}", rr.TextLog(f"[recorder] {stopped}", level="ERROR"))
-        log = EventLog(Path(cfg["events"]), truncate=False)
-        log.append(last[0], last[1], "recording_stopped", stopped)
-        log.close()
-    if hist:
-        log_lateness_histogram(rec, np.concatenate(hist))
+        _log_stopped(cfg, rec, blocks.last, stopped)
+    if blocks.hist:
+        log_lateness_histogram(rec, np.concatenate(blocks.hist))
     if ring.lost:
         rec.log(f"events/{node}", rr.TextLog(f"[recorder] {ring.lost} rows lost (ring "
                                              "overrun)", level="ERROR"))
