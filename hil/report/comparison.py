@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -74,51 +75,83 @@ def plot_comparison(scenario: str, runs: list[Run], path: Path) -> Path:
     axes = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [1.0, 1.0, 1.1]})
     fig.suptitle(f"{scenario}  -  " + " vs ".join(_labels(runs)), fontsize=13,
                  fontweight="bold")
-    used = set()
+    names = _labels(runs)
     tmax = 0.0
-    fallback = iter(FALLBACK_COLORS)
-    styles: dict[str, int] = {}
     # Draw the largest force band first, so the smaller ones stay visible on top of it.
     order = sorted(range(len(runs)), key=lambda i: -_peak_abs_force(runs[i]))
-    for z, i in enumerate(order):
-        run, label = runs[i], _labels(runs)[i]
-        sig, t = run.signals, run.signals["t"]
+    for z, (i, color, ls) in enumerate(_looks(runs, order)):
+        run, label = runs[i], names[i]
+        t = run.signals["t"]
         if len(t):
             tmax = max(tmax, float(t.max()) + sample_period(t, run.period_s))
+        _error(axes[0], run, label, color, ls, z)
+        _sway(axes[1], run, label, color, ls, z)
+        _force(axes[2], run, label, color, ls, z)
+    _finish(axes, names, tmax)
+    return save(fig, path)
+
+
+def _looks(runs: list[Run], order: list[int]) -> Iterator[tuple[int, str | None, str]]:
+    """Each run (index, in drawing order) with its colour, the controller's own unless an
+    earlier run took it, and its line style: a second run of the same controller (e.g. MIL
+    and lockstep HIL) dashed."""
+    used = set()
+    fallback = iter(FALLBACK_COLORS)
+    styles: dict[str, int] = {}
+    for i in order:
+        run = runs[i]
         color = CONTROLLER_COLORS.get(run.controller_kind)
         if color is None or color in used:
             color = next(fallback, None)
         used.add(color)
-        # a second run of the same controller (e.g. MIL and lockstep HIL): dashed
         ls = ("-", "--", ":", "-.")[styles.setdefault(run.controller_kind, 0) % 4]
         styles[run.controller_kind] += 1
-        control = run.summary.get("control", {})
-        if has_data(sig, "x") and has_data(sig, "x_ref"):
-            axes[0].plot(t, (sig["x"] - sig["x_ref"]) * 1e3, color=color, lw=1.4, ls=ls,
-                         zorder=3 + z,
-                         label=f"{label}: RMS {fmt(control.get('rms_error_m'), 1e3)} mm, "
-                               f"after settle max "
-                               f"{fmt(control.get('max_abs_error_after_settle_m'), 1e3)} mm")
-        if has_data(sig, "phi"):
-            axes[1].plot(t, sig["phi"], color=color, lw=1.3, ls=ls, zorder=3 + z,
-                         label=f"{label}: after settle max "
-                               f"{fmt(control.get('max_abs_sway_after_settle_rad'), 1e3)} mrad")
-        f = sig.get("force_applied")
-        if f is None or not np.isfinite(f).any():
-            f = sig.get("force_cmd")
-        if f is not None and np.isfinite(f).any():
-            period = sample_period(t, run.period_s)
-            lo, hi = envelope(t, f, max(1, int(round(ENVELOPE_S / period))))
-            axes[2].fill_between(t, lo, hi, color=color, alpha=0.18, lw=0, zorder=1 + z)
-            for edge in (lo, hi):  # outlined, so overlapping bands stay apart
-                axes[2].plot(t, edge, color=color, lw=0.8, alpha=0.9, ls=ls, zorder=5 + z)
-            smooth = lowpass(t, f, period)
-            axes[2].plot(t, f if smooth is None else smooth, color=color, lw=1.6, ls=ls,
-                         zorder=10 + z,
-                         label=f"{label}: {LOWPASS_HZ:g} Hz low-pass, band = "
-                               f"{ENVELOPE_S * 1e3:.0f} ms min-max; chattering "
-                               f"{fmt(control.get('chattering_n_per_s'))} N/s")
-    names = _labels(runs)
+        yield i, color, ls
+
+
+def _error(ax, run: Run, label: str, color, ls: str, z: int) -> None:
+    """(a) Tracking error x - x_ref [mm]."""
+    sig, control = run.signals, run.summary.get("control", {})
+    if has_data(sig, "x") and has_data(sig, "x_ref"):
+        ax.plot(sig["t"], (sig["x"] - sig["x_ref"]) * 1e3, color=color, lw=1.4, ls=ls,
+                zorder=3 + z,
+                label=f"{label}: RMS {fmt(control.get('rms_error_m'), 1e3)} mm, "
+                      f"after settle max "
+                      f"{fmt(control.get('max_abs_error_after_settle_m'), 1e3)} mm")
+
+
+def _sway(ax, run: Run, label: str, color, ls: str, z: int) -> None:
+    """(b) Sway angle phi [rad]."""
+    sig, control = run.signals, run.summary.get("control", {})
+    if has_data(sig, "phi"):
+        ax.plot(sig["t"], sig["phi"], color=color, lw=1.3, ls=ls, zorder=3 + z,
+                label=f"{label}: after settle max "
+                      f"{fmt(control.get('max_abs_sway_after_settle_rad'), 1e3)} mrad")
+
+
+def _force(ax, run: Run, label: str, color, ls: str, z: int) -> None:
+    """(c) Control effort: the force applied (else commanded), its min-max band over
+    ``ENVELOPE_S`` and its low-pass (the chattering would hide the mean)."""
+    sig, control, t = run.signals, run.summary.get("control", {}), run.signals["t"]
+    f = sig.get("force_applied")
+    if f is None or not np.isfinite(f).any():
+        f = sig.get("force_cmd")
+    if f is None or not np.isfinite(f).any():
+        return
+    period = sample_period(t, run.period_s)
+    lo, hi = envelope(t, f, max(1, int(round(ENVELOPE_S / period))))
+    ax.fill_between(t, lo, hi, color=color, alpha=0.18, lw=0, zorder=1 + z)
+    for edge in (lo, hi):  # outlined, so overlapping bands stay apart
+        ax.plot(t, edge, color=color, lw=0.8, alpha=0.9, ls=ls, zorder=5 + z)
+    smooth = lowpass(t, f, period)
+    ax.plot(t, f if smooth is None else smooth, color=color, lw=1.6, ls=ls, zorder=10 + z,
+            label=f"{label}: {LOWPASS_HZ:g} Hz low-pass, band = "
+                  f"{ENVELOPE_S * 1e3:.0f} ms min-max; chattering "
+                  f"{fmt(control.get('chattering_n_per_s'))} N/s")
+
+
+def _finish(axes, names: list[str], tmax: float) -> None:
+    """Zero lines, labels, panel tags, legends in the table's order, the time axis."""
     ylabels = ("position error $x - x_{ref}$ [mm]", r"sway angle $\phi$ [rad]",
                "force applied F [N]")
     whats = ("Tracking error", "Sway angle", "Control effort")
@@ -136,4 +169,3 @@ def plot_comparison(scenario: str, runs: list[Run], path: Path) -> Path:
     axes[-1].set_xlabel("time t [s]")
     if tmax > 0:
         axes[-1].set_xlim(0.0, tmax)
-    return save(fig, path)

@@ -32,9 +32,26 @@ def plot_paper(run: Run, path: Path) -> Path:
     axes = fig.subplots(n, 1, sharex=True, gridspec_kw={"height_ratios": ratios})
     fig.suptitle(title(run), fontsize=13, fontweight="bold")
     control = run.summary.get("control", {})
+    _position(axes[0], t, sig, control)
+    _sway(axes[1], t, sig, control)
+    _plot_force(axes[2], t, sig, sample_period(t, run.period_s))
+    panel_tag(axes[2], "c", "Control effort")
+    if with_mass:
+        _payload(axes[3], t, sig)
+    axes[-1].set_xlabel("time t [s]")
+    if len(t):
+        axes[-1].set_xlim(float(t.min()), float(t.max()) + sample_period(t, run.period_s))
+    return save(fig, path)
 
-    # (a) position
-    ax = axes[0]
+
+def _note_box(ax, text: str, y: float, va: str, fontsize: float = 9) -> None:
+    """A note at the right of a panel, in a white box."""
+    ax.text(0.99, y, text, transform=ax.transAxes, ha="right", va=va, fontsize=fontsize,
+            bbox=dict(boxstyle="round", fc="white", ec="0.7", alpha=0.9))
+
+
+def _position(ax, t: np.ndarray, sig: dict, control: dict) -> None:
+    """(a) Trolley position x and the reference x_ref, with the tracking error's figures."""
     if has_data(sig, "x_ref"):
         ax.plot(t, sig["x_ref"], color=C_REF, lw=1.4, ls="--", label="reference $x_{ref}$")
     if has_data(sig, "x"):
@@ -47,13 +64,13 @@ def plot_paper(run: Run, path: Path) -> Path:
     if "max_abs_error_after_settle_m" in control:
         notes.append(f"max error after settle {fmt(control['max_abs_error_after_settle_m'], 1e3)} mm")
     if notes:
-        ax.text(0.99, 0.05, "\n".join(notes), transform=ax.transAxes, ha="right", va="bottom",
-                fontsize=9, bbox=dict(boxstyle="round", fc="white", ec="0.7", alpha=0.9))
+        _note_box(ax, "\n".join(notes), 0.05, "bottom")
     style(ax, "trolley position [m]", loc="upper left")
     panel_tag(ax, "a", "Trolley position")
 
-    # (b) sway
-    ax = axes[1]
+
+def _sway(ax, t: np.ndarray, sig: dict, control: dict) -> None:
+    """(b) Sway angle phi [rad] (degrees on the right axis)."""
     if has_data(sig, "phi"):
         ax.plot(t, sig["phi"], color=C_PHI, lw=1.3, label=r"sway angle $\phi$")
         ax.axhline(0.0, color="0.3", lw=0.8)
@@ -62,31 +79,20 @@ def plot_paper(run: Run, path: Path) -> Path:
     else:
         no_data(ax, "sway angle")
     if "max_abs_sway_after_settle_rad" in control:
-        ax.text(0.99, 0.93, f"max sway after settle "
-                f"{fmt(control['max_abs_sway_after_settle_rad'], 1e3)} mrad",
-                transform=ax.transAxes, ha="right", va="top", fontsize=9,
-                bbox=dict(boxstyle="round", fc="white", ec="0.7", alpha=0.9))
+        _note_box(ax, f"max sway after settle "
+                      f"{fmt(control['max_abs_sway_after_settle_rad'], 1e3)} mrad", 0.93, "top")
     style(ax, r"sway angle $\phi$ [rad]", legend=False)
     panel_tag(ax, "b", "Sway angle")
 
-    # (c) control effort
-    ax = axes[2]
-    _plot_force(ax, t, sig, sample_period(t, run.period_s))
-    panel_tag(ax, "c", "Control effort")
 
-    # (d) payload mass
-    if with_mass:
-        ax = axes[3]
-        ax.plot(t, sig["payload_mass"], color=C_MASS, lw=1.6, label="payload mass $m$")
-        m = sig["payload_mass"][np.isfinite(sig["payload_mass"])]
-        pad = 0.12 * (m.max() - m.min())
-        ax.set_ylim(m.min() - pad, m.max() + pad)
-        style(ax, "payload mass [kg]", legend=False)
-        panel_tag(ax, "d", "Payload mass")
-    axes[-1].set_xlabel("time t [s]")
-    if len(t):
-        axes[-1].set_xlim(float(t.min()), float(t.max()) + sample_period(t, run.period_s))
-    return save(fig, path)
+def _payload(ax, t: np.ndarray, sig: dict) -> None:
+    """(d) Payload mass, when it varies (Fig. 5)."""
+    ax.plot(t, sig["payload_mass"], color=C_MASS, lw=1.6, label="payload mass $m$")
+    m = sig["payload_mass"][np.isfinite(sig["payload_mass"])]
+    pad = 0.12 * (m.max() - m.min())
+    ax.set_ylim(m.min() - pad, m.max() + pad)
+    style(ax, "payload mass [kg]", legend=False)
+    panel_tag(ax, "d", "Payload mass")
 
 
 def _plot_force(ax, t: np.ndarray, sig: dict, period: float) -> None:
