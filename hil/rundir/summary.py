@@ -80,42 +80,9 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
     control = (control_metrics(signals.where(both), period, scenario.run.settle_time_s,
                                all_finite=finite) if both.any() else {})
     d, c = drive.table, ctrl.table
-    empty = np.array([])
-
-    def col(table, name):
-        return table[name] if table is not None else empty
-
-    dt, own = col(d, "dt"), col(d, "own_timer")
-    sync_period = dt[1:] * 1e6 if len(dt) > 1 else empty
-    timing = {
-        **{key: percentiles(col(c, key))
-           for key in ("sync_lateness_us", "rtt_us", "compute_us", "slack_us")},
-        "sync_period_at_drive_us": percentiles(sync_period[own[1:] == 0] if len(own) > 1
-                                               else sync_period),
-        "deadline_misses": int(drive.counters.get("deadline_misses", 0)),
-        "stale_frames": int(ctrl.counters.get("stale_frames", 0)),
-        "late_tpdos": int(ctrl.counters.get("late_tpdos", 0)),
-        "missing_tpdos": int(ctrl.counters.get("missing_tpdos", 0)),
-        "skipped_ticks": int(ctrl.counters.get("skipped_ticks", 0)),
-    }
+    timing = _timing(drive, ctrl)
     cycles = len(c) if c is not None else 0
-    wall = col(d, "wall")
-    loop_rate = ((len(wall) - 1) / (wall[-1] - wall[0])
-                 if len(wall) > 1 and wall[-1] > wall[0] else math.nan)
-    faults = {
-        "watchdog_trips": int(drive.counters.get("watchdog_trips", 0)),
-        "drive_events": [e for e in drive.events if e["kind"] in ("watchdog", "own_timer")],
-        "emcy": [e["text"] for e in ctrl.events if e["kind"] == "emcy"],
-        "drive_faults": int(ctrl.counters.get("drive_faults", 0)),
-        "recoveries": int(ctrl.counters.get("recoveries", 0)),
-        "downtime_s": int(ctrl.counters.get("downtime_cycles", 0)) * period,
-        "lost_syncs": int(drive.counters.get("lost_syncs", 0)),
-        "rejected_syncs": int(drive.counters.get("rejected_syncs", 0)),
-        "rejected_frames": {n: dict(o.counters.get("rejected_frames", {}))
-                            for n, o in (("drive", drive), ("controller", ctrl))},
-        "injected": {n: dict(o.counters.get("injected_faults", {}))
-                     for n, o in (("drive", drive), ("controller", ctrl))},
-    }
+    faults = _faults(drive, ctrl, period)
     outcome, reason = run_outcome(ctrl.counters, faults, failures, interrupted, cycles,
                                   expected, control, period)
     summary = {
@@ -133,8 +100,7 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
             # the share of the scenario both sides recorded: what the control metrics cover
             "coverage": float(both.sum() / expected) if expected else 0.0,
             "drive_rows": len(d) if d is not None else 0,
-            # SYNCs per second of wall time between the first and the last (the loop alone)
-            "loop_cycles_per_s": float(loop_rate),
+            "loop_cycles_per_s": _loop_rate(d),
             "realtime": {"controller": ctrl.counters.get("realtime", ""),
                          "drive": drive.counters.get("realtime", "")},
             "failures": failures,
@@ -143,6 +109,56 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
     if mode == "realtime":
         summary["realtime"] = cycle_quality(c, timing)
     return signals, summary
+
+
+def _column(table: Table | None, name: str) -> np.ndarray:
+    return table[name] if table is not None else np.array([])
+
+
+def _timing(drive, ctrl) -> dict:
+    """The ``timing`` section: the controller's lateness, RTT, compute and slack, the SYNC
+    period the drive saw (while it followed SYNC), and the counters of late or missing
+    frames and of missed deadlines and ticks."""
+    d, c = drive.table, ctrl.table
+    dt, own = _column(d, "dt"), _column(d, "own_timer")
+    sync_period = dt[1:] * 1e6 if len(dt) > 1 else np.array([])
+    return {
+        **{key: percentiles(_column(c, key))
+           for key in ("sync_lateness_us", "rtt_us", "compute_us", "slack_us")},
+        "sync_period_at_drive_us": percentiles(sync_period[own[1:] == 0] if len(own) > 1
+                                               else sync_period),
+        "deadline_misses": int(drive.counters.get("deadline_misses", 0)),
+        "stale_frames": int(ctrl.counters.get("stale_frames", 0)),
+        "late_tpdos": int(ctrl.counters.get("late_tpdos", 0)),
+        "missing_tpdos": int(ctrl.counters.get("missing_tpdos", 0)),
+        "skipped_ticks": int(ctrl.counters.get("skipped_ticks", 0)),
+    }
+
+
+def _faults(drive, ctrl, period_s: float) -> dict:
+    """The ``faults`` section: what the drive tripped, what the master saw and recovered
+    from, the frames each side rejected and the faults injected on its bus."""
+    return {
+        "watchdog_trips": int(drive.counters.get("watchdog_trips", 0)),
+        "drive_events": [e for e in drive.events if e["kind"] in ("watchdog", "own_timer")],
+        "emcy": [e["text"] for e in ctrl.events if e["kind"] == "emcy"],
+        "drive_faults": int(ctrl.counters.get("drive_faults", 0)),
+        "recoveries": int(ctrl.counters.get("recoveries", 0)),
+        "downtime_s": int(ctrl.counters.get("downtime_cycles", 0)) * period_s,
+        "lost_syncs": int(drive.counters.get("lost_syncs", 0)),
+        "rejected_syncs": int(drive.counters.get("rejected_syncs", 0)),
+        "rejected_frames": {n: dict(o.counters.get("rejected_frames", {}))
+                            for n, o in (("drive", drive), ("controller", ctrl))},
+        "injected": {n: dict(o.counters.get("injected_faults", {}))
+                     for n, o in (("drive", drive), ("controller", ctrl))},
+    }
+
+
+def _loop_rate(d: Table | None) -> float:
+    """SYNCs per second of wall time between the first and the last (the loop alone)."""
+    wall = _column(d, "wall")
+    return float((len(wall) - 1) / (wall[-1] - wall[0])
+                 if len(wall) > 1 and wall[-1] > wall[0] else math.nan)
 
 
 # The control metrics a real-time run is compared on with the lockstep run of its scenario.
