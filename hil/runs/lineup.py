@@ -241,6 +241,8 @@ class ThreadLineup:
         self.threads: dict[str, threading.Thread] = {}
         self.babblers: list[tuple[Babbler, threading.Thread]] = []
         self.stop_babble = threading.Event()
+        self.logger: FrameLogger | None = None
+        self.drive = self.ctrl = None  # the nodes, once their sessions are open
         self._stack = ExitStack()
 
     def __enter__(self) -> ThreadLineup:
@@ -285,8 +287,7 @@ class ThreadLineup:
         self.ctrl = self._session("controller", self.b_ctrl, progress=self.progress)
 
     def _run_time(self) -> float:
-        ctrl = getattr(self, "ctrl", None)
-        return ctrl.t if ctrl is not None and ctrl.started else -1.0
+        return self.ctrl.t if self.ctrl is not None and self.ctrl.started else -1.0
 
     def stop_controller(self) -> None:
         self.ctrl.stop_requested.set()
