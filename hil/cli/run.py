@@ -12,22 +12,22 @@ from hil.cli.common import BUS_HELP, CONTROLLERS, MODES, NETWORK_HELP, ProgressB
 
 
 def add_parser(subparsers) -> None:
-    run_ = subparsers.add_parser("run", help="HIL run over CAN: drive and controller processes")
-    run_.add_argument("config", type=Path, help="scenario YAML")
-    run_.add_argument("--out", type=Path, required=True, help="run directory to write")
-    run_.add_argument("--bus", help=BUS_HELP)
-    run_.add_argument("--mode", choices=MODES, default="realtime",
-                      help="realtime: SYNC every period of wall time (default); lockstep: "
-                           "deterministic, as fast as the bus allows")
-    run_.add_argument("--fault", action="append", metavar="KIND:KEY=VALUE,...",
-                      help="inject a fault (repeatable), e.g. drop:ids=0x181,probability=0.01; "
-                           "see docs/faults.md")
-    run_.add_argument("--network", help=NETWORK_HELP)
-    run_.add_argument("--controller", choices=CONTROLLERS,
-                      help="override controller.kind of the config")
-    run_.add_argument("--no-recording", action="store_true",
-                      help="write no Rerun recording (to measure what recording costs)")
-    run_.set_defaults(func=run)
+    parser = subparsers.add_parser("run", help="HIL run over CAN: drive and controller processes")
+    parser.add_argument("config", type=Path, help="scenario YAML")
+    parser.add_argument("--out", type=Path, required=True, help="run directory to write")
+    parser.add_argument("--bus", help=BUS_HELP)
+    parser.add_argument("--mode", choices=MODES, default="realtime",
+                        help="realtime: SYNC every period of wall time (default); lockstep: "
+                             "deterministic, as fast as the bus allows")
+    parser.add_argument("--fault", action="append", metavar="KIND:KEY=VALUE,...",
+                        help="inject a fault (repeatable), e.g. drop:ids=0x181,probability=0.01; "
+                             "see docs/faults.md")
+    parser.add_argument("--network", help=NETWORK_HELP)
+    parser.add_argument("--controller", choices=CONTROLLERS,
+                        help="override controller.kind of the config")
+    parser.add_argument("--no-recording", action="store_true",
+                        help="write no Rerun recording (to measure what recording costs)")
+    parser.set_defaults(func=run)
 
 
 def _stop_signals(handler) -> None:
@@ -62,10 +62,10 @@ def run(args: argparse.Namespace) -> int:
     return _outcome_exit(result.summary["run"])
 
 
-def _outcome_exit(run_: dict) -> int:
+def _outcome_exit(run_section: dict) -> int:
     """The exit code of a run's outcome; anything but completed says so on stderr."""
     from hil.control.supervisor import EXIT_CODES
 
-    if run_["outcome"] != "completed":
-        print(f"error: {run_['outcome']}: {run_['reason']}", file=sys.stderr)
-    return EXIT_CODES[run_["outcome"]]
+    if run_section["outcome"] != "completed":
+        print(f"error: {run_section['outcome']}: {run_section['reason']}", file=sys.stderr)
+    return EXIT_CODES[run_section["outcome"]]
