@@ -52,18 +52,6 @@ def test_cli_prints_one_line_for_every_project_error(exc_class, monkeypatch, cap
         assert err.count("\n") == 1
 
 
-def test_fmpy_internal_missing_names_fmpy_and_its_version():
-    import fmpy
-
-    from hil.plant.fmu import _raw_functions
-
-    class NoFunctions:
-        pass
-
-    with pytest.raises(errors.LibraryError, match=f"fmpy {fmpy.__version__}.*_functions"):
-        _raw_functions(NoFunctions(), "fmi2DoStep")
-
-
 def test_python_can_internal_missing_names_python_can_and_its_version():
     import can
 

@@ -46,7 +46,15 @@ class RunParams:
 
 @dataclass(frozen=True)
 class PlantParams:
-    """The FMU's parameters (eq. 25); names map to FMU variables in ``fmu_start_values``."""
+    """The plant: the project's crane FMU and its parameters (eq. 25; names map to FMU
+    variables in ``fmu_start_values``), or a plant FMU of your own.
+
+    ``fmu``: the path of your own FMU (FMI 2.0 or 3.0 co-simulation; relative to the working
+    directory); then ``variables`` maps the bench's roles (``hil.plant.roles``: force,
+    eta_x, eta_phi, payload_mass in; x, phi, x_dot, phi_dot out) to its variable names,
+    ``start_values`` sets its parameters by its own names, and the crane's parameters below
+    are not used. The FMU is checked when a run opens it (``hil.plant.check``).
+    """
 
     M_kg: float = rule(">", 0, default=2.70)
     l_m: float = rule(">", 0, default=0.795)
@@ -62,6 +70,15 @@ class PlantParams:
     phi0_rad: float = 0.2
     x_dot0_m_per_s: float = 0.0
     phi_dot0_rad_per_s: float = 0.0
+    fmu: str = ""
+    variables: dict[str, str] = field(default_factory=dict)
+    start_values: dict[str, float] = field(default_factory=dict)
+
+    def check(self) -> list[str]:
+        if not self.fmu and (self.variables or self.start_values):
+            return ["variables and start_values name the variables of your own FMU: "
+                    "give its path as plant.fmu"]
+        return []
 
     def fmu_start_values(self) -> dict[str, float | int]:
         return {

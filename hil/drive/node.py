@@ -49,7 +49,7 @@ from hil.canopen.cia301 import EMCY_COMMUNICATION
 from hil.drive.sync import SyncGate
 from hil.drive.watchdog import Watchdog
 from hil.plant.effects import CommandDelay, clip
-from hil.plant.fmu import CranePlant
+from hil.plant.fmu import open_plant
 from hil.rundir.schema import DRIVE
 
 
@@ -76,8 +76,7 @@ class DriveNode:
         self.period = scenario.controller.period_s
         self.n_cycles = scenario.n_cycles
         self.t_end = scenario.end_time_s
-        self.plant = CranePlant(fmu_path, scenario.plant.fmu_start_values(),
-                                scenario.payload(0.0))
+        self.plant = open_plant(scenario, fmu_path)
         self.eta_x, self.eta_phi = scenario.disturbance_signals()
         # N SYNCs missed: none for N + 1/2 periods (a SYNC 2 ms late is not 3 lost)
         sync_timeout = (d.lockstep_sync_timeout_s if mode == "lockstep"

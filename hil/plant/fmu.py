@@ -1,107 +1,170 @@
-"""The crane FMU, stepped by fmpy's ``FMU2Slave``, with a fast path for the 1 kHz loop.
+"""A plant FMU (FMI 2.0 or 3.0 co-simulation) stepped once per control cycle.
 
-fmpy's ``setReal``/``getReal`` build new ctypes arrays and log-wrap every call, which costs
-more than the RK4 step itself. ``CranePlant`` instantiates and initialises the FMU through
-fmpy's normal API, then calls the raw ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` with
-arrays allocated once. fmpy keeps the loaded functions in ``FMU2Slave._functions``, an
-internal: ``_raw_functions`` is the one place that reads it, and fails with the fmpy version
-if it moves (fmpy is pinned for this). Any status other than OK/warning raises ``FmuError``.
+fmpy instantiates, initialises and frees the FMU through its public API (``FMU2Slave``,
+``FMU3Slave``); the loop's set-inputs, step and get-outputs go through ``hil.plant.binding``
+with arrays allocated once. The bench talks to the plant by role (``hil.plant.roles``): the
+project's crane has every role under the bench's names; a user's FMU maps them with
+``plant.variables``. Any status other than OK/warning raises ``FmuError``.
+
+``open_plant`` is what the runs call: the scenario says which FMU, and it is checked first
+(``hil.plant.check``; ``ConfigError`` with every problem, then a trial step for a user's FMU).
 """
 
 from __future__ import annotations
 
-import ctypes
 import shutil
 from pathlib import Path
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
 
-from hil.errors import FmuError, internal
+from hil.errors import ConfigError, FmuError
+from hil.plant.binding import WARNING, binary_path, loop_calls
+from hil.plant.check import Resolved, fmi_version_of, problems
+from hil.plant.roles import INPUTS, OUTPUTS, ROLES
 
-INPUTS = ("force", "eta_x", "eta_phi", "payload_mass")
-OUTPUTS = ("x", "phi", "x_dot", "phi_dot")
-_FMI2_WARNING = 1
+_ALL_ROLES = {r.name: r.name for r in ROLES}
+_CALLS = {2: ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"),
+          3: ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")}
 
 
-def _raw_functions(fmu: FMU2Slave, *names: str) -> tuple:
-    """The ctypes functions fmpy loaded from the FMU's binary (fmpy internal, see above)."""
-    import fmpy
-
-    functions = getattr(fmu, "_functions", None)
-    if not isinstance(functions, dict) or not all(n in functions for n in names):
-        raise internal("fmpy", fmpy.__version__,
-                       f"FMU2Slave._functions holding {', '.join(names)}")
-    return tuple(functions[n] for n in names)
+def _slave(md, unzip_dir: str, version: int, library: Path):
+    kind = FMU2Slave if version == 2 else FMU3Slave
+    token = md.guid if version == 2 else md.instantiationToken
+    return kind(guid=token, unzipDirectory=unzip_dir, libraryPath=str(library),
+                modelIdentifier=md.coSimulation.modelIdentifier, instanceName="crane")
 
 
 class CranePlant:
-    """One instance of the crane FMU; ``step`` advances it with the inputs held constant."""
+    """One instance of a plant FMU; ``step`` advances it with the inputs held constant.
+
+    ``roles``: the FMU's name for each role it has (default: the project's crane, every role
+    under its own name). An input role it lacks is not written; without velocity outputs,
+    ``outputs`` gives the backward difference of the positions over the last step (0 at the
+    start), which is what the simulated drive reports as its velocity (0x606C)."""
 
     def __init__(self, fmu_path: str | Path, start_values: dict[str, float | int],
-                 payload_mass_kg: float, start_time_s: float = 0.0):
+                 payload_mass_kg: float, start_time_s: float = 0.0,
+                 roles: dict[str, str] | None = None):
         self.fmu_path = Path(fmu_path)
         md = read_model_description(str(self.fmu_path))
-        self._vr = {v.name: v.valueReference for v in md.modelVariables}
-        self._types = {v.name: v.type for v in md.modelVariables}
+        self.fmi_version = fmi_version_of(md)
+        self.roles = dict(_ALL_ROLES if roles is None else roles)
+        self._vars = {v.name: v for v in md.modelVariables}
         self._unzipdir = extract(str(self.fmu_path))
-        self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzipdir,
-                              modelIdentifier=md.coSimulation.modelIdentifier,
-                              instanceName="crane")
         self._instantiated = False
         try:
-            self._fmu.instantiate()
-            self._instantiated = True
-            self._fmu.setupExperiment(startTime=start_time_s)
-            self._fmu.enterInitializationMode()
-            self.set_values({**start_values, "payload_mass": payload_mass_kg})
-            self._fmu.exitInitializationMode()
+            library = self._library(md)
+            self._fmu = _slave(md, self._unzipdir, self.fmi_version, library)
+            self._initialise(start_values, payload_mass_kg, start_time_s)
+            self._bind(library)
         except Exception as exc:
             self.close()
-            raise FmuError(f"cannot initialise the crane FMU {self.fmu_path}: {exc}") from exc
-
-        try:
-            self._set_real, self._get_real, self._do_step = _raw_functions(
-                self._fmu, "fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
-        except Exception:
-            self.close()
-            raise
-        self._component = self._fmu.component
-        self._in_vr = (ctypes.c_uint * 4)(*(self._vr[n] for n in INPUTS))
-        self._out_vr = (ctypes.c_uint * 4)(*(self._vr[n] for n in OUTPUTS))
-        self._in = (ctypes.c_double * 4)()
-        self._out = (ctypes.c_double * 4)()
+            if isinstance(exc, FmuError):
+                raise
+            raise FmuError(f"cannot initialise the plant FMU {self.fmu_path}: {exc}") from exc
         self.time_s = start_time_s
+
+    def _library(self, md) -> Path:
+        library = binary_path(self._unzipdir, self.fmi_version,
+                              md.coSimulation.modelIdentifier)
+        if not library.is_file():  # a source FMU (hil.plant.check let it through)
+            from fmpy.build import build_platform_binary
+            build_platform_binary(self._unzipdir)
+        return library
+
+    def _initialise(self, start_values, payload_mass_kg, start_time_s) -> None:
+        fmu = self._fmu
+        fmu.instantiate()
+        self._instantiated = True
+        payload = ({self.roles["payload_mass"]: payload_mass_kg}
+                   if "payload_mass" in self.roles else {})
+        if self.fmi_version == 2:
+            fmu.setupExperiment(startTime=start_time_s)
+            fmu.enterInitializationMode()
+        else:
+            fmu.enterInitializationMode(startTime=start_time_s)
+        self.set_values({**start_values, **payload})
+        fmu.exitInitializationMode()
+
+    def _bind(self, library: Path) -> None:
+        in_roles = tuple(r for r in INPUTS if r in self.roles)
+        out_roles = tuple(r for r in OUTPUTS if r in self.roles)
+        vr = [self._vars[self.roles[r]].valueReference for r in in_roles]
+        out_vr = [self._vars[self.roles[r]].valueReference for r in out_roles]
+        calls, self._in, self._out = loop_calls(library, self.fmi_version,
+                                                self._fmu.component, vr, out_vr)
+        self._set_real, self._get_real, self._do_step = (calls.set_real, calls.get_real,
+                                                         calls.do_step)
+        self._set_args, self._get_args = calls.set_args, calls.get_args
+        self._step_tail, self._component = calls.step_tail, self._fmu.component
+        # None: every role, in the order of INPUTS / OUTPUTS (the project's crane)
+        self._pick = (None if in_roles == INPUTS
+                      else tuple(INPUTS.index(r) for r in in_roles))
+        self._x_at = (None if out_roles == OUTPUTS
+                      else (out_roles.index("x"), out_roles.index("phi")))
+        self._cur = None  # (t, x, phi, velocities) last read, when the FMU gives no velocity
 
     def set_values(self, values: dict[str, float | int]) -> None:
         """Sets variables by name through fmpy's normal API (set-up, not the hot path)."""
         for name, value in values.items():
-            if name not in self._vr:
-                raise FmuError(f"the crane FMU has no variable {name!r}")
-            if self._types[name] == "Integer":
-                self._fmu.setInteger([self._vr[name]], [int(value)])
+            var = self._vars.get(name)
+            if var is None:
+                raise FmuError(f"the plant FMU has no variable {name!r}")
+            vr = [var.valueReference]
+            if var.type in ("Integer", "Int32"):
+                (self._fmu.setInteger if self.fmi_version == 2 else self._fmu.setInt32)(
+                    vr, [int(value)])
+            elif var.type == "Boolean":
+                self._fmu.setBoolean(vr, [bool(value)])
             else:
-                self._fmu.setReal([self._vr[name]], [float(value)])
+                (self._fmu.setReal if self.fmi_version == 2 else self._fmu.setFloat64)(
+                    vr, [float(value)])
 
     def outputs(self) -> tuple[float, float, float, float]:
         """(x [m], phi [rad], x_dot [m/s], phi_dot [rad/s]) at the current time."""
-        if self._get_real(self._component, self._out_vr, 4, self._out) > _FMI2_WARNING:
-            raise FmuError(f"fmi2GetReal failed at t = {self.time_s:.6f} s")
+        if self._get_real(*self._get_args) > WARNING:
+            raise FmuError(f"{_CALLS[self.fmi_version][1]} failed at t = {self.time_s:.6f} s")
         o = self._out
-        return o[0], o[1], o[2], o[3]
+        at = self._x_at
+        if at is None:
+            return o[0], o[1], o[2], o[3]
+        return self._derived(o[at[0]], o[at[1]])
+
+    def _derived(self, x: float, phi: float) -> tuple[float, float, float, float]:
+        """The velocities the FMU does not give: the backward differences of the positions
+        over the last step, [m/s] and [rad/s] (0 before the first step)."""
+        t, cur = self.time_s, self._cur
+        if cur is None or cur[0] != t:
+            prev = cur
+            if prev is None or t <= prev[0]:
+                velocity = (0.0, 0.0)
+            else:
+                h = t - prev[0]
+                velocity = ((x - prev[1]) / h, (phi - prev[2]) / h)
+            self._cur = cur = (t, x, phi, velocity)
+        return x, phi, cur[3][0], cur[3][1]
 
     def step(self, h_s: float, force_n: float, eta_x_n: float, eta_phi_n_m: float,
              payload_mass_kg: float) -> None:
         """Holds the inputs for h_s seconds and advances the FMU by them."""
         i = self._in
-        i[0], i[1], i[2], i[3] = force_n, eta_x_n, eta_phi_n_m, payload_mass_kg
-        if self._set_real(self._component, self._in_vr, 4, i) > _FMI2_WARNING:
-            raise FmuError(f"fmi2SetReal rejected inputs force={force_n}, eta_x={eta_x_n}, "
-                           f"eta_phi={eta_phi_n_m}, payload_mass={payload_mass_kg} "
-                           f"at t = {self.time_s:.6f} s")
-        if self._do_step(self._component, self.time_s, h_s, 1) > _FMI2_WARNING:
-            raise FmuError(f"fmi2DoStep failed from t = {self.time_s:.6f} s (h = {h_s} s): "
-                           "the plant state is no longer finite or an input is invalid")
+        pick = self._pick
+        if pick is None:
+            i[0], i[1], i[2], i[3] = force_n, eta_x_n, eta_phi_n_m, payload_mass_kg
+        else:
+            values = (force_n, eta_x_n, eta_phi_n_m, payload_mass_kg)
+            for j, k in enumerate(pick):
+                i[j] = values[k]
+        if self._set_real(*self._set_args) > WARNING:
+            raise FmuError(f"{_CALLS[self.fmi_version][0]} rejected inputs force={force_n}, "
+                           f"eta_x={eta_x_n}, eta_phi={eta_phi_n_m}, "
+                           f"payload_mass={payload_mass_kg} at t = {self.time_s:.6f} s")
+        if self._do_step(self._component, self.time_s, h_s, *self._step_tail) > WARNING:
+            raise FmuError(f"{_CALLS[self.fmi_version][2]} failed from t = {self.time_s:.6f} s "
+                           f"(h = {h_s} s): the plant state is no longer finite or an input "
+                           "is invalid")
         self.time_s += h_s
 
     def close(self) -> None:
@@ -119,3 +182,48 @@ class CranePlant:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def check_plant(fmu: str | Path, variables: dict, start_values: dict,
+                period_s: float) -> Resolved:
+    """The roles of ``fmu`` as the bench's plant; ``ConfigError`` listing every problem."""
+    fmu = Path(fmu)
+    if not fmu.is_file():
+        raise ConfigError("plant.fmu", [f"{fmu}: no such file"])
+    try:
+        md = read_model_description(str(fmu), validate=False)
+    except Exception as exc:  # noqa: BLE001 - fmpy raises plain exceptions
+        raise ConfigError("plant.fmu", [f"{fmu}: not a readable FMU ({exc})"]) from exc
+    found, resolved = problems(fmu, md, variables, start_values, period_s)
+    if found:
+        raise ConfigError(f"plant FMU {fmu}", found)
+    return resolved
+
+
+def _trial_step(fmu: Path, start_values: dict, payload_mass_kg: float, period_s: float,
+                roles: dict) -> None:
+    """One step of a control period on a throwaway instance: a step size the FMU refuses is
+    a configuration problem, told before anything runs."""
+    try:
+        with CranePlant(fmu, start_values, payload_mass_kg, roles=roles) as trial:
+            trial.outputs()
+            trial.step(period_s, 0.0, 0.0, 0.0, payload_mass_kg)
+            trial.outputs()
+    except FmuError as exc:
+        raise ConfigError(f"plant FMU {fmu}", [
+            f"refuses a step of the control period ({period_s:g} s): {exc}"]) from exc
+
+
+def open_plant(scenario, crane_fmu: str | Path) -> CranePlant:
+    """The scenario's plant at its start, its payload mass set: the FMU of
+    ``scenario.plant.fmu``, checked (``check_plant``) and given one trial step, or else the
+    project's crane ``crane_fmu`` (as the caller built it) with the crane's parameters."""
+    spec, payload = scenario.plant, scenario.payload(0.0)
+    if not spec.fmu:
+        return CranePlant(crane_fmu, spec.fmu_start_values(), payload)
+    period = scenario.controller.period_s
+    resolved = check_plant(spec.fmu, dict(spec.variables), dict(spec.start_values), period)
+    if not getattr(read_model_description(spec.fmu).coSimulation,
+                   "canBeInstantiatedOnlyOncePerProcess", False):
+        _trial_step(Path(spec.fmu), dict(spec.start_values), payload, period, resolved.roles)
+    return CranePlant(spec.fmu, dict(spec.start_values), payload, roles=resolved.roles)

@@ -33,7 +33,7 @@ from hil.canopen.od import scaling_of
 from hil.config.scenario import Scenario
 from hil.canopen.cia402 import ENABLE_OPERATION, SHUTDOWN, Cia402
 from hil.plant.effects import CommandDelay, clip, quantise
-from hil.plant.fmu import CranePlant
+from hil.plant.fmu import open_plant
 from hil.recording.rrd import write_recording
 from hil.rundir.files import write_run
 from hil.rundir.schema import CONTROLLER, DRIVE, RunDir, Table
@@ -70,7 +70,8 @@ def _operation_enabled_statusword() -> int:
 
 
 def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> RunResult:
-    """Runs the scenario in-process; ``progress(k, n)`` is called about every 1000 cycles."""
+    """Runs the scenario in-process; ``progress(k, n)`` is called about every 1000 cycles.
+    ``fmu_path``: the project's crane FMU, the plant unless the scenario names its own."""
     period = scenario.controller.period_s
     n = scenario.n_cycles
     law = make_law(scenario.controller)
@@ -90,7 +91,7 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
     rows, internals, adaptive = [], [], []
     append, keep_internals, keep_adaptive = rows.append, internals.append, adaptive.append
     step, adaptive_values = law.step, law.adaptive_values
-    with CranePlant(fmu_path, scenario.plant.fmu_start_values(), inputs[0][2]) as plant, \
+    with open_plant(scenario, fmu_path) as plant, \
             _gc_paused():
         outputs, advance, push = plant.outputs, plant.step, delay.push
         wall0 = time.perf_counter()
