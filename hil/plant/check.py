@@ -64,7 +64,7 @@ def _role_problems(role: Role, var, version: int, md) -> list[str]:
 
 def _map_problems(md, variables: dict, version: int) -> tuple[list[str], dict]:
     by_name = {v.name: v for v in md.modelVariables}
-    known = {r.name for r in ROLES}
+    known = [r.name for r in ROLES]
     problems = [f"plant.variables: {k!r} is no role of the bench (roles: {', '.join(known)})"
                 for k in variables if k not in known]
     resolved = {}

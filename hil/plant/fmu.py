@@ -227,3 +227,12 @@ def open_plant(scenario, crane_fmu: str | Path) -> CranePlant:
                    "canBeInstantiatedOnlyOncePerProcess", False):
         _trial_step(Path(spec.fmu), dict(spec.start_values), payload, period, resolved.roles)
     return CranePlant(spec.fmu, dict(spec.start_values), payload, roles=resolved.roles)
+
+
+def check_scenario_plant(scenario) -> None:
+    """``check_plant`` of the scenario's own FMU, if it names one: a run calls it before it
+    starts a process, so a plant that does not fit ends it with exit 2, nothing run."""
+    spec = scenario.plant
+    if spec.fmu:
+        check_plant(spec.fmu, dict(spec.variables), dict(spec.start_values),
+                    scenario.controller.period_s)

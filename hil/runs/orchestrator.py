@@ -55,6 +55,7 @@ from hil.config.loader import dump_yaml, to_data
 from hil.config.scenario import Scenario, hil_problems, memory_problems
 from hil.errors import ConfigError, RecordingError, RunError, StartInterrupted
 from hil.plant.build import fmu_path
+from hil.plant.fmu import check_scenario_plant
 from hil.recording.rrd import merge_recordings
 from hil.rundir.files import write_run
 from hil.rundir.machine import node_timing
@@ -299,6 +300,7 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     the run could not start."""
     if mode not in MODES:
         raise RunError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
+    check_scenario_plant(scenario)
     if (checked := check_run(scenario, bus)) is not None:
         load, text = checked
         _note(f"{'warning: ' if load > WARN_LOAD else ''}{bus.name}: {text}")
