@@ -4,12 +4,13 @@ import json
 
 import pytest
 
-from hil.bench.mil import PAPER, PLANT, SIMULATE_FMU, TARGET_RATIO, bench_mil, mil_rows
+from hil.bench.mil import (FMU2SLAVE, PAPER, PLANT, SIMULATE_FMU, TARGET_RATIO, bench_mil,
+                           mil_rows)
 
 
 def test_ratio_to_simulate_fmu_and_verdict_per_scenario():
     best = {"paper_fig3": 12.0, "paper_fig4": 15.0, "paper_fig5": 16.0, PLANT: 4.0,
-            SIMULATE_FMU: 10.0}
+            FMU2SLAVE: 20.0, SIMULATE_FMU: 10.0}
     r = mil_rows(best, repeats=5)
     mil = {row["scenario"]: row for row in r["rows"][:len(PAPER)]}
     assert [mil[n]["ratio_to_simulate_fmu"] for n in PAPER] == pytest.approx([1.2, 1.5, 1.6])
@@ -18,8 +19,9 @@ def test_ratio_to_simulate_fmu_and_verdict_per_scenario():
     assert r["mil_max_ratio_to_simulate_fmu"] == pytest.approx(1.6)
     assert r["mil_max_us_per_cycle"] == 16.0 and r["simulate_fmu_us_per_step"] == 10.0
     assert r["target_ratio_to_simulate_fmu"] == TARGET_RATIO == 1.5
-    assert [row["case"] for row in r["rows"][len(PAPER):]] == [PLANT, SIMULATE_FMU]
-    assert r["rows"][-2]["ratio_to_simulate_fmu"] == pytest.approx(0.4)
+    assert [row["case"] for row in r["rows"][len(PAPER):]] == [PLANT, FMU2SLAVE, SIMULATE_FMU]
+    assert [row["ratio_to_simulate_fmu"] for row in r["rows"][len(PAPER):]] == \
+        pytest.approx([0.4, 2.0, 1.0])
     assert mil_rows({**best, "paper_fig5": 14.0}, repeats=5)["target_met"] is True
 
 

@@ -1,6 +1,7 @@
 """Benchmark ``mil``: MIL cost per cycle on the paper scenarios, next to the plant alone
-stepped through our fast path and through fmpy's own ``simulate_fmu`` (same FMU, same 1 ms
-step, same run).
+stepped through our fast path (``hil.plant.binding``), through fmpy's public ``FMU2Slave``
+calls (``setReal``, ``doStep``, ``getReal``: what the fast path would cost without its own
+binding) and through fmpy's own ``simulate_fmu`` (same FMU, same 1 ms step, same run).
 
 Target: a MIL cycle (plant, law, bus effects, bookkeeping) costs at most
 ``TARGET_RATIO`` times a ``simulate_fmu`` step of the plant alone, both from this run. Each
@@ -25,7 +26,9 @@ from hil.runs.mil import run_mil
 PAPER = ("paper_fig3", "paper_fig4", "paper_fig5")
 TARGET_RATIO = 1.5  # MIL us per cycle / fmpy.simulate_fmu us per step
 PLANT = "plant alone, CranePlant fast path"
+FMU2SLAVE = "plant alone, fmpy FMU2Slave public API"
 SIMULATE_FMU = "plant alone, fmpy.simulate_fmu"
+PLANT_CASES = (PLANT, FMU2SLAVE, SIMULATE_FMU)
 
 
 def _plant_alone_us(fmu, n: int = 10000) -> float:
@@ -34,6 +37,21 @@ def _plant_alone_us(fmu, n: int = 10000) -> float:
         for k in range(n):
             plant.outputs()
             plant.step(1e-3, 1.0, 0.0, 0.0, 2.24)
+        return (time.perf_counter() - t0) / n * 1e6
+
+
+def _fmu2slave_us(fmu, n: int = 10000) -> float:
+    """The loop of ``_plant_alone_us`` through fmpy's public calls on the same instance."""
+    with CranePlant(fmu, PlantParams().fmu_start_values(), 2.24) as plant:
+        slave, vr = plant.slave, plant.value_references()
+        inputs, outputs = vr[:4], vr[4:]
+        t, h = 0.0, 1e-3
+        t0 = time.perf_counter()
+        for k in range(n):
+            slave.getReal(outputs)
+            slave.setReal(inputs, [1.0, 0.0, 0.0, 2.24])
+            slave.doStep(t, h)
+            t += h
         return (time.perf_counter() - t0) / n * 1e6
 
 
@@ -48,13 +66,13 @@ def _simulate_fmu_us(fmu, n: int = 10000) -> float:
 
 def mil_rows(best_us: dict[str, float], repeats: int) -> dict:
     """The result's rows and verdict from the best us per step of each case (the MIL cases
-    named by scenario, the plant alone as ``PLANT`` and ``SIMULATE_FMU``)."""
+    named by scenario, the plant alone as ``PLANT_CASES``)."""
     sim = best_us[SIMULATE_FMU]
     rows = [{"case": f"MIL {name} (AFSMC, best of {repeats})", "scenario": name,
              "us_per_step": best_us[name], "ratio_to_simulate_fmu": best_us[name] / sim,
              "target_met": best_us[name] / sim <= TARGET_RATIO} for name in PAPER]
     rows += [{"case": case, "us_per_step": best_us[case],
-              "ratio_to_simulate_fmu": best_us[case] / sim} for case in (PLANT, SIMULATE_FMU)]
+              "ratio_to_simulate_fmu": best_us[case] / sim} for case in PLANT_CASES]
     worst = max(rows[:len(PAPER)], key=lambda r: r["ratio_to_simulate_fmu"])
     return {
         "rows": rows,
@@ -98,6 +116,7 @@ def bench_mil(out: Path, repeats: int = 5, duration_s: float | None = None) -> d
         for name, s in scenarios.items():
             keep(name, run_mil(s, fmu).summary["run"]["us_per_cycle"])
         keep(PLANT, _plant_alone_us(fmu, n))
+        keep(FMU2SLAVE, _fmu2slave_us(fmu, n))
         keep(SIMULATE_FMU, _simulate_fmu_us(fmu, n))
     result = {
         "benchmark": "mil",

@@ -106,6 +106,18 @@ class CranePlant:
                       else (out_roles.index("x"), out_roles.index("phi")))
         self._cur = None  # (t, x, phi, velocities) last read, when the FMU gives no velocity
 
+    @property
+    def slave(self):
+        """fmpy's ``FMU2Slave`` or ``FMU3Slave`` of this instance (for ``crane-hil bench
+        mil``, which times fmpy's own calls on it)."""
+        return self._fmu
+
+    def value_references(self) -> list[int]:
+        """The value references of the roles the FMU has: inputs, then outputs, each in the
+        order of ``hil.plant.roles``."""
+        names = [r for r in (*INPUTS, *OUTPUTS) if r in self.roles]
+        return [self._vars[self.roles[r]].valueReference for r in names]
+
     def set_values(self, values: dict[str, float | int]) -> None:
         """Sets variables by name through fmpy's normal API (set-up, not the hot path)."""
         for name, value in values.items():
