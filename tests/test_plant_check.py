@@ -177,3 +177,48 @@ def test_a_hil_run_refuses_the_plant_before_it_starts_anything(crane_fmu, tmp_pa
     with pytest.raises(ConfigError, match="no variable 'F'"):
         run_hil(sc, resolve_bus("virtual"), "lockstep", tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+def _plant_cli():
+    """``hil/cli/plant.py``, a command module of the CLI split (add_parser, run), loaded
+    from its file until the CLI package wires it in."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "hil" / "cli" / "plant.py"
+    spec = importlib.util.spec_from_file_location("crane_hil_cli_plant", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _check(config: Path) -> tuple[int, str]:
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    _plant_cli().add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["plant", "check", str(config)])
+    try:
+        return args.run(args), ""
+    except ConfigError as exc:
+        return 2, str(exc)
+
+
+def test_plant_check_prints_the_map_and_what_is_missing(tmp_path, capsys):
+    ball = export(BOUNCING_BALL, "bouncing_ball", tmp_path / "ball")
+    config = tmp_path / "ball.yaml"
+    config.write_text(yaml.safe_dump({"plant": {"fmu": str(ball), "variables": {"x": "h"}}}))
+    code, error = _check(config)
+    out = capsys.readouterr().out
+    assert code == 2
+    assert re.search(r"^force +-> +N +force +MISSING$", out, re.M), out
+    assert re.search(r"^x +<- +m +h +output ", out, re.M)
+    assert re.search(r"^x_dot +<- +m/s +x_dot +\(none: optional, left out\)$", out, re.M)
+    assert re.search(r"^  v +output", out, re.M)  # the FMU's variable no role uses
+    assert "no variable 'force'" in error and "no variable 'phi'" in error
+
+
+def test_plant_check_of_the_projects_crane_fits(capsys):
+    code, error = _check(CONFIGS / "paper_fig3.yaml")
+    out = capsys.readouterr().out
+    assert (code, error) == (0, "")
+    assert "the plant fits the bench" in out and re.search(r"^  M +parameter", out, re.M)

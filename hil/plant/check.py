@@ -140,3 +140,26 @@ def problems(fmu: Path, md, variables: dict, start_values: dict,
     out += _binary_problems(fmu, md, version)
     out += step_size_problems(md, period_s)
     return out, Resolved(version, roles)
+
+
+def describe(md, variables: dict) -> tuple[list[dict], list[dict]]:
+    """For ``crane-hil plant check``: one row per role (the bench's name and unit, the FMU's
+    name, and what the FMU declares for it, or None where it has no such variable), and the
+    FMU's variables that no role uses."""
+    by_name = {v.name: v for v in md.modelVariables}
+
+    def declared(var) -> dict:
+        unit = var.unit or (var.declaredType.unit if var.declaredType is not None else None)
+        return {"causality": var.causality, "variability": var.variability,
+                "type": var.type, "unit": unit or "", "start": var.start}
+    roles, used = [], set()
+    for role in ROLES:
+        name = variables.get(role.name, role.name)
+        var = by_name.get(name)
+        used.add(name)
+        roles.append({"role": role.name, "direction": role.causality, "unit": role.unit,
+                      "required": role.required, "fmu_name": name,
+                      "fmu": declared(var) if var is not None else None})
+    others = [{"fmu_name": v.name, **declared(v)} for v in md.modelVariables
+              if v.name not in used]
+    return roles, others
