@@ -1,31 +1,20 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!--
-  Gantry-crane plant, eq. (25) of the AFSMC paper, as an FMI 2.0 Co-Simulation FMU.
-  Hand-written. valueReference = position in ModelVariables - 1; the enum in
-  src/config.h is the source of truth and tests/test_fmu.py checks that both agree.
--->
+<!-- Gantry-crane plant, eq. (25) of the AFSMC paper, as an FMI 2.0 Co-Simulation FMU. Written by hil/plant/crane_md.py: edit it there. -->
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="crane"
   guid="{dadc1363-c584-420f-bc90-641bad2cf032}"
   description="Gantry crane (trolley + pendulum payload), eq. (25), Lagrangian Coriolis term by default, tanh-smoothed Coulomb friction, fixed-step RK4"
-  generationTool="crane-hil (hand-written C, hil/fmu_build.py)"
+  generationTool="crane-hil (hand-written C; model description from hil/plant/crane_md.py)"
   variableNamingConvention="flat"
   numberOfEventIndicators="0">
 
-  <CoSimulation
-    modelIdentifier="crane"
-    needsExecutionTool="false"
-    canHandleVariableCommunicationStepSize="true"
-    canInterpolateInputs="false"
-    maxOutputDerivativeOrder="0"
-    canRunAsynchronuously="false"
-    canBeInstantiatedOnlyOncePerProcess="false"
-    canNotUseMemoryManagementFunctions="false"
-    canGetAndSetFMUstate="false"
-    canSerializeFMUstate="false"
+  <CoSimulation modelIdentifier="crane" needsExecutionTool="false"
+    canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false"
+    maxOutputDerivativeOrder="0" canRunAsynchronuously="false"
+    canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="false"
+    canGetAndSetFMUstate="false" canSerializeFMUstate="false"
     providesDirectionalDerivative="false">
-    <!-- what a tool needs to build the binary from sources/ (e.g. fmpy compile) -->
     <SourceFiles>
       <File name="model.c"/>
       <File name="fmi2_cs.c"/>
@@ -47,44 +36,43 @@
   </UnitDefinitions>
 
   <LogCategories>
-    <Category name="logEvents" description="Lifecycle: instantiation, initialisation, reset (enabled by loggingOn / fmi2SetDebugLogging)"/>
-    <Category name="logStatusError" description="Why a call returned fmi2Error (always reported)"/>
+    <Category name="logEvents" description="Lifecycle: instantiation, initialisation, reset (enabled by loggingOn / SetDebugLogging)"/>
+    <Category name="logStatusError" description="Why a call returned an error (always reported)"/>
   </LogCategories>
 
   <DefaultExperiment startTime="0" stopTime="10" stepSize="0.001"/>
 
   <ModelVariables>
-    <!-- index 1..14: parameters, settable until fmi2ExitInitializationMode -->
     <ScalarVariable name="M" valueReference="0" causality="parameter" variability="fixed" initial="exact"
-                    description="Trolley mass M, must be > 0">
+                    description="Trolley mass M, must be &gt; 0">
       <Real start="2.70" unit="kg"/>
     </ScalarVariable>
     <ScalarVariable name="l" valueReference="1" causality="parameter" variability="fixed" initial="exact"
-                    description="Rope length l, must be > 0">
+                    description="Rope length l, must be &gt; 0">
       <Real start="0.795" unit="m"/>
     </ScalarVariable>
     <ScalarVariable name="g0" valueReference="2" causality="parameter" variability="fixed" initial="exact"
-                    description="Gravitational acceleration g0, must be >= 0">
+                    description="Gravitational acceleration g0, must be &gt;= 0">
       <Real start="9.8065" unit="m/s2"/>
     </ScalarVariable>
     <ScalarVariable name="B_x" valueReference="3" causality="parameter" variability="fixed" initial="exact"
-                    description="Trolley viscous friction coefficient B_x, must be >= 0">
+                    description="Trolley viscous friction coefficient B_x, must be &gt;= 0">
       <Real start="0.17" unit="N.s/m"/>
     </ScalarVariable>
     <ScalarVariable name="B_phi" valueReference="4" causality="parameter" variability="fixed" initial="exact"
-                    description="Sway viscous friction coefficient B_phi, must be >= 0">
+                    description="Sway viscous friction coefficient B_phi, must be &gt;= 0">
       <Real start="0.04" unit="N.m.s/rad"/>
     </ScalarVariable>
     <ScalarVariable name="P_x" valueReference="5" causality="parameter" variability="fixed" initial="exact"
-                    description="Trolley Coulomb friction P_x (applied as P_x tanh(x_dot/v_eps)), must be >= 0">
+                    description="Trolley Coulomb friction P_x (applied as P_x tanh(x_dot/v_eps)), must be &gt;= 0">
       <Real start="0.90" unit="N"/>
     </ScalarVariable>
     <ScalarVariable name="P_phi" valueReference="6" causality="parameter" variability="fixed" initial="exact"
-                    description="Sway Coulomb friction P_phi (applied as P_phi tanh(phi_dot/v_eps)), must be >= 0">
+                    description="Sway Coulomb friction P_phi (applied as P_phi tanh(phi_dot/v_eps)), must be &gt;= 0">
       <Real start="0.45" unit="N.m"/>
     </ScalarVariable>
     <ScalarVariable name="v_eps" valueReference="7" causality="parameter" variability="fixed" initial="exact"
-                    description="Velocity scale of the smoothed sign(v) = tanh(v/v_eps), in m/s for x_dot and rad/s for phi_dot, must be > 0">
+                    description="Velocity scale of the smoothed sign(v) = tanh(v/v_eps), in m/s for x_dot and rad/s for phi_dot, must be &gt; 0">
       <Real start="1e-3"/>
     </ScalarVariable>
     <ScalarVariable name="coriolis_form" valueReference="8" causality="parameter" variability="fixed" initial="exact"
@@ -92,7 +80,7 @@
       <Integer start="0" min="0" max="1"/>
     </ScalarVariable>
     <ScalarVariable name="h_max" valueReference="9" causality="parameter" variability="fixed" initial="exact"
-                    description="Largest RK4 substep; fmi2DoStep(h) takes ceil(h/h_max) equal substeps, must be > 0">
+                    description="Largest RK4 substep; a step of h takes ceil(h/h_max) equal substeps, must be &gt; 0">
       <Real start="1e-4" unit="s"/>
     </ScalarVariable>
     <ScalarVariable name="x0" valueReference="10" causality="parameter" variability="fixed" initial="exact"
@@ -111,8 +99,6 @@
                     description="Initial sway rate">
       <Real start="0" unit="rad/s"/>
     </ScalarVariable>
-
-    <!-- index 15..18: inputs, held constant over each communication step -->
     <ScalarVariable name="force" valueReference="14" causality="input" variability="continuous"
                     description="Trolley driving force u (F_x)">
       <Real start="0" unit="N"/>
@@ -126,11 +112,9 @@
       <Real start="0" unit="N.m"/>
     </ScalarVariable>
     <ScalarVariable name="payload_mass" valueReference="17" causality="input" variability="continuous"
-                    description="Payload mass m, must be > 0">
+                    description="Payload mass m, must be &gt; 0">
       <Real start="2.24" unit="kg"/>
     </ScalarVariable>
-
-    <!-- index 19..22: outputs, the state at the last communication point -->
     <ScalarVariable name="x" valueReference="18" causality="output" variability="continuous" initial="calculated"
                     description="Trolley position">
       <Real unit="m"/>
@@ -150,14 +134,12 @@
   </ModelVariables>
 
   <ModelStructure>
-    <!-- Outputs are states: no direct feedthrough from any input. -->
     <Outputs>
       <Unknown index="19" dependencies=""/>
       <Unknown index="20" dependencies=""/>
       <Unknown index="21" dependencies=""/>
       <Unknown index="22" dependencies=""/>
     </Outputs>
-    <!-- At initialisation each output is its start parameter. -->
     <InitialUnknowns>
       <Unknown index="19" dependencies="11"/>
       <Unknown index="20" dependencies="12"/>

@@ -612,6 +612,7 @@ def test_fmu_archive_layout(crane_fmu):
     assert names == {
         "modelDescription.xml", "binaries/linux64/crane.so",
         "sources/config.h", "sources/model.h", "sources/model.c", "sources/fmi2_cs.c",
+        "sources/variables.h",
     }
 
 

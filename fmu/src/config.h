@@ -47,4 +47,7 @@ typedef enum {
     vr_count = 22
 } ValueReference;
 
+/* FMI 3.0 only: the independent variable time [s] (fmu/fmi3/modelDescription.xml). */
+#define VR_TIME 22
+
 #endif /* CRANE_CONFIG_H */

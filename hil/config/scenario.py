@@ -49,7 +49,8 @@ class PlantParams:
     """The plant: the project's crane FMU and its parameters (eq. 25; names map to FMU
     variables in ``fmu_start_values``), or a plant FMU of your own.
 
-    ``fmu``: the path of your own FMU (FMI 2.0 or 3.0 co-simulation; relative to the working
+    ``fmi_version``: 2 or 3, the standard of the project's crane FMU. ``fmu``: the path of
+    your own FMU (FMI 2.0 or 3.0 co-simulation; relative to the working
     directory); then ``variables`` maps the bench's roles (``hil.plant.roles``: force,
     eta_x, eta_phi, payload_mass in; x, phi, x_dot, phi_dot out) to its variable names,
     ``start_values`` sets its parameters by its own names, and the crane's parameters below
@@ -70,6 +71,8 @@ class PlantParams:
     phi0_rad: float = 0.2
     x_dot0_m_per_s: float = 0.0
     phi_dot0_rad_per_s: float = 0.0
+    # the project's crane as an FMI 2.0 or an FMI 3.0 FMU (the same model.c: equal results)
+    fmi_version: int = rule("in", (2, 3), default=2)
     fmu: str = ""
     variables: dict[str, str] = field(default_factory=dict)
     start_values: dict[str, float] = field(default_factory=dict)

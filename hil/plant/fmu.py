@@ -229,9 +229,13 @@ def _trial_step(fmu: Path, start_values: dict, payload_mass_kg: float, period_s:
 def open_plant(scenario, crane_fmu: str | Path) -> CranePlant:
     """The scenario's plant at its start, its payload mass set: the FMU of
     ``scenario.plant.fmu``, checked (``check_plant``) and given one trial step, or else the
-    project's crane ``crane_fmu`` (as the caller built it) with the crane's parameters."""
+    project's crane ``crane_fmu`` (the FMI 2.0 one, as the caller built it; with
+    ``plant.fmi_version: 3`` the FMI 3.0 one, built here) with the crane's parameters."""
     spec, payload = scenario.plant, scenario.payload(0.0)
     if not spec.fmu:
+        if spec.fmi_version == 3:
+            from hil.plant.build import fmu_path
+            crane_fmu = fmu_path(fmi_version=3)
         return CranePlant(crane_fmu, spec.fmu_start_values(), payload)
     period = scenario.controller.period_s
     resolved = check_plant(spec.fmu, dict(spec.variables), dict(spec.start_values), period)
