@@ -4,13 +4,14 @@ import json
 
 import pytest
 
-from hil.bench.mil import (FMU2SLAVE, PAPER, PLANT, SIMULATE_FMU, TARGET_RATIO, bench_mil,
-                           mil_rows)
+from hil.bench.mil import (FMU2SLAVE, FMU3SLAVE, PAPER, PLANT, PLANT3, SIMULATE_FMU,
+                           SIMULATE_FMU3, TARGET_RATIO, bench_mil, mil_rows)
 
 
 def test_ratio_to_simulate_fmu_and_verdict_per_scenario():
     best = {"paper_fig3": 12.0, "paper_fig4": 15.0, "paper_fig5": 16.0, PLANT: 4.0,
-            FMU2SLAVE: 20.0, SIMULATE_FMU: 10.0}
+            FMU2SLAVE: 20.0, SIMULATE_FMU: 10.0, PLANT3: 5.0, FMU3SLAVE: 25.0,
+            SIMULATE_FMU3: 12.0}
     r = mil_rows(best, repeats=5)
     mil = {row["scenario"]: row for row in r["rows"][:len(PAPER)]}
     assert [mil[n]["ratio_to_simulate_fmu"] for n in PAPER] == pytest.approx([1.2, 1.5, 1.6])
@@ -19,9 +20,10 @@ def test_ratio_to_simulate_fmu_and_verdict_per_scenario():
     assert r["mil_max_ratio_to_simulate_fmu"] == pytest.approx(1.6)
     assert r["mil_max_us_per_cycle"] == 16.0 and r["simulate_fmu_us_per_step"] == 10.0
     assert r["target_ratio_to_simulate_fmu"] == TARGET_RATIO == 1.5
-    assert [row["case"] for row in r["rows"][len(PAPER):]] == [PLANT, FMU2SLAVE, SIMULATE_FMU]
+    assert [row["case"] for row in r["rows"][len(PAPER):]] == [
+        PLANT, FMU2SLAVE, SIMULATE_FMU, PLANT3, FMU3SLAVE, SIMULATE_FMU3]
     assert [row["ratio_to_simulate_fmu"] for row in r["rows"][len(PAPER):]] == \
-        pytest.approx([0.4, 2.0, 1.0])
+        pytest.approx([0.4, 2.0, 1.0, 0.5, 2.5, 1.2])  # all to the FMI 2.0 simulate_fmu
     assert mil_rows({**best, "paper_fig5": 14.0}, repeats=5)["target_met"] is True
 
 

@@ -1,7 +1,9 @@
 """Benchmark ``mil``: MIL cost per cycle on the paper scenarios, next to the plant alone
 stepped through our fast path (``hil.plant.binding``), through fmpy's public ``FMU2Slave``
 calls (``setReal``, ``doStep``, ``getReal``: what the fast path would cost without its own
-binding) and through fmpy's own ``simulate_fmu`` (same FMU, same 1 ms step, same run).
+binding) and through fmpy's own ``simulate_fmu`` (same FMU, same 1 ms step, same run); the
+same three for the FMI 3.0 crane (``FMU3Slave``). Every ratio is to the FMI 2.0
+``simulate_fmu``.
 
 Target: a MIL cycle (plant, law, bus effects, bookkeeping) costs at most
 ``TARGET_RATIO`` times a ``simulate_fmu`` step of the plant alone, both from this run. Each
@@ -28,7 +30,10 @@ TARGET_RATIO = 1.5  # MIL us per cycle / fmpy.simulate_fmu us per step
 PLANT = "plant alone, CranePlant fast path"
 FMU2SLAVE = "plant alone, fmpy FMU2Slave public API"
 SIMULATE_FMU = "plant alone, fmpy.simulate_fmu"
-PLANT_CASES = (PLANT, FMU2SLAVE, SIMULATE_FMU)
+PLANT3 = "plant alone (FMI 3.0), CranePlant fast path"
+FMU3SLAVE = "plant alone (FMI 3.0), fmpy FMU3Slave public API"
+SIMULATE_FMU3 = "plant alone (FMI 3.0), fmpy.simulate_fmu"
+PLANT_CASES = (PLANT, FMU2SLAVE, SIMULATE_FMU, PLANT3, FMU3SLAVE, SIMULATE_FMU3)
 
 
 def _plant_alone_us(fmu, n: int = 10000) -> float:
@@ -40,16 +45,19 @@ def _plant_alone_us(fmu, n: int = 10000) -> float:
         return (time.perf_counter() - t0) / n * 1e6
 
 
-def _fmu2slave_us(fmu, n: int = 10000) -> float:
-    """The loop of ``_plant_alone_us`` through fmpy's public calls on the same instance."""
+def _fmpy_slave_us(fmu, n: int = 10000) -> float:
+    """The loop of ``_plant_alone_us`` through fmpy's public calls (``FMU2Slave`` or
+    ``FMU3Slave``) on the same kind of instance."""
     with CranePlant(fmu, PlantParams().fmu_start_values(), 2.24) as plant:
         slave, vr = plant.slave, plant.value_references()
+        get, put = ((slave.getReal, slave.setReal) if plant.fmi_version == 2
+                    else (slave.getFloat64, slave.setFloat64))
         inputs, outputs = vr[:4], vr[4:]
         t, h = 0.0, 1e-3
         t0 = time.perf_counter()
         for k in range(n):
-            slave.getReal(outputs)
-            slave.setReal(inputs, [1.0, 0.0, 0.0, 2.24])
+            get(outputs)
+            put(inputs, [1.0, 0.0, 0.0, 2.24])
             slave.doStep(t, h)
             t += h
         return (time.perf_counter() - t0) / n * 1e6
@@ -100,7 +108,7 @@ def print_mil(result: dict) -> None:
 def bench_mil(out: Path, repeats: int = 5, duration_s: float | None = None) -> dict:
     """``duration_s``: cut the scenarios (and the plant-alone loops) to this length (a smoke
     test); default their own 10 s."""
-    fmu = fmu_path()
+    fmu, fmu3 = fmu_path(), fmu_path(fmi_version=3)
     scenarios = {name: load_scenario(CONFIGS / f"{name}.yaml") for name in PAPER}
     if duration_s is not None:
         scenarios = {name: replace(s, run=replace(s.run, duration_s=duration_s,
@@ -115,9 +123,11 @@ def bench_mil(out: Path, repeats: int = 5, duration_s: float | None = None) -> d
     for _ in range(repeats):
         for name, s in scenarios.items():
             keep(name, run_mil(s, fmu).summary["run"]["us_per_cycle"])
-        keep(PLANT, _plant_alone_us(fmu, n))
-        keep(FMU2SLAVE, _fmu2slave_us(fmu, n))
-        keep(SIMULATE_FMU, _simulate_fmu_us(fmu, n))
+        for crane, cases in ((fmu, (PLANT, FMU2SLAVE, SIMULATE_FMU)),
+                             (fmu3, (PLANT3, FMU3SLAVE, SIMULATE_FMU3))):
+            for case, measure in zip(cases, (_plant_alone_us, _fmpy_slave_us,
+                                             _simulate_fmu_us)):
+                keep(case, measure(crane, n))
     result = {
         "benchmark": "mil",
         "machine": platform.node(),
