@@ -117,3 +117,30 @@ def test_crane_plant_keeps_its_default_roles(crane_fmu):
     with CranePlant(crane_fmu, {}, 2.24) as plant:
         assert plant.roles == {r: r for r in ("force", "eta_x", "eta_phi", "payload_mass",
                                               "x", "phi", "x_dot", "phi_dot")}
+
+
+def _readme_example() -> dict:
+    """The scenario of the README's "Bringing your own plant", as it is printed there."""
+    import yaml
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = readme.split("# configs/my_crane.yaml\n", 1)[1].split("```", 1)[0]
+    return yaml.safe_load(block)
+
+
+def test_the_readmes_example_runs_mil_and_the_report(other_crane, tmp_path, capsys):
+    import yaml
+
+    from hil import cli
+
+    data = _readme_example()
+    assert data["plant"]["variables"] == OTHER_CRANE_MAP
+    data["plant"]["fmu"] = str(other_crane)
+    data["run"] = {"duration_s": 1.0, "settle_time_s": 0.5}
+    config = tmp_path / "my_crane.yaml"
+    config.write_text(yaml.safe_dump(data))
+    assert cli.main(["mil", str(config), "--out", str(tmp_path / "mil")]) == 0
+    assert cli.main(["report", str(tmp_path / "mil"), "--out", str(tmp_path / "report")]) == 0
+    assert list((tmp_path / "report").glob("*.png"))
+    summary = (tmp_path / "mil" / "summary.json").read_text()
+    assert '"all_finite": true' in summary
