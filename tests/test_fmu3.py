@@ -181,3 +181,18 @@ def test_crane_plant_steps_the_fmi3_crane_like_the_fmi2_one(crane_fmu, crane3_fm
             assert two.outputs() == three.outputs()
             for plant in (two, three):
                 plant.step(1e-3, 30.0 * np.sin(k / 20), 1.0, -0.5, 2.24)
+
+
+@pytest.mark.skipif(shutil.which("ip") is None, reason="needs iproute2 for the namespace")
+def test_a_real_time_run_of_the_fmi3_crane(tmp_path):
+    import os
+
+    if os.geteuid() != 0:
+        pytest.skip("needs root for the private network namespace")
+    sc = load_scenario(CONFIGS / "paper_fig4.yaml")
+    sc = replace(fmi3(sc), run=replace(sc.run, duration_s=1.0, settle_time_s=0.5),
+                 drive=replace(sc.drive, watchdog_cycles=20),
+                 master=replace(sc.master, on_fault="recover"))
+    r = run_hil(sc, resolve_bus("udp_multicast"), "realtime", tmp_path / "run")
+    assert r.summary["run"]["outcome"] == "completed", r.summary["run"]
+    assert r.summary["run"]["cycles"] + r.summary["timing"]["skipped_ticks"] == 1000

@@ -222,3 +222,19 @@ def test_plant_check_of_the_projects_crane_fits(capsys):
     out = capsys.readouterr().out
     assert (code, error) == (0, "")
     assert "the plant fits the bench" in out and re.search(r"^  M +parameter", out, re.M)
+
+
+def test_an_fmi3_plant_is_checked_the_same_way(tmp_path):
+    from hil.plant.build import fmu_path
+
+    crane3 = fmu_path(fmi_version=3)
+    assert problems_of(crane3, {"force": "F", "x": "time"}) == [
+        "no variable 'F': the bench writes force (trolley driving force) there; map it in "
+        "plant.variables",
+        "'time' (x, trolley position) has causality 'independent', must be 'output'",
+        "'time' (x) is in 's'; the bench's x is in 'm' (declare 'm' or a unit of the same SI "
+        "base units)"]
+    bare = edited(crane3, tmp_path / "bare3.fmu", drop=("binaries/", "sources/"))
+    assert problems_of(bare) == [
+        "no binary for this platform (binaries/x86_64-linux/crane.so) and no sources to build "
+        "one from"]

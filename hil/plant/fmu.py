@@ -246,9 +246,13 @@ def open_plant(scenario, crane_fmu: str | Path) -> CranePlant:
 
 
 def check_scenario_plant(scenario) -> None:
-    """``check_plant`` of the scenario's own FMU, if it names one: a run calls it before it
-    starts a process, so a plant that does not fit ends it with exit 2, nothing run."""
+    """Before a run starts a process: ``check_plant`` of the scenario's own FMU, if it names
+    one (a plant that does not fit ends the run with exit 2, nothing run), else the build
+    of the crane FMU it asks for (not in the drive process, while the clock runs)."""
     spec = scenario.plant
     if spec.fmu:
         check_plant(spec.fmu, dict(spec.variables), dict(spec.start_values),
                     scenario.controller.period_s)
+    else:
+        from hil.plant.build import fmu_path
+        fmu_path(fmi_version=spec.fmi_version)
