@@ -144,3 +144,23 @@ def test_the_readmes_example_runs_mil_and_the_report(other_crane, tmp_path, caps
     assert list((tmp_path / "report").glob("*.png"))
     summary = (tmp_path / "mil" / "summary.json").read_text()
     assert '"all_finite": true' in summary
+
+
+def test_a_velocity_the_fmu_gives_is_read_the_other_derived(crane_fmu):
+    """The project's crane with the phi_dot role left out: x_dot is the FMU's, phi_dot the
+    difference of the angles."""
+    roles = {r: r for r in ("force", "eta_x", "eta_phi", "payload_mass", "x", "phi", "x_dot")}
+    with CranePlant(crane_fmu, {}, 2.24) as full, \
+            CranePlant(crane_fmu, {}, 2.24, roles=roles) as part:
+        previous = None
+        for k in range(50):
+            a, b = full.outputs(), part.outputs()
+            assert b[:3] == a[:3]
+            if previous is None:
+                assert b[3] == 0.0
+            else:
+                assert b[3] == pytest.approx((b[1] - previous) / 1e-3, rel=1e-9)
+                assert b[3] != a[3]  # the FMU's own phi_dot is not what is read
+            previous = b[1]
+            for plant in (full, part):
+                plant.step(1e-3, 20.0, 0.0, 0.0, 2.24)

@@ -102,8 +102,9 @@ class CranePlant:
         # None: every role, in the order of INPUTS / OUTPUTS (the project's crane)
         self._pick = (None if in_roles == INPUTS
                       else tuple(INPUTS.index(r) for r in in_roles))
-        self._x_at = (None if out_roles == OUTPUTS
-                      else (out_roles.index("x"), out_roles.index("phi")))
+        # else where x, phi, x_dot and phi_dot are in the outputs (None: derived)
+        self._x_at = (None if out_roles == OUTPUTS else tuple(
+            out_roles.index(r) if r in out_roles else None for r in OUTPUTS))
         self._cur = None  # (t, x, phi, velocities) last read, when the FMU gives no velocity
 
     @property
@@ -142,11 +143,14 @@ class CranePlant:
         at = self._x_at
         if at is None:
             return o[0], o[1], o[2], o[3]
-        return self._derived(o[at[0]], o[at[1]])
+        x, phi = o[at[0]], o[at[1]]
+        x_dot, phi_dot = self._derived(x, phi)
+        return (x, phi, x_dot if at[2] is None else o[at[2]],
+                phi_dot if at[3] is None else o[at[3]])
 
-    def _derived(self, x: float, phi: float) -> tuple[float, float, float, float]:
-        """The velocities the FMU does not give: the backward differences of the positions
-        over the last step, [m/s] and [rad/s] (0 before the first step)."""
+    def _derived(self, x: float, phi: float) -> tuple[float, float]:
+        """The velocities as the backward differences of the positions over the last step,
+        [m/s] and [rad/s] (0 before the first step), for the ones the FMU does not give."""
         t, cur = self.time_s, self._cur
         if cur is None or cur[0] != t:
             prev = cur
@@ -156,7 +160,7 @@ class CranePlant:
                 h = t - prev[0]
                 velocity = ((x - prev[1]) / h, (phi - prev[2]) / h)
             self._cur = cur = (t, x, phi, velocity)
-        return x, phi, cur[3][0], cur[3][1]
+        return cur[3]
 
     def step(self, h_s: float, force_n: float, eta_x_n: float, eta_phi_n_m: float,
              payload_mass_kg: float) -> None:
