@@ -238,3 +238,14 @@ def test_an_fmi3_plant_is_checked_the_same_way(tmp_path):
     assert problems_of(bare) == [
         "no binary for this platform (binaries/x86_64-linux/crane.so) and no sources to build "
         "one from"]
+
+
+def test_an_array_variable_for_a_role_is_refused(tmp_path):
+    from hil.plant.build import fmu_path
+
+    crane3 = fmu_path(fmi_version=3)
+    fmu = edited(crane3, tmp_path / "array.fmu", lambda xml: re.sub(
+        r'(<Float64 name="force" [^>]*?)/>', r'\1><Dimension start="2"/></Float64>', xml,
+        flags=re.S))
+    assert problems_of(fmu) == [
+        "'force' (force, trolley driving force) is an array, must be a scalar"]

@@ -55,6 +55,8 @@ def _role_problems(role: Role, var, version: int, md) -> list[str]:
     if var.variability not in ROLE_VARIABILITY:
         out.append(f"{where} has variability {var.variability!r}, must be continuous or "
                    "discrete")
+    if var.dimensions:
+        out.append(f"{where} is an array, must be a scalar")
     if var.type not in REAL[version]:
         out.append(f"{where} is of type {var.type}, must be {REAL[version][0]}")
     elif (unit := _unit_problem(role, var, md)) is not None:
