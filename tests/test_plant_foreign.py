@@ -124,7 +124,7 @@ def _readme_example() -> dict:
     import yaml
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    block = readme.split("# configs/my_crane.yaml\n", 1)[1].split("```", 1)[0]
+    block = readme.split("# my_crane.yaml\n", 1)[1].split("```", 1)[0]
     return yaml.safe_load(block)
 
 
