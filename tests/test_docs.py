@@ -117,7 +117,11 @@ def _module_exists(dotted: str) -> bool:
     parts = dotted.split(".")
     for n in range(len(parts), 0, -1):
         base = ROOT.joinpath(*parts[:n])
-        file = base / "__init__.py" if base.is_dir() else base.with_suffix(".py")
+        # as Python finds it: a package, else a module (a directory without __init__.py, a
+        # namespace package, comes after a module of the same name)
+        file = base / "__init__.py"
+        if not file.is_file():
+            file = base.with_suffix(".py")
         if file.is_file():
             rest = parts[n:]
             return not rest or rest[0] in _top_level_names(file)
