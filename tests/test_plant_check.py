@@ -179,26 +179,13 @@ def test_a_hil_run_refuses_the_plant_before_it_starts_anything(crane_fmu, tmp_pa
     assert not (tmp_path / "run").exists()
 
 
-def _plant_cli():
-    """``hil/cli/plant.py``, a command module of the CLI split (add_parser, run), loaded
-    from its file until the CLI package wires it in."""
-    import importlib.util
-
-    path = Path(__file__).resolve().parents[1] / "hil" / "cli" / "plant.py"
-    spec = importlib.util.spec_from_file_location("crane_hil_cli_plant", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def _check(config: Path) -> tuple[int, str]:
-    import argparse
+    """``crane-hil plant check CONFIG`` through the CLI: (exit code, the error it gave)."""
+    from hil.cli import build_parser
 
-    parser = argparse.ArgumentParser()
-    _plant_cli().add_parser(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["plant", "check", str(config)])
+    args = build_parser().parse_args(["plant", "check", str(config)])
     try:
-        return args.run(args), ""
+        return args.func(args), ""
     except ConfigError as exc:
         return 2, str(exc)
 

@@ -15,11 +15,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from hil.cli import (babble, bench, controller, dbc, drive, fmu, log, mil, probe, report, run,
-                     soak, view)
+from hil.cli import (babble, bench, controller, dbc, drive, fmu, log, mil, plant, probe, report,
+                     run, soak, view)
 from hil.errors import ConfigError, CraneHilError
 
-COMMANDS = (fmu, mil, run, drive, controller, probe, dbc, babble, log, report, view, soak, bench)
+COMMANDS = (fmu, plant, mil, run, drive, controller, probe, dbc, babble, log, report, view, soak, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:

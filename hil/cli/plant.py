@@ -12,15 +12,14 @@ import argparse
 from pathlib import Path
 
 
-def add_parser(subparsers) -> argparse.ArgumentParser:
+def add_parser(subparsers) -> None:
     plant = subparsers.add_parser("plant", help="the scenario's plant FMU")
     sub = plant.add_subparsers(dest="plant_command", required=True)
     check = sub.add_parser("check", help="the FMU's variables next to the bench's roles, and "
                            "what is missing (exit 2 if it does not fit)")
     check.add_argument("config", type=Path, help="scenario YAML naming plant.fmu (else the "
                        "project's crane)")
-    check.set_defaults(run=run)
-    return plant
+    check.set_defaults(func=run)
 
 
 def _fmu_of(scenario) -> Path:
