@@ -26,6 +26,11 @@ class ConfigError(CraneHilError):
         super().__init__(f"{source}: {len(self.problems)} problem(s):\n{lines}")
 
 
+class ConfigWarning(UserWarning):
+    """A configuration file is valid but probably not what was meant (it is empty): the CLI
+    prints it as one ``warning: ...`` line and runs on."""
+
+
 class BusLoadError(ConfigError):
     """The bus's bitrate cannot carry one control cycle's frames in the period: a bad
     configuration (exit code 2, nothing is run), told in one line."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 
 from hil.cli import (babble, bench, controller, dbc, drive, fmu, log, mil, plant, probe, report,
                      run, soak, view)
@@ -31,8 +32,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A project warning (``ConfigWarning``) as one ``warning: ...`` line on stderr."""
+    print(f"warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    with warnings.catch_warnings():  # the caller's warning display back on return
+        if not args.debug:
+            warnings.showwarning = _one_line_warning
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    """The command's ``run``; an error the project raises on purpose as one line."""
     try:
         return args.func(args)
     except ConfigError as exc:

@@ -40,26 +40,52 @@ class ProgressBar:
 def load_scenario(args: argparse.Namespace, mil: bool = False):
     """The scenario of ``args.config`` with the command line's ``--fault``, ``--controller``
     and ``--network``; its network is loaded here, so that a bad one stops the command before
-    anything runs (and, for ``mil``, a run that would not fit in memory)."""
+    anything runs. Every problem comes in one ConfigError: the scenario's, its faults', its
+    network's and EDS files', what a HIL run cannot do (not ``mil``) and, for ``mil``, a run
+    that would not fit in memory."""
     from dataclasses import replace
 
-    from hil.canopen.network import load_network
-    from hil.config.scenario import load_scenario as load, memory_problems
+    from hil.config.scenario import hil_problems, memory_problems, read_scenario
 
-    scenario = load(args.config)
-    if getattr(args, "fault", None):
-        from hil.config.faults import parse_fault
-
-        scenario = replace(scenario, faults=scenario.faults + tuple(map(parse_fault, args.fault)))
+    scenario, problems = read_scenario(args.config)
+    if scenario is None:
+        raise ConfigError(str(args.config), problems)
+    faults = _command_line_faults(getattr(args, "fault", None) or (), problems)
+    scenario = replace(scenario, faults=scenario.faults + faults)
     if getattr(args, "controller", None):
         scenario = replace(scenario, controller=replace(scenario.controller,
                                                         kind=args.controller))
     if getattr(args, "network", None):
         scenario = replace(scenario, network=str(Path(args.network).resolve()))
-    load_network(scenario.network)  # checked before anything runs
-    if mil and (problems := memory_problems(scenario, mil=True)):
-        raise ConfigError(str(args.config), problems)
+    problems += _network_problems(scenario.network)
+    problems += memory_problems(scenario, mil=True) if mil else hil_problems(scenario)
+    if problems:
+        raise ConfigError(str(args.config), list(dict.fromkeys(problems)))
     return scenario
+
+
+def _command_line_faults(specs, problems: list[str]) -> tuple:
+    """The ``--fault`` options as fault specs; each one that is wrong adds its problems."""
+    from hil.config.faults import parse_fault
+
+    faults = []
+    for spec in specs:
+        try:
+            faults.append(parse_fault(spec))
+        except ConfigError as exc:
+            problems.extend(f"{exc.source}: {p}" for p in exc.problems)
+    return tuple(faults)
+
+
+def _network_problems(name: str) -> list[str]:
+    """The problems of the network file and its EDS files, each naming its file."""
+    from hil.canopen.network import load_network
+
+    try:
+        load_network(name)
+    except ConfigError as exc:
+        return [f"{exc.source}: {p}" for p in exc.problems]
+    return []
 
 
 def add_node_parser(subparsers, name: str, what: str) -> argparse.ArgumentParser:

@@ -36,12 +36,19 @@ ERROR_FRAME_BITS = 6 + 6 + 8 + 3
 FRAME_BITS = 111 + 24
 BITRATE_BPS = 1_000_000
 RETRANSMISSION_S = (ERROR_FRAME_BITS + FRAME_BITS) / BITRATE_BPS  # 158 us
+# A burst longer than this (about a minute of frames at 1 kHz) is a silence: use ``silence``.
+MAX_BURST = 65_535
+MAX_SEED = 2**63 - 1  # random.Random takes any integer; bounded so a seed stays a number
 
 
 def _window_problems(start_s: float, end_s: float | None) -> list[str]:
     if end_s is not None and not end_s > start_s:
         return [f"end_s (={end_s}) must be > start_s (={start_s})"]
     return []
+
+
+def _seed_problems(seed: int) -> list[str]:
+    return [] if abs(seed) <= MAX_SEED else [f"seed (={seed}) must be within +-{MAX_SEED}"]
 
 
 def _probability_problems(p: float) -> list[str]:
@@ -63,7 +70,7 @@ class FrameFault:
         bad = [i for i in self.ids if not 0 <= i <= MAX_STANDARD_ID]
         problems = [f"ids (={', '.join(hex(i) for i in bad)}) must be standard 11-bit IDs "
                     f"(0x000 to 0x{MAX_STANDARD_ID:03x})"] if bad else []
-        return problems + _window_problems(self.start_s, self.end_s)
+        return problems + _window_problems(self.start_s, self.end_s) + _seed_problems(self.seed)
 
     def applies_to(self, node: str, direction: str) -> bool:
         return self.node in (node, "both") and self.direction in (direction, "both")
@@ -77,7 +84,9 @@ class Drop(FrameFault):
     burst: int = rule(">=", 1, default=1)
 
     def check(self) -> list[str]:
-        return super().check() + _probability_problems(self.probability)
+        too_long = [f"burst (={self.burst}) must be <= {MAX_BURST}; a longer loss is a "
+                    "silence"] if self.burst > MAX_BURST else []
+        return super().check() + _probability_problems(self.probability) + too_long
 
 
 @dataclass(frozen=True)
@@ -163,7 +172,8 @@ class Babble:
                                 f"(={self.dlc}) bytes")
             if any(not 0 <= b <= 255 for b in self.data):
                 problems.append(f"data (={list(self.data)}) must be bytes (0 to 255)")
-        return problems + _window_problems(self.start_s, self.end_s)
+        return (problems + _window_problems(self.start_s, self.end_s)
+                + _seed_problems(self.seed))
 
 
 @dataclass(frozen=True)

@@ -9,10 +9,10 @@ all raised together in one ``ConfigError``.
 A field whose metadata holds ``variants`` ({kind name: dataclass}) takes a mapping with a
 ``kind`` key that selects the dataclass (see ``variant``).
 
-YAML is read with the YAML 1.2 core schema's plain scalars, not PyYAML's YAML 1.1 ones:
-``1e-3``, ``1E3``, ``+.5`` are numbers, ``0o17`` and ``0x1F`` integers, and only ``true`` and
-``false`` are booleans (``yes``, ``no``, ``on``, ``off`` stay strings). ``dump_yaml`` quotes a
-string that either schema would read as something else.
+A file is read as YAML 1.2 (``hil.config.yaml12``: its core schema's scalars, a size bound);
+a key given twice in one mapping is a problem like the others, and an empty file warns
+(``ConfigWarning``) that the defaults run. A problem in one field does not hide the others:
+the cross-field rules still run, with the wrong values at their defaults (``_build``).
 """
 
 from __future__ import annotations
@@ -22,82 +22,18 @@ import math
 import re
 import types
 import typing
+import warnings
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from hil.errors import ConfigError
+from hil.config.yaml12 import Yaml12Dumper, parse_yaml, read_config_text, yaml_problem
+from hil.errors import ConfigError, ConfigWarning
+
+__all__ = ["ConfigWarning", "dump_yaml", "load_dataclass", "load_yaml", "parse_yaml", "read_yaml"]
 
 _MISSING = object()
-
-# The YAML 1.2 core schema (yaml.org/spec/1.2.2, 10.3.2), by the first characters they take.
-_CORE_BOOL = re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$")
-_CORE_INT = re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$")
-_CORE_FLOAT = re.compile(r"""^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?
-                            |[-+]?\.(?:inf|Inf|INF)
-                            |\.(?:nan|NaN|NAN))$""", re.X)
-_CORE = (("tag:yaml.org,2002:bool", _CORE_BOOL, "tTfF"),
-         ("tag:yaml.org,2002:int", _CORE_INT, "-+0123456789"),  # before float: 10 is an int
-         ("tag:yaml.org,2002:float", _CORE_FLOAT, "-+0123456789."))
-_CORE_TAGS = {tag for tag, _, _ in _CORE}
-
-
-def _without_yaml11_scalars(resolvers: dict) -> dict:
-    """PyYAML's implicit resolvers minus its YAML 1.1 booleans, integers and floats."""
-    return {first: [(tag, rx) for tag, rx in entries if tag not in _CORE_TAGS]
-            for first, entries in resolvers.items()}
-
-
-class _Yaml12Loader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` with the YAML 1.2 core schema's booleans, integers and floats."""
-
-    yaml_implicit_resolvers = _without_yaml11_scalars(yaml.SafeLoader.yaml_implicit_resolvers)
-
-    def construct_core_int(self, node: yaml.Node) -> int:
-        text = self.construct_scalar(node)
-        try:
-            if text.startswith("0o"):
-                return int(text[2:], 8)
-            if text.startswith("0x"):
-                return int(text[2:], 16)
-            return int(text, 10)
-        except ValueError:  # an explicit !!int tag on something else
-            raise yaml.constructor.ConstructorError(
-                None, None, f"{text!r} is not a YAML 1.2 integer", node.start_mark) from None
-
-
-class _Yaml12Dumper(yaml.SafeDumper):
-    """Quotes a string that a YAML 1.1 or a YAML 1.2 reader would take for another type."""
-
-    yaml_implicit_resolvers = {first: list(entries) for first, entries
-                               in yaml.SafeDumper.yaml_implicit_resolvers.items()}
-
-
-for _tag, _regexp, _first in _CORE:
-    _Yaml12Loader.add_implicit_resolver(_tag, _regexp, list(_first))
-    _Yaml12Dumper.add_implicit_resolver(_tag, _regexp, list(_first))
-_Yaml12Loader.add_constructor("tag:yaml.org,2002:int", _Yaml12Loader.construct_core_int)
-
-
-def parse_yaml(text: str) -> Any:
-    """YAML text as Python data, read with the YAML 1.2 core schema (see above)."""
-    return yaml.load(text, Loader=_Yaml12Loader)  # noqa: S506 - a SafeLoader subclass
-
-
-def _yaml_problem(exc: yaml.YAMLError) -> str:
-    """A PyYAML error in one line: what, where (line and column, 1-based), in what context."""
-    mark = getattr(exc, "problem_mark", None)
-    problem = getattr(exc, "problem", None)
-    if problem is None or mark is None:  # a ReaderError, an error without a position
-        return " ".join(str(exc).split())
-    text = f"{problem} at line {mark.line + 1}, column {mark.column + 1}"
-    context, where = getattr(exc, "context", None), getattr(exc, "context_mark", None)
-    if context and where is not None:
-        text += f" ({context} at line {where.line + 1}, column {where.column + 1})"
-    elif context:
-        text += f" ({context})"
-    return text
 
 
 def variant(choices: dict[str, type], default: str | None) -> Any:
@@ -247,39 +183,69 @@ def _scalar(path: str, value: Any, tp: type, problems: list[str]) -> Any:
 
 
 def _load(cls: type, data: Any, path: str, problems: list[str]) -> Any:
+    """The dataclass ``cls`` from a mapping, or _MISSING with every problem appended."""
+    obj, ok = _build(cls, data, path, problems)
+    return obj if ok else _MISSING
+
+
+def _build(cls: type, data: Any, path: str, problems: list[str]) -> tuple[Any, bool]:
+    """(object, whether it is valid). An invalid one has its wrong fields at their defaults
+    (None if it cannot be built): so the cross-field rules (``check``) of this dataclass and
+    of the ones holding it still run, and every problem of a file comes in one round."""
     if data is None:
         data = {}
     if not isinstance(data, dict):
         problems.append(f"{path or '<top>'} must be a mapping")
-        return _MISSING
+        return None, False
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     prefix = f"{path}." if path else ""
+    n_before = len(problems)
     for key in data:
         if key not in fields:
             problems.append(f"{prefix}{key}: unknown key (expected one of: {', '.join(fields)})")
-    values = {}
-    n_before = len(problems)
-    for name, f in fields.items():
-        if name not in data:
-            continue
-        p = f"{prefix}{name}"
-        v = _convert(p, data[name], hints[name], f.metadata, problems)
-        if v is _MISSING:
-            continue
-        if "rule" in f.metadata and v is not None:
-            _check_rule(p, v, f.metadata["rule"], problems)
-        values[name] = v
-    if len(problems) > n_before:
-        return _MISSING
+    values = {name: v for name, f in fields.items() if name in data
+              and (v := _field(f"{prefix}{name}", data[name], hints[name], f, problems))
+              is not _MISSING}
+    wrong = [_problem_path(p) for p in problems[n_before:]]
     try:
         obj = cls(**values)
     except (ValueError, TypeError) as exc:
         problems.append(f"{path or '<top>'}: {exc}")
-        return _MISSING
+        return None, False
     if hasattr(obj, "check"):
-        problems.extend(f"{prefix}{msg}" for msg in obj.check())
-    return obj
+        problems.extend(f"{prefix}{msg}" for msg in obj.check()
+                        if not _names_any(prefix, msg, wrong))
+    return obj, not wrong
+
+
+def _field(path: str, value: Any, tp: Any, f: dataclasses.Field, problems: list[str]) -> Any:
+    """One field's value; a nested dataclass that is wrong comes back as its partial object
+    (see ``_build``), anything else wrong as _MISSING, its default then taking its place."""
+    if dataclasses.is_dataclass(tp) and not f.metadata.get("variants"):
+        obj, _ = _build(tp, value, path, problems)
+        return _MISSING if obj is None else obj
+    n_before = len(problems)
+    v = _convert(path, value, tp, f.metadata, problems)
+    if v is not _MISSING and "rule" in f.metadata and v is not None:
+        _check_rule(path, v, f.metadata["rule"], problems)
+    return _MISSING if len(problems) > n_before else v
+
+
+def _problem_path(problem: str) -> str:
+    """The YAML path a problem starts with (``drive.delay_cycles (=0) must ...``)."""
+    return problem.split(" ", 1)[0].split(":", 1)[0]
+
+
+_NAME = re.compile(r"[A-Za-z_][\w]*(?:\.[A-Za-z_][\w]*)*")
+
+
+def _names_any(prefix: str, message: str, wrong: list[str]) -> bool:
+    """Whether a cross-field problem names a value that is wrong itself (then its default
+    stood in, and the problem would be about a value the file does not hold)."""
+    names = {prefix + n for n in _NAME.findall(message)}
+    return any(n == w or n.startswith(w + ".") or w.startswith(n + ".")
+               for n in names for w in wrong)
 
 
 def load_dataclass(cls: type, data: Any, source: str = "<config>") -> Any:
@@ -291,21 +257,32 @@ def load_dataclass(cls: type, data: Any, source: str = "<config>") -> Any:
     return obj
 
 
-def load_yaml(cls: type, path: str | Path) -> Any:
-    """Reads a YAML file (``parse_yaml``) and builds ``cls`` from it."""
+def read_yaml(cls: type, path: str | Path) -> tuple[Any, list[str]]:
+    """A YAML file (``read_config_text``, ``parse_yaml``) as ``cls`` and its problems: with
+    problems, the object has the wrong values at their defaults (None if it has none), for a
+    caller that checks more (another file it names) before it reports them all at once.
+    Duplicate keys are problems too; an empty file warns (``ConfigWarning``)."""
     path = Path(path)
+    text = read_config_text(path)
+    duplicates: list[str] = []
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(str(path), [f"cannot read file: {exc.strerror}"]) from exc
-    except UnicodeDecodeError as exc:
-        raise ConfigError(str(path), [f"not a text file: byte {exc.start} is not UTF-8 "
-                                      "(a YAML file is text)"]) from exc
-    try:
-        data = parse_yaml(text)
+        data = parse_yaml(text, duplicates)
     except yaml.YAMLError as exc:
-        raise ConfigError(str(path), [f"not valid YAML: {_yaml_problem(exc)}"]) from exc
-    return load_dataclass(cls, data, str(path))
+        raise ConfigError(str(path), [f"not valid YAML: {yaml_problem(exc)}"]) from exc
+    if data is None:
+        warnings.warn(ConfigWarning(f"{path} is empty: every key takes its default"),
+                      stacklevel=3)
+    problems: list[str] = []
+    obj, _ = _build(cls, data, "", problems)
+    return obj, duplicates + problems
+
+
+def load_yaml(cls: type, path: str | Path) -> Any:
+    """Reads a YAML file as ``cls`` (``read_yaml``); ConfigError listing every problem."""
+    obj, problems = read_yaml(cls, path)
+    if problems:
+        raise ConfigError(str(path), problems)
+    return obj
 
 
 def to_data(obj: Any) -> Any:
@@ -333,4 +310,4 @@ def to_data(obj: Any) -> Any:
 
 def dump_yaml(obj: Any, path: str | Path) -> None:
     """Writes a config dataclass as YAML that ``load_yaml`` reads back to an equal object."""
-    Path(path).write_text(yaml.dump(to_data(obj), Dumper=_Yaml12Dumper, sort_keys=False))
+    Path(path).write_text(yaml.dump(to_data(obj), Dumper=Yaml12Dumper, sort_keys=False))

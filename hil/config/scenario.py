@@ -16,7 +16,7 @@ from pathlib import Path
 from controller.params import ControllerParams, nested, rule
 from controller.reference import PROFILES
 from hil.config.faults import FAULT_KINDS
-from hil.config.loader import load_yaml, variant, variant_list
+from hil.config.loader import load_yaml, read_yaml, variant, variant_list
 from hil.plant.disturbance import DisturbanceChannel, DisturbanceSignal, PayloadSchedule
 
 
@@ -30,6 +30,18 @@ MEMORY_LIMIT_BYTES = 2 << 30  # 2 GiB, for what one process of a run holds in me
 GRID_BYTES_PER_POINT = 48
 DISTURBANCE_CHANNELS = 2  # eta_x, eta_phi
 MIL_BYTES_PER_CYCLE = 3 << 10
+# Upper bounds of the counts a user sets. A drive's dead time is a cycle or two; 1000 cycles
+# (1 s at 1 kHz) is far beyond any drive, and a delay line that long is still cheap (10^7
+# stalled the end of a run). A watchdog of 10^4 cycles (10 s at 1 kHz) no longer watches.
+MAX_DELAY_CYCLES = 1000
+MAX_WATCHDOG_CYCLES = 10_000
+MAX_SEED = 2**32 - 1  # numpy's generators take a seed of 0 .. 2^32 - 1
+
+
+def upper_bound_problems(bounds: dict[str, tuple[int, int]]) -> list[str]:
+    """``name (=value) must be <= bound`` for each (value, bound) of ``bounds`` above it."""
+    return [f"{name} (={value}) must be <= {bound}"
+            for name, (value, bound) in bounds.items() if value > bound]
 
 
 @dataclass(frozen=True)
@@ -124,6 +136,11 @@ class DriveParams:
     fault_reaction: str = rule("in", ("zero_force", "brake"), default="zero_force")
     brake_gain_n_s_per_m: float = rule(">=", 0, default=50.0)
 
+    def check(self) -> list[str]:
+        return upper_bound_problems({
+            "delay_cycles": (self.delay_cycles, MAX_DELAY_CYCLES),
+            "watchdog_cycles": (self.watchdog_cycles, MAX_WATCHDOG_CYCLES)})
+
 
 @dataclass(frozen=True)
 class MasterParams:
@@ -145,9 +162,11 @@ class MasterParams:
     lockstep_rx_timeout_s: float = rule(">", 0, default=0.1)
 
     def check(self) -> list[str]:
+        problems = upper_bound_problems({
+            "watchdog_cycles": (self.watchdog_cycles, MAX_WATCHDOG_CYCLES)})
         if self.rx_deadline_fraction >= 1.0:
-            return [f"rx_deadline_fraction (={self.rx_deadline_fraction}) must be < 1"]
-        return []
+            problems.append(f"rx_deadline_fraction (={self.rx_deadline_fraction}) must be < 1")
+        return problems
 
 
 @dataclass(frozen=True)
@@ -201,7 +220,19 @@ class Scenario:
                             f"run.duration_s (={self.run.duration_s})")
         if self.controller.period_s > self.run.duration_s:
             problems.append("controller.period_s must be <= run.duration_s")
-        return problems + memory_problems(self)
+        return problems + self._seed_problems() + memory_problems(self)
+
+    def _seed_problems(self) -> list[str]:
+        """Noise seeds numpy takes (a negative one raised ValueError in the middle of a run)."""
+        problems = []
+        for name in ("eta_x", "eta_phi"):
+            channel = getattr(self.disturbance, name)
+            for i, c in enumerate(channel.components):
+                seed = getattr(c, "seed", 0)
+                if not 0 <= seed <= MAX_SEED:
+                    problems.append(f"disturbance.{name}.components[{i}].seed (={seed}) must "
+                                    f"be 0 .. {MAX_SEED}")
+        return problems
 
 
 def hil_problems(scenario: Scenario) -> list[str]:
@@ -238,3 +269,8 @@ def memory_problems(scenario: Scenario, *, mil: bool = False) -> list[str]:
 def load_scenario(path: str | Path) -> Scenario:
     """Reads and validates a scenario YAML file (raises ConfigError listing every problem)."""
     return load_yaml(Scenario, path)
+
+
+def read_scenario(path: str | Path) -> tuple[Scenario | None, list[str]]:
+    """A scenario file and its problems, the wrong values at their defaults (``read_yaml``)."""
+    return read_yaml(Scenario, path)
