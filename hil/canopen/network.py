@@ -29,12 +29,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from controller.params import rule
-from hil.config.loader import load_yaml
+from hil.config.loader import read_yaml
 from hil.errors import ConfigError
 from hil.paths import CONFIGS
 
 DEFAULT_NETWORK = "canopen/crane.yaml"
 ROLES = ("drive", "encoder")
+UNSIGNED16 = 0xFFFF  # 0x1017 (heartbeat, ms) and a PDO's event timer (ms) are UNSIGNED16
+MAX_BOOT_TIMEOUT_MS = 600_000  # 10 min: a node that has not booted by then will not
+
+
+def _at_most(values: dict[str, tuple[int, int]]) -> list[str]:
+    return [f"{name} (={v}) must be <= {bound}" for name, (v, bound) in values.items()
+            if v > bound]
 
 
 @dataclass(frozen=True)
@@ -47,11 +54,20 @@ class MasterParams:
     heartbeat_multiplier: float = rule(">=", 1.0, default=3.0)
     boot_timeout_ms: int = rule(">", 0, default=5000)
 
+    def check(self) -> list[str]:
+        bounds = {"boot_timeout_ms": (self.boot_timeout_ms, MAX_BOOT_TIMEOUT_MS)}
+        if self.sync_period is not None:  # 0x1006 is UNSIGNED32, in us
+            bounds["sync_period"] = (self.sync_period, 0xFFFFFFFF)
+        return _at_most(bounds)
+
 
 @dataclass(frozen=True)
 class MappedObject:
     index: int = rule(">=", 0x1000, default=0x6040)
     sub_index: int = rule(">=", 0, default=0)
+
+    def check(self) -> list[str]:
+        return _at_most({"index": (self.index, 0xFFFF), "sub_index": (self.sub_index, 0xFF)})
 
 
 @dataclass(frozen=True)
@@ -62,12 +78,18 @@ class PdoParams:
     event_timer_ms: int = rule(">=", 0, default=0)
     mapping: tuple[MappedObject, ...] = ()
 
+    def check(self) -> list[str]:
+        return _at_most({"event_timer_ms": (self.event_timer_ms, UNSIGNED16)})
+
 
 @dataclass(frozen=True)
 class SdoWrite:
     index: int = rule(">=", 0x1000, default=0x1000)
     sub_index: int = rule(">=", 0, default=0)
     value: int = 0
+
+    def check(self) -> list[str]:
+        return _at_most({"index": (self.index, 0xFFFF), "sub_index": (self.sub_index, 0xFF)})
 
 
 @dataclass(frozen=True)
@@ -82,6 +104,7 @@ class NodeParams:
 
     def check(self) -> list[str]:
         problems = [f"dcf (={self.dcf!r}) must name an EDS file"] if not self.dcf else []
+        problems += _at_most({"heartbeat_producer": (self.heartbeat_producer, UNSIGNED16)})
         for kind, pdos in (("rpdo", self.rpdo), ("tpdo", self.tpdo)):
             for n, p in pdos.items():
                 if not 1 <= n <= 512:
@@ -89,6 +112,12 @@ class NodeParams:
                 if isinstance(p.cob_id, str) and p.cob_id != "auto":
                     problems.append(f"{kind}.{n}.cob_id (={p.cob_id!r}) must be 'auto' or "
                                     "an integer")
+                elif p.cob_id == "auto" and not 1 <= n <= 4:
+                    problems.append(f"{kind}.{n}.cob_id: 'auto' exists for PDOs 1..4 only "
+                                    "(the predefined connection set); give the COB-ID")
+                elif isinstance(p.cob_id, int) and not 0x001 <= p.cob_id <= 0x7FF:
+                    problems.append(f"{kind}.{n}.cob_id (={p.cob_id:#x}) must be an 11-bit "
+                                    "COB-ID (0x001 to 0x7ff)")
                 if len(p.mapping) > 8:
                     problems.append(f"{kind}.{n}.mapping has {len(p.mapping)} objects; "
                                     "at most 8")
@@ -144,12 +173,20 @@ def resolve_network_path(name: str) -> Path:
 
 
 def load_network(name: str = DEFAULT_NETWORK) -> Network:
-    """Reads and checks a network file (``ConfigError`` listing every problem)."""
+    """Reads and checks a network file and its EDS files completely (``hil.canopen.netcheck``):
+    one ``ConfigError`` listing every problem, each EDS problem naming its file."""
+    from hil.canopen.netcheck import network_problems  # it imports this module
+
     path = resolve_network_path(name)
-    net = load_yaml(Network, path)
+    net, problems = read_yaml(Network, path)
+    if net is None:
+        raise ConfigError(str(path), problems)
     object.__setattr__(net, "source", str(path))
-    missing = [f"nodes.{name}.dcf: {net.eds_path(n)} does not exist"
-               for name, n in net.nodes.items() if not net.eds_path(n).is_file()]
-    if missing:
-        raise ConfigError(str(path), missing)
+    missing = {name: f"nodes.{name}.dcf: {net.eds_path(n)} does not exist"
+               for name, n in net.nodes.items() if not net.eds_path(n).is_file()}
+    present = Network(net.master, {k: v for k, v in net.nodes.items() if k not in missing})
+    object.__setattr__(present, "source", str(path))
+    problems += list(missing.values()) + network_problems(present)
+    if problems:
+        raise ConfigError(str(path), problems)
     return net

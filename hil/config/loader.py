@@ -127,6 +127,9 @@ def _union(path: str, value: Any, args: tuple, problems: list[str]) -> Any:
 
 
 def _mapping(path: str, value: Any, args: tuple, problems: list[str]) -> Any:
+    """A dict; with problems, a partial one (a wrong dataclass item as its partial object, see
+    ``_build``, other wrong items left out), so that the rules of the dataclass holding it
+    still see its other items (a network's nodes)."""
     if not isinstance(value, dict):
         problems.append(f"{path} must be a mapping")
         return _MISSING
@@ -134,10 +137,14 @@ def _mapping(path: str, value: Any, args: tuple, problems: list[str]) -> Any:
     out = {}
     for k, v in value.items():
         key = _convert(f"{path} key {_fmt(k)}", k, key_type, None, problems)
-        item = _convert(f"{path}.{k}", v, value_type, None, problems)
+        if dataclasses.is_dataclass(value_type):
+            item = _build(value_type, v, f"{path}.{k}", problems)[0]
+            item = _MISSING if item is None else item
+        else:
+            item = _convert(f"{path}.{k}", v, value_type, None, problems)
         if key is not _MISSING and item is not _MISSING:
             out[key] = item
-    return out if len(out) == len(value) else _MISSING
+    return out
 
 
 def _sequence(path: str, value: Any, origin: type, args: tuple, problems: list[str]) -> Any:
@@ -220,8 +227,9 @@ def _build(cls: type, data: Any, path: str, problems: list[str]) -> tuple[Any, b
 
 
 def _field(path: str, value: Any, tp: Any, f: dataclasses.Field, problems: list[str]) -> Any:
-    """One field's value; a nested dataclass that is wrong comes back as its partial object
-    (see ``_build``), anything else wrong as _MISSING, its default then taking its place."""
+    """One field's value; a nested dataclass or a dict that is wrong comes back partial (see
+    ``_build``, ``_mapping``), anything else wrong as _MISSING, its default then taking its
+    place."""
     if dataclasses.is_dataclass(tp) and not f.metadata.get("variants"):
         obj, _ = _build(tp, value, path, problems)
         return _MISSING if obj is None else obj
@@ -229,7 +237,7 @@ def _field(path: str, value: Any, tp: Any, f: dataclasses.Field, problems: list[
     v = _convert(path, value, tp, f.metadata, problems)
     if v is not _MISSING and "rule" in f.metadata and v is not None:
         _check_rule(path, v, f.metadata["rule"], problems)
-    return _MISSING if len(problems) > n_before else v
+    return _MISSING if len(problems) > n_before and not isinstance(v, dict) else v
 
 
 def _problem_path(problem: str) -> str:
