@@ -7,6 +7,9 @@ profile, the identity 0x1018, the device name 0x1008, the heartbeat time 0x1017,
 drive the supported modes 0x6502, the mode 0x6061, the rated torque 0x6076 and the max torque
 0x6072, and the communication and mapping parameters of PDOs 1..4 in both directions. It
 needs no EDS: every read is a plain SDO upload, and an object a node lacks is left out.
+
+A bus may carry anything: an answer canopen cannot parse (too short, an unknown command, a
+value of the wrong length) counts as no answer, and the table says how many a node gave.
 """
 
 from __future__ import annotations
@@ -53,13 +56,29 @@ class NodeInfo:
     nmt: str = "?"
     values: dict[str, str] = field(default_factory=dict)
     pdos: list[Pdo] = field(default_factory=list)
+    malformed: int = 0  # SDO answers that could not be parsed
 
 
-def _read(node, index: int, sub: int = 0) -> bytes | None:
+# What canopen's SDO client raises on an answer it cannot parse: struct.error on a frame
+# shorter than its header, ValueError/KeyError/IndexError on fields out of their range.
+_GARBLED = (struct.error, ValueError, KeyError, IndexError)
+
+
+def _read(node, index: int, sub: int = 0, size: int | None = None) -> bytes | None:
+    """Object (index, sub) by SDO upload; None if the node aborts, does not answer, answers
+    something that cannot be parsed (counted on ``node.malformed``) or, with ``size``, a
+    value of another length."""
     try:
-        return node.sdo.upload(index, sub)
+        data = node.sdo.upload(index, sub)
     except (SdoAbortedError, SdoCommunicationError):
         return None
+    except _GARBLED:
+        node.malformed = getattr(node, "malformed", 0) + 1
+        return None
+    if size is not None and len(data) != size:
+        node.malformed = getattr(node, "malformed", 0) + 1
+        return None
+    return data
 
 
 def _u(data: bytes | None) -> int | None:
@@ -97,7 +116,9 @@ def probe(bus, only: int | None = None, listen_s: float = 1.0) -> list[NodeInfo]
             node = canopen.RemoteNode(nid, canopen.ObjectDictionary())
             node.sdo.RESPONSE_TIMEOUT = 0.5
             net.add_node(node)
-            infos.append(_node_info(node, NMT.get(states.get(nid), "no heartbeat")))
+            info = _node_info(node, NMT.get(states.get(nid), "no heartbeat"))
+            info.malformed = getattr(node, "malformed", 0)
+            infos.append(info)
         return infos
     finally:
         if net.notifier is not None:
@@ -157,7 +178,7 @@ def _drive_values(node) -> dict[str, str]:
     if modes is not None:
         values["supported modes"] = ", ".join(
             m for bit, m in MODES.items() if modes >> bit & 1) or "none"
-    mode = _read(node, 0x6061)
+    mode = _read(node, 0x6061, size=1)  # INTEGER8
     if mode is not None:
         values["mode"] = str(struct.unpack("<b", mode[:1])[0])
     for index, what in ((0x6076, "rated torque"), (0x6072, "max torque")):
@@ -175,4 +196,6 @@ def table(infos: list[NodeInfo], bus_name: str) -> str:
         lines.append(f"node {info.node_id}  ({info.nmt})")
         lines += [f"  {k:<16} {v}" for k, v in info.values.items()]
         lines += [f"  {p.text()}" for p in info.pdos]
+        if info.malformed:
+            lines.append(f"  {'malformed':<16} {info.malformed} SDO answers could not be parsed")
     return "\n".join(lines)
