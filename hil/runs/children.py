@@ -29,6 +29,29 @@ from hil.rundir.schema import RunDir
 from hil.runs.processes import PARENT_ENV
 
 
+# The cause is near the top of a failing child's stderr: no more of it is read than this.
+STDERR_HEAD_BYTES = 1 << 20
+TRACEBACK = "Traceback (most recent call last):"
+
+
+def first_error(lines: list[str]) -> str:
+    """A failing process's cause from its stderr lines: its first ``error: ...`` line (the
+    CLI's one line); else the exception of its first traceback; else its first line that is
+    not a warning. What comes after the cause (``UdpMulticastBus was not properly shut down``
+    from python-can as the process exits, a traceback a stop raised) is not the cause."""
+    lines = [ln.rstrip() for ln in lines if ln.strip()]
+    for ln in lines:
+        if ln.startswith("error: "):
+            return ln.removeprefix("error: ")
+    if TRACEBACK in lines:
+        after = lines[lines.index(TRACEBACK) + 1:]
+        exception = next((ln for ln in after if not ln.startswith((" ", "\t"))), None)
+        if exception is not None:
+            return exception
+    return next((ln for ln in lines if not ln.startswith("warning: ")),
+                lines[0] if lines else "no message")
+
+
 def node_command(prefix: list[str], *args: str) -> list[str]:
     return [*prefix, sys.executable, "-m", "hil.cli", *args]
 
@@ -78,7 +101,7 @@ class Child:
             if key in item:
                 return item
         raise RunError(f"the {self.name} process did not report {key!r} "
-                       f"(exit code {self.proc.poll()}): {self.last_error()}")
+                       f"(exit code {self.proc.poll()}): {self.first_error()}")
 
     def tell(self, line: str) -> None:
         """One line to the process's stdin (a process that is gone misses it)."""
@@ -88,11 +111,13 @@ class Child:
         except (BrokenPipeError, OSError, ValueError):
             pass
 
-    def last_error(self) -> str:
+    def first_error(self) -> str:
+        """The cause of the process's failure, from its stderr file (``first_error``)."""
         if not self._stderr.closed:
             self._stderr.flush()
-        lines = [ln for ln in self.stderr_path.read_text().splitlines() if ln.strip()]
-        return lines[-1].removeprefix("error: ") if lines else "no message"
+        with open(self.stderr_path, "rb") as f:
+            head = f.read(STDERR_HEAD_BYTES).decode("utf-8", errors="replace")
+        return first_error(head.splitlines())
 
     def signal(self, signum: int) -> None:
         if self.proc.poll() is None:

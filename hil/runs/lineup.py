@@ -185,7 +185,7 @@ class ProcessLineup:
                 self.progress(*item["progress"])
         code = ctrl.proc.wait()
         if code != 0 and "outcome" not in ctrl.done:  # an outcome is not a failure
-            self.failures.append(f"controller {exit_text(code)}: {ctrl.last_error()}")
+            self.failures.append(f"controller {exit_text(code)}: {ctrl.first_error()}")
 
     def _started(self, t0_wall: float) -> None:
         """Time zero: the process faults start their clocks, the babblers are told."""
@@ -200,7 +200,7 @@ class ProcessLineup:
         try:
             code = drive.proc.wait(timeout_s)
             if code != 0:
-                self.failures.append(f"drive {exit_text(code)}: {drive.last_error()}")
+                self.failures.append(f"drive {exit_text(code)}: {drive.first_error()}")
         except subprocess.TimeoutExpired:
             self.failures.append("drive did not finish: stopped")
 
@@ -221,7 +221,7 @@ class ProcessLineup:
     def _stop_child(self, child: Child) -> None:
         code = child.stop()
         if child.name in ("logger", "babbler") and code not in (0, -15):
-            self.failures.append(f"{child.name} {exit_text(code)}: {child.last_error()}")
+            self.failures.append(f"{child.name} {exit_text(code)}: {child.first_error()}")
         if child.name == "babbler":
             self.injected.babbled += child.done.get("sent", 0)
 

@@ -1,0 +1,55 @@
+"""A child's failure is reported by its first error line, not its last (issue 17, item 5):
+a bad multicast group read ``UdpMulticastBus was not properly shut down`` (what python-can
+prints as the process exits), the cause being one line above in the stderr file."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hil.runs.children import first_error
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_first_error_line_not_what_follows_it():
+    assert first_error(["warning: bus load 80 %",
+                        "error: cannot open CAN bus udp_multicast:10.1.2.3: could not create",
+                        "UdpMulticastBus was not properly shut down", ""]) == \
+        "cannot open CAN bus udp_multicast:10.1.2.3: could not create"
+
+
+def test_a_traceback_gives_its_exception_line():
+    lines = ["Traceback (most recent call last):", '  File "x.py", line 1, in <module>',
+             "    f()", "KeyError: '0x6076 was not found'", "",
+             "During handling of the above exception, another exception occurred:",
+             "Traceback (most recent call last):", '  File "y.py", line 2', "OSError: late",
+             "VirtualBus was not properly shut down"]
+    assert first_error(lines) == "KeyError: '0x6076 was not found'"
+
+
+def test_without_error_or_traceback_the_first_line_that_is_no_warning():
+    assert first_error(["warning: slow", "Segmentation fault", "more"]) == "Segmentation fault"
+    assert first_error(["warning: only this"]) == "warning: only this"
+    assert first_error([]) == "no message"
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="a private network namespace needs root")
+def test_a_bad_multicast_group_is_reported_by_its_cause(tmp_path):
+    bus = tmp_path / "bus.yaml"
+    bus.write_text("interface: udp_multicast\nchannel: 10.1.2.3\nport: 43113\n"
+                   "private_netns: true\n")
+    proc = subprocess.run([sys.executable, "-m", "hil.cli", "run",
+                           str(ROOT / "configs" / "paper_fig3.yaml"), "--bus", str(bus),
+                           "--mode", "lockstep", "--no-recording", "--out",
+                           str(tmp_path / "out")], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 1
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: the logger process did not report 'ready' (exit code 1): "
+                           "cannot open CAN bus udp_multicast:10.1.2.3"), last
+    assert "not properly shut down" not in last
