@@ -8,11 +8,19 @@ project's crane has every role under the bench's names; a user's FMU maps them w
 
 ``open_plant`` is what the runs call: the scenario says which FMU, and it is checked first
 (``hil.plant.check``; ``ConfigError`` with every problem, then a trial step for a user's FMU).
+
+An FMU is extracted into a temporary directory named after the process (``_extract``):
+``close`` removes it, and so does the process's exit if nothing closed it (a node that
+failed on its way); one that a killed process left (SIGKILL runs no exit handler) is removed
+by the next plant opened on the machine, whose owner is gone.
 """
 
 from __future__ import annotations
 
+import atexit
+import os
 import shutil
+import tempfile
 from pathlib import Path
 
 from fmpy import extract, read_model_description
@@ -27,6 +35,40 @@ from hil.plant.roles import INPUTS, OUTPUTS, ROLES
 _ALL_ROLES = {r.name: r.name for r in ROLES}
 _CALLS = {2: ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"),
           3: ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")}
+
+
+EXTRACT_PREFIX = "crane-hil-fmu-"  # then the owner's pid, a dash, mkdtemp's random part
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def _remove_orphans() -> None:
+    """Removes the extracted FMUs of processes that are gone (a SIGKILL leaves them)."""
+    for path in Path(tempfile.gettempdir()).glob(f"{EXTRACT_PREFIX}*"):
+        pid = path.name[len(EXTRACT_PREFIX):].split("-", 1)[0]
+        if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def _extract(fmu_path: Path) -> str:
+    """The FMU extracted into a directory of this process's own, removed at its exit at the
+    latest (see the module docstring)."""
+    _remove_orphans()
+    unzip_dir = tempfile.mkdtemp(prefix=f"{EXTRACT_PREFIX}{os.getpid()}-")
+    atexit.register(shutil.rmtree, unzip_dir, True)
+    try:
+        return extract(str(fmu_path), unzipdir=unzip_dir)
+    except BaseException:
+        shutil.rmtree(unzip_dir, ignore_errors=True)
+        raise
 
 
 def _slave(md, unzip_dir: str, version: int, library: Path):
@@ -52,7 +94,7 @@ class CranePlant:
         self.fmi_version = fmi_version_of(md)
         self.roles = dict(_ALL_ROLES if roles is None else roles)
         self._vars = {v.name: v for v in md.modelVariables}
-        self._unzipdir = extract(str(self.fmu_path))
+        self._unzipdir = _extract(self.fmu_path)
         self._instantiated = False
         try:
             library = self._library(md)
