@@ -45,7 +45,9 @@ _NEXT = Verdict(slots=1)  # what judge says of the master's next SYNC (shared: r
 class SyncGate:
     """``judge(counter, now, stepping, rpdo_fresh)`` for each SYNC received. ``overflow()``:
     the drive's 0x1019 as it is now; ``lockstep``: the run's mode; ``period_s``: the SYNC
-    period. ``last_counter``, ``last_wall``: of the last SYNC taken."""
+    period expected (the drive's 0x1006, which it sets here when written; 0: none expected,
+    so no SYNC is judged by its time). ``last_counter``, ``last_wall``: of the last SYNC
+    taken."""
 
     def __init__(self, period_s: float, lockstep: bool, overflow: Callable[[], int]):
         self.period_s = period_s
@@ -68,6 +70,17 @@ class SyncGate:
                 and counter == last % (overflow or 256) + 1):
             self._remember(counter, now, rpdo_fresh)
             return _NEXT
+        if (foreign := self._foreign(counter, overflow)) is not None:
+            return foreign
+        if counter is None:
+            return self._without_counter(now, stepping, rpdo_fresh)
+        if last is None:
+            return self._take(counter, now, rpdo_fresh, 1)
+        return self._counted(counter, now, stepping, rpdo_fresh, overflow or 256)
+
+    def _foreign(self, counter: int | None, overflow: int) -> Verdict | None:
+        """A SYNC unlike the first ones, or with a counter outside 1..0x1019: a second
+        source's (None: neither)."""
         if self._with_counter is None:
             self._with_counter = counter is not None
         if (counter is not None) != self._with_counter:
@@ -77,16 +90,22 @@ class SyncGate:
         if counter is not None and overflow and not 1 <= counter <= overflow:
             return self._reject("sync_invalid", f"SYNC counter {counter} outside 1..{overflow} "
                                 "(0x1019): a second source's")
-        if counter is None:
-            if stepping and not self.lockstep and now - self.last_wall < 0.5 * self.period_s:
-                return self._reject("sync_early", f"SYNC {(now - self.last_wall) * 1e6:.0f} us "
-                                    "after the last (a second source?)")
-            slots = (max(1, round((now - self.last_wall) / self.period_s))
-                     if stepping and not self.lockstep else 1)
-            return self._take(counter, now, rpdo_fresh, slots)
-        if self.last_counter is None:
-            return self._take(counter, now, rpdo_fresh, 1)
-        wrap = overflow or 256
+        return None
+
+    def _without_counter(self, now: float, stepping: bool, rpdo_fresh: bool) -> Verdict:
+        """No counter: in real time the wall time since the last SYNC tells the slots (with
+        no period expected, 0x1006 = 0, each SYNC is one)."""
+        timed = stepping and not self.lockstep and self.period_s > 0.0
+        if timed and now - self.last_wall < 0.5 * self.period_s:
+            return self._reject("sync_early", f"SYNC {(now - self.last_wall) * 1e6:.0f} us "
+                                "after the last (a second source?)")
+        slots = max(1, round((now - self.last_wall) / self.period_s)) if timed else 1
+        return self._take(None, now, rpdo_fresh, slots)
+
+    def _counted(self, counter: int, now: float, stepping: bool, rpdo_fresh: bool,
+                wrap: int) -> Verdict:
+        """A counter after a last one: first what a held SYNC turned out to be, then a
+        repeat, an old counter, the next one, or a jump."""
         ahead = (counter - self.last_counter) % wrap
         verdict = Verdict()
         if self._held is not None:
@@ -105,6 +124,12 @@ class SyncGate:
                                 "ignored", verdict)
         if ahead == 1 or not stepping:
             return self._take(counter, now, rpdo_fresh, 1, verdict=verdict)
+        return self._jump(counter, now, rpdo_fresh, ahead, verdict)
+
+    def _jump(self, counter: int, now: float, rpdo_fresh: bool, ahead: int,
+              verdict: Verdict) -> Verdict:
+        """A counter ahead by more than one while stepping: lost slots, or a second source's
+        (the module's docstring says how each mode tells them apart)."""
         if not self.lockstep:
             elapsed = now - self.last_wall
             if elapsed < (ahead - 1.5) * self.period_s:
