@@ -15,6 +15,7 @@ from hil.cycle import FakeClock
 from hil.canopen.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, FAULT_RESET, QUICK_STOP,
                               SHUTDOWN, State, state_from_statusword)
 from hil.drive.node import DriveNode
+from hil.drive.phase import Phase
 from hil.rundir.schema import DRIVE
 
 T = 1e-3
@@ -39,7 +40,7 @@ def make_drive(crane_fmu):
 
     yield make
     for n in nodes:
-        n.plant.close()
+        n.crane.plant.close()
 
 
 def put(node, bus, clock, msg):
@@ -47,10 +48,12 @@ def put(node, bus, clock, msg):
 
 
 def configure(node, bus, clock, overflow=240, mode=10):
-    """What a master does before NMT start: the mode, the SYNC counter overflow, and
-    synchronous PDOs (transmission type 1; the EDS default is 255, event-driven)."""
+    """What a master does before NMT start: the mode, the SYNC counter overflow, the SYNC
+    period (0x1006, us), and synchronous PDOs (transmission type 1; the EDS default is 255,
+    event-driven)."""
     for node_id, index, sub, value, size in ((DRIVE_ID, 0x6060, 0, mode, 1),
                                              (DRIVE_ID, 0x1019, 0, overflow, 1),
+                                             (DRIVE_ID, 0x1006, 0, round(T * 1e6), 4),
                                              (DRIVE_ID, 0x1400, 2, 1, 1),
                                              (DRIVE_ID, 0x1800, 2, 1, 1),
                                              (ENCODER_ID, 0x1800, 2, 1, 1)):
@@ -107,7 +110,7 @@ def test_time_zero_is_the_first_enabled_sync_and_a_command_acts_one_cycle_later(
     assert [r[COL["seq"]] for r in node.recorder.rows] == [0]
     assert node.recorder.rows[0][COL["t"]] == 0.0
     put(node, bus, clock, rpdo(ENABLE_OPERATION, 500))  # 50 N: 500 per mille of 100 N
-    assert node.applied == 0.0  # not before the next SYNC
+    assert node.crane.applied_n == 0.0  # not before the next SYNC
     tick(node, bus, clock, c)
     rows = node.recorder.rows
     assert rows[0][COL["force_applied"]] == 0.0
@@ -124,12 +127,12 @@ def test_no_mode_no_force_and_the_force_is_clipped_to_the_max_torque(make_drive)
         put(node, bus, clock, rpdo(cw, 800))
         tick(node, bus, clock)
     assert state(bus) is State.OPERATION_ENABLED
-    assert node.applied == 0.0 and not node.started  # enabled, but in no mode of operation
+    assert node.crane.applied_n == 0.0 and not node.started  # enabled, but in no mode of operation
     put(node, bus, clock, sdo_download(DRIVE_ID, 0x6060, 0, 10, 1))
     put(node, bus, clock, sdo_download(DRIVE_ID, 0x6072, 0, 1500, 2))  # 150 N
     put(node, bus, clock, rpdo(ENABLE_OPERATION, 10000))
     tick(node, bus, clock)
-    assert node.started and node.applied == 150.0
+    assert node.started and node.crane.applied_n == 150.0
 
 
 def test_missing_rpdos_are_deadline_misses_and_trip_the_watchdog(make_drive):
@@ -138,14 +141,14 @@ def test_missing_rpdos_are_deadline_misses_and_trip_the_watchdog(make_drive):
     c = enable(node, bus, clock)
     put(node, bus, clock, rpdo(ENABLE_OPERATION, 300))
     tick(node, bus, clock, c)
-    assert node.applied == 30.0
+    assert node.crane.applied_n == 30.0
     for k in (1, 2):
         tick(node, bus, clock, c + k)
         assert node.servo.sm.state is State.OPERATION_ENABLED
-        assert node.applied == 30.0  # the last valid target stays in effect
+        assert node.crane.applied_n == 30.0  # the last valid target stays in effect
     tick(node, bus, clock, c + 3)  # the third SYNC in a row without an RPDO
     assert node.report.deadline_misses == 3 and node.report.watchdog_trips == 1
-    assert node.servo.sm.state is State.FAULT and node.applied == 0.0
+    assert node.servo.sm.state is State.FAULT and node.crane.applied_n == 0.0
     code, register, _ = struct.unpack("<HB5s", bus.frames(0x080 + DRIVE_ID)[0])
     assert (code, register & 1) == (0x8130, 1)  # EMCY: heartbeat/life guard error
     assert state(bus) is State.FAULT
@@ -165,14 +168,14 @@ def test_lost_sync_stops_the_force_and_the_drive_runs_on_its_own_timer(make_driv
     c = enable(node, bus, clock)
     put(node, bus, clock, rpdo(ENABLE_OPERATION, 400))
     tick(node, bus, clock, c)
-    assert node.applied == 40.0
+    assert node.crane.applied_n == 40.0
     clock.advance(0.0034)  # three SYNCs missed: not yet (half a period of tolerance)
     node.on_idle(clock.now())
     assert not node.watchdog.tripped
     clock.advance(0.0002)  # 3.6 ms without SYNC
     node.on_idle(clock.now())
-    assert node.watchdog.tripped and node.own_timer
-    assert node.servo.sm.state is State.FAULT and node.applied == 0.0
+    assert node.watchdog.tripped and node.phase is Phase.OWN_TIMER
+    assert node.servo.sm.state is State.FAULT and node.crane.applied_n == 0.0
     while not node._finished():
         clock.advance(T)
         node.on_idle(clock.now())
@@ -227,11 +230,11 @@ def test_quick_stop_and_disable_end_the_run(make_drive):
     for k in range(20):
         put(node, bus, clock, rpdo(ENABLE_OPERATION, 1000))
         tick(node, bus, clock, c + k)
-    x_dot = node.plant.outputs()[2]
+    x_dot = node.crane.plant.outputs()[2]
     put(node, bus, clock, rpdo(QUICK_STOP, 0))
     tick(node, bus, clock, c + 20)
     assert state(bus) is State.QUICK_STOP_ACTIVE
-    assert node.applied == pytest.approx(-100.0 * node.plant.outputs()[2], rel=1e-9) \
+    assert node.crane.applied_n == pytest.approx(-100.0 * node.crane.plant.outputs()[2], rel=1e-9) \
         and x_dot > 0  # the brake reaction
     assert not node.ended
     put(node, bus, clock, rpdo(DISABLE_VOLTAGE, 0))
@@ -362,7 +365,7 @@ def test_the_watchdog_re_arms_after_a_fault_reset_and_a_re_enable(make_drive):
     clock.advance(0.0036)  # SYNC and RPDO gone
     node.on_idle(clock.now())
     assert node.report.watchdog_trips == 2 and node.servo.sm.state is State.FAULT
-    assert node.applied == 0.0
+    assert node.crane.applied_n == 0.0
 
 
 def test_an_old_or_second_masters_sync_steps_nothing(make_drive):
@@ -403,7 +406,7 @@ def test_after_sync_was_lost_the_next_counter_is_the_new_reference(make_drive):
     tick(node, bus, clock, c)
     clock.advance(0.145)  # the master stalls 145 ms
     node.on_idle(clock.now())
-    assert node.own_timer and node.servo.sm.state is State.FAULT
+    assert node.phase is Phase.OWN_TIMER and node.servo.sm.state is State.FAULT
     back = (c + 145) % 240
     for k in range(3):
         tick(node, bus, clock, back + k)
@@ -416,7 +419,7 @@ def test_after_sync_was_lost_the_next_counter_is_the_new_reference(make_drive):
         put(node, bus, clock, rpdo(cw, 0))
         tick(node, bus, clock, c)
         c += 1
-    assert state(bus) is State.OPERATION_ENABLED and not node.own_timer
+    assert state(bus) is State.OPERATION_ENABLED and node.phase is not Phase.OWN_TIMER
     n = len(node.recorder.rows)
     put(node, bus, clock, rpdo(ENABLE_OPERATION, 0))
     tick(node, bus, clock, c)
@@ -458,7 +461,7 @@ def test_a_drive_left_in_quick_stop_without_sync_runs_on_and_finishes(make_drive
     assert node._timeout(clock.now(), float("inf")) > 0.003  # waits for the next SYNC
     clock.advance(0.0036)
     node.on_idle(clock.now())
-    assert node.own_timer and node.report.watchdog_trips == 0
+    assert node.phase is Phase.OWN_TIMER and node.report.watchdog_trips == 0
     assert node._timeout(clock.now(), float("inf")) > 0.0  # the own timer's next tick
     for _ in range(40):
         clock.advance(T)
@@ -477,6 +480,7 @@ def test_a_drive_that_stays_behind_still_answers_every_half_period(make_drive):
     frames = [sdo_download(node_id, index, sub, value, size)  # configure(), inside run()
               for node_id, index, sub, value, size in ((DRIVE_ID, 0x6060, 0, 10, 1),
                                                         (DRIVE_ID, 0x1019, 0, 240, 1),
+                                                        (DRIVE_ID, 0x1006, 0, 1000, 4),
                                                         (DRIVE_ID, 0x1400, 2, 1, 1),
                                                         (DRIVE_ID, 0x1800, 2, 1, 1),
                                                         (ENCODER_ID, 0x1800, 2, 1, 1))]

@@ -5,6 +5,11 @@ encoder, with their frames dispatched and their PDOs sent.
 0x1005, each device's SDO server 0x600 + id, the servo's RPDOs) and the TPDOs to send on
 each SYNC, with a value getter per mapped object. It is rebuilt whenever a device changes
 its NMT state or the master writes an object (a PDO mapping or a unit may have changed).
+
+It receives the servo's RPDOs (CiA 301): an event-driven RPDO's entries are written at
+once, a synchronous one's are kept until the next SYNC (``take_rpdo``), the one buffer a
+received command waits in. Each entry is written through the servo's writer of its object,
+the function an SDO download of that object goes through (``ServoDrive.writer``).
 """
 
 from __future__ import annotations
@@ -16,21 +21,24 @@ from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling, import_od
 from hil.canopen.pdo import Pdo
 from hil.canopen.cia301 import OPERATIONAL
 from hil.drive.encoder import RotaryEncoder
-from hil.drive.servo import ServoDrive
+from hil.drive.servo import LIVE, ServoDrive
 
 
 class Devices:
     """``on_frame(cob_id, data, now)`` takes every frame that is not the node's own;
-    ``on_rpdo(pdo, values)`` and ``on_sync(counter, now)`` go to the drive node."""
+    ``on_sync(data, now)`` goes to the drive node, ``reject(kind, text)`` counts an RPDO
+    entry the servo refused; ``servo_hooks`` go to ``ServoDrive`` (``transitions``,
+    ``switched_off``, ``sync_period``, ``delay_cycles``). ``rpdo_fresh``: an RPDO came
+    since the last ``take_rpdo``."""
 
     def __init__(self, network: Network, bus, send: Callable[[int, bytes], None],
-                 event: Callable[[str, str], None], transitions: Callable,
-                 on_sync: Callable, on_rpdo: Callable):
+                 event: Callable[[str, str], None], on_sync: Callable,
+                 reject: Callable[[str, str], None], **servo_hooks):
         self._send = send
-        self._on_sync, self._on_rpdo = on_sync, on_rpdo
+        self._on_sync, self._reject = on_sync, reject
         (drive_name, drive), (enc_name, enc) = network.node("drive"), network.node("encoder")
         self.servo = ServoDrive(drive_name, drive.node_id, import_od(network, drive), bus, send,
-                                event, transitions=transitions)
+                                event, **servo_hooks)
         self.encoder = RotaryEncoder(enc_name, enc.node_id, import_od(network, enc), bus, send,
                                      event)
         self.slaves = (self.servo, self.encoder)
@@ -43,6 +51,8 @@ class Devices:
         self.own_ids: frozenset[int] = frozenset()
         self.sync_id = 0x080
         self.dirty = True
+        self.rpdo_fresh = False
+        self._received: tuple | None = None  # (writes, values) of a synchronous RPDO
 
     def power_on(self) -> None:
         for s in self.slaves:
@@ -69,11 +79,40 @@ class Devices:
         return handle
 
     def _rpdo(self, pdo: Pdo) -> Callable[[bytes, float], None]:
-        decode, on_rpdo = pdo.codec.decode, self._on_rpdo
-
-        def handle(data: bytes, now: float) -> None:
-            on_rpdo(pdo, decode(data))  # a wrong length raises FrameError: counted
+        decode, servo = pdo.codec.decode, self.servo
+        # each entry's writer looked up once per mapping, not once per frame
+        writes = tuple((servo.writer(v.index), v.index, v.sub, v.index not in LIVE)
+                       for v in pdo.variables)
+        if pdo.synchronous:
+            def handle(data: bytes, now: float) -> None:  # acts at the next SYNC
+                self._received = (writes, decode(data))  # a wrong length: FrameError, counted
+                self.rpdo_fresh = True
+        else:
+            def handle(data: bytes, now: float) -> None:
+                values = decode(data)
+                self.rpdo_fresh = True
+                self._write(writes, values)
         return handle
+
+    def take_rpdo(self) -> None:
+        """At a SYNC: the synchronous RPDO received since the last one acts now."""
+        if self._received is not None:
+            self._write(*self._received)
+            self._received = None
+        self.rpdo_fresh = False
+
+    def _write(self, writes, values) -> None:
+        """An RPDO's entries, each as an SDO download of its object would be written."""
+        store = self.servo.store
+        for (write, index, sub, stored), value in zip(writes, values):
+            try:
+                write(sub, value)
+                if stored:
+                    store(index, sub, value)
+            except Exception as exc:  # noqa: BLE001 - an SdoAbortedError: refused
+                self._reject("rpdo_value", f"0x{index:04X} = {value}: {exc}")
+            if stored:
+                self.dirty = True  # a unit or a mapping may have changed
 
     # -- configuration -----------------------------------------------------------------
     def rebuild(self) -> None:

@@ -19,10 +19,17 @@ A command computed from the state at SYNC k thus acts from SYNC k+1 on: one cycl
 as in the MIL run; ``drive.delay_cycles`` d > 1 holds each target d - 1 more SYNCs (as MIL
 does; d = 0 is MIL only). Time zero is the first SYNC at which the drive is enabled in mode
 10 (before it: the crane at rest, no row); ``run.duration_s`` later the plant stays frozen
-and SYNCs are still answered. A SYNC slot advances the plant by the nominal period in
-``lockstep``, by the wall time since the last SYNC in ``realtime`` (a late SYNC hurts as on
-hardware). A SYNC counter (CiA 301, 1..0x1019) counts lost slots; a repeated or old SYNC, or
-a second source's, steps nothing (``hil.drive.sync``).
+and SYNCs are still answered. The node's life is one phase (``hil.drive.phase``: WAITING,
+RUNNING, OVER, OWN_TIMER, ENDED) whose moves are written down there.
+
+A SYNC slot advances the plant by the nominal period (the scenario's: the run's time base)
+in ``lockstep``, by the wall time since the last SYNC in ``realtime`` (a late SYNC hurts as
+on hardware). The period the SYNC consumer expects is the drive's own 0x1006 (communication
+cycle period, us), as a CiA 301 device's: the master writes it by SDO; when nothing did, the
+EDS default 0 expects none (no SYNC is judged by its time, and the no-SYNC watchdog waits
+``drive.lockstep_sync_timeout_s``, as in lockstep). A SYNC counter (CiA 301, 1..0x1019)
+counts lost slots; a repeated or old SYNC, or a second source's, steps nothing
+(``hil.drive.sync``).
 
 The watchdog (no SYNC, or no RPDO in time, for N cycles, while enabled) starts the fault
 reaction and the drive sends an EMCY; if SYNCs have stopped, the drive runs the crane on its
@@ -35,22 +42,25 @@ import math
 import threading
 from contextlib import closing
 
+from hil.bus.rejected import count_rejected
 from hil.bus.transport import frame_sender
+from hil.canopen.cia301 import EMCY_COMMUNICATION
+from hil.canopen.cia402 import QUICK_STOP, State
 from hil.canopen.network import Network
 from hil.config.scenario import Scenario, hil_problems
 from hil.cycle import MonotonicClock, no_collection
-from hil.errors import ConfigError, FrameError
-from hil.canopen.cia402 import (QUICK_STOP, SWITCHED_ON_STATES, Command, State,
-                              command_from_controlword)
+from hil.drive.answer import PendingAnswer
+from hil.drive.crane import Crane
 from hil.drive.devices import Devices
-from hil.bus.rejected import count_rejected
+from hil.drive.phase import Phase, check_move
 from hil.drive.report import DriveReport
-from hil.canopen.cia301 import EMCY_COMMUNICATION
 from hil.drive.sync import SyncGate
 from hil.drive.watchdog import Watchdog
-from hil.plant.effects import CommandDelay, clip
-from hil.plant.fmu import CranePlant
-from hil.rundir.schema import DRIVE
+from hil.errors import ConfigError, FrameError
+from hil.plant.effects import clip
+
+WAITING, RUNNING, OVER, OWN_TIMER, ENDED = (Phase.WAITING, Phase.RUNNING, Phase.OVER,
+                                            Phase.OWN_TIMER, Phase.ENDED)
 
 
 class DriveNode:
@@ -63,8 +73,9 @@ class DriveNode:
         """``recorder``: where each row (in DRIVE's column order) and event goes: the node's
         ``hil.rundir.sink.NodeSink`` (streamed to disk), or None (kept nowhere: tests pass a
         collector)."""
+        if problems := hil_problems(scenario):
+            raise ConfigError("scenario", problems)
         self.sc = scenario
-        self.schema = DRIVE
         self.mode = mode
         self.bus = bus
         self.clock = clock if clock is not None else MonotonicClock()
@@ -73,38 +84,43 @@ class DriveNode:
         self.report = DriveReport()
         self.stop_event = threading.Event()
         d = scenario.drive
-        self.period = scenario.controller.period_s
+        self.period = scenario.period_s  # nominal [s]: lockstep's slot, the own timer's tick
         self.n_cycles = scenario.n_cycles
-        self.t_end = scenario.end_time_s
-        self.plant = CranePlant(fmu_path, scenario.plant.fmu_start_values(),
-                                scenario.payload(0.0))
-        self.eta_x, self.eta_phi = scenario.disturbance_signals()
-        # N SYNCs missed: none for N + 1/2 periods (a SYNC 2 ms late is not 3 lost)
-        sync_timeout = (d.lockstep_sync_timeout_s if mode == "lockstep"
-                        else (d.watchdog_cycles + 0.5) * self.period)
-        self.watchdog = Watchdog(d.watchdog_cycles, sync_timeout)
-        self.t, self.seq = 0.0, -1
-        self.started = self.ended = self.own_timer = self.over = False
-        self.sync = SyncGate(self.period, mode == "lockstep",
+        self.crane = Crane(scenario, fmu_path)
+        # the SYNC consumer: its expected period and no-SYNC time follow 0x1006
+        self.watchdog = Watchdog(d.watchdog_cycles, d.lockstep_sync_timeout_s)
+        self.sync = SyncGate(0.0, mode == "lockstep",
                              lambda: self.servo.value(0x1019))  # which SYNCs step the crane
-        self.rpdo_fresh = False   # an RPDO arrived since the last SYNC
-        self._pending = None      # (pdo, values) of a synchronous RPDO: acts at the next SYNC
-        self._last_controlword: int | None = None
-        self.applied = 0.0        # force in effect [N]
-        if problems := hil_problems(scenario):
-            raise ConfigError("scenario", problems)
-        self._delay = CommandDelay(d.delay_cycles - 1)  # the targets held after the first
-        self.inputs = (0.0, 0.0, scenario.payload(0.0))
+        self.t, self.seq = 0.0, -1
+        self.phase = WAITING
+        self.answer = PendingAnswer()
         self._next_own_tick = math.inf
-        self.defer_answers = False  # (_answer)
-        self.answer_due = 0.0       # since when an answer waits (0: none)
-        self._unfinished = None     # (_finish_sync)
-        self._send = frame_sender(bus)  # (cob_id, data)
-        self.devices = Devices(network, bus, self._send, self.event, self._transitions,
-                               on_sync=self.on_sync, on_rpdo=self.on_rpdo)
-        self.servo, self.encoder = self.devices.servo, self.devices.encoder
+        self.devices = Devices(network, bus, frame_sender(bus), self.event,
+                               on_sync=self.on_sync, reject=self._reject,
+                               transitions=self._transitions, switched_off=self._switched_off,
+                               sync_period=self._expect_period, delay_cycles=d.delay_cycles)
+        self.servo = self.devices.servo
 
-    # -- frames -----------------------------------------------------------------------
+    @property
+    def started(self) -> bool:
+        """Time zero has passed."""
+        return self.phase is not WAITING
+
+    @property
+    def ended(self) -> bool:
+        return self.phase is ENDED
+
+    @property
+    def encoder(self):
+        return self.devices.encoder
+
+    def _move(self, new: Phase, kind: str = "", text: str = "") -> None:
+        check_move(self.phase, new)
+        self.phase = new
+        if kind:
+            self.event(kind, text)
+
+    # -- what the servo tells --------------------------------------------------------------
     def event(self, kind: str, text: str) -> None:
         self.report.events.append((self.clock.now(), self.t, kind, text))
         if self.recorder is not None:
@@ -118,12 +134,29 @@ class DriveNode:
                 self.watchdog.rearm()  # enabled again after a fault reset
                 self.event("watchdog", "re-armed: the drive is enabled again")
 
+    def _switched_off(self) -> None:
+        """A master's stop sequence ends with Disable voltage to a switched-on drive: after
+        time zero, the run is over (``exit_on_disable``)."""
+        if self.exit_on_disable and self.phase in (RUNNING, OVER, OWN_TIMER):
+            self._move(ENDED)
+
+    def _expect_period(self, period_us: int) -> None:
+        """0x1006 written (or reset): the SYNC period the drive expects [us], 0 for none."""
+        period_s = period_us * 1e-6
+        self.sync.period_s = period_s
+        d = self.sc.drive
+        # N SYNCs missed: none for N + 1/2 periods (a SYNC 2 ms late is not 3 lost)
+        self.watchdog.sync_timeout_s = ((d.watchdog_cycles + 0.5) * period_s
+                                        if self.mode != "lockstep" and period_s
+                                        else d.lockstep_sync_timeout_s)
+
+    # -- frames -----------------------------------------------------------------------
     def _reject(self, kind: str, text: str) -> None:
         count_rejected(self.report.rejected_frames, kind, text, self.event)
 
     def on_frame(self, msg, now: float) -> None:
         self.report.frames_in += 1
-        if self._unfinished is not None:  # a frame before the last SYNC's answer
+        if self.answer.row is not None:  # a frame before the last SYNC's answer
             self._finish_sync()
         if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
             kind = ("extended" if msg.is_extended_id else
@@ -138,45 +171,14 @@ class DriveNode:
         if self.devices.event_driven:
             self.devices.send_event_tpdos(now)
 
-    def on_rpdo(self, pdo, values) -> None:
-        self.rpdo_fresh = True
-        if pdo.synchronous:
-            self._pending = (pdo, values)
-        else:
-            self._apply_rpdo(pdo, values)
-
-    def _apply_rpdo(self, pdo, values) -> None:
-        servo = self.servo
-        for var, value in zip(pdo.variables, values):
-            if var.index == 0x6040:
-                new = value != self._last_controlword
-                self._last_controlword = value
-                was = servo.sm.state
-                servo.controlword(value)
-                # a master's stop sequence ends with Disable voltage to a switched-on drive:
-                # the run is over (to a drive in FAULT it re-arms Fault reset: a recovery)
-                if (self.exit_on_disable and self.started and new and was in SWITCHED_ON_STATES
-                        and command_from_controlword(value) is Command.DISABLE_VOLTAGE):
-                    self.ended = True
-            elif var.index == 0x6071:
-                servo.target_permille = value
-            else:  # through the object's checks, as an SDO write would go
-                try:
-                    servo.write_object(var.index, var.sub, value)
-                    servo.store(var.index, var.sub, value)
-                except Exception as exc:  # noqa: BLE001 - an SdoAbortedError: refused
-                    self._reject("rpdo_value", f"0x{var.index:04X} = {value}: {exc}")
-                self.devices.dirty = True
-
     # -- the cycle ----------------------------------------------------------------------
     def on_sync(self, data: bytes, now: float) -> None:
-        rep = self.report
+        rep, devices, phase = self.report, self.devices, self.phase
         if len(data) > 1:
             raise FrameError(f"SYNC with {len(data)} data bytes (0 or 1)")
         counter = data[0] if data else None
         prev_wall = self.sync.last_wall
-        verdict = self.sync.judge(counter, now, self.started and not self.over
-                                  and not self.own_timer, self.rpdo_fresh)
+        verdict = self.sync.judge(counter, now, phase is RUNNING, devices.rpdo_fresh)
         for kind, text in verdict.rejected:  # counted and recorded, never fatal
             rep.rejected_syncs += 1
             self.event(kind, text)
@@ -185,22 +187,16 @@ class DriveNode:
         if not verdict.slots:
             return
         rep.syncs += 1
-        if self.devices.dirty:
-            self.devices.rebuild()
-        if self.own_timer:  # the own timer steps the crane; a SYNC gets the state reported
-            self._apply_pending()
-            self._report_state(*self.plant.outputs()[:2], counter)
-            self._answer()
-            if self.servo.force_enabled:  # enabled again after a fault reset
-                self.own_timer = False
-                self.event("own_timer", "SYNC back and the drive enabled: the own timer stops")
+        if devices.dirty:
+            devices.rebuild()
+        if phase is OWN_TIMER:
+            self._sync_on_own_timer(counter)
             return
         slots, on_time, dt = verdict.slots, True, 0.0
-        if self.started and not self.over:
+        if phase is RUNNING:
             if self.seq + slots >= self.n_cycles:
-                self.over = True
-                self.event("scenario_end", f"scenario over after {self.n_cycles} cycles: "
-                                            "the crane stays where it is")
+                self._move(OVER, "scenario_end", f"scenario over after {self.n_cycles} "
+                                                 "cycles: the crane stays where it is")
             else:
                 if verdict.lost:
                     rep.lost_syncs += verdict.lost
@@ -209,30 +205,40 @@ class DriveNode:
                 self.seq += slots
                 dt = self.period * slots if self.mode == "lockstep" else now - prev_wall
                 self._advance(dt)
-                on_time = self.rpdo_fresh
+                on_time = devices.rpdo_fresh
                 if not on_time and self.servo.force_enabled:
                     rep.deadline_misses += 1
                     self.event("deadline_miss", f"no RPDO before SYNC slot {self.seq}")
                 if self.watchdog.on_sync(on_time or not self.servo.force_enabled):
                     self._trip()
-        self._apply_pending()
-        x, phi, x_dot, phi_dot = self.plant.outputs()
+        devices.take_rpdo()
+        x, phi, x_dot, phi_dot = self.crane.plant.outputs()
         self._put_into_effect(x_dot)
         self._report_state(x, phi, counter)
-        self._unfinished = (x, phi, x_dot, phi_dot, dt, on_time, now)
+        self.answer.row = (x, phi, x_dot, phi_dot, dt, on_time, now)
         self._answer()
-        if not self.defer_answers:
+        if not self.answer.deferred:
             self._finish_sync()
+
+    def _sync_on_own_timer(self, counter: int | None) -> None:
+        """The own timer steps the crane; a SYNC gets the state reported."""
+        self.devices.take_rpdo()
+        self._report_state(*self.crane.plant.outputs()[:2], counter)
+        self._answer()
+        if self.phase is OWN_TIMER and self.servo.force_enabled:  # after a fault reset
+            self._move(RUNNING, "own_timer", "SYNC back and the drive enabled: the own timer "
+                                             "stops")
 
     def _finish_sync(self) -> None:
         """The end of step 4 of the last SYNC, once its TPDOs are out (or another frame came)."""
-        x, phi, x_dot, phi_dot, dt, on_time, now = self._unfinished
-        self._unfinished = None
-        if not self.started and self.servo.force_enabled:
-            self.started, self.seq, self.t = True, 0, 0.0  # time zero
-            self.event("start", "enabled in cyclic synchronous torque: time zero")
-        self._take_inputs()
-        if self.started and not self.over and (dt > 0.0 or self.seq == 0):
+        x, phi, x_dot, phi_dot, dt, on_time, now = self.answer.row
+        self.answer.row = None
+        zero = self.phase is WAITING and self.servo.force_enabled
+        if zero:
+            self.seq, self.t = 0, 0.0
+            self._move(RUNNING, "start", "enabled in cyclic synchronous torque: time zero")
+        self.crane.take_inputs(self.t)
+        if dt > 0.0 or zero:  # a SYNC that stepped the crane, or time zero
             self._record(x, phi, x_dot, phi_dot, dt, on_time, now)
 
     def _answer(self) -> None:
@@ -243,50 +249,39 @@ class DriveNode:
         drive that stays behind (frames always waiting) answers the last SYNC it took half a
         period after the first unanswered one. In lockstep every SYNC taken is answered (the
         master waits for it, which may be to a second source's that took the slot)."""
-        if not self.defer_answers:
+        answer = self.answer
+        if not answer.deferred:
             self.devices.send_tpdos()
-        elif not self.answer_due:
-            self.answer_due = self.clock.now()
+        elif not answer.since:
+            answer.since = self.clock.now()
 
     def _send_answer(self) -> None:
-        self.answer_due = 0.0
+        self.answer.since = 0.0
         self.devices.send_tpdos()
-        if self._unfinished is not None:
+        if self.answer.row is not None:
             self._finish_sync()
 
-    def _apply_pending(self) -> None:
-        """A synchronous RPDO acts at the SYNC after it came."""
-        if self._pending is not None:
-            self._apply_rpdo(*self._pending)
-            self._pending = None
-        self.rpdo_fresh = False
-
     def _report_state(self, x: float, phi: float, counter: int | None) -> None:
-        scaling = self.devices.scaling
-        self.servo.position_increments = x / scaling.position_m_per_increment
-        self.servo.torque_permille = self.applied / scaling.force_n_per_permille
-        self.encoder.phi_rad = phi
-        self.servo.sync_counter = self.encoder.sync_counter = counter or 0
+        servo, devices = self.servo, self.devices
+        scaling, encoder = devices.scaling, devices.encoder
+        servo.position_increments = x / scaling.position_m_per_increment
+        servo.torque_permille = self.crane.applied_n / scaling.force_n_per_permille
+        encoder.phi_rad = phi
+        servo.sync_counter = encoder.sync_counter = counter or 0
 
     def _advance(self, dt: float) -> None:
-        ex, ep, m = self.inputs
-        self.plant.step(dt, self.applied, ex, ep, m)
+        self.crane.step(dt)
         self.t = self.seq * self.period if self.mode == "lockstep" else self.t + dt
 
     def _put_into_effect(self, x_dot: float) -> None:
         servo = self.servo
         if servo.force_enabled:
             res = self.devices.scaling.force_n_per_permille
-            limit = servo.max_permille
-            pm = self._delay.push(servo.target_permille)
-            self.applied = clip(pm * res, limit * res)  # as the MIL run: clip(quantised)
+            # as the MIL run: clip(quantised)
+            self.crane.applied_n = clip(servo.target_in_effect() * res, servo.max_permille * res)
         else:
-            self.applied = self._reaction_force(x_dot)
-            self._delay.clear()  # enabled again: no target from before
-
-    def _take_inputs(self) -> None:  # the disturbances and the payload until the next SYNC
-        t = self.t
-        self.inputs = (self.eta_x(t), self.eta_phi(t), self.sc.payload(t))
+            self.crane.applied_n = self._reaction_force(x_dot)
+            servo.forget_targets()  # enabled again: no target from before
 
     def _reaction_force(self, x_dot: float) -> float:
         d = self.sc.drive
@@ -296,10 +291,11 @@ class DriveNode:
         return 0.0
 
     def _record(self, x, phi, x_dot, phi_dot, dt, on_time, now) -> None:
-        ex, ep, m = self.inputs
+        crane = self.crane
+        ex, ep, m = crane.inputs
         # DRIVE's column order
-        row = (self.seq, self.t, x, phi, x_dot, phi_dot, self.applied, ex, ep, m,
-               self.servo.sm.statusword, dt, on_time, self.own_timer, now)
+        row = (self.seq, self.t, x, phi, x_dot, phi_dot, crane.applied_n, ex, ep, m,
+               self.servo.sm.statusword, dt, on_time, self.phase is OWN_TIMER, now)
         self.report.cycles += 1
         if self.recorder is not None:
             self.recorder.record(row)
@@ -309,27 +305,26 @@ class DriveNode:
         self.event("watchdog", f"watchdog tripped: {self.watchdog.reason}; fault reaction "
                                 f"{self.sc.drive.fault_reaction}")
         self.servo.fault(EMCY_COMMUNICATION, self.watchdog.reason)
-        self.applied = self._reaction_force(self.plant.outputs()[2])
+        self.crane.applied_n = self._reaction_force(self.crane.plant.outputs()[2])
 
     def _own_tick(self, now: float) -> None:
         """No SYNC any more: the drive steps the crane on its own timer (nominal period)."""
         self.seq += 1
         self._advance(self.period)
-        x, phi, x_dot, phi_dot = self.plant.outputs()
+        x, phi, x_dot, phi_dot = self.crane.plant.outputs()
         self._put_into_effect(x_dot)
-        self._take_inputs()
+        self.crane.take_inputs(self.t)
         self._record(x, phi, x_dot, phi_dot, self.period, False, now)
 
     # -- main loop --------------------------------------------------------------------------
     def _finished(self) -> bool:
-        return (self.stop_event.is_set() or self.ended
-                or (self.own_timer and self.t >= self.t_end - 1e-9))
+        return self.stop_event.is_set() or self.phase is ENDED
 
     def _timeout(self, now: float, heartbeat_due: float) -> float:
         """How long to wait for the next frame before there is work without one."""
-        if self.own_timer:
+        if self.phase is OWN_TIMER:
             due = self._next_own_tick
-        elif self.started and not self.over:
+        elif self.phase is RUNNING:
             due = self.sync.last_wall + self.watchdog.sync_timeout_s
         else:
             due = now + 0.1
@@ -337,35 +332,38 @@ class DriveNode:
 
     def on_idle(self, now: float) -> None:
         """No frame came in time: run the own timer, or check the no-SYNC watchdog."""
-        if self.own_timer:
-            while now >= self._next_own_tick and self.t < self.t_end - 1e-9:
+        if self.phase is OWN_TIMER:
+            end = self.sc.end_time_s - 1e-9
+            while now >= self._next_own_tick and self.t < end:
                 self._own_tick(now)
                 self._next_own_tick += self.period
+            if self.t >= end:
+                self._move(ENDED)  # the own timer reached the scenario's end
             return
-        if not self.started or self.over:
+        if self.phase is not RUNNING:
             return
         # armed only while a force may be applied (as a CiA 402 drive's communication
         # watchdog): the master's stop sequence disables the drive first
         if self.servo.force_enabled and self.watchdog.on_idle(now, self.sync.last_wall):
             self._trip()
         if self.watchdog.tripped or now - self.sync.last_wall >= self.watchdog.sync_timeout_s:
-            self.own_timer = True
+            self._move(OWN_TIMER, "own_timer", "SYNC lost: the drive runs the crane on its "
+                                               "own timer")
             self.sync.lost()
-            self.event("own_timer", "SYNC lost: the drive runs the crane on its own timer")
             self._next_own_tick = self.sync.last_wall + self.period
             self.on_idle(now)
 
     def run(self, startup_timeout_s: float = 60.0) -> DriveReport:
         """Serves the bus until the master disables the drive after the run, the own timer
         reaches the scenario's end, or ``stop_event`` is set."""
-        clock = self.clock
+        clock, answer = self.clock, self.answer
         started_wall = clock.now()
         self.devices.power_on()
         self.bus.own_ids = own = self.devices.own_ids
-        self.defer_answers = self.mode == "realtime"
-        with no_collection(), closing(self.plant):
+        answer.deferred = self.mode == "realtime"
+        with no_collection(), closing(self.crane.plant):
             while not self._finished():
-                if self.answer_due:  # the TPDOs wait only for what is queued already
+                if answer.since:  # the TPDOs wait only for what is queued already
                     if (msg := self.bus.recv(0.0)) is None:
                         self._send_answer()
                         continue
@@ -377,15 +375,15 @@ class DriveNode:
                     self.on_frame(msg, now)
                     if self.devices.own_ids is not own:  # (rebuilt)
                         self.bus.own_ids = own = self.devices.own_ids
-                    if self.answer_due and now - self.answer_due >= 0.5 * self.period:
+                    if answer.since and now - answer.since >= 0.5 * self.period:
                         self._send_answer()  # behind for long: the last SYNC's TPDOs now
-                elif self.started:
+                elif self.phase is not WAITING:
                     self.on_idle(now)
                 elif now - started_wall > startup_timeout_s:
                     self.event("timeout", f"no master started the drive in "
                                            f"{startup_timeout_s} s")
                     break
-            if self.answer_due:
+            if answer.since:
                 self._send_answer()
             if self.stop_event.is_set() and self.servo.sm.state is State.OPERATION_ENABLED:
                 self.servo.controlword(QUICK_STOP)  # stopped from outside: the drive stops

@@ -1,0 +1,30 @@
+"""The crane as the drive steps it: the FMU with what drives it from one SYNC to the next,
+the force in effect and the disturbances and payload, held together so the node keeps one
+object for the plant side of a cycle."""
+
+from __future__ import annotations
+
+from hil.config.scenario import Scenario
+from hil.plant.fmu import CranePlant
+
+
+class Crane:
+    """``applied_n``: the force in effect until the next SYNC [N]; ``inputs``: (eta_x [N],
+    eta_phi [N m], payload [kg]) in effect until the next SYNC, taken by ``take_inputs``."""
+
+    def __init__(self, scenario: Scenario, fmu_path):
+        self.plant = CranePlant(fmu_path, scenario.plant.fmu_start_values(),
+                                scenario.payload(0.0))
+        # the MIL run makes the same signals from the same scenario: bit for bit equal
+        self._signals = (*scenario.disturbance_signals(), scenario.payload)
+        self.applied_n = 0.0
+        self.inputs = (0.0, 0.0, scenario.payload(0.0))
+
+    def step(self, dt_s: float) -> None:
+        ex, ep, m = self.inputs
+        self.plant.step(dt_s, self.applied_n, ex, ep, m)
+
+    def take_inputs(self, t_s: float) -> None:
+        """The disturbances and the payload at plant time ``t_s``, until the next SYNC."""
+        eta_x, eta_phi, payload = self._signals
+        self.inputs = (eta_x(t_s), eta_phi(t_s), payload(t_s))
