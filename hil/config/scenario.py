@@ -45,6 +45,24 @@ class RunParams:
 
 
 @dataclass(frozen=True)
+class MetricsParams:
+    """What the honest metrics of a summary look at (``hil.rundir.metrics.honest_metrics``).
+
+    startup_s: the window after t = 0 that the "after start-up" figures leave out: sigma(0)
+    asks for kilonewtons (docs/paper.md) and the drive clips the first cycles at its limit,
+    so a peak force over the whole run always reads the limit. The bands: a run has settled
+    in position (sway) from the first time after which |x - x_ref| (|phi|) stays within its
+    band. The bounds: a state beyond them means the loop is lost (``diverged``).
+    """
+
+    startup_s: float = rule(">=", 0, default=1.0)
+    position_band_m: float = rule(">", 0, default=0.01)
+    sway_band_rad: float = rule(">", 0, default=0.01)
+    diverged_error_m: float = rule(">", 0, default=10.0)
+    diverged_sway_rad: float = rule(">", 0, default=math.pi / 2)
+
+
+@dataclass(frozen=True)
 class PlantParams:
     """The FMU's parameters (eq. 25); names map to FMU variables in ``fmu_start_values``."""
 
@@ -142,6 +160,7 @@ class Scenario:
     controller: ControllerParams = nested(ControllerParams)
     drive: DriveParams = nested(DriveParams)
     master: MasterParams = nested(MasterParams)
+    metrics: MetricsParams = nested(MetricsParams)
     # faults injected on purpose (docs/faults.md): on the bus, a babbling node, processes
     faults: tuple = variant_list(FAULT_KINDS)
     # the CANopen network (master, nodes, EDS, PDO mappings): a path, else in configs/

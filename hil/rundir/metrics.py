@@ -13,6 +13,25 @@
   diverged: the trolley ended up more than DIVERGED_ERROR_M from its reference, or the rope
   beyond DIVERGED_SWAY_RAD (past horizontal): the loop is lost, whatever the other figures say.
 
+``honest_metrics`` adds what the figures above hide (``hil.config.scenario.MetricsParams``
+holds its windows, bands and bounds):
+
+- peak_force_after_startup_n, peak_command_after_startup_n: as the peaks above over
+  t >= metrics.startup_s (the overall peak of a run that starts with sigma(0) = -2 always
+  reads the drive's limit);
+- chattering_after_startup_n_per_s: the total variation per second over t >= startup_s;
+- command_beyond_limit_share, ..._after_startup_share: the share of cycles whose command
+  |u| exceeds drive.force_limit_n (the drive clips them: the law is not the one running);
+- settling_time_position_s, settling_time_sway_s: the first t from which |x - x_ref| (|phi|)
+  stays within metrics.position_band_m (sway_band_rad) to the end; NaN if it never does;
+- diverged (replacing the fixed bounds above), diverged_at_s: |x - x_ref| beyond
+  metrics.diverged_error_m or |phi| beyond metrics.diverged_sway_rad, and the first t it was
+  (NaN if never);
+- all_finite (replacing the one above): no column of the signals is infinite or NaN, and
+  every value the nodes recorded is finite when the caller says so; NaN in the columns of
+  ``NAN_WHEN_NOT_STEPPED`` is left out: it marks a cycle in which the law was not stepped (no
+  sample came, hil.control.node), not a value gone wrong.
+
 ``longest_gaps``: of a node's per-cycle wall clock, the longest intervals between cycles (a
 stall of the process, or of the machine: ``hil.runs.machine`` tells which).
 """
@@ -23,9 +42,12 @@ import math
 
 import numpy as np
 
+from hil.config.scenario import MetricsParams
 from hil.rundir.schema import Table
 
 
+# NaN there: the controller did not step the law in that cycle (it held its command).
+NAN_WHEN_NOT_STEPPED = ("sigma",)
 DIVERGED_ERROR_M = 10.0
 DIVERGED_SWAY_RAD = math.pi / 2
 
@@ -59,6 +81,50 @@ def control_metrics(signals: Table, period_s: float, settle_time_s: float,
         "covered_s": duration,
         "last_t_s": float(t[-1]),
     }
+
+
+def honest_metrics(signals: Table, period_s: float, params: MetricsParams,
+                   force_limit_n: float, all_finite: bool = True) -> dict[str, float | bool]:
+    """The figures of ``honest_metrics`` above, of a table with the columns of ``SIGNALS``."""
+    t, x, phi, x_ref, cmd, applied = (
+        signals[c] for c in ("t", "x", "phi", "x_ref", "force_cmd", "force_applied"))
+    err = x - x_ref
+    after = t >= params.startup_s - 1e-12
+    values = signals.array
+    always = [i for i, c in enumerate(signals.columns) if c not in NAN_WHEN_NOT_STEPPED]
+    finite = bool(all_finite and not np.isinf(values).any()
+                  and np.all(np.isfinite(values[:, always])))
+    with np.errstate(invalid="ignore"):
+        beyond = np.abs(cmd) > force_limit_n
+        lost = ((np.abs(err) > params.diverged_error_m)
+                | (np.abs(phi) > params.diverged_sway_rad) | ~np.isfinite(err + phi))
+    n_after = int(np.count_nonzero(after))
+    return {
+        "peak_force_after_startup_n": _max_abs(applied[after]),
+        "peak_command_after_startup_n": _max_abs(cmd[after]),
+        "chattering_after_startup_n_per_s": (
+            float(np.sum(np.abs(np.diff(cmd[after]))) / (n_after * period_s))
+            if n_after > 1 else math.nan),
+        "command_beyond_limit_share": float(np.mean(beyond)) if len(t) else math.nan,
+        "command_beyond_limit_after_startup_share": (
+            float(np.mean(beyond[after])) if n_after else math.nan),
+        "settling_time_position_s": _settling_time(t, err, params.position_band_m),
+        "settling_time_sway_s": _settling_time(t, phi, params.sway_band_rad),
+        "diverged": bool(lost.any() or not finite),
+        "diverged_at_s": float(t[np.argmax(lost)]) if lost.any() else math.nan,
+        "all_finite": finite,
+    }
+
+
+def _settling_time(t: np.ndarray, values: np.ndarray, band: float) -> float:
+    """The first t from which |values| <= band to the last sample (NaN: never, or no data)."""
+    with np.errstate(invalid="ignore"):
+        outside = ~(np.abs(values) <= band)
+    if not len(t) or outside[-1]:
+        return math.nan
+    if not outside.any():
+        return float(t[0])
+    return float(t[np.flatnonzero(outside)[-1] + 1])
 
 
 def _max_abs(values: np.ndarray) -> float:

@@ -17,7 +17,7 @@ import numpy as np
 from hil.config.scenario import Scenario
 from hil.rundir.files import read_node
 from hil.rundir.machine import machine_lines
-from hil.rundir.metrics import control_metrics, percentiles
+from hil.rundir.metrics import control_metrics, honest_metrics, percentiles
 from hil.rundir.schema import SIGNALS, Table
 
 _FROM_DRIVE = ("t", "x", "phi", "x_dot", "phi_dot", "force_applied", "eta_x", "eta_phi",
@@ -51,12 +51,24 @@ def _cost(cycles: int, period: float, wall_s: float) -> dict:
             "us_per_cycle": wall_s / cycles * 1e6 if cycles else math.nan}
 
 
+def summary_metrics(scenario: Scenario, signals: Table, all_finite: bool = True) -> dict:
+    """The ``control`` section of a summary: the control metrics and the honest ones (which
+    replace ``diverged`` and ``all_finite`` by theirs, with the scenario's bounds), of the rows
+    both sides recorded; ``{}`` when there are none."""
+    if not len(signals):
+        return {}
+    period = scenario.controller.period_s
+    return {**control_metrics(signals, period, scenario.run.settle_time_s,
+                              all_finite=all_finite),
+            **honest_metrics(signals, period, scenario.metrics, scenario.drive.force_limit_n,
+                             all_finite)}
+
+
 def mil_summary(scenario: Scenario, signals: Table, wall_s: float) -> dict:
     period = scenario.controller.period_s
     run = {"mode": "mil", "bus": "none", **_cost(len(signals), period, wall_s)}
     run["realtime_factor"] = run["sim_s"] / wall_s if wall_s > 0 else math.inf
-    return {**_scenario_part(scenario),
-            "control": control_metrics(signals, period, scenario.run.settle_time_s),
+    return {**_scenario_part(scenario), "control": summary_metrics(scenario, signals),
             "run": run}
 
 
@@ -77,8 +89,7 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
     expected = scenario.n_cycles
     finite = (_finite(drive.table, ("x", "phi", "x_dot", "phi_dot", "force_applied"))
               and _finite(ctrl.table, ("force_cmd",)))
-    control = (control_metrics(signals.where(both), period, scenario.run.settle_time_s,
-                               all_finite=finite) if both.any() else {})
+    control = summary_metrics(scenario, signals.where(both), finite)
     d, c = drive.table, ctrl.table
     empty = np.array([])
 
@@ -236,7 +247,12 @@ _ROWS = (
     ("max sway after settle", "control", "max_abs_sway_after_settle_rad", "mrad", 1e3),
     ("peak force (applied)", "control", "peak_force_n", "N", 1.0),
     ("peak force (command)", "control", "peak_command_n", "N", 1.0),
+    ("peak force after start-up", "control", "peak_force_after_startup_n", "N", 1.0),
+    ("commands beyond the limit", "control", "command_beyond_limit_share", "%", 100.0),
     ("chattering", "control", "chattering_n_per_s", "N/s", 1.0),
+    ("chattering after start-up", "control", "chattering_after_startup_n_per_s", "N/s", 1.0),
+    ("settling time (position)", "control", "settling_time_position_s", "s", 1.0),
+    ("settling time (sway)", "control", "settling_time_sway_s", "s", 1.0),
     ("drive energy", "control", "energy_j", "J", 1.0),
     ("cycles", "run", "cycles", "", 1.0),
     ("wall time", "run", "wall_s", "s", 1.0),
