@@ -13,6 +13,7 @@ from pathlib import Path
 
 from hil.errors import ConfigError, CraneHilError
 
+__path__ = [str(Path(__file__).with_suffix(""))]  # hil/cli/<command>.py, until the split
 
 class ProgressBar:
     """A one-line progress bar on stderr (only when stderr is a terminal or forced)."""
@@ -347,7 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="benchmarks: print a table, write JSON; without a "
                                          "name, the whole suite and its targets")
-    bench.add_argument("which", nargs="?", choices=("mil", "hil", "codec", "recording", "faults"),
+    bench.add_argument("which", nargs="?", choices=("mil", "hil", "codec", "recording", "faults", "sweep"),
                        help="one benchmark alone: mil: MIL cost per cycle vs the plant; hil: "
                             "real-time 60 s and lockstep over the UDP bus; codec: frame codec "
                             "vs cantools; recording: cost of recording on the loop thread; "
@@ -368,7 +369,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    from hil.cli import sweep  # a hil/cli/<command>.py module, until the split wires them
+    p = build_parser()
+    sweep.add_parser(next(a for a in p._actions if isinstance(a, argparse._SubParsersAction)))
+    args = p.parse_args(argv)
     try:
         return args.func(args)
     except ConfigError as exc:

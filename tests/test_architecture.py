@@ -40,6 +40,7 @@ ALLOWED = {
     "runs": {"errors", "paths", "cycle", "plant", "config", "bus", "canopen", "rundir", "drive",
              "control", "recording"},
 }
+ALLOWED["sweep"] = ALLOWED["runs"] | {"runs"}
 ALLOWED["bench"] = set(ALLOWED) - {"bench"}
 ALLOWED["cli"] = set(ALLOWED) - {"cli"}
 # Where a unit may use only some modules of a unit below it.

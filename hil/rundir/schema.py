@@ -6,6 +6,9 @@ A *table* is one row per control cycle with named float columns:
   the command computed at t and the force the drive applies over [t, t + period);
 - ``DRIVE``: the drive node's rows (``drive.arrow``): plant truth, applied force, disturbances,
   payload, statusword and the drive's view of the timing;
+- ``RESULTS``: a sweep's ``results.parquet``, one row per point (not per cycle): its fixed
+  columns, then ``param.<axis>`` per axis of the sweep and ``metric.<name>`` per
+  ``RESULT_METRICS``, the ``control`` section of the point's summary;
 - ``CONTROLLER``: the controller node's rows (``controller.arrow``): what it received, the
   reference, the law's internals and the timing; followed by the law's adaptive parameters
   (``CONTROLLER.extended(law.adaptive_names)``).
@@ -107,6 +110,28 @@ CONTROLLER = Schema("controller", (
     "seq", "t", "x_meas", "phi_meas", "x_ref", "x_ref_dot", "x_ref_ddot", "force_cmd",
     "sigma", "sigma_dot", "x_dot_est", "phi_dot_est", "w", "switching", "statusword",
     "sync_lateness_us", "rtt_us", "compute_us", "slack_us", "stale", "missing", "wall"))
+
+# A sweep's results: (column, Arrow type name) of the fixed columns. key: the point's resolved
+# scenario hashed (hil.sweep.spec.point_key); outcome: completed, diverged or error (the
+# error's one line in error); wall_s: the point in its worker (FMU load, run, summary);
+# run_wall_s: the control loop alone (the summary's run.wall_s); worker_*: where it ran.
+RESULTS = (("point", "int64"), ("key", "string"), ("variant", "string"),
+           ("controller", "string"), ("mode", "string"), ("outcome", "string"),
+           ("error", "string"), ("wall_s", "float64"), ("run_wall_s", "float64"),
+           ("worker_node", "string"), ("worker_host", "string"), ("worker_pid", "int64"))
+PARAM_PREFIX, METRIC_PREFIX = "param.", "metric."
+# A sweep's directory: the results, what the report needs of the sweep file, and each point's
+# resolved scenario (points/<key>.yaml, which `crane-hil mil` reruns alone).
+SWEEP_RESULTS, SWEEP_MANIFEST, SWEEP_POINTS = "results.parquet", "sweep.json", "points"
+# Every figure of a summary's control section (hil.rundir.metrics), as float64 (a flag 0/1).
+RESULT_METRICS = (
+    "rms_error_m", "final_error_m", "max_abs_error_after_settle_m",
+    "max_abs_sway_after_settle_rad", "peak_force_n", "peak_command_n", "chattering_n_per_s",
+    "energy_j", "all_finite", "diverged", "covered_s", "last_t_s",
+    "peak_force_after_startup_n", "peak_command_after_startup_n",
+    "chattering_after_startup_n_per_s", "command_beyond_limit_share",
+    "command_beyond_limit_after_startup_share", "settling_time_position_s",
+    "settling_time_sway_s", "diverged_at_s")
 
 NODES = ("drive", "controller")
 PROCESSES = ("logger", "babbler", *NODES)  # the processes of a HIL run, each with a stderr

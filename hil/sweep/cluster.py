@@ -1,0 +1,98 @@
+"""The Ray session of a sweep, and what reaches the workers through it.
+
+A worker needs only the Python packages (``pip install`` of the bench's dependencies and
+ray, the same versions as the driver), not a checkout: the code (``hil/``, ``controller/``
+and the ``configs/`` they read, the CANopen network) is staged into a temporary directory and
+given to Ray as the job's runtime environment ``working_dir`` (Ray zips it into its object
+store and unpacks it on each node), and the FMU's bytes go into the object store once.
+``PYTHONPATH`` is emptied for the workers, so a node with a checkout of another version on
+its path still runs the driver's code.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+from hil.errors import CraneHilError
+from hil.paths import CONFIGS, REPO_ROOT
+
+_SHIPPED = ("hil", "controller")
+_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "sweeps")
+
+
+def stage_code(dest: Path) -> Path:
+    """Copies the packages and the configs a point reads into ``dest``; returns it."""
+    for name in _SHIPPED:
+        shutil.copytree(REPO_ROOT / name, dest / name, ignore=_IGNORE)
+    shutil.copytree(CONFIGS, dest / CONFIGS.name, ignore=_IGNORE)
+    return dest
+
+
+def runtime_env(staged: Path) -> dict:
+    return {"working_dir": str(staged), "env_vars": {"PYTHONPATH": ""}}
+
+
+@dataclass
+class Session:
+    """A connected Ray: ``cpus`` is what the cluster offers to tasks; ``owned``: this
+    session started it (a local Ray) and ends it."""
+
+    address: str
+    cpus: int
+    nodes: int
+    owned: bool
+
+
+@contextmanager
+def ray_session(address: str | None = None, workers: int | None = None) -> Iterator[Session]:
+    """Connects to the cluster at ``address`` (``auto``: the one this machine belongs to) or
+    starts a local Ray of ``workers`` CPUs (default: this machine's). A Ray already
+    initialised in this process (a test's cluster) is used as it is and left running."""
+    import ray
+
+    if ray.is_initialized():
+        yield _session(ray, owned=False)
+        return
+    with tempfile.TemporaryDirectory(prefix="crane-hil-code-") as staged:
+        env = runtime_env(stage_code(Path(staged)))
+        try:
+            if address:
+                ray.init(address=address, runtime_env=env, logging_level="error",
+                         log_to_driver=False)
+            else:
+                ray.init(num_cpus=workers, runtime_env=env, include_dashboard=False,
+                         logging_level="error", log_to_driver=False)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise CraneHilError(f"cannot start or reach Ray"
+                                f"{' at ' + address if address else ''}: "
+                                f"{' '.join(str(exc).split())}") from exc
+        try:
+            yield _session(ray, owned=True)
+        finally:
+            ray.shutdown()
+
+
+def _session(ray, owned: bool) -> Session:
+    nodes = [n for n in ray.nodes() if n.get("Alive")]
+    cpus = int(ray.cluster_resources().get("CPU", 1))
+    return Session(ray.get_runtime_context().gcs_address, max(cpus, 1), len(nodes), owned)
+
+
+def _point_task(point: dict, fmu_bytes: bytes) -> dict:
+    import ray
+
+    from hil.sweep.point import run_point
+
+    return run_point(point, fmu_bytes, ray.get_runtime_context().get_node_id())
+
+
+def point_task():
+    """The Ray remote function that runs one point on one CPU."""
+    import ray
+
+    return ray.remote(num_cpus=1, max_retries=0)(_point_task)
