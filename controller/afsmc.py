@@ -54,7 +54,8 @@ class Afsmc(SlidingModeLaw):
         self._fused = _FusedConstants(
             f.sigma_range, f.centres[0], f.spacing, params.switching_gain_n,
             None if sw.kind == "sign" else sw.boundary_layer, self._sigma_gain, params.period_s,
-            a.gamma_f, a.gamma_g, a.theta_f_min, a.theta_f_max, a.theta_g_min, a.theta_g_max)
+            a.gamma_f, a.gamma_g, a.theta_f_min, a.theta_f_max, a.theta_g_min, a.theta_g_max,
+            a.enabled)
         if params.fuzzy.shape != "triangular":  # every rule fires: nothing to fuse
             self.step = self.step_reference
         self.reset()
@@ -91,12 +92,14 @@ class Afsmc(SlidingModeLaw):
         s.w_n = w
         s.switching_n = switching_term(p.switching, p.switching_gain_n, s.sigma)
         s.force_n = w - self._sigma_gain * s.sigma - s.switching_n  # eq. (22)
+        self._xi = xi
+        if not a.enabled:  # the ablation: theta stays at theta0
+            return s.force_n
         # eq. (18): theta_f' = proj(gamma_f sigma xi), theta_g' = proj(gamma_g sigma xi w)
         self.theta_f = adapt(self.theta_f, a.gamma_f * s.sigma, xi, p.period_s,
                              a.theta_f_min, a.theta_f_max)
         self.theta_g = adapt(self.theta_g, a.gamma_g * s.sigma * w, xi, p.period_s,
                              a.theta_g_min, a.theta_g_max)
-        self._xi = xi
         return s.force_n
 
     def step(self, x_m: float, phi_rad: float, x_d: float, x_d_dot: float,
@@ -138,6 +141,9 @@ class Afsmc(SlidingModeLaw):
             sw = c.K * (1.0 if r > 1.0 else -1.0 if r < -1.0 else r)
         s.w_n, s.switching_n = w, sw
         s.force_n = force = w - c.sigma_gain * sigma - sw  # eq. (22)
+        self._xi, self._fired = None, (j, x0, x1, x2, x3)
+        if not c.adapt:  # the ablation: theta stays at theta0
+            return force
         # eq. (18) as adapt(): theta <- clip(theta + T (gain xi), lo, hi), projection eq. (7)
         T, lo, hi, g = c.period_s, c.theta_f_min, c.theta_f_max, c.gamma_f * sigma
         v = tf[k0] + T * (g * x0)
@@ -157,7 +163,6 @@ class Afsmc(SlidingModeLaw):
         tg[k2] = lo if v < lo else hi if v > hi else v
         v = tg[k3] + T * (g * x3)
         tg[k3] = lo if v < lo else hi if v > hi else v
-        self._xi, self._fired = None, (j, x0, x1, x2, x3)
         return force
 
 
@@ -181,3 +186,4 @@ class _FusedConstants:
     theta_f_max: float
     theta_g_min: float
     theta_g_max: float
+    adapt: bool  # eq. (18) on (the ablation switch off: theta stays at theta0)

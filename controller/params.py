@@ -57,6 +57,9 @@ class AdaptationParams:
     # Initial centroids: not given by the paper; zero for f, the middle of the band for g.
     theta_f0: float = 0.0
     theta_g0: float = 100.0
+    # An ablation: false keeps theta at theta0 (eq. (18) off), the law a fixed fuzzy SMC; at
+    # the paper's bounds w stays small (docs/reproduction.md) and this tells how much.
+    enabled: bool = True
 
     def check(self) -> list[str]:
         """Cross-field rules, as ``field (=value) must ...`` messages."""
@@ -116,6 +119,10 @@ class ControllerParams:
     switching: SwitchingParams = nested(SwitchingParams)
     estimator: EstimatorParams = nested(EstimatorParams)
     nominal: NominalModel = nested(NominalModel)
+    # The SMC baseline's own gains (eq. 12); None: mu_per_s and switching_gain_n above, the
+    # paper's comparison, where both laws share them.
+    smc_mu_per_s: float | None = rule(">", 0, default=None)
+    smc_switching_gain_n: float | None = rule(">=", 0, default=None)
 
     @property
     def g_lower(self) -> float:

@@ -37,7 +37,14 @@ def nominal_terms(M: float, m: float, l: float, g0: float, phi: float,
 
 
 class Smc(SlidingModeLaw):
-    """SMC eq. (12) using the nominal model of ``params.nominal``."""
+    """SMC eq. (12) using the nominal model of ``params.nominal``; mu and K are the SMC's own
+    (``smc_mu_per_s``, ``smc_switching_gain_n``) where given, else the shared ones."""
+
+    def __init__(self, params):
+        super().__init__(params)
+        self._mu = params.mu_per_s if params.smc_mu_per_s is None else params.smc_mu_per_s
+        self._K = (params.switching_gain_n if params.smc_switching_gain_n is None
+                   else params.smc_switching_gain_n)
 
     def step(self, x_m: float, phi_rad: float, x_d: float, x_d_dot: float,
              x_d_ddot: float) -> float:
@@ -47,6 +54,6 @@ class Smc(SlidingModeLaw):
                                            phi_rad, s.phi_dot)
         F = sp.alpha_a * h_a + sp.alpha_u * h_u  # eq. (11)
         G = sp.alpha_a * D_a + sp.alpha_u * D_u
-        s.switching_n = switching_term(p.switching, p.switching_gain_n, s.sigma)
-        s.force_n = (-F - p.mu_per_s * s.sigma + s.qr_ddot) / G - s.switching_n  # eq. (12)
+        s.switching_n = switching_term(p.switching, self._K, s.sigma)
+        s.force_n = (-F - self._mu * s.sigma + s.qr_ddot) / G - s.switching_n  # eq. (12)
         return s.force_n
