@@ -144,3 +144,24 @@ def test_the_code_reaches_the_workers_through_ray(ray_local):
     path = Path(ray.get(where.remote())).resolve()
     assert ROOT not in path.parents  # the staged copy Ray unpacked, not this checkout
     assert path.name == "__init__.py" and path.parent.name == "hil"
+
+
+def test_ctrl_c_keeps_every_finished_row_and_a_rerun_finishes(ray_local, tmp_path,
+                                                              monkeypatch):
+    import hil.sweep.runner as runner
+
+    class InterruptAfterTwo(runner.Progress):
+        def __call__(self, done: int, errors: int) -> None:
+            if done == 2:
+                raise KeyboardInterrupt  # as Ctrl-C arrives in the driver's loop
+
+    monkeypatch.setattr(runner, "Progress", InterruptAfterTwo)
+    sweep = load_sweep(SMOKE)
+    stopped = run_sweep(sweep, tmp_path, workers=1, progress=False)
+    assert stopped.interrupted and stopped.ran == 2
+    rows = read_results(tmp_path / SWEEP_RESULTS)
+    assert len(rows) == 2 and all(r["outcome"] == "completed" for r in rows)
+    monkeypatch.undo()
+    rest = run_sweep(sweep, tmp_path, workers=2, progress=False)
+    assert (rest.ran, rest.kept, rest.interrupted) == (6, 2, False)
+    assert len(read_results(tmp_path / SWEEP_RESULTS)) == 8

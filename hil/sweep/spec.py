@@ -70,13 +70,16 @@ class Sweep:
     points: tuple[Point, ...]
     axes: tuple[str, ...]              # the parameter labels, grid then random
     variants: tuple[str, ...]
+    grid_axes: int = 0                 # how many of ``axes`` are grid axes (the first ones)
     thresholds: dict = field(default_factory=dict)
     description: str = ""
 
     def manifest(self) -> dict:
         """What the report needs of the sweep file, written next to the results."""
         return {"name": self.name, "description": self.description, "mode": self.mode,
-                "axes": list(self.axes), "variants": list(self.variants),
+                "axes": list(self.axes), "grid_axes": list(self.axes[:self.grid_axes]),
+                "random_axes": list(self.axes[self.grid_axes:]),
+                "variants": list(self.variants), "source": Path(self.source).name,
                 "thresholds": self.thresholds, "points": len(self.points)}
 
 
@@ -237,5 +240,5 @@ def load_sweep(path: str | Path) -> Sweep:
                                     params, resolved, mode, point_key(resolved, mode)))
     labels = tuple(a.label for a in grid + random_axes)
     return Sweep(spec.get("name", path.stem), source, mode, tuple(points), labels,
-                 tuple(p.variant for p in points[:len(variants)]),
+                 tuple(p.variant for p in points[:len(variants)]), len(grid),
                  dict(spec.get("thresholds") or {}), spec.get("description", ""))
