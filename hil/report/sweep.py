@@ -99,10 +99,41 @@ def worst_table(directory: Path, manifest: dict, rows: list[dict], n: int = WORS
              "| --- | " + " | ".join("---:" for _ in axes) + " | ---: | --- | --- |"]
     for r in sorted(rows, key=badness, reverse=True)[:n]:
         params = " | ".join(f"{r.get(PARAM_PREFIX + a, math.nan):.4g}" for a in axes)
+        value = r.get(key)
+        value = math.nan if value is None else value
         rerun = (f"`crane-hil mil {directory / SWEEP_POINTS / (r['key'] + '.yaml')} "
                  f"--out runs/{r['key']}`")
-        lines.append(f"| {r['variant']} | {params} | {r.get(key, math.nan):.4g} | "
+        lines.append(f"| {r['variant']} | {params} | {value:.4g} | "
                      f"{r['outcome']}{': ' + r['error'] if r['error'] else ''} | {rerun} |")
+    return lines
+
+
+def map_table(manifest: dict, rows: list[dict], metric: str) -> list[str]:
+    """The metric over the first grid axis (rows) and the variants (columns), or over the
+    first two grid axes per variant: the worst over every other parameter."""
+    grid = manifest.get("grid_axes") or []
+    if not grid:
+        return []
+    variants = _variants(manifest, rows)
+    by = {v: _worst_over([r for r in rows if r["variant"] == v], grid[:2], metric)
+          for v in variants}
+    if len(grid) == 1:
+        xs = sorted({k for d in by.values() for k in d})
+        return [f"{metric} (worst over the other parameters):", "",
+                f"| {grid[0]} | " + " | ".join(variants) + " |",
+                "| ---: |" + " ---: |" * len(variants),
+                *(f"| {x[0]:g} | " + " | ".join(f"{by[v].get(x, math.nan):.4g}"
+                                                 for v in variants) + " |" for x in xs)]
+    xs = sorted({k[0] for d in by.values() for k in d})
+    ys = sorted({k[1] for d in by.values() for k in d})
+    lines = [f"{metric} (worst over the other parameters), {grid[0]} down, {grid[1]} across:",
+             ""]
+    lines += [f"| {grid[0]} | variant | " + " | ".join(f"{y:g}" for y in ys) + " |",
+              "| ---: | --- |" + " ---: |" * len(ys)]
+    for x in xs:
+        for v in variants:
+            lines.append(f"| {x:g} | {v} | " + " | ".join(
+                f"{by[v].get((x, y), math.nan):.4g}" for y in ys) + " |")
     return lines
 
 
@@ -194,14 +225,17 @@ def sweep_report(directory: Path, out: Path | None = None) -> list[Path]:
     out = Path(out) if out else directory / "report"
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for metric in MAP_METRICS:
+    for metric in manifest.get("report_metrics") or MAP_METRICS:
         for kind, make in (("map", _map_figure), ("distribution", _distribution_figure)):
             fig = make(manifest, rows, metric)
             if fig is not None:
                 written.append(_save(fig, out / f"{kind}_{metric}.png"))
     lines = [f"# Sweep {manifest.get('name', directory.name)}", "",
-             manifest.get("description", ""), "", *pass_table(manifest, rows), "",
-             *worst_table(directory, manifest, rows)]
+             manifest.get("description", ""), "", *pass_table(manifest, rows), ""]
+    for metric in manifest.get("report_metrics") or MAP_METRICS:
+        if table := map_table(manifest, rows, metric):
+            lines += [*table, ""]
+    lines += worst_table(directory, manifest, rows)
     text = "\n".join(lines) + "\n"
     (out / "sweep.md").write_text(text)
     print(text)

@@ -18,9 +18,11 @@
         - {key: plant.B_x_n_s_per_m, normal: [0.17, 0.02]}
         - {key: payload.mass_kg, log_uniform: [0.5, 10.0]}
     thresholds: {rms_error_m: {max: 0.05}, diverged: {max: 0}}
+    report: [rms_error_m, max_abs_sway_after_settle_rad]   # the metrics the report maps
 
 A key is a dotted path into the scenario (``disturbance.eta_x.components.1.seed``: a list
-index is a number); ``scale`` multiplies the base values of its keys. A point is the base
+index is a number; a list of keys sets each to the value); ``scale`` multiplies the base
+values of its keys; ``label`` names the axis in the results (``param.<label>``). A point is the base
 with its values set, loaded and checked as any scenario; its key is a hash of the resolved
 scenario and the mode, so a rerun of the sweep knows the points already done whatever the
 order of the file.
@@ -46,7 +48,7 @@ from hil.errors import ConfigError
 MODES = ("mil", "lockstep")
 DISTRIBUTIONS = ("uniform", "normal", "log_uniform")
 _TOP_KEYS = {"name", "description", "base", "set", "mode", "variants", "axes", "random",
-             "thresholds"}
+             "thresholds", "report"}
 
 
 @dataclass(frozen=True)
@@ -73,6 +75,7 @@ class Sweep:
     grid_axes: int = 0                 # how many of ``axes`` are grid axes (the first ones)
     thresholds: dict = field(default_factory=dict)
     description: str = ""
+    report_metrics: tuple[str, ...] = ()
 
     def manifest(self) -> dict:
         """What the report needs of the sweep file, written next to the results."""
@@ -80,7 +83,8 @@ class Sweep:
                 "axes": list(self.axes), "grid_axes": list(self.axes[:self.grid_axes]),
                 "random_axes": list(self.axes[self.grid_axes:]),
                 "variants": list(self.variants), "source": Path(self.source).name,
-                "thresholds": self.thresholds, "points": len(self.points)}
+                "thresholds": self.thresholds, "report_metrics": list(self.report_metrics),
+                "points": len(self.points)}
 
 
 def point_key(scenario_data: dict, mode: str) -> str:
@@ -139,10 +143,11 @@ def _axis(spec: Any, where: str, source: str, random: bool) -> _Axis:
     if not isinstance(spec, dict) or ("key" in spec) == ("scale" in spec):
         raise ConfigError(source, [f"{where} must be a mapping with a key or a scale list"])
     scale = "scale" in spec
-    keys = tuple(spec["scale"]) if scale else (spec["key"],)
+    keys = spec["scale"] if scale else spec["key"]
+    keys = tuple(keys) if isinstance(keys, list) else (keys,)
     if not keys or not all(isinstance(k, str) for k in keys):
         raise ConfigError(source, [f"{where}: keys must be strings"])
-    label = spec.get("label", f"scale({','.join(keys)})" if scale else keys[0])
+    label = spec.get("label", f"scale({','.join(keys)})" if scale else ",".join(keys))
     if not random:
         values = spec.get("values")
         if not isinstance(values, list) or not values:
@@ -241,4 +246,5 @@ def load_sweep(path: str | Path) -> Sweep:
     labels = tuple(a.label for a in grid + random_axes)
     return Sweep(spec.get("name", path.stem), source, mode, tuple(points), labels,
                  tuple(p.variant for p in points[:len(variants)]), len(grid),
-                 dict(spec.get("thresholds") or {}), spec.get("description", ""))
+                 dict(spec.get("thresholds") or {}), spec.get("description", ""),
+                 tuple(spec.get("report") or ()))
