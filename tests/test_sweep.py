@@ -82,6 +82,19 @@ def test_rows_are_the_same_with_one_worker_or_two_and_as_crane_hil_mil_alone(smo
             assert _same(row[METRIC_PREFIX + m], alone), (row["key"], m)
 
 
+def test_rows_hold_the_law_diagnostics_and_the_assumptions_violated(smoke_runs):
+    _, runs = smoke_runs
+    for row in read_results(runs[2][0] / SWEEP_RESULTS):
+        afsmc = row["variant"] == "afsmc"
+        # the paper's g_ = 0.202 is above g at every rope length of the smoke sweep
+        assert ("not a lower bound" in row["warnings"]) is afsmc
+        share = row["diag.theta_g_at_bound_share"]
+        assert 0.0 <= share <= 1.0 if afsmc else math.isnan(share)
+        # the adaptive term is small next to the one on sigma (the inert adaptation)
+        if afsmc:
+            assert row["diag.w_rms_n"] < 0.1 * row["diag.sigma_term_rms_n"]
+
+
 def test_results_hold_the_declared_columns(smoke_runs):
     _, runs = smoke_runs
     import pyarrow.parquet as pq

@@ -7,7 +7,8 @@ import json
 import math
 
 from hil.report.sweep import is_sweep, passes, sweep_report
-from hil.rundir.schema import METRIC_PREFIX, RESULT_METRICS, SWEEP_MANIFEST, SWEEP_RESULTS
+from hil.rundir.schema import DIAG_PREFIX, METRIC_PREFIX, RESULT_DIAGNOSTICS, RESULT_METRICS, \
+    SWEEP_MANIFEST, SWEEP_RESULTS
 from hil.sweep.results import write_results
 
 AXES = ["plant.l_m", "payload.mass_kg", "seed_draw"]
@@ -16,9 +17,10 @@ AXES = ["plant.l_m", "payload.mass_kg", "seed_draw"]
 def _row(i, variant, l, m, draw, rms, outcome="completed", error=""):
     row = {"point": i, "key": f"k{i:03d}", "variant": variant, "controller": variant,
            "mode": "mil", "outcome": outcome, "error": error, "wall_s": 0.2, "run_wall_s": 0.1,
-           "worker_node": "n", "worker_host": "h", "worker_pid": 1,
+           "worker_node": "n", "worker_host": "h", "worker_pid": 1, "warnings": "",
            "param.plant.l_m": l, "param.payload.mass_kg": m, "param.seed_draw": draw,
-           **{METRIC_PREFIX + k: 0.0 for k in RESULT_METRICS}}
+           **{METRIC_PREFIX + k: 0.0 for k in RESULT_METRICS},
+           **{DIAG_PREFIX + k: 0.0 for k in RESULT_DIAGNOSTICS}}
     row[METRIC_PREFIX + "rms_error_m"] = rms
     return row
 
@@ -60,8 +62,8 @@ def test_the_report_of_a_sweep_maps_judges_and_names_the_worst(tmp_path):
     assert all(p.stat().st_size > 1000 for p in written if p.suffix == ".png")
     text = (tmp_path / "report" / "sweep.md").read_text()
     # afsmc: the 4 points at l = 0.5 fail; smc: the error row fails
-    assert "| afsmc | 8 | 4 | 4 | 0 | 0 |" in text
-    assert "| smc | 8 | 7 | 1 | 0 | 1 |" in text
+    assert "| afsmc | 8 | 4 | 4 | 0 | 0 | 0 |" in text
+    assert "| smc | 8 | 7 | 1 | 0 | 1 | 0 |" in text
     # the map: worst over the draws and the variants side by side, l down, m across
     assert "| 0.5 | afsmc | 0.12 | 0.12 |" in text
     assert "| 0.8 | smc | 0.012 | inf |" in text  # the error is the worst there is

@@ -73,14 +73,15 @@ def pass_table(manifest: dict, rows: list[dict]) -> list[str]:
     thresholds = manifest.get("thresholds") or {}
     text = ", ".join(f"{m} {' '.join(f'{k} {v:g}' for k, v in b.items())}"
                      for m, b in thresholds.items()) or "none given"
-    lines = [f"Thresholds: {text}.", "", "| variant | points | pass | fail | diverged | error |",
-             "| --- | ---: | ---: | ---: | ---: | ---: |"]
+    lines = [f"Thresholds: {text}.", "", "| variant | points | pass | fail | diverged | error | assumptions violated |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for v in _variants(manifest, rows):
         mine = [r for r in rows if r["variant"] == v]
         ok = sum(passes(r, thresholds)[0] for r in mine)
         lines.append(f"| {v} | {len(mine)} | {ok} | {len(mine) - ok} | "
                      f"{sum(r['outcome'] == 'diverged' for r in mine)} | "
-                     f"{sum(r['outcome'] == 'error' for r in mine)} |")
+                     f"{sum(r['outcome'] == 'error' for r in mine)} | "
+                     f"{sum(bool(r.get('warnings')) for r in mine)} |")
     return lines
 
 

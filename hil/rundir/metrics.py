@@ -32,6 +32,11 @@ holds its windows, bands and bounds):
   ``NAN_WHEN_NOT_STEPPED`` is left out: it marks a cycle in which the law was not stepped (no
   sample came, hil.control.node), not a value gone wrong.
 
+``law_diagnostics``: of the controller's table (the law's internals and adaptive parameters),
+what shows whether the adaptive part acts: the share of samples of theta_f and theta_g (every
+rule, every cycle) at a projection bound, and the RMS of the three terms of the command
+u = w - (mu / g_) sigma - K sign(sigma) (eq. 22): w_rms_n, sigma_term_rms_n, switching_rms_n.
+
 ``longest_gaps``: of a node's per-cycle wall clock, the longest intervals between cycles (a
 stall of the process, or of the machine: ``hil.runs.machine`` tells which).
 """
@@ -114,6 +119,31 @@ def honest_metrics(signals: Table, period_s: float, params: MetricsParams,
         "diverged_at_s": float(t[np.argmax(lost)]) if lost.any() else math.nan,
         "all_finite": finite,
     }
+
+
+def law_diagnostics(controller: Table, adaptive_bounds: dict[str, tuple[float, float]],
+                    sigma_gain: float) -> dict[str, float]:
+    """The figures of ``law_diagnostics`` above. ``adaptive_bounds``: {prefix: (min, max)} of
+    the adaptive parameters (``theta_f`` -> its projection bounds; none for the SMC);
+    ``sigma_gain``: mu / g_ of eq. (22)."""
+    out = {}
+    for prefix in ("theta_f", "theta_g"):
+        columns = [c for c in controller.columns if c.startswith(prefix + "_")]
+        if prefix not in adaptive_bounds or not columns:
+            out[f"{prefix}_at_bound_share"] = math.nan
+            continue
+        lo, hi = adaptive_bounds[prefix]
+        values = np.stack([controller[c] for c in columns])
+        out[f"{prefix}_at_bound_share"] = float(np.mean((values <= lo) | (values >= hi)))
+
+    def rms(v: np.ndarray) -> float:
+        v = v[np.isfinite(v)]
+        return float(np.sqrt(np.mean(v ** 2))) if len(v) else math.nan
+
+    out["w_rms_n"] = rms(controller["w"])
+    out["sigma_term_rms_n"] = rms(sigma_gain * controller["sigma"])
+    out["switching_rms_n"] = rms(controller["switching"])
+    return out
 
 
 def _settling_time(t: np.ndarray, values: np.ndarray, band: float) -> float:

@@ -118,8 +118,14 @@ CONTROLLER = Schema("controller", (
 RESULTS = (("point", "int64"), ("key", "string"), ("variant", "string"),
            ("controller", "string"), ("mode", "string"), ("outcome", "string"),
            ("error", "string"), ("wall_s", "float64"), ("run_wall_s", "float64"),
-           ("worker_node", "string"), ("worker_host", "string"), ("worker_pid", "int64"))
-PARAM_PREFIX, METRIC_PREFIX = "param.", "metric."
+           ("worker_node", "string"), ("worker_host", "string"), ("worker_pid", "int64"),
+           ("warnings", "string"))
+PARAM_PREFIX, METRIC_PREFIX, DIAG_PREFIX = "param.", "metric.", "diag."
+# What the law did (hil.rundir.metrics.law_diagnostics), of a MIL point; NaN for a lockstep
+# one (its controller table stays in its run directory). warnings: the AFSMC's assumptions the
+# point's plant violates (controller.assumptions), "; "-joined.
+RESULT_DIAGNOSTICS = ("theta_f_at_bound_share", "theta_g_at_bound_share", "w_rms_n",
+                      "sigma_term_rms_n", "switching_rms_n")
 # A sweep's directory: the results, what the report needs of the sweep file, and each point's
 # resolved scenario (points/<key>.yaml, which `crane-hil mil` reruns alone).
 SWEEP_RESULTS, SWEEP_MANIFEST, SWEEP_POINTS = "results.parquet", "sweep.json", "points"

@@ -18,10 +18,16 @@ import tempfile
 import time
 from pathlib import Path
 
+from controller.assumptions import assumption_warnings
 from hil.config.loader import load_dataclass
 from hil.config.scenario import Scenario, memory_problems
 from hil.errors import ConfigError
-from hil.rundir.schema import METRIC_PREFIX, PARAM_PREFIX, RESULT_METRICS
+from hil.rundir.metrics import law_diagnostics
+from hil.rundir.schema import DIAG_PREFIX, METRIC_PREFIX, PARAM_PREFIX, RESULT_DIAGNOSTICS, \
+    RESULT_METRICS
+
+# The sway the AFSMC's assumptions are checked over: the start's, and at least this [rad].
+OPERATING_SWAY_RAD = 0.2
 
 _FMUS: dict[str, Path] = {}  # the FMU files this worker process wrote, by content hash
 
@@ -39,19 +45,42 @@ def fmu_file(fmu_bytes: bytes) -> Path:
     return _FMUS[digest]
 
 
-def _run(scenario: Scenario, mode: str, fmu: Path) -> dict:
+def scenario_warnings(scenario: Scenario) -> list[str]:
+    """The AFSMC's assumptions the scenario's plant violates (``controller.assumptions``),
+    over its payloads and |phi| up to the start's sway or ``OPERATING_SWAY_RAD``."""
+    masses = [scenario.payload.mass_kg, *(c.to_kg for c in scenario.payload.changes)]
+    phi_max = max(abs(scenario.plant.phi0_rad), OPERATING_SWAY_RAD)
+    return assumption_warnings(scenario.controller, scenario.plant.M_kg, masses,
+                               scenario.plant.l_m, phi_max)
+
+
+def _diagnostics(scenario: Scenario, controller) -> dict:
+    """The law's diagnostics; the SMC has no w, no theta and no fixed gain on sigma (eq. 12
+    divides by G(phi)): only its switching term."""
+    a, c = scenario.controller.adaptation, scenario.controller
+    if c.kind != "afsmc":
+        out = law_diagnostics(controller, {}, math.nan)
+        return {**out, "w_rms_n": math.nan}
+    return law_diagnostics(controller, {"theta_f": (a.theta_f_min, a.theta_f_max),
+                                        "theta_g": (a.theta_g_min, a.theta_g_max)},
+                           c.mu_per_s / c.g_lower)
+
+
+def _run(scenario: Scenario, mode: str, fmu: Path) -> tuple[dict, dict]:
+    """(the run's summary, the law's diagnostics)."""
     if mode == "mil":
         if problems := memory_problems(scenario, mil=True):
             raise ConfigError(scenario.name, problems)
         from hil.runs.mil import run_mil
 
-        return run_mil(scenario, fmu).summary
+        result = run_mil(scenario, fmu)
+        return result.summary, _diagnostics(scenario, result.controller)
     from hil.bus.transport import resolve_bus
     from hil.runs.orchestrator import run_hil
 
     with tempfile.TemporaryDirectory(prefix="crane-hil-sweep-") as out:
         return run_hil(scenario, resolve_bus("virtual"), "lockstep", Path(out) / "run",
-                       record=False).summary
+                       record=False).summary, {}
 
 
 def outcome_of(summary: dict) -> str:
@@ -77,7 +106,9 @@ def error_row(point: dict, error: str, node_id: str = "") -> dict:
            "worker_node": node_id, "worker_host": socket.gethostname(),
            "worker_pid": os.getpid(),
            **{PARAM_PREFIX + k: float(v) for k, v in point["params"].items()},
-           **{METRIC_PREFIX + k: math.nan for k in RESULT_METRICS}, "error": error}
+           **{METRIC_PREFIX + k: math.nan for k in RESULT_METRICS},
+           **{DIAG_PREFIX + k: math.nan for k in RESULT_DIAGNOSTICS}, "error": error,
+           "warnings": ""}
 
 
 def run_point(point: dict, fmu_bytes: bytes, node_id: str = "") -> dict:
@@ -86,7 +117,8 @@ def run_point(point: dict, fmu_bytes: bytes, node_id: str = "") -> dict:
     t0 = time.perf_counter()
     try:
         scenario = load_dataclass(Scenario, point["scenario"], f"point {point['key']}")
-        summary = _run(scenario, point["mode"], fmu_file(fmu_bytes))
+        row["warnings"] = "; ".join(scenario_warnings(scenario))
+        summary, diagnostics = _run(scenario, point["mode"], fmu_file(fmu_bytes))
     except Exception as exc:  # noqa: BLE001 - a failed point is a row, whatever failed
         text = " ".join(str(exc).split()) or type(exc).__name__
         row["error"] = f"{type(exc).__name__}: {text}"
@@ -96,4 +128,5 @@ def run_point(point: dict, fmu_bytes: bytes, node_id: str = "") -> dict:
     row["run_wall_s"] = float(summary["run"]["wall_s"])
     row["outcome"] = outcome_of(summary)
     row.update({METRIC_PREFIX + k: _metric(summary["control"].get(k)) for k in RESULT_METRICS})
+    row.update({DIAG_PREFIX + k: _metric(v) for k, v in diagnostics.items()})
     return row

@@ -12,13 +12,15 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from hil.rundir.schema import METRIC_PREFIX, PARAM_PREFIX, RESULT_METRICS, RESULTS
+from hil.rundir.schema import DIAG_PREFIX, METRIC_PREFIX, PARAM_PREFIX, RESULT_DIAGNOSTICS, \
+    RESULT_METRICS, RESULTS
 
 
 def arrow_schema(axes: tuple[str, ...] | list[str]) -> pa.Schema:
     fields = [pa.field(name, getattr(pa, kind)()) for name, kind in RESULTS]
     fields += [pa.field(PARAM_PREFIX + a, pa.float64()) for a in axes]
     fields += [pa.field(METRIC_PREFIX + m, pa.float64()) for m in RESULT_METRICS]
+    fields += [pa.field(DIAG_PREFIX + d, pa.float64()) for d in RESULT_DIAGNOSTICS]
     return pa.schema(fields)
 
 

@@ -20,7 +20,7 @@ from hil.config.scenario import Scenario
 from hil.rundir.schema import SWEEP_MANIFEST, SWEEP_POINTS, SWEEP_RESULTS
 from hil.sweep.cluster import Session, point_task, ray_session
 from hil.sweep.point import error_row
-from hil.sweep.results import read_results, write_results
+from hil.sweep.results import arrow_schema, read_results, write_results
 from hil.sweep.spec import Point, Sweep
 
 FLUSH_EVERY_S = 1.0
@@ -72,11 +72,12 @@ def _write_points(out: Path, sweep: Sweep) -> None:
 def _kept(out: Path, sweep: Sweep) -> dict[str, dict]:
     """Rows of an earlier run of this sweep still valid, relabelled by the current points."""
     by_key = {p.key: p for p in sweep.points}
+    columns = {f.name for f in arrow_schema(())}
     kept = {}
     for row in read_results(out / SWEEP_RESULTS):
         p = by_key.get(row["key"])
-        if p is None or row["outcome"] == "error":
-            continue
+        if p is None or row["outcome"] == "error" or not columns <= set(row):
+            continue  # not this sweep's, failed, or of a bench whose rows had fewer columns
         row = {k: v for k, v in row.items() if not k.startswith("param.")}
         kept[p.key] = {**row, "point": p.index, "variant": p.variant,
                        **{f"param.{k}": v for k, v in p.params.items()}}
