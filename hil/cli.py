@@ -187,7 +187,12 @@ def _cmd_dbc(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    from hil.report.sweep import is_sweep, sweep_report
     from hil.report.write import write_report
+
+    if len(args.dirs) == 1 and is_sweep(args.dirs[0]):  # a sweep directory (results.parquet)
+        sweep_report(args.dirs[0], args.out)
+        return 0
 
     write_report(args.dirs, args.out)
     return 0

@@ -71,3 +71,12 @@ def test_the_report_of_a_sweep_maps_judges_and_names_the_worst(tmp_path):
     assert "error: ConfigError: bad" in worst[4]  # the error row first, then the 0.12s
     assert "crane-hil mil" in worst[4] and "points/k015.yaml" in worst[4]
     assert "| afsmc | 0.5 |" in worst[5]
+
+
+def test_crane_hil_report_on_a_sweep_directory(tmp_path, capsys):
+    from hil.cli import main
+
+    _sweep_dir(tmp_path)
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "sweep.md").exists() and (tmp_path / "r" / "map_rms_error_m.png").exists()
+    assert "Worst" in capsys.readouterr().out
