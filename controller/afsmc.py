@@ -112,8 +112,7 @@ class Afsmc(SlidingModeLaw):
         mu_p = 0.5 * (sigma / c.sigma_range + 1.0)
         mu_p = 0.0 if mu_p < 0.0 else 1.0 if mu_p > 1.0 else mu_p
         mu_n = 1.0 - mu_p
-        # eq. (5): triangles j and j + 1 on sigma_dot, as FuzzyRegressor._triangles (the other
-        # four are 0)
+        # eq. (5): triangles j, j + 1 on sigma_dot (the others 0), as FuzzyRegressor._triangles
         u = (s.sigma_dot - c.c0) / c.spacing
         if u <= 0.0:
             j, mu_j, mu_j1 = 0, 1.0, 0.0
@@ -123,9 +122,8 @@ class Afsmc(SlidingModeLaw):
             j = int(u)
             mu_j1 = u - j
             mu_j = 1.0 - mu_j1
-        # eqs. (5)-(6): the product t-norm, normalised, of the rules k0, k1 (sigma is N) and
-        # k2, k3 (sigma is P); every other xi is 0. The firing degrees are >= 0, so their sum
-        # in rule order equals FuzzyRegressor's from 0.0.
+        # eqs. (5)-(6): the product t-norm, normalised, of rules k0, k1 (sigma N), k2, k3 (sigma
+        # P); other xi are 0. Degrees >= 0: their sum in rule order is FuzzyRegressor's from 0.0.
         k0, k1, k2, k3 = j, j + 1, j + N_SIGMA_DOT_SETS, j + N_SIGMA_DOT_SETS + 1
         f0, f1, f2, f3 = mu_n * mu_j, mu_n * mu_j1, mu_p * mu_j, mu_p * mu_j1
         total = f0 + f1 + f2 + f3
