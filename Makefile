@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 SCENARIO ?= paper_fig4
 OUT    ?= runs/$(SCENARIO)
 
-.PHONY: run test setup clean
+.PHONY: run test setup clean reproduce
 
 run: $(STAMP)
 	$(BIN)/crane-hil run configs/$(SCENARIO).yaml --out $(OUT)
@@ -17,6 +17,14 @@ run: $(STAMP)
 test: $(STAMP)
 	@if [ "$$(id -u)" = 0 ]; then .ci/install-browser.sh && .ci/install-vm.sh $(VENV); fi
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+# The studies of docs/reproduction.md: each sweep of configs/sweeps/, then its report.
+STUDIES := payload_rope adaptation period_delay disturbance random_plant
+reproduce: $(STAMP)
+	@for s in $(STUDIES); do \
+	  $(BIN)/crane-hil sweep configs/sweeps/$$s.yaml --out runs/sweeps/$$s && \
+	  $(BIN)/crane-hil report runs/sweeps/$$s || exit 1; \
+	done
 
 setup: $(STAMP)
 

@@ -16,10 +16,11 @@ import argparse
 import sys
 
 from hil.cli import (babble, bench, controller, dbc, drive, fmu, log, mil, plant, probe, report,
-                     run, soak, view)
+                     run, soak, sweep, view)
 from hil.errors import ConfigError, CraneHilError
 
-COMMANDS = (fmu, plant, mil, run, drive, controller, probe, dbc, babble, log, report, view, soak, bench)
+COMMANDS = (fmu, plant, mil, run, drive, controller, probe, dbc, babble, log, report, view, soak,
+            sweep, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:
