@@ -71,12 +71,19 @@ def test_wire_timed_lockstep_adds_the_wire_time_and_keeps_the_loop(tmp_path):
     lengths = np.array([message_bits(f).total for f in frames]) / BITRATE
     assert np.all(np.diff(ends) >= lengths[1:] - 1e-6)
 
+    # the wire time is in every round trip, by the timeline's own arithmetic: the drive sees
+    # a SYNC at its end of frame, so its TPDOs start after it, one at a time, and the last
+    # ends at least their bits after the SYNC's end (a busy host only adds to that)
     wire = model_rtt_wire_s(frames)
     assert 250e-6 < wire < 300e-6  # 55 + 120 + 90 bits or so at 1 Mbit/s
-    rtt_plain = plain.summary["timing"]["rtt_us"]["p50"] * 1e-6
-    rtt_timed = timed.summary["timing"]["rtt_us"]["p50"] * 1e-6
-    # loose: a timing test on a shared machine; the emulated bus adds about the wire time
-    assert rtt_timed - rtt_plain >= 0.8 * wire, (rtt_plain, rtt_timed, wire)
+    for cycle in split_cycles(frames)[:-3]:
+        by_id = {f.arbitration_id: f for f in cycle}
+        bits = message_bits(by_id[0x181]).total + message_bits(by_id[0x182]).to_end_of_frame
+        assert by_id[0x182].timestamp - by_id[0x080].timestamp >= bits / BITRATE - 1e-6
+    # the controller gets the last TPDO at its end of frame: its round trip (SYNC sent ->
+    # both TPDOs in) holds the wire time; how much more a run measures than the wire time
+    # depends on the host (a wake-up hides under a frame): crane-hil bench, bus_load.wire_rtt
+    assert timed.summary["timing"]["rtt_us"]["p50"] * 1e-6 > wire
 
 
 @pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2 for the private "
