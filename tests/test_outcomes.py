@@ -119,7 +119,9 @@ def test_malformed_remote_and_extended_frames_are_rejected_never_used(tmp_path, 
               "x": dict(can_id=0x181, extended=True), "off": dict(can_id=0x201, extended=True)}
     sent = {k: run.frames(**f) for k, f in frames.items()}
     heard = {k: run.frames(**f, heard=True) for k, f in frames.items()}
-    assert all(n >= 50 for n in heard.values()), heard
+    # every kind reached the nodes while they listened (how many: the babble's wall time
+    # against the run's, which a loaded machine stretches: judged below against the counts)
+    assert all(n > 0 for n in heard.values()), heard
     assert run.faults["injected"]["babbler"] == {"babble": sum(sent.values())}
     # counted by kind at the node they were sent to (each node's bus drops its own IDs)
     assert set(run.faults["rejected_frames"]["controller"]) == {"malformed", "remote",
@@ -131,7 +133,10 @@ def test_malformed_remote_and_extended_frames_are_rejected_never_used(tmp_path, 
         assert heard[frame] <= run.rejected(node, kind) <= sent[frame], frame
     texts = [e["text"] for e in run.events("controller", "frame_rejected")]
     assert "malformed: DRIVE_TPDO1: data is 2 bytes, expected 8" in texts
-    assert {"remote: 0x181", "extended: 0x181"} <= set(texts) and len(texts) == 30  # 10 a kind
+    assert {"remote: 0x181", "extended: 0x181"} <= set(texts)
+    # the first ten of each kind are events
+    assert len(texts) == sum(min(10, n) for n in run.faults["rejected_frames"]["controller"]
+                             .values())
     assert [e["text"] for e in run.events("drive", "frame_rejected")][0] == "extended: 0x201"
     # never used: the law never saw x = 5 m, the drive was never disabled, nothing changed
     assert np.max(run.table("controller")["x_meas"]) < 1.0
@@ -143,7 +148,10 @@ def test_malformed_remote_and_extended_frames_are_rejected_never_used(tmp_path, 
 @needs_udp
 def test_a_flood_of_unknown_and_malformed_frames_changes_nothing(tmp_path, clean):
     """5 kHz of frames for 1.5 s: random bytes at an unknown ID, and frames of the wrong
-    length at the encoder's TPDO and the drive's RPDO."""
+    length at the encoder's TPDO and the drive's RPDO. The babble runs on wall time: how many
+    frames fall in the run depends on how fast the machine runs it, so the counts are judged
+    against the frames the CAN log shows; the babbler's rate is a benchmark row (crane-hil
+    bench faults: babbler)."""
     run = crane_hil_run(tmp_path, "flood", "babble:id=0x123,rate_hz=2500,end_s=1.5",
                         "babble:id=0x182,rate_hz=1250,dlc=8,seed=1,end_s=1.5",
                         "babble:id=0x201,rate_hz=1250,dlc=3,seed=2,end_s=1.5")
@@ -158,7 +166,8 @@ def test_a_flood_of_unknown_and_malformed_frames_changes_nothing(tmp_path, clean
               "rpdo": dict(can_id=0x201, dlc=3)}
     sent = {k: run.frames(**f) for k, f in frames.items()}
     heard = {k: run.frames(**f, heard=True) for k, f in frames.items()}
-    assert sum(sent.values()) == run.faults["injected"]["babbler"]["babble"] >= 5000
+    assert sum(sent.values()) == run.faults["injected"]["babbler"]["babble"]
+    assert all(n > 0 for n in heard.values()), heard  # every kind reached the nodes
     assert set(run.faults["rejected_frames"]["controller"]) == {"unknown_id", "malformed"}
     assert set(run.faults["rejected_frames"]["drive"]) == {"unknown_id", "malformed"}
     for frame, node, kind in (("unknown", "controller", "unknown_id"),
@@ -181,7 +190,9 @@ def test_duplicated_and_second_source_syncs_never_step_the_plant(tmp_path, clean
     duplicates = faults["injected"]["drive"]["duplicate"]
     plain, wrong = run.frames(0x080, dlc=0), run.frames(0x080, data=b"\xf5")
     heard = run.frames(0x080, dlc=0, heard=True), run.frames(0x080, data=b"\xf5", heard=True)
-    assert duplicates > 2000 and min(heard) >= 100
+    # every master SYNC of the 2000 cycles (and the enable's) twice, and babble of both
+    # kinds reached the drive while it listened (how much: the babble's wall time)
+    assert duplicates > 2000 and min(heard) > 0
     assert faults["injected"]["babbler"]["babble"] == plain + wrong
     kinds = [e["kind"] for e in run.events("drive") if e["kind"].startswith("sync_")]
     # the babbled SYNCs are duplicated too: every copy is refused
@@ -257,9 +268,15 @@ def drops(run: Run, node: str) -> dict[int, int]:
     return out
 
 
+# the frames of the cycle: only they draw from the drops' random streams, so the same frames
+# are lost in every run (heartbeats, on the wall clock, would shift the streams by run speed)
+CYCLIC = "ids=0x080+0x181+0x182+0x201"
+
+
 @needs_udp
 def test_one_percent_loss_completes_and_both_sides_count_it(tmp_path, clean):
-    run = crane_hil_run(tmp_path, "loss", "drop:probability=0.01,end_s=1.5", scenario=LOSSY)
+    run = crane_hil_run(tmp_path, "loss", f"drop:{CYCLIC},probability=0.01,end_s=1.5",
+                        scenario=LOSSY)
     assert run.code == 0 and run.summary["run"]["outcome"] == "completed", run.stderr[-2000:]
     faults, timing = run.faults, run.summary["timing"]
     at_ctrl, at_drive = drops(run, "controller"), drops(run, "drive")
@@ -275,12 +292,13 @@ def test_one_percent_loss_completes_and_both_sides_count_it(tmp_path, clean):
     assert tpdos >= 10 and syncs >= 5 and rpdos >= 5
     # the drive: a lost SYNC is a lost slot, a lost RPDO a deadline miss (unless the next
     # SYNC was lost too); the controller: a lost TPDO is missing, and so are both TPDOs of a
-    # SYNC lost or held (a SYNC after a lost one waits for the next); a machine stall may
-    # add a few
+    # SYNC lost or held (a SYNC after a lost one waits for the next); a machine stall of
+    # more than lockstep_rx_timeout_s makes a TPDO missing that comes later, stale (or
+    # never, after the last cycle)
     assert syncs <= faults["lost_syncs"] <= syncs + faults["rejected_syncs"]
     assert rpdos - syncs <= timing["deadline_misses"] <= rpdos
     expected = tpdos + 2 * (syncs + held)
-    assert expected <= timing["missing_tpdos"] <= expected + 10
+    assert expected <= timing["missing_tpdos"] <= expected + timing["stale_frames"] + 2
     c, f = run.summary["control"], clean.summary["control"]
     print(f"rms error clean {f['rms_error_m'] * 1e3:.4f} mm, 1 % loss "
           f"{c['rms_error_m'] * 1e3:.4f} mm; max error after settle "
@@ -307,12 +325,13 @@ def test_missing_tpdos_do_not_make_the_law_differentiate_a_jump(tmp_path, clean)
     assert run.code == 0 and run.summary["run"]["outcome"] == "completed", run.stderr[-2000:]
     lost = drops(run, "controller").get(0x181, 0)
     missing = run.summary["timing"]["missing_tpdos"]
-    assert lost >= 20 and lost <= missing <= lost + 4
+    # (more missing than lost: a machine stall beyond lockstep_rx_timeout_s, its TPDO stale)
+    assert lost >= 20 and lost <= missing <= lost + run.summary["timing"]["stale_frames"] + 2
     c, f = run.summary["control"], clean.summary["control"]
     peaks = {name: (peak_after_start(clean, column), peak_after_start(run, column))
              for name, column in (("command [N]", "force_cmd"), ("sigma_dot [1/s]", "sigma_dot"),
                                   ("x_dot estimate [m/s]", "x_dot_est"))}
-    print(f"{lost} drive TPDOs lost; peak command {f['peak_command_n']:.0f} N clean, "
+    print(f"{lost} drive TPDOs lost, {missing} missing; peak command {f['peak_command_n']:.0f} N clean, "
           f"{c['peak_command_n']:.0f} N with them; after 0.1 s (clean, lost): "
           + ", ".join(f"{k} {a:.4g} / {b:.4g}" for k, (a, b) in peaks.items()))
     # the estimates see no jump (before the fix: 605 1/s and 3.5 m/s, a peak of 4.3 kN); the
