@@ -56,6 +56,12 @@ def test_mil_codec_recording_faults_give_their_ratios(quick):
     bare = {row["setup"]: row for row in r["faults"]["rows"] if row["case"] == "bare"}
     for row in r["faults"]["rows"]:
         assert close(row["rx_ratio_to_bare"], row["rx_us"] / bare[row["setup"]]["rx_us"])
+    babbler = r["faults"]["babbler"]
+    assert [row["rate_hz"] for row in babbler] == [400.0, 1000.0, 5000.0]
+    for row in babbler:
+        assert row["due"] == round(row["rate_hz"] * row["window_s"])
+        assert close(row["sent_ratio_to_due"], row["sent"] / row["due"])
+        assert row["received"] == row["sent"]  # every frame sent arrives (virtual bus)
 
 
 def test_lockstep_per_transport_equals_mil(quick):

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import can
+import numpy as np
 import pytest
 import yaml
 
@@ -370,6 +371,38 @@ def test_recv_waits_for_a_delayed_frame_in_real_time():
     assert index(bus.recv(1.0)) == 2 and time.monotonic() - start >= 0.02
 
 
+class TimedInbox:
+    """A bus whose frames arrive at given times of a scripted wall clock: ``recv(timeout)``
+    moves the clock to the next arrival or by the timeout, never sleeping."""
+
+    def __init__(self, arrivals: list[tuple[float, can.Message]]):
+        self.t = 0.0
+        self.arrivals = sorted(arrivals, key=lambda a: a[0])
+
+    def __call__(self) -> float:
+        return self.t
+
+    def recv(self, timeout):
+        if self.arrivals and (timeout is None or self.arrivals[0][0] <= self.t + timeout):
+            at, msg = self.arrivals.pop(0)
+            self.t = max(self.t, at)
+            return msg
+        self.t += timeout
+        return None
+
+    def send(self, msg) -> None:
+        raise AssertionError("nothing is sent here")
+
+
+def test_a_lost_frame_does_not_extend_the_receive_timeout_on_a_scripted_clock():
+    # a frame at 0.1 s into a 0.2 s recv is dropped: recv gives up at 0.2 s, not 0.1 + 0.2
+    inbox = TimedInbox([(0.1, frame(TPDO, 1)), (0.25, frame(TPDO, 2))])
+    bus = FaultyBus(inbox, "controller", [Drop(ids=(TPDO,), end_s=0.2)], inbox, wall=inbox)
+    assert bus.recv(0.2) is None and inbox.t == pytest.approx(0.2)
+    assert bus.counts == {("drop", TPDO): 1}
+    assert index(bus.recv(1.0)) == 2 and inbox.t == pytest.approx(0.25)  # (after the window)
+
+
 def test_the_wrapper_is_the_bus_for_everything_else():
     class Inner(FakeBus):
         cfg, own_ids, down = "virtual:x", frozenset({RPDO}), False
@@ -429,34 +462,85 @@ def test_stop_never_leaves_a_process_stopped():
         proc.wait()
 
 
-# -- the babbler (its rate on a real bus: test_faults_bus.py) --------------------------------
+# -- the babbler (on a real bus: test_faults_bus.py; its rate: crane-hil bench faults) --------
+
+
+class ScriptedWall:
+    """The babbler's wall clock [s] and its stop event in one: ``wait(s)`` moves the clock
+    by s at once (no sleep) and is never stopped, so the babble is the same on any machine;
+    ``stall_at``: {frame index: s} the clock jumps by when that frame is sent (a machine
+    stall)."""
+
+    def __init__(self, stall_at: dict[int, float] | None = None):
+        self.t = 0.0
+        self.stall_at = stall_at or {}
+        self.sent: list[tuple[float, can.Message]] = []  # (wall, frame)
+
+    def __call__(self) -> float:
+        return self.t
+
+    def wait(self, seconds: float) -> bool:
+        self.t += seconds
+        return False
+
+    def is_set(self) -> bool:
+        return False
+
+    def send(self, msg: can.Message) -> None:
+        self.sent.append((self.t, msg))
+        self.t += self.stall_at.get(len(self.sent) - 1, 0.0)
+
+
+def babble_on(wall: ScriptedWall, spec: Babble, on_event=None):
+    """Runs a babbler of ``spec`` on ``wall``'s clock and bus; returns it."""
+    from hil.bus.babble import Babbler
+
+    babbler = Babbler(wall, spec, on_event=on_event, wall=wall)
+    babbler.run(wall)
+    return babbler
 
 
 def test_babbler_keeps_to_its_window_with_fixed_or_seeded_data():
-    from hil.bus.babble import Babbler
-
     def babble(**kw):
-        fake, events = FakeBus(), []
-        n = Babbler(fake, Babble(rate_hz=1000, dlc=2, start_s=0.05, end_s=0.15, **kw),
-                    on_event=lambda *e: events.append(e)).run()
-        assert n == len(fake.sent) and abs(n - 100) <= 10, n
+        wall, events = ScriptedWall(), []
+        n = babble_on(wall, Babble(rate_hz=1000, dlc=2, start_s=0.05, end_s=0.15, **kw),
+                      on_event=lambda *e: events.append(e)).sent
+        # one frame each ms of [0.05, 0.15): the one due at 0.15 s is outside
+        times = [t for t, _ in wall.sent]
+        assert n == len(times) == 100 and times == pytest.approx(0.05 + np.arange(100) * 1e-3)
         assert [e[2] for e in events] == ["fault_babble", "fault_babble"]
         assert events[0][1] >= 0.05 and events[1][1] >= 0.15
-        return [bytes(m.data) for m in fake.sent]
+        return [bytes(m.data) for _, m in wall.sent]
 
     assert set(babble(data=(0xde, 0xad))) == {b"\xde\xad"}
     a, b = babble(seed=5), babble(seed=5)
-    assert a[:90] == b[:90] and len(set(a)) > 50 and babble(seed=6)[:90] != a[:90]
+    assert a == b and len(set(a)) > 50 and babble(seed=6) != a
+
+
+def test_a_stalled_babbler_sends_what_it_owes_back_to_back_or_skips_a_long_stall():
+    # 20 ms stalled after frame 10 of 100 at 1 kHz: frames 11..30 go at once, none is lost
+    wall = ScriptedWall(stall_at={10: 0.02})
+    babbler = babble_on(wall, Babble(rate_hz=1000, dlc=1, end_s=0.1))
+    times = np.array([t for t, _ in wall.sent])
+    assert (babbler.sent, babbler.skipped) == (100, 0)
+    assert np.all(times[11:31] == times[11]) and times[11] == pytest.approx(0.03)
+    assert times[31:] == pytest.approx(np.arange(31, 100) * 1e-3)
+    # beyond CATCH_UP_S: the babbler skips to the present and counts what it skipped
+    from hil.bus.babble import CATCH_UP_S
+
+    stall = CATCH_UP_S + 0.5
+    wall = ScriptedWall(stall_at={10: stall})
+    babbler = babble_on(wall, Babble(rate_hz=100, dlc=1, end_s=3.0))
+    # frame 11 (due at 0.11 s) comes at 1.6 s: the 149 frames due before 1.6 s are skipped
+    assert babbler.skipped == round((stall - 0.01) * 100) == 149
+    assert babbler.sent + babbler.skipped == 300
 
 
 def test_babbler_sends_extended_and_remote_frames_and_their_rules():
-    from hil.bus.babble import Babbler
-
     def frames(text):
-        fake = FakeBus()
-        Babbler(fake, parse_fault(f"{text},rate_hz=1000,end_s=0.02")).run()
-        assert len(fake.sent) >= 10
-        return fake.sent
+        wall = ScriptedWall()
+        assert babble_on(wall, parse_fault(f"{text},rate_hz=1000,end_s=0.02")).sent == 20
+        return [m for _, m in wall.sent]
 
     ext = frames("babble:id=0x181,extended=true,dlc=2,data=0x37+0x02")
     assert all(m.is_extended_id and not m.is_remote_frame and m.arbitration_id == 0x181

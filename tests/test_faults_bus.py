@@ -152,30 +152,36 @@ def test_a_lost_frame_does_not_extend_the_receive_timeout():
         assert bus.recv(0.2) is None
         elapsed = time.monotonic() - start
         timer.join()
+    # dropped, and recv waited its timeout for the next frame; that it did not wait longer
+    # (0.1 + 0.2 s), on a scripted clock: tests/test_faults.py
     assert bus.counts == {("drop", TPDO): 1}
-    assert 0.2 <= elapsed < 0.29, elapsed  # not 0.1 + 0.2
+    assert 0.2 <= elapsed, elapsed
 
 
 @pytest.mark.parametrize("rate_hz", [400.0, 1000.0])
-def test_babbler_sends_at_its_rate_for_its_window(rate_hz):
+def test_babbler_sends_for_its_window_and_no_more_than_its_rate(rate_hz):
+    """Every frame sent arrives, no more than are due in the window (a babbler behind sends
+    what it owes, never more), and the babbler ends by itself at the end of its window. How
+    close it keeps to its rate in wall time on this machine: crane-hil bench faults
+    (babbler); its schedule on a scripted clock: tests/test_faults.py."""
     cfg = private_channel()
     with NodeBus(cfg) as own, NodeBus(cfg) as victim:
-        babbler = Babbler(own, Babble(id=0x000, rate_hz=rate_hz, dlc=8, end_s=0.5)).start()
-        frames, deadline = [], time.monotonic() + 2.0
+        babbler = Babbler(own, Babble(id=0x000, rate_hz=rate_hz, dlc=8, end_s=0.5))
+        thread = threading.Thread(target=babbler.run, daemon=True)
+        thread.start()
+        frames, deadline = [], time.monotonic() + 30.0
         while time.monotonic() < deadline:
             msg = victim.recv(0.1)
-            if msg is None and frames:
+            if msg is None and not thread.is_alive():
                 break
             if msg is not None:
                 frames.append(msg)
+        ended = not thread.is_alive()  # the window ended it, not stop()
         sent = babbler.stop()
-    expected = rate_hz * 0.5
-    assert len(frames) == sent and abs(sent - expected) <= 0.05 * expected + 2, \
-        (sent, babbler.skipped)
+    assert ended and sent == len(frames) > 0, (sent, len(frames))
+    assert sent + babbler.skipped <= rate_hz * 0.5  # frame k is due at k / rate_hz of [0, 0.5)
     assert all(m.arbitration_id == 0 and m.dlc == 8 for m in frames)
     assert len({bytes(m.data) for m in frames}) > 0.9 * len(frames)  # random data
-    span = frames[-1].timestamp - frames[0].timestamp
-    assert 0.45 <= span <= 0.55, span
 
 
 @pytest.mark.skipif(TRANSPORT != "virtual" or os.geteuid() != 0 or not shutil.which("ip"),

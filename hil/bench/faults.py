@@ -11,7 +11,8 @@ Two set-ups, each figure the best of ``repeats`` loops of ``frames`` frames:
 Cases: bare (no wrapper), a fault on another ID, a 1 % drop on this ID, and 1 % drop +
 1 % duplicate + 1 % reorder on it. Without faults a node's bus is not wrapped at all
 (``with_faults`` returns the bus), so "bare" is also what a run without faults pays.
-Absolute times drift on shared machines; compare the rows of one run.
+Absolute times drift on shared machines; compare the rows of one run. ``babbler``: the rate
+a babble fault keeps in wall time, frames sent / due (``babble.py``).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from pathlib import Path
 
 import can
 
+from hil.bench.babble import bench_babbler
 from hil.bus.faults import Drop, Duplicate, FaultyBus, Reorder
 from hil.bus.transport import BusConfig, NodeBus
 
@@ -106,8 +108,10 @@ def _virtual(case: str, channel: str, frames: int, repeats: int) -> dict:
     return row
 
 
-def bench_faults(out: Path, *, frames: int = 20_000, repeats: int = 5) -> dict:
-    """Times the wrapper per frame, prints a table, writes JSON to ``out``."""
+def bench_faults(out: Path, *, frames: int = 20_000, repeats: int = 5,
+                 babble_s: float = 1.0) -> dict:
+    """Times the wrapper per frame and the babbler's rate for ``babble_s`` [s] each, prints
+    the tables, writes JSON to ``out``."""
     rows = [_null(case, frames, repeats) for case in CASES]
     rows += [_virtual(case, f"bench-faults-{os.getpid()}-{i}", frames, repeats)
              for i, case in enumerate(CASES)]
@@ -124,6 +128,7 @@ def bench_faults(out: Path, *, frames: int = 20_000, repeats: int = 5) -> dict:
     print(f"{'setup':<8} {'case':<32} {'rx us':>7} {'tx us':>7}")
     for r in rows:
         print(f"{r['setup']:<8} {r['case']:<32} {r['rx_us']:7.2f} {r['tx_us']:7.2f}")
+    result["babbler"] = bench_babbler(babble_s)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {out}")

@@ -76,7 +76,7 @@ class Babbler:
             due = t_window + k * period
             early = due - wall()
             if early > 0:
-                if stop.wait(early):
+                if stop.wait(early) or now() >= end:  # (the frame due at end_s is not sent)
                     break
             elif -early > CATCH_UP_S:
                 behind = int(-early / period)
