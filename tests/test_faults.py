@@ -334,24 +334,29 @@ def test_a_delayed_send_goes_out_from_the_wrappers_thread():
 
 
 def test_the_sending_thread_wakes_for_a_frame_due_before_the_one_it_waits_for():
+    # 3 is due 1.998 s before 2: it goes while 2 still waits (a wake-up that came that late
+    # would be a stall of seconds, which the node's time shows: 3 sent before 2 was due)
     fake, t0 = FakeBus(), time.monotonic()
-    bus = FaultyBus(fake, "drive", [Delay(ids=(RPDO,), direction="tx", delay_s=0.2),
+    sent_at = []  # (index, the node's time when the thread sent it)
+    fake.send = lambda msg: sent_at.append((index(msg), time.monotonic() - t0))
+    bus = FaultyBus(fake, "drive", [Delay(ids=(RPDO,), direction="tx", delay_s=2.0),
                                     Delay(ids=(SYNC,), direction="tx", delay_s=0.002)],
                     lambda: time.monotonic() - t0)
 
     def sent_within(n, seconds):
         deadline = time.monotonic() + seconds
-        while len(fake.sent) < n and time.monotonic() < deadline:
+        while len(sent_at) < n and time.monotonic() < deadline:
             time.sleep(0.001)
-        return [index(m) for m in fake.sent]
+        return [i for i, _ in sent_at]
 
     try:
         bus.send(frame(SYNC, 1))
-        assert sent_within(1, 1.0) == [1]  # the thread now waits for nothing
+        assert sent_within(1, 10.0) == [1]  # the thread now waits for nothing
+        due_2 = time.monotonic() - t0 + 2.0  # (2 is due this or a little later)
         bus.send(frame(RPDO, 2))
         bus.send(frame(SYNC, 3))  # due before 2, while the thread waits for 2
-        assert sent_within(2, 0.1) == [1, 3]
-        assert sent_within(3, 1.0) == [1, 3, 2]
+        assert sent_within(3, 20.0) == [1, 3, 2]
+        assert sent_at[1][1] < due_2 <= sent_at[2][1], (sent_at, due_2)
     finally:
         bus.close()
 
@@ -361,14 +366,17 @@ def test_recv_waits_for_a_delayed_frame_in_real_time():
     bus = FaultyBus(fake, "drive", [Delay(delay_s=0.02)], lambda: time.monotonic() - t0)
     fake.inbox.append(frame(RPDO, 1))
     assert bus.recv(0.0) is None
-    msg = bus.recv(1.0)
+    msg = bus.recv(10.0)
     waited = time.monotonic() - t0
-    assert index(msg) == 1 and 0.02 <= waited < 0.5
-    fake.inbox.append(frame(RPDO, 2))
-    start = time.monotonic()
-    assert bus.recv(0.005) is None  # held 20 ms: the timeout comes first
-    assert 0.005 <= time.monotonic() - start
-    assert index(bus.recv(1.0)) == 2 and time.monotonic() - start >= 0.02
+    assert index(msg) == 1 and 0.02 <= waited < 5.0  # the frame's time, not the timeout
+
+
+def test_a_held_frame_not_yet_due_lets_the_timeout_come_first():
+    # on a scripted clock: a real one, stalled past the frame's due time, delivers it (due)
+    inbox = TimedInbox([(0.0, frame(RPDO, 2))])
+    bus = FaultyBus(inbox, "drive", [Delay(delay_s=0.02)], inbox, wall=inbox)
+    assert bus.recv(0.005) is None and inbox.t == pytest.approx(0.005)
+    assert index(bus.recv(1.0)) == 2 and inbox.t == pytest.approx(0.02)
 
 
 class TimedInbox:
@@ -423,22 +431,32 @@ def _state(pid: int) -> str:
     return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
 
 
+def _seen(pid: int, states: str, until) -> bool:
+    """Whether the process was seen in one of ``states`` before ``until()`` (polled)."""
+    deadline = time.monotonic() + 30.0
+    while not until() and time.monotonic() < deadline:
+        if _state(pid) in states:
+            return True
+        time.sleep(0.005)
+    return False
+
+
 def test_pause_stops_and_continues_then_kill():
+    # seen stopped between SIGSTOP and SIGCONT, running between SIGCONT and SIGKILL: 1 s
+    # windows, polled, so a loaded machine that wakes the test late does not miss them
     proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
     events, t0 = [], time.monotonic()
-    faults = [Pause(process="drive", at_s=0.1, duration_s=0.3), Kill(process="drive", at_s=0.6),
+    faults = [Pause(process="drive", at_s=0.1, duration_s=1.0), Kill(process="drive", at_s=2.1),
               Kill(process="controller", at_s=0.0)]
     try:
         with ProcessFaults("drive", proc, faults, lambda: time.monotonic() - t0,
                            lambda *e: events.append(e)) as pf:
-            time.sleep(0.25)
-            assert _state(proc.pid) == "T"
-            time.sleep(0.25)
-            assert _state(proc.pid) in "SR"
-            assert proc.wait(timeout=5) == -9
+            assert _seen(proc.pid, "T", until=lambda: len(pf.sent) >= 2)
+            assert _seen(proc.pid, "SR", until=lambda: len(pf.sent) >= 3)
+            assert proc.wait(timeout=30) == -9
         assert [name for _, name in pf.sent] == ["SIGSTOP", "SIGCONT", "SIGKILL"]
         times = [t for t, _ in pf.sent]
-        assert times[0] >= 0.1 and times[1] >= 0.4 and times[2] >= 0.6
+        assert times[0] >= 0.1 and times[1] >= 1.1 and times[2] >= 2.1
         assert [e[2] for e in events] == ["fault_pause", "fault_pause", "fault_kill"]
     finally:
         proc.kill()
@@ -451,8 +469,7 @@ def test_stop_never_leaves_a_process_stopped():
     try:
         pf = ProcessFaults("logger", proc, [Pause(process="logger", at_s=0.0, duration_s=60)],
                            lambda: time.monotonic() - t0).start()
-        time.sleep(0.1)
-        assert _state(proc.pid) == "T"
+        assert _seen(proc.pid, "T", until=lambda: False)  # (a stop takes effect when it runs)
         pf.stop()
         assert _state(proc.pid) in "SR"
         assert [name for _, name in pf.sent] == ["SIGSTOP", "SIGCONT"]

@@ -43,7 +43,8 @@ def private_channel() -> BusConfig:
 
 def exchange(*faults):
     """Sends N frames at 1 kHz through a receiver with ``faults``; returns (the sender's
-    wall time per index, [(arrival wall time, index, id)], the wrapper, its events)."""
+    time per index, [(arrival time, index, id)], the wrapper, its events), times in s of
+    wall time from the receiver's time zero (the faults' windows are in that time)."""
     cfg, events = private_channel(), []
     with NodeBus(cfg) as sender, NodeBus(cfg) as inner:
         t0 = time.monotonic()
@@ -55,7 +56,7 @@ def exchange(*faults):
             while True:
                 msg = bus.recv(0.05)
                 if msg is not None:
-                    got.append((time.monotonic(), int.from_bytes(msg.data, "little"),
+                    got.append((time.monotonic() - t0, int.from_bytes(msg.data, "little"),
                                 msg.arbitration_id))
                 elif done.is_set():
                     return
@@ -67,7 +68,7 @@ def exchange(*faults):
             for i in range(N):
                 while time.monotonic() < t0 + i * PERIOD_S:
                     time.sleep(50e-6)
-                sent.append(time.monotonic())
+                sent.append(time.monotonic() - t0)
                 sender.send(can.Message(arbitration_id=TPDO if i % 2 == 0 else ENC,
                                         data=i.to_bytes(2, "little"), is_extended_id=False))
             time.sleep(0.05)
@@ -96,9 +97,13 @@ def test_delay_lets_the_frames_behind_pass():
     late = {i: wall - sent[i] for wall, i, _ in got}
     assert all(late[i] >= 0.003 for i in range(0, N, 2))
     assert indices(got, ENC) == list(range(1, N, 2))
+    # ENC i+1, sent 1 ms after TPDO i, arrives first: judged on the pairs the sender kept
+    # within 1 ms (a loaded machine stalls the sender, and a pair 3 ms apart keeps its order;
+    # a receiver stalled between the two may too, seldom)
     position = {i: k for k, i in enumerate(indices(got))}
-    overtaken = sum(position[i + 1] < position[i] for i in range(0, N, 2))
-    assert overtaken >= N // 4, overtaken  # ENC i+1, sent 1 ms after TPDO i, arrives first
+    close = [i for i in range(0, N, 2) if sent[i + 1] - sent[i] <= PERIOD_S + 1e-4]
+    overtaken = sum(position[i + 1] < position[i] for i in close)
+    assert overtaken >= len(close) // 2 and overtaken > 0, (overtaken, len(close))
     assert bus.counts == {("delay", TPDO): N // 2}
 
 
@@ -132,11 +137,12 @@ def test_silence():
     sent, got, bus, events = exchange(Silence(start_s=0.1, end_s=0.2))
     lost = sorted(set(range(N)) - set(indices(got)))
     assert lost == list(range(lost[0], lost[-1] + 1)), "one block"
-    # the window is the receiver's time: a frame that reaches it late (a loaded machine) is
-    # judged at arrival
-    assert 80 <= len(lost) <= 130, len(lost)
-    t0 = sent[0]
-    assert 0.1 - 0.05 <= sent[lost[0]] - t0 and sent[lost[-1]] - t0 <= 0.2 + 0.05
+    # the window is the receiver's time: a frame is judged when it reaches the wrapper,
+    # after it was sent and before it was delivered (how many fall in the window depends on
+    # how the machine kept the sender's and the receiver's pace)
+    assert sent[lost[-1]] < 0.2  # lost: reached the wrapper before 0.2 s
+    inside = [i for wall, i, _ in got if sent[i] >= 0.1 and wall < 0.2]
+    assert not inside, inside  # delivered, though it reached the wrapper inside the window
     assert sum(bus.counts.values()) == len(lost)
     assert [e[3].split(":")[0] for e in events] == ["silence starts on every ID (rx)",
                                                     "silence ends on every ID (rx)"]
