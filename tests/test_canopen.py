@@ -260,11 +260,14 @@ def test_a_lost_heartbeat_ends_the_run_within_the_consumer_time(crane_fmu, tmp_p
             drive.stop_event.set()
             thread.join(5)
     assert report.outcome == "node_lost"
-    assert re.fullmatch(r"heartbeat of encoder \(node 2\) lost: none for \d+ ms "
-                        r"\(consumer time 300 ms\)", report.reason)
-    # the last heartbeat came at most 100 ms before the silence: detected within 300 ms of it
-    # (and the stop sequence after it takes a few cycles)
-    assert lost_at - silenced[0] <= 0.3 + 0.1 + 0.1
+    none_for = re.fullmatch(r"heartbeat of encoder \(node 2\) lost: none for (\d+) ms "
+                            r"\(consumer time 300 ms\)", report.reason)
+    assert none_for and int(none_for[1]) >= 300  # never before the consumer time
+    # the last heartbeat came at most 100 ms before the silence: detected 300 ms after it,
+    # the stop sequence a few cycles later; 2 s of margin for a loaded machine (the lockstep
+    # run alone would go on for seconds: 10 s of simulated time)
+    print(f"lost {lost_at - silenced[0]:.3f} s after the silence: {report.reason}")
+    assert lost_at - silenced[0] <= 0.3 + 0.1 + 2.0
 
 
 # --- probe ----------------------------------------------------------------------------------

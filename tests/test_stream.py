@@ -420,7 +420,9 @@ def test_blocks_are_1000_rows_or_half_a_second_whichever_comes_first(tmp_path):
             sink.record(row)
             time.sleep(0.01)
     slow = _batch_rows(tmp_path / "slow" / "drive.arrow")
-    assert sum(slow) == 160 and len(slow) >= 4 and max(slow) < 159, slow
+    # the first row's block, then blocks by time while the 159 rows take 1.59 s or more: the
+    # writer wrote some before the close (how many: the machine's wake-ups)
+    assert sum(slow) == 160 and slow[0] == 1 and max(slow) < 159, slow
 
 
 def test_a_sink_without_its_writer_fails_loudly_at_close(tmp_path):
