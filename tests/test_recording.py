@@ -228,10 +228,15 @@ def test_view_web_serves_on_loopback_only(tmp_path):
     finally:
         os.killpg(proc.pid, 9)
         proc.wait()
-    time.sleep(0.5)
-    left = [p for p in Path("/proc").glob("[0-9]*/cmdline")
-            if str(tmp_path).encode() in _read(p)]
-    assert not left, "the viewer left a process running"
+
+    def left():
+        return [p for p in Path("/proc").glob("[0-9]*/cmdline")
+                if str(tmp_path).encode() in _read(p)]
+
+    deadline = time.monotonic() + 10  # (killed at once; reaped when the machine gets to it)
+    while left() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not left(), "the viewer left a process running"
 
 
 def test_view_web_stops_on_ctrl_c_and_leaves_nothing(tmp_path):
