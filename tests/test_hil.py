@@ -27,7 +27,7 @@ from hil.runs.mil import run_mil
 from hil.rundir.files import read_node
 from hil.rundir.schema import NODES, SIGNALS
 from hil.rundir.summary import summary_table
-from hil.bus.netns import list_namespaces
+from hil.bus.netns import creator_pid, list_namespaces
 from hil.runs.orchestrator import run_hil
 from hil.config.scenario import load_scenario
 from hil.bus.transport import BusConfig, resolve_bus
@@ -68,20 +68,30 @@ TRANSPORTS = [
 
 
 
-def _ours(namespace: str) -> bool:
-    """A bench namespace ``crane-hil-PID-N`` made by this process or by a process that is
-    gone (a run of ours that ended); one whose creator still runs is someone else's (a
-    test session running in parallel)."""
-    pid = int(namespace.split("-")[2])
-    return pid == os.getpid() or not Path(f"/proc/{pid}").exists()
+def _spawned(monkeypatch) -> set[int]:
+    """This process and every process the test starts from now on (``subprocess.Popen``):
+    the processes whose bench namespaces (``crane-hil-PID-N``) are the test's. A namespace
+    whose creator is gone is not enough: another session's killed run leaves its namespace
+    to the next run to delete (tests/test_interrupts.py does so on purpose), and a session
+    in parallel took that for a leak of its own."""
+    pids = {os.getpid()}
+    init = subprocess.Popen.__init__
+
+    def tracked(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        pids.add(self.pid)
+
+    monkeypatch.setattr(subprocess.Popen, "__init__", tracked)
+    return pids
 
 
 @pytest.fixture(autouse=True)
-def no_leaks():
+def no_leaks(monkeypatch):
     """Fails a test that leaves a network namespace or a child process behind."""
     ns_before, kids_before = set(list_namespaces()), children()
+    ours = _spawned(monkeypatch)
     yield
-    leaked = {n for n in set(list_namespaces()) - ns_before if _ours(n)}
+    leaked = {n for n in set(list_namespaces()) - ns_before if creator_pid(n) in ours}
     assert not leaked, f"a network namespace was leaked: {leaked}"
     deadline = time.monotonic() + 5
     while (children() - kids_before) and time.monotonic() < deadline:
@@ -192,9 +202,12 @@ def test_realtime_run_over_udp_measures_its_timing(tmp_path):
 @pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2")
 def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded(tmp_path):
     """SIGKILL the controller mid-run: the drive's watchdog trips, the drive runs the crane
-    on its own timer to the end, the run exits non-zero and still writes its results."""
+    on its own timer to the end, the run exits non-zero and still writes its results.
+    (``on_fault: recover``: a stall of the machine before the kill that trips the watchdog
+    too is recovered, and the run goes on to the kill.)"""
     cfg = tmp_path / "sc.yaml"
-    cfg.write_text("name: kill\nrun: {duration_s: 6.0, settle_time_s: 1.0}\n")
+    cfg.write_text("name: kill\nrun: {duration_s: 6.0, settle_time_s: 1.0}\n"
+                   "master: {on_fault: recover}\n")
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", str(cfg), "--out",
                              str(out), "--bus", "udp_multicast", "--mode", "realtime"],
@@ -226,8 +239,9 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
     assert stderr.strip().splitlines()[-1].startswith(
         "error: node_lost: controller was killed by SIGKILL")
     s = json.loads((out / "summary.json").read_text())
-    assert s["faults"]["watchdog_trips"] == 1
-    assert "no SYNC" in s["faults"]["drive_events"][0]["text"]
+    trips = [e for e in s["faults"]["drive_events"] if e["text"].startswith("watchdog tripped")]
+    assert s["faults"]["watchdog_trips"] == len(trips) >= 1  # (the kill's is the last)
+    assert "no SYNC" in trips[-1]["text"]
     drive = read_node(out, "drive").table
     own = drive["own_timer"]
     assert own.any() and own[-1] == 1
@@ -244,7 +258,8 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
     # the killed controller's own files: its writer noticed, wrote the ring and closed
     # controller.arrow: every row up to the kill, as many as its recorder got
     ctrl = read_node(out, "controller")
-    assert ctrl.complete
+    # tripped by the kill (the trip has about the time of the drive's last slot before it)
+    assert ctrl.complete and trips[-1]["t"] >= ctrl.table["t"][-1] - 2e-3
     assert np.array_equal(ctrl.table["seq"], rec["/controller/force_cmd"]["cycle"])
     assert len(ctrl.table) == n_ctrl and np.all(np.diff(ctrl.table["seq"]) > 0)  # (skips)
     assert any(e["kind"] == "state" for e in ctrl.events)  # written as they happened
