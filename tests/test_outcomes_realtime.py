@@ -103,21 +103,18 @@ def test_with_on_fault_recover_the_run_goes_on_after_the_silence(tmp_path, crane
 
     mil = run_mil(load_scenario(run.out / "scenario.yaml"), crane_fmu).signals
     sig = run.signals
-    # from 2 s to a later fault, if the machine stalled the loop again (recovered too: a
-    # disturbance of its own, which the trolley recovers from in its turn)
+    # from 2 s on, or from a second after a later fault, if the machine stalled the loop
+    # again (recovered too: a disturbance of its own, which the trolley recovers from in turn)
     again = [e["t"] for e in run.events("controller")
              if e["kind"] in ("master_watchdog", "drive_fault") and e["t"] > 1.2]
-    end = min(again, default=np.inf)
-    if end < 2.5:
-        pytest.skip(f"the machine stalled the loop again at t = {end:.3f} s")
-    error, mil_error = (np.abs(x["x"] - x["x_ref"])[(x["t"] >= 2.0) & (x["t"] < end)]
-                        for x in (sig, mil))
+    start = max([2.0] + [t + 1.0 for t in again])
+    if start > 2.7:
+        pytest.skip(f"the machine stalled the loop again at t = {max(again):.3f} s")
+    error, mil_error = (np.abs(x["x"] - x["x_ref"])[x["t"] >= start] for x in (sig, mil))
     seen = np.isfinite(error)  # (a stall leaves rows without a sample: NaN)
-    print(f"max error from 2 s to {min(end, 3.0):.3f} s: {np.max(error[seen]) * 1e3:.2f} mm "
-          f"(MIL {np.max(mil_error) * 1e3:.2f} mm); {len(error)} rows, {seen.sum()} with a "
-          f"sample")
-    assert np.count_nonzero((sig["t"] >= 2.0) & (sig["t"] < end)) >= 0.99 * len(mil_error)
-    assert seen.sum() >= 0.9 * len(mil_error)
+    print(f"max error from {start:.3f} s: {np.max(error[seen]) * 1e3:.2f} mm (MIL "
+          f"{np.max(mil_error) * 1e3:.2f} mm); {len(error)} rows, {seen.sum()} with a sample")
+    assert len(error) >= 0.99 * len(mil_error) and seen.sum() >= 0.9 * len(mil_error)
     assert np.max(error[seen]) <= np.max(mil_error) + 5e-3
 
 
