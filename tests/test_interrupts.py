@@ -170,22 +170,32 @@ def test_a_signal_mid_run_stops_both_nodes_in_order_and_keeps_every_file(tmp_pat
 
 
 @UDP
-@pytest.mark.parametrize("when", ["0.3 s after the start", "while the drive starts"])
+def _catches_sigterm(pid: int) -> bool:
+    """Whether the process has a handler for SIGTERM (SigCgt of /proc/PID/status)."""
+    status = Path(f"/proc/{pid}/status").read_text()
+    caught = int(next(ln.split()[1] for ln in status.splitlines() if ln.startswith("SigCgt")), 16)
+    return bool(caught >> (signal.SIGTERM - 1) & 1)
+
+
+@pytest.mark.parametrize("when", ["as soon as it handles signals", "while the drive starts"])
 def test_a_signal_during_the_start_up_ends_truthfully(tmp_path, when):
-    """Nothing more is started, the drive is never enabled; the files there are readable."""
+    """Nothing more is started, the drive is never enabled; the files there are readable.
+    (Early: once crane-hil handles SIGTERM, not a fixed 0.3 s after the start: on a loaded
+    machine its imports took longer, and SIGTERM killed it before it could handle it.)"""
     proc, out = _start(tmp_path)
+    deadline = time.monotonic() + 60
     if when == "while the drive starts":  # the logger is up: the drive was just started
-        deadline = time.monotonic() + 60
         while not (out / "drive.stderr").exists() and time.monotonic() < deadline:
             time.sleep(0.01)
     else:
-        time.sleep(0.3)
+        while not _catches_sigterm(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.01)
     proc.send_signal(signal.SIGTERM)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
     assert stderr.strip().splitlines()[-1].startswith("error: interrupted")
     _nothing_left(proc, out)
-    if when == "0.3 s after the start" and not (out / "summary.json").exists():
+    if when == "as soon as it handles signals" and not (out / "summary.json").exists():
         assert not (out / "signals.csv").exists()  # stopped before the run: nothing written
         return
     s = _readable(out)
