@@ -2,7 +2,10 @@
 master of the plant's devices. It knows those devices only through the network file, their EDS
 files and the frames on the bus, so the same code faces the simulated drive or a real one.
 
-- ``node``: the controller node: bring-up, SYNC, the law each cycle, the stop sequence;
+- ``node``: the controller node: bring-up, CiA 402 enable, the stop sequence, its run;
+- ``cycles``: its control cycles, each a receive, a decide and a record step;
+- ``state``: its state by concept: the phase of its life, the receive window, one SYNC's
+  exchange;
 - ``link``: its view of the configured devices: TPDO decoding, heartbeat and EMCY consumer;
 - ``supervisor``: what the controller makes of the drive each cycle, and the run's outcome;
 - ``report``: what the controller counts and returns from ``run()``.

@@ -36,7 +36,6 @@ class PlantLink:
     def __init__(self, cfg: Configured, sync_overflow: int):
         s = cfg.scaling
         self.scaling = s
-        self.sync_overflow = sync_overflow
         drive, enc = cfg.drive, cfg.encoder
         self.tpdo = _pdo_with(drive, drive.tpdos, 0x6064, "position actual value")
         self.enc = _pdo_with(enc, enc.tpdos, 0x6004, "position value")
@@ -51,28 +50,21 @@ class PlantLink:
         self._angle = ei.index(0x6004)
         self._tpdo_echo = ti.index(0x2000) if 0x2000 in ti else None
         self._enc_echo = ei.index(0x2000) if 0x2000 in ei else None
-        self._rpdo_order = self.rpdo.indices
-        self.rpdo_encode = self.rpdo.codec.encode
         self.tpdo_decode, self.enc_decode = self.tpdo.codec.decode, self.enc.codec.decode
         self.m_per_inc = s.position_m_per_increment
         self.n_per_pm = s.force_n_per_permille
         self.nodes = {drive.params.node_id: drive, enc.params.node_id: enc}
+        self.rpdo_data = _rpdo_encoder(self.rpdo, self.n_per_pm)
+        # The SYNC of tick i is syncs[i % slots]: (its data, the counter its TPDOs echo). The
+        # counter (CiA 301: 1..overflow) advances with every tick, also the ones skipped, so
+        # the drive counts a skipped tick as a lost SYNC slot; overflow 0: SYNC without data.
+        # A table, so that the 1 kHz path builds no bytes object for its SYNC.
+        self.slots = sync_overflow or 1
+        self.syncs = tuple((bytes((c,)), c) for c in range(1, sync_overflow + 1)) or ((b"", 0),)
 
     @property
     def checks_counter(self) -> bool:
         return self._tpdo_echo is not None or self._enc_echo is not None
-
-    def sync_data(self, tick: int) -> bytes:
-        """The SYNC of a tick: its counter (CiA 301: 1..overflow) advances with every tick,
-        also the ones skipped, so the drive counts a skipped tick as a lost SYNC slot."""
-        return bytes(((tick % self.sync_overflow) + 1,)) if self.sync_overflow else b""
-
-    def counter(self, tick: int) -> int:
-        return (tick % self.sync_overflow) + 1 if self.sync_overflow else 0
-
-    def rpdo_data(self, controlword: int, force_n: float) -> bytes:
-        values = {0x6040: controlword, 0x6071: force_n / self.n_per_pm}
-        return self.rpdo_encode(*[values.get(i, 0) for i in self._rpdo_order])
 
     def drive_values(self, data: bytes, counter: int) -> tuple[int, float, bool]:
         """(statusword, x [m], fresh) of the drive's TPDO."""
@@ -85,6 +77,20 @@ class PlantLink:
         v = self.enc_decode(data)
         fresh = self._enc_echo is None or v[self._enc_echo] == counter
         return self.scaling.angle_rad(v[self._angle]), fresh
+
+
+def _rpdo_encoder(rpdo: Pdo, n_per_permille: float) -> Callable[[int, float], bytes]:
+    """``rpdo_data(controlword, force_n)``: the RPDO's frame data, the other mapped objects 0.
+    A closure over one list of the mapped values, rewritten in place every cycle: the 1 kHz
+    path builds no dict and no list for its RPDO."""
+    order, encode = rpdo.indices, rpdo.codec.encode
+    values = [0] * len(order)
+    cw_at, torque_at = order.index(0x6040), order.index(0x6071)
+
+    def rpdo_data(controlword: int, force_n: float) -> bytes:
+        values[cw_at], values[torque_at] = controlword, force_n / n_per_permille
+        return encode(*values)
+    return rpdo_data
 
 
 class Watch:

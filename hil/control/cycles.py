@@ -1,0 +1,206 @@
+"""The control cycles of the controller node, from time zero on, each in three steps:
+
+1. receive (``_receive_cycle``): wait for the tick, send its SYNC, take its TPDOs
+   (``_receive``) into the node's ``Exchange``;
+2. decide (``_decide``): count what is missing or stale, let the supervisor judge the drive,
+   run the law (or hold its last command), send the RPDO;
+3. record (``_record``): the row, to the recorder.
+
+A mixin of ``ControllerNode`` (``hil.control.node``), which holds the state these steps
+read and write (``x``, ``window``, ``link``, ``law``, ...): the node's life (bring-up,
+enable, stop) is there, its 1 kHz path here. The steps hand their results on through
+``x``'s slots, not through returned tuples: nothing is allocated per cycle for that.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from hil.canopen.cia402 import ENABLE_OPERATION
+from hil.control.link import drain
+from hil.control.state import Phase
+from hil.cycle import CycleTimer
+from hil.errors import FrameError, StopRun
+
+LOCKSTEP_LOST_S = 1.0  # lockstep: no TPDO at all for this long (wall time): node_lost
+NO_INTERNALS = (math.nan,) * 6  # the law's internals of a cycle it did not step
+
+
+class ControlCycles:
+    """The control cycles of ``ControllerNode``: receive, decide, record."""
+
+    def _cycles(self, timer: CycleTimer) -> bool:
+        """The control cycles from time zero (the SYNC that found the drive enabled is cycle
+        0); False when a stop was requested before the last one."""
+        x, n_cycles, stopping = self.x, self.sc.n_cycles, self.stop_requested.is_set
+        receive, decide, record = self._receive_cycle, self._decide, self._record
+        x.t0, x.k0, x.lateness_s = timer.t0, x.tick, 0.0
+        x.got_pos = x.got_ang = True  # (the values enable() received)
+        x.stale = x.late = 0
+        x.u_n = 0.0
+        skipped0 = timer.skipped
+        self.phases.enter(Phase.RUNNING)
+        if self.on_start is not None:
+            self.on_start()
+        k = 0
+        while k < n_cycles:
+            if stopping():
+                t_s = k * self.sc.controller.period_s
+                self.event("stop", f"stop requested at t = {t_s:.3f} s")
+                return False
+            if k:  # cycle 0 is the SYNC that found the drive enabled
+                k = receive(timer, k, skipped0)
+                if k >= n_cycles:
+                    break
+            decide(k)
+            record(k)
+            k += 1
+        return True
+
+    def _receive_cycle(self, timer: CycleTimer, k: int, skipped0: int) -> int:
+        """Receive step: waits for the next tick, sends its SYNC and takes its TPDOs into
+        ``x``. Returns that tick's cycle number, past ``k`` when ticks were skipped (real
+        time, the timer more than a period behind): no SYNC then, and the law holds over
+        them; a cycle past the last one sends nothing."""
+        x, link = self.x, self.link
+        self._next_tick(timer)
+        k_now = x.tick - x.k0
+        self.report.skipped_ticks = timer.skipped - skipped0  # ticks with no SYNC
+        if k_now >= self.sc.n_cycles:
+            return k_now
+        if k_now > k:  # no sample at the ticks skipped either
+            self.law.hold(k_now - k)
+        drained = self._drain() if self.window.drains else 0
+        sent_wall = self.window.wall()
+        data, counter = link.syncs[x.tick % link.slots]
+        x.t_sync = self._send(0x080, data)
+        self._receive(counter, sent_wall)
+        x.stale += drained
+        x.t_rx = self.clock.now()
+        return k_now
+
+    def _decide(self, k: int) -> None:
+        """Decide step of cycle ``k``: counts what is missing or stale, lets the supervisor
+        judge the drive, runs the law and sends the RPDO. On a missing sample the last
+        command again and the law not stepped; while the drive is down (recovering) no force
+        and the controlword that brings it back."""
+        x, rep, law = self.x, self.report, self.law
+        self.t = t = k * self.sc.controller.period_s
+        missing = (not x.got_pos) + (not x.got_ang)
+        if missing:
+            rep.missing_tpdos += missing
+            self.event("missing", f"SYNC {k}: {missing} TPDO(s) not received in time")
+        if x.stale:
+            rep.stale_frames += x.stale
+            rep.late_tpdos += x.late
+            self.event("stale", f"SYNC {k}: {x.stale} stale TPDO(s)")
+        recovering = self.supervisor.cycle(k, x.got_pos, x.statusword)
+        x.ref = x_d, x_d_dot, x_d_ddot = self.sc.reference(t)
+        c0 = time.perf_counter()
+        if recovering is None:
+            if self.supervisor.resumed:
+                law.reset_estimates()  # no velocity from the gap
+            if missing:  # no sample: the last command again, the law not stepped
+                law.hold()
+                x.internals = NO_INTERNALS
+            else:
+                x.u_n = law.step(x.x_m, x.phi_m, x_d, x_d_dot, x_d_ddot)
+                s = law.last
+                x.internals = (s.sigma, s.sigma_dot, s.x_dot, s.phi_dot, s.w_n, s.switching_n)
+            controlword = ENABLE_OPERATION
+        else:  # the drive is down: no force, the controlword that brings it back
+            x.u_n, x.internals, controlword = 0.0, NO_INTERNALS, recovering
+        x.compute_s = time.perf_counter() - c0
+        x.t_tx = self._send(self.link.rpdo_id, self.link.rpdo_data(controlword, x.u_n))
+
+    def _record(self, k: int) -> None:
+        """Record step of cycle ``k``: the row, in CONTROLLER's column order then the law's
+        adaptive parameters."""
+        x, period = self.x, self.sc.controller.period_s
+        missing = (not x.got_pos) + (not x.got_ang)
+        slack = (x.t0 + (x.k0 + k + 1) * period - x.t_tx) if self.window.realtime else math.nan
+        row = (k, self.t, x.x_m, x.phi_m, *x.ref, x.u_n, *x.internals, x.statusword,
+               x.lateness_s * 1e6, (x.t_rx - x.t_sync) * 1e6 if not missing else math.nan,
+               x.compute_s * 1e6, slack * 1e6, x.stale, missing, x.t_sync,
+               *self.law.adaptive_values())
+        self.report.cycles += 1
+        if self.recorder is not None:
+            self.recorder.record(row)
+        if self.progress is not None and k % 250 == 0:
+            self.progress(k, self.sc.n_cycles)
+
+    def _receive(self, counter: int, sent_wall: float = 0.0) -> None:
+        """The TPDOs of the SYNC just sent, until both came or ``x.deadline`` (lockstep: None,
+        ``master.lockstep_rx_timeout_s`` of wall time; ``StopRun`` node_lost once no TPDO came
+        for ``LOCKSTEP_LOST_S``); other frames go to the heartbeat/EMCY consumer. Sets
+        ``x.got_pos``, ``x.got_ang``, ``x.stale``, ``x.late`` and the values received.
+
+        Stale is a TPDO that does not answer this SYNC: its SYNC counter echo (0x2000)
+        differs, or (real time) it was received before the SYNC was sent (``sent_wall``, on
+        the clock of the frames' receive timestamps): a late answer to an earlier SYNC, which
+        came after that cycle's deadline. Without this check such a TPDO would pass for this
+        cycle's, and the loop would run one cycle behind from then on, unnoticed. How many of
+        the stale ones were late: ``x.late``."""
+        x, link, watch, recv, now_fn = self.x, self.link, self.watch, self.bus.recv, \
+            self.clock.now
+        tpdo_id, enc_id, deadline = link.tpdo_id, link.enc_id, x.deadline
+        got_pos = got_ang = False
+        stale = late = 0
+        limit = now_fn() + self.window.lockstep_timeout_s if deadline is None else deadline
+        while not (got_pos and got_ang):
+            remaining = limit - now_fn()
+            msg = recv(remaining if remaining > 0 else 0.0)  # (a frame that came during a stall)
+            if msg is None:
+                if deadline is None and now_fn() - x.heard >= LOCKSTEP_LOST_S:
+                    raise StopRun("node_lost", f"no TPDO from the plant for "
+                                               f"{now_fn() - x.heard:.1f} s (SYNC tick "
+                                               f"{x.tick}, lockstep)")
+                break
+            mid = msg.arbitration_id
+            if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+                self._other(msg)
+                continue
+            try:
+                if (mid == tpdo_id or mid == enc_id) and 0.0 < msg.timestamp < sent_wall:
+                    stale += 1
+                    late += 1
+                elif mid == tpdo_id:
+                    sw, pos, fresh = link.drive_values(bytes(msg.data), counter)
+                    if fresh:
+                        got_pos, x.x_m, x.statusword = True, pos, sw
+                    else:
+                        stale += 1
+                elif mid == enc_id:
+                    phi, fresh = link.angle(bytes(msg.data), counter)
+                    if fresh:
+                        got_ang, x.phi_m = True, phi
+                    else:
+                        stale += 1
+                else:
+                    self._other(msg)
+            except FrameError as exc:
+                self._reject("malformed", str(exc))
+            if deadline is not None and now_fn() >= deadline:
+                break
+        if got_pos or got_ang:
+            x.heard = now_fn()
+        watch.check(now_fn())
+        x.got_pos, x.got_ang, x.stale, x.late = got_pos, got_ang, stale, late
+
+    def _other(self, msg) -> None:
+        """A frame that is no TPDO of the plant's: a heartbeat or an EMCY, else rejected."""
+        mid = msg.arbitration_id
+        if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+            self._reject("extended" if msg.is_extended_id else "remote"
+                         if msg.is_remote_frame else "error", f"0x{mid:X}")
+        elif not self.watch.on_frame(mid, bytes(msg.data), self.clock.now()):
+            self._reject("unknown_id", f"0x{mid:03X}")
+
+    def _drain(self) -> int:
+        """Lockstep with frame faults, before a SYNC: what came after the last receive gave
+        up. A TPDO then is of an earlier SYNC (later than ``master.lockstep_rx_timeout_s``, or
+        a duplicate): dropped, so that it is not taken for the next SYNC's, and counted stale.
+        (Without frame faults a TPDO waiting then can only be the drive's answer to a second
+        source's SYNC that came with the master's next counter: the answer to its slot.)"""
+        return drain(self.bus, self.link, self._other, self._reject)
