@@ -1,0 +1,235 @@
+"""The controller node against a scripted plant on a fake bus and a fake clock
+(``scripted_plant``): its bring-up, a late and a missing TPDO, its stop sequence and the
+phases of its life. No process, no network namespace, no FMU; each run takes a fraction of a
+second and is the same every time."""
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from fakebus import RowCollector
+from hil.canopen.network import load_network
+from hil.config.faults import Drop
+from hil.config.scenario import load_scenario
+from hil.control.cycles import LOCKSTEP_LOST_S
+from hil.control.node import STOP_CYCLES, ControllerNode
+from hil.control.state import TRANSITIONS, Phase, PhaseLog
+from hil.cycle import FakeClock
+from hil.errors import NodeError
+from scripted_plant import (DISABLE, ENABLE, QUICK_STOP, SHUTDOWN, ScriptedBus,
+                            ScriptedPlant)
+
+ROOT = Path(__file__).resolve().parents[1]
+ENABLE_SYNCS = 4  # the scripted drive: SOD, RTSO, SO, OE: time zero is the 4th SYNC
+K = 5  # the cycle a test spoils
+
+
+class SpyLaw:
+    """The scenario's own law, with what it was given: ("step", x_m, phi) or ("hold", n)."""
+
+    def __init__(self, law):
+        self._law, self.calls, self.on_step = law, [], None
+
+    def step(self, x_m, phi, *ref):
+        self.calls.append(("step", x_m, phi))
+        if self.on_step is not None:
+            self.on_step(sum(c[0] == "step" for c in self.calls))
+        return self._law.step(x_m, phi, *ref)
+
+    def hold(self, periods=1):
+        self.calls.append(("hold", periods))
+        self._law.hold(periods)
+
+    def __getattr__(self, name):
+        return getattr(self._law, name)
+
+
+@pytest.fixture
+def bench():
+    """``run(mode, script=..., faults=..., on_step=...)`` -> (node, report, plant, bus, rows)."""
+    made = []
+
+    def run(mode="lockstep", script=lambda plant: None, faults=(), on_step=None,
+            duration_s=0.02):
+        from controller import make_law
+        sc = load_scenario(ROOT / "configs" / "paper_fig3.yaml")
+        sc = replace(sc, run=replace(sc.run, duration_s=duration_s), faults=tuple(faults))
+        clock = FakeClock(100.0)
+        plant = ScriptedPlant(clock)
+        bus = ScriptedBus(plant, clock)
+        made.append(bus)
+        script(plant)
+        rows = RowCollector()
+        law = SpyLaw(make_law(sc.controller))
+        node = ControllerNode(sc, load_network(sc.network), bus, mode, clock=clock, law=law,
+                              recorder=rows)
+        if on_step is not None:
+            law.on_step = lambda n: on_step(node, n)
+        rep = node.run()
+        return node, rep, plant, bus, rows
+
+    yield run
+    for bus in made:
+        bus.shutdown()
+
+
+def column(node, rows, name):
+    i = node.schema.columns.index(name)
+    return [r[i] for r in rows.rows]
+
+
+# -- bring-up ----------------------------------------------------------------------------------
+def test_bring_up_resets_configures_starts_then_enables_and_time_zero_is_operation_enabled(bench):
+    node, rep, plant, bus, rows = bench()
+    assert (rep.outcome, rep.cycles) == ("completed", 20)
+    ids = [m.arbitration_id for m in bus.sent]
+    # NMT reset communication to all first, then SDO only, then NMT start to each node ...
+    assert bytes(bus.sent[0].data) == bytes((0x82, 0)) and ids[0] == 0x000
+    first_start = next(i for i, m in enumerate(bus.sent) if bytes(m.data) == b"\x01\x01")
+    assert {i for i in ids[1:first_start]} == {0x601, 0x602}
+    assert [bytes(m.data) for m in bus.sent[first_start:first_start + 2]] == [b"\x01\x01",
+                                                                              b"\x01\x02"]
+    # ... before the first SYNC: the start-up is done while no SYNC runs
+    assert ids.index(0x080) == first_start + 2
+    # CiA 402 enable: Shutdown, then Switch on + Enable operation until OPERATION ENABLED
+    cws = [cw for cw, _ in plant.rpdos]
+    assert cws[:ENABLE_SYNCS - 1] == [SHUTDOWN, ENABLE, ENABLE]
+    assert rep.enable_cycles == ENABLE_SYNCS
+    # time zero is the SYNC that found the drive enabled: its values are cycle 0's
+    assert column(node, rows, "seq")[:3] == [0, 1, 2]
+    m_per_inc = node.link.m_per_inc
+    assert column(node, rows, "x_meas")[0] == plant.position(ENABLE_SYNCS) * m_per_inc
+    assert column(node, rows, "statusword")[0] == 0x0237
+    assert node.phases.path == [Phase.IDLE, Phase.BRINGING_UP, Phase.ENABLING, Phase.RUNNING,
+                                Phase.STOPPING, Phase.ENDED]
+
+
+def test_a_drive_whose_mode_is_not_cst_fails_the_bring_up_before_any_sync(bench):
+    def script(plant):
+        plant.aborts[(1, 0x6060, 0)] = 0x06090030  # value range exceeded
+    with pytest.raises(NodeError, match=r"drive \(node 1\) 0x6060:0: SDO write aborted: "
+                                        r"Code 0x06090030"):
+        bench(script=script)
+
+
+def test_a_stop_requested_before_the_start_up_sends_nothing():
+    sc = load_scenario(ROOT / "configs" / "paper_fig3.yaml")
+    clock = FakeClock()
+    bus = ScriptedBus(ScriptedPlant(clock), clock)
+    node = ControllerNode(sc, load_network(sc.network), bus, "lockstep", clock=clock)
+    node.stop_requested.set()
+    rep = node.run()
+    bus.shutdown()
+    assert (rep.outcome, bus.sent) == ("interrupted", [])
+    assert node.phases.path == [Phase.IDLE, Phase.ENDED] and not node.started
+
+
+# -- a missing and a late TPDO -------------------------------------------------------------
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_a_missing_tpdo_is_counted_and_the_law_holds_its_last_command(bench, mode):
+    """Real time: missing at the receive deadline; lockstep (with a frame fault in the
+    scenario): after ``master.lockstep_rx_timeout_s``."""
+    node, rep, plant, bus, rows = bench(
+        mode, script=lambda p: p.dropped.add((ENABLE_SYNCS + K, "encoder")),
+        faults=(Drop(),) if mode == "lockstep" else ())
+    assert rep.outcome == "completed" and rep.cycles == 20
+    assert (rep.missing_tpdos, rep.stale_frames, rep.late_tpdos) == (1, 0, 0)
+    missing, force = column(node, rows, "missing"), column(node, rows, "force_cmd")
+    assert missing[K] == 1 and sum(missing) == 1
+    assert force[K] == force[K - 1]  # the last command again
+    assert math.isnan(column(node, rows, "sigma")[K])
+    assert math.isnan(column(node, rows, "rtt_us")[K])
+    calls = node.law.calls
+    assert calls[K] == ("hold", 1) and [c[0] for c in calls].count("hold") == 1
+    assert len(calls) == 20  # one step or hold a cycle
+    assert [e[3] for e in rep.events if e[2] == "missing"] == \
+        [f"SYNC {K}: 1 TPDO(s) not received in time"]
+
+
+def test_a_late_tpdo_is_stale_and_never_taken_for_the_next_cycles(bench):
+    """Real time: the drive's TPDO of cycle K comes in cycle K + 1, received before that
+    cycle's SYNC was sent: missing in K, stale and late in K + 1, where the law steps on the
+    fresh TPDO's position, not the late one's."""
+    node, rep, plant, bus, rows = bench(
+        "realtime", script=lambda p: p.held.add((ENABLE_SYNCS + K, "drive")))
+    assert (rep.missing_tpdos, rep.stale_frames, rep.late_tpdos) == (1, 1, 1)
+    assert column(node, rows, "missing")[K:K + 2] == [1, 0]
+    assert column(node, rows, "stale")[K:K + 2] == [0, 1]
+    m = node.link.m_per_inc
+    assert node.law.calls[K] == ("hold", 1)
+    assert node.law.calls[K + 1][1] == plant.position(ENABLE_SYNCS + K + 1) * m
+    assert column(node, rows, "x_meas")[K + 1] == plant.position(ENABLE_SYNCS + K + 1) * m
+
+
+def test_lockstep_without_frame_faults_ends_node_lost_when_the_plant_falls_silent(bench):
+    def script(plant):
+        plant.dropped.update((n, w) for n in range(ENABLE_SYNCS + K, 200)
+                             for w in ("drive", "encoder"))
+    node, rep, plant, bus, rows = bench(script=script)
+    assert rep.outcome == "node_lost" and "no TPDO from the plant for 1.0 s" in rep.reason
+    assert rep.cycles == K and rep.missing_tpdos == 0
+    assert node.clock.now() >= 100.0 + LOCKSTEP_LOST_S
+    # the stop sequence is tried (a Quick stop RPDO), not confirmed: the node_lost of its first
+    # exchange ends it there, before its NMT pre-operational (as the code stands)
+    assert plant.rpdos[-1] == (QUICK_STOP, 0)
+    assert any(e[2] == "stop" and "not confirmed" in e[3] for e in rep.events)
+    assert (0x80, 0) not in plant.nmt_log
+    assert node.phases.path[-2:] == [Phase.STOPPING, Phase.ENDED]
+
+
+# -- the stop sequence --------------------------------------------------------------------------
+def test_the_stop_is_quick_stop_then_disable_voltage_then_pre_operational(bench):
+    node, rep, plant, bus, rows = bench()
+    tail = [cw for cw, _ in plant.rpdos[-2:]]
+    assert tail == [QUICK_STOP, DISABLE] and plant.rpdos[-1][1] == 0
+    assert plant.state == "SOD" and plant.nmt_log[-1] == (0x80, 0)
+    assert [e[3] for e in rep.events if e[2] == "state"][-2:] == [
+        "stop: drive reports QUICK_STOP_ACTIVE", "stop: drive reports SWITCH_ON_DISABLED"]
+    assert (rep.outcome, rep.reason) == ("completed", "")
+
+
+def test_a_drive_that_ignores_quick_stop_is_given_stop_cycles_syncs_then_disabled(bench):
+    def script(plant):
+        answer = plant.answer
+
+        def ignoring_quick_stop(msg):
+            out = answer(msg)
+            if plant.controlword == QUICK_STOP:
+                plant.controlword = ENABLE
+            return out
+        plant.answer = ignoring_quick_stop
+    node, rep, plant, bus, rows = bench(script=script)
+    assert [cw for cw, _ in plant.rpdos].count(QUICK_STOP) == STOP_CYCLES
+    assert any(e[3] == "drive did not confirm QUICK_STOP_ACTIVE" for e in rep.events)
+    assert plant.rpdos[-1][0] == DISABLE and plant.state == "SOD"
+
+
+def test_a_stop_requested_mid_run_ends_interrupted_after_the_stop_sequence(bench):
+    def on_step(node, n):
+        if n == 7:
+            node.stop_requested.set()
+    node, rep, plant, bus, rows = bench(on_step=on_step)
+    assert (rep.outcome, rep.reason) == ("interrupted", "stopped by a signal")
+    assert rep.cycles == 7 and len(rows.rows) == 7
+    assert [cw for cw, _ in plant.rpdos[-2:]] == [QUICK_STOP, DISABLE]
+    assert any(e[2] == "stop" and e[3] == "stop requested at t = 0.007 s" for e in rep.events)
+
+
+# -- the phases ---------------------------------------------------------------------------------
+def test_every_phase_has_its_transitions_and_ended_is_the_only_end():
+    assert set(TRANSITIONS) == set(Phase)
+    assert [p for p, nxt in TRANSITIONS.items() if not nxt] == [Phase.ENDED]
+    assert all(Phase.ENDED in nxt for p, nxt in TRANSITIONS.items() if p is not Phase.ENDED)
+
+
+def test_a_phase_that_may_not_follow_is_refused_and_named():
+    log = PhaseLog()
+    with pytest.raises(NodeError, match="phase RUNNING cannot follow IDLE"):
+        log.enter(Phase.RUNNING)
+    for p in (Phase.BRINGING_UP, Phase.ENABLING, Phase.RUNNING):
+        log.enter(p)
+    assert log.started and log.now is Phase.RUNNING
+    with pytest.raises(NodeError, match="phase ENABLING cannot follow RUNNING"):
+        log.enter(Phase.ENABLING)
