@@ -50,7 +50,7 @@ class ControlCycles:
                 self.event("stop", f"stop requested at t = {t_s:.3f} s")
                 return False
             if k:  # cycle 0 is the SYNC that found the drive enabled
-                k = receive(timer, k, skipped0)
+                k = receive(timer, k, skipped0, n_cycles)
                 if k >= n_cycles:
                     break
             decide(k)
@@ -58,16 +58,19 @@ class ControlCycles:
             k += 1
         return True
 
-    def _receive_cycle(self, timer: CycleTimer, k: int, skipped0: int) -> int:
+    def _receive_cycle(self, timer: CycleTimer, k: int, skipped0: int, n_cycles: int) -> int:
         """Receive step: waits for the next tick, sends its SYNC and takes its TPDOs into
         ``x``. Returns that tick's cycle number, past ``k`` when ticks were skipped (real
         time, the timer more than a period behind): no SYNC then, and the law holds over
         them; a cycle past the last one sends nothing."""
         x, link = self.x, self.link
-        self._next_tick(timer)
+        if self.window.realtime:
+            self._wait_tick(timer)
+        else:  # (no call per cycle for it)
+            x.tick += 1
         k_now = x.tick - x.k0
         self.report.skipped_ticks = timer.skipped - skipped0  # ticks with no SYNC
-        if k_now >= self.sc.n_cycles:
+        if k_now >= n_cycles:
             return k_now
         if k_now > k:  # no sample at the ticks skipped either
             self.law.hold(k_now - k)

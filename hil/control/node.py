@@ -137,21 +137,21 @@ class ControllerNode(ControlCycles):
             self.supervisor.verdict_cycles = math.ceil(heartbeat_s / self.sc.controller.period_s)
         return self.link
 
-    def _next_tick(self, timer: CycleTimer) -> None:
-        """Waits for the next tick (real time): ``x.tick``, its receive deadline, lateness."""
-        x = self.x
-        if not self.window.realtime:
-            x.tick += 1
-            return
-        tick = timer.wait()
+    def _wait_tick(self, timer: CycleTimer) -> None:
+        """Real time: waits for the next tick; sets ``x.tick``, its receive deadline and how
+        late the timer woke. (Lockstep: the next tick is ``x.tick + 1``, at once.)"""
+        x, tick = self.x, timer.wait()
         x.tick, x.deadline, x.lateness_s = (tick.index, tick.due + self.window.rx_deadline_s,
                                             tick.lateness_s)
 
     def _exchange(self, timer: CycleTimer) -> bool:
         """One tick outside the control cycles: SYNC and the TPDOs. True when the drive's
         TPDO came."""
-        self._next_tick(timer)
         x, link = self.x, self.link
+        if self.window.realtime:
+            self._wait_tick(timer)
+        else:
+            x.tick += 1
         sent_wall = self.window.wall()
         data, counter = link.syncs[x.tick % link.slots]
         x.t_sync = self._send(0x080, data)
