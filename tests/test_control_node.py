@@ -233,3 +233,19 @@ def test_a_phase_that_may_not_follow_is_refused_and_named():
     assert log.started and log.now is Phase.RUNNING
     with pytest.raises(NodeError, match="phase ENABLING cannot follow RUNNING"):
         log.enter(Phase.ENABLING)
+
+
+def test_the_supervisors_usual_cycle_still_sees_a_fault_and_a_recovery():
+    """Its fast path (drive heard, enabled as last cycle, not down) ends at the first cycle
+    that differs: a new statusword, a missing TPDO, the recovery cycle."""
+    from hil.control.supervisor import Supervisor
+    events = []
+    sup = Supervisor("recover", 3, 1e-3, lambda k, t: events.append(k))
+    enabled, fault = 0x0237, 0x0218
+    assert [sup.cycle(k, True, enabled) for k in range(3)] == [None] * 3
+    assert sup.cycle(3, True, fault) is not None and events == ["drive_fault"]
+    assert sup.cycle(4, True, enabled) is None and sup.resumed and sup.recoveries == 1
+    assert sup.cycle(5, True, enabled) is None and not sup.resumed
+    assert sup.cycle(6, False, enabled) is None and sup.silent == 1  # one missing: law holds
+    assert [sup.cycle(k, False, enabled) for k in (7, 8)][-1] is not None  # 3 silent: down
+    assert events == ["drive_fault", "recovered", "master_watchdog"]

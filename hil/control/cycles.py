@@ -15,7 +15,7 @@ enable, stop) is there, its 1 kHz path here. The steps hand their results on thr
 from __future__ import annotations
 
 import math
-import time
+from time import perf_counter
 
 from hil.canopen.cia402 import ENABLE_OPERATION
 from hil.control.link import drain
@@ -24,7 +24,8 @@ from hil.cycle import CycleTimer
 from hil.errors import FrameError, StopRun
 
 LOCKSTEP_LOST_S = 1.0  # lockstep: no TPDO at all for this long (wall time): node_lost
-NO_INTERNALS = (math.nan,) * 6  # the law's internals of a cycle it did not step
+NAN = math.nan
+NO_INTERNALS = (NAN,) * 6  # the law's internals of a cycle it did not step
 
 
 class ControlCycles:
@@ -33,9 +34,10 @@ class ControlCycles:
     def _cycles(self, timer: CycleTimer) -> bool:
         """The control cycles from time zero (the SYNC that found the drive enabled is cycle
         0); False when a stop was requested before the last one."""
-        x, n_cycles, stopping = self.x, self.sc.n_cycles, self.stop_requested.is_set
+        x, w, n_cycles, stopping = self.x, self.window, self.sc.n_cycles, \
+            self.stop_requested.is_set
         receive, decide, record = self._receive_cycle, self._decide, self._record
-        x.t0, x.k0, x.lateness_s = timer.t0, x.tick, 0.0
+        w.t0, w.k0, x.lateness_s = timer.t0, x.tick, 0.0
         x.got_pos = x.got_ang = True  # (the values enable() received)
         x.stale = x.late = 0
         x.u_n = 0.0
@@ -46,8 +48,7 @@ class ControlCycles:
         k = 0
         while k < n_cycles:
             if stopping():
-                t_s = k * self.sc.controller.period_s
-                self.event("stop", f"stop requested at t = {t_s:.3f} s")
+                self.event("stop", f"stop requested at t = {k * w.period_s:.3f} s")
                 return False
             if k:  # cycle 0 is the SYNC that found the drive enabled
                 k = receive(timer, k, skipped0, n_cycles)
@@ -63,19 +64,19 @@ class ControlCycles:
         ``x``. Returns that tick's cycle number, past ``k`` when ticks were skipped (real
         time, the timer more than a period behind): no SYNC then, and the law holds over
         them; a cycle past the last one sends nothing."""
-        x, link = self.x, self.link
-        if self.window.realtime:
+        x, w, link = self.x, self.window, self.link
+        if w.realtime:
             self._wait_tick(timer)
         else:  # (no call per cycle for it)
             x.tick += 1
-        k_now = x.tick - x.k0
+        k_now = x.tick - w.k0
         self.report.skipped_ticks = timer.skipped - skipped0  # ticks with no SYNC
         if k_now >= n_cycles:
             return k_now
         if k_now > k:  # no sample at the ticks skipped either
             self.law.hold(k_now - k)
-        drained = self._drain() if self.window.drains else 0
-        sent_wall = self.window.wall()
+        drained = self._drain() if w.drains else 0
+        sent_wall = w.wall()
         data, counter = link.syncs[x.tick % link.slots]
         x.t_sync = self._send(0x080, data)
         self._receive(counter, sent_wall)
@@ -88,9 +89,9 @@ class ControlCycles:
         judge the drive, runs the law and sends the RPDO. On a missing sample the last
         command again and the law not stepped; while the drive is down (recovering) no force
         and the controlword that brings it back."""
-        x, rep, law = self.x, self.report, self.law
-        self.t = t = k * self.sc.controller.period_s
-        missing = (not x.got_pos) + (not x.got_ang)
+        x, rep, law, sup = self.x, self.report, self.law, self.supervisor
+        self.t = t = k * self.window.period_s
+        x.missing = missing = (not x.got_pos) + (not x.got_ang)
         if missing:
             rep.missing_tpdos += missing
             self.event("missing", f"SYNC {k}: {missing} TPDO(s) not received in time")
@@ -98,11 +99,11 @@ class ControlCycles:
             rep.stale_frames += x.stale
             rep.late_tpdos += x.late
             self.event("stale", f"SYNC {k}: {x.stale} stale TPDO(s)")
-        recovering = self.supervisor.cycle(k, x.got_pos, x.statusword)
+        recovering = sup.cycle(k, x.got_pos, x.statusword)
         x.ref = x_d, x_d_dot, x_d_ddot = self.sc.reference(t)
-        c0 = time.perf_counter()
+        c0 = perf_counter()
         if recovering is None:
-            if self.supervisor.resumed:
+            if sup.resumed:
                 law.reset_estimates()  # no velocity from the gap
             if missing:  # no sample: the last command again, the law not stepped
                 law.hold()
@@ -114,17 +115,18 @@ class ControlCycles:
             controlword = ENABLE_OPERATION
         else:  # the drive is down: no force, the controlword that brings it back
             x.u_n, x.internals, controlword = 0.0, NO_INTERNALS, recovering
-        x.compute_s = time.perf_counter() - c0
-        x.t_tx = self._send(self.link.rpdo_id, self.link.rpdo_data(controlword, x.u_n))
+        x.compute_s = perf_counter() - c0
+        link = self.link
+        x.t_tx = self._send(link.rpdo_id, link.rpdo_data(controlword, x.u_n))
 
     def _record(self, k: int) -> None:
         """Record step of cycle ``k``: the row, in CONTROLLER's column order then the law's
         adaptive parameters."""
-        x, period = self.x, self.sc.controller.period_s
-        missing = (not x.got_pos) + (not x.got_ang)
-        slack = (x.t0 + (x.k0 + k + 1) * period - x.t_tx) if self.window.realtime else math.nan
+        x, w = self.x, self.window
+        missing = x.missing
+        slack = (w.t0 + (w.k0 + k + 1) * w.period_s - x.t_tx) if w.realtime else NAN
         row = (k, self.t, x.x_m, x.phi_m, *x.ref, x.u_n, *x.internals, x.statusword,
-               x.lateness_s * 1e6, (x.t_rx - x.t_sync) * 1e6 if not missing else math.nan,
+               x.lateness_s * 1e6, (x.t_rx - x.t_sync) * 1e6 if not missing else NAN,
                x.compute_s * 1e6, slack * 1e6, x.stale, missing, x.t_sync,
                *self.law.adaptive_values())
         self.report.cycles += 1

@@ -95,7 +95,7 @@ class ControllerNode(ControlCycles):
         lossy = any(isinstance(f, HOLDING_FAULTS) for f in scenario.faults)
         # ... and then (or with duplicates) a TPDO can come after its cycle: _drain
         drains = mode == "lockstep" and any(isinstance(f, FRAME_FAULTS) for f in scenario.faults)
-        self.window = Window(mode == "realtime", m.rx_deadline_fraction * period_s,
+        self.window = Window(mode == "realtime", period_s, m.rx_deadline_fraction * period_s,
                              m.lockstep_rx_timeout_s if lossy else LOCKSTEP_LOST_S, drains)
         self.supervisor = Supervisor(m.on_fault, m.watchdog_cycles, period_s, self.event,
                                      lambda: self.watch.last_emcy() if self.watch else "")

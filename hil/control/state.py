@@ -3,8 +3,8 @@
 - ``Phase``: where the node is in its life, and ``TRANSITIONS``, which phase may follow which
   (``PhaseLog.enter`` refuses any other step: a node that skipped its stop sequence, or
   enabled a drive twice, is a bug, not a run);
-- ``Window``: how long a cycle waits for the plant's TPDOs, fixed for the run by the mode and
-  the scenario's faults;
+- ``Window``: the tick grid and how long a cycle waits for the plant's TPDOs, fixed for the
+  run by the mode, the period and the scenario's faults (the grid's origin at time zero);
 - ``Exchange``: one SYNC's exchange with the plant, rewritten in place every cycle by the
   receive step (what came), the decide step (what the law made of it) and read by the record
   step: a preallocated object with slots, so the 1 kHz loop allocates no tuple to hand the
@@ -60,27 +60,31 @@ class PhaseLog:
 
 
 class Window:
-    """How a cycle waits for its TPDOs (see ``hil.control.node``)."""
+    """The tick grid and how a cycle waits for its TPDOs (see ``hil.control.node``)."""
 
-    __slots__ = ("realtime", "rx_deadline_s", "lockstep_timeout_s", "drains", "wall")
+    __slots__ = ("realtime", "period_s", "rx_deadline_s", "lockstep_timeout_s", "drains",
+                 "wall", "t0", "k0")
 
-    def __init__(self, realtime: bool, rx_deadline_s: float, lockstep_timeout_s: float,
-                 drains: bool):
+    def __init__(self, realtime: bool, period_s: float, rx_deadline_s: float,
+                 lockstep_timeout_s: float, drains: bool):
         self.realtime = realtime
+        self.period_s = period_s
         self.rx_deadline_s = rx_deadline_s  # real time: after the tick's due time
         self.lockstep_timeout_s = lockstep_timeout_s  # lockstep: wall time after the SYNC
         self.drains = drains  # lockstep with frame faults: drop what came after a give-up
         # the wall clock of the frames' timestamps, to tell a late TPDO (real time only);
         # lockstep: float() gives 0.0, and no TPDO is older than that
         self.wall = time.time if realtime else float
+        self.t0 = 0.0  # the timer's start and the tick of cycle 0: tick k0 + k is due at
+        self.k0 = 0    # t0 + (k0 + k) * period_s (the slack of a cycle's RPDO)
 
 
 class Exchange:
     """One SYNC's exchange: the tick and what its TPDOs said, then the command sent."""
 
     __slots__ = ("tick", "deadline", "lateness_s", "statusword", "x_m", "phi_m", "got_pos",
-                 "got_ang", "stale", "late", "heard", "t_sync", "t_rx", "ref", "u_n",
-                 "internals", "compute_s", "t_tx", "t0", "k0")
+                 "got_ang", "missing", "stale", "late", "heard", "t_sync", "t_rx", "ref", "u_n",
+                 "internals", "compute_s", "t_tx")
 
     def __init__(self):
         self.tick = -1           # the SYNC tick (k0 + k in the cycles)
@@ -89,6 +93,7 @@ class Exchange:
         self.statusword = 0      # the last values received
         self.x_m = self.phi_m = 0.0
         self.got_pos = self.got_ang = False  # this SYNC's drive / encoder TPDO came
+        self.missing = 0         # of the two TPDOs, how many did not come
         self.stale = 0           # TPDOs not answering this SYNC (and drained before it)
         self.late = 0            # of those, answers to an earlier SYNC after its deadline
         self.heard = 0.0         # when the last fresh TPDO came
@@ -97,5 +102,3 @@ class Exchange:
         self.u_n = 0.0           # the last command: held while the samples are missing
         self.internals: tuple = ()  # the law's internals logged with the row
         self.compute_s = 0.0
-        self.t0 = 0.0            # the timer's start and the tick of cycle 0 (the slack)
-        self.k0 = 0

@@ -24,6 +24,7 @@ from hil.errors import StopRun
 from hil.canopen.cia402 import (DISABLE_VOLTAGE, QUICK_STOP, State,
                               next_controlword_towards_operation_enabled, state_from_statusword)
 
+_ENABLED = State.OPERATION_ENABLED
 OUTCOMES = ("completed", "drive_fault", "node_lost", "interrupted", "failed")
 # the exit code of a run with each outcome (2 stays a configuration error, nothing run)
 EXIT_CODES = {"completed": 0, "failed": 1, "drive_fault": 3, "node_lost": 4,
@@ -59,6 +60,10 @@ class Supervisor:
         return self._state
 
     def cycle(self, k: int, got_drive: bool, statusword: int) -> int | None:
+        if (got_drive and statusword == self._sw and self._state is _ENABLED and not self.silent
+                and not self.down):  # the usual cycle, what the rest would conclude: run the law
+            self.resumed = False
+            return None
         self.resumed = False
         was_silent = self.silent >= self.watchdog_cycles
         self.silent = 0 if got_drive else self.silent + 1
