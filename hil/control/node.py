@@ -63,8 +63,8 @@ class ControllerNode(ControlCycles):
     ``law``: the control law (default: the one ``scenario.controller`` names); ``recorder``:
     where each row (in ``self.schema``'s column order) and event goes, the node's
     ``hil.rundir.sink.NodeSink``, or None. Its state by concept (``hil.control.state``):
-    ``phases``, where it is in its life; ``window``, how a cycle waits for its TPDOs; ``x``,
-    the current SYNC's exchange with the plant.
+    ``phases``, where it is in its life; ``window``, the tick grid and how a cycle waits for
+    its TPDOs; ``x``, the current SYNC's exchange with the plant.
     """
 
     role = "controller"
