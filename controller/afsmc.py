@@ -54,7 +54,8 @@ class Afsmc(SlidingModeLaw):
         self._fused = _FusedConstants(
             f.sigma_range, f.centres[0], f.spacing, params.switching_gain_n,
             None if sw.kind == "sign" else sw.boundary_layer, self._sigma_gain, params.period_s,
-            a.gamma_f, a.gamma_g, a.theta_f_min, a.theta_f_max, a.theta_g_min, a.theta_g_max)
+            a.gamma_f, a.gamma_g, a.theta_f_min, a.theta_f_max, a.theta_g_min, a.theta_g_max,
+            a.enabled)
         if params.fuzzy.shape != "triangular":  # every rule fires: nothing to fuse
             self.step = self.step_reference
         self.reset()
@@ -91,12 +92,14 @@ class Afsmc(SlidingModeLaw):
         s.w_n = w
         s.switching_n = switching_term(p.switching, p.switching_gain_n, s.sigma)
         s.force_n = w - self._sigma_gain * s.sigma - s.switching_n  # eq. (22)
+        self._xi = xi
+        if not a.enabled:  # the ablation: theta stays at theta0
+            return s.force_n
         # eq. (18): theta_f' = proj(gamma_f sigma xi), theta_g' = proj(gamma_g sigma xi w)
         self.theta_f = adapt(self.theta_f, a.gamma_f * s.sigma, xi, p.period_s,
                              a.theta_f_min, a.theta_f_max)
         self.theta_g = adapt(self.theta_g, a.gamma_g * s.sigma * w, xi, p.period_s,
                              a.theta_g_min, a.theta_g_max)
-        self._xi = xi
         return s.force_n
 
     def step(self, x_m: float, phi_rad: float, x_d: float, x_d_dot: float,
@@ -109,8 +112,7 @@ class Afsmc(SlidingModeLaw):
         mu_p = 0.5 * (sigma / c.sigma_range + 1.0)
         mu_p = 0.0 if mu_p < 0.0 else 1.0 if mu_p > 1.0 else mu_p
         mu_n = 1.0 - mu_p
-        # eq. (5): triangles j and j + 1 on sigma_dot, as FuzzyRegressor._triangles (the other
-        # four are 0)
+        # eq. (5): triangles j, j + 1 on sigma_dot (the others 0), as FuzzyRegressor._triangles
         u = (s.sigma_dot - c.c0) / c.spacing
         if u <= 0.0:
             j, mu_j, mu_j1 = 0, 1.0, 0.0
@@ -120,9 +122,8 @@ class Afsmc(SlidingModeLaw):
             j = int(u)
             mu_j1 = u - j
             mu_j = 1.0 - mu_j1
-        # eqs. (5)-(6): the product t-norm, normalised, of the rules k0, k1 (sigma is N) and
-        # k2, k3 (sigma is P); every other xi is 0. The firing degrees are >= 0, so their sum
-        # in rule order equals FuzzyRegressor's from 0.0.
+        # eqs. (5)-(6): the product t-norm, normalised, of rules k0, k1 (sigma N), k2, k3 (sigma
+        # P); other xi are 0. Degrees >= 0: their sum in rule order is FuzzyRegressor's from 0.0.
         k0, k1, k2, k3 = j, j + 1, j + N_SIGMA_DOT_SETS, j + N_SIGMA_DOT_SETS + 1
         f0, f1, f2, f3 = mu_n * mu_j, mu_n * mu_j1, mu_p * mu_j, mu_p * mu_j1
         total = f0 + f1 + f2 + f3
@@ -138,6 +139,9 @@ class Afsmc(SlidingModeLaw):
             sw = c.K * (1.0 if r > 1.0 else -1.0 if r < -1.0 else r)
         s.w_n, s.switching_n = w, sw
         s.force_n = force = w - c.sigma_gain * sigma - sw  # eq. (22)
+        self._xi, self._fired = None, (j, x0, x1, x2, x3)
+        if not c.adapt:  # the ablation: theta stays at theta0
+            return force
         # eq. (18) as adapt(): theta <- clip(theta + T (gain xi), lo, hi), projection eq. (7)
         T, lo, hi, g = c.period_s, c.theta_f_min, c.theta_f_max, c.gamma_f * sigma
         v = tf[k0] + T * (g * x0)
@@ -157,7 +161,6 @@ class Afsmc(SlidingModeLaw):
         tg[k2] = lo if v < lo else hi if v > hi else v
         v = tg[k3] + T * (g * x3)
         tg[k3] = lo if v < lo else hi if v > hi else v
-        self._xi, self._fired = None, (j, x0, x1, x2, x3)
         return force
 
 
@@ -181,3 +184,4 @@ class _FusedConstants:
     theta_f_max: float
     theta_g_min: float
     theta_g_max: float
+    adapt: bool  # eq. (18) on (the ablation switch off: theta stays at theta0)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from hil.errors import CraneHilError
 
-BENCHMARKS = ("mil", "hil", "codec", "recording", "faults")
+BENCHMARKS = ("mil", "hil", "codec", "recording", "faults", "sweep")
 
 
 def add_parser(subparsers) -> None:
@@ -19,7 +19,8 @@ def add_parser(subparsers) -> None:
                        help="one benchmark alone: mil: MIL cost per cycle vs the plant; hil: "
                             "real-time 60 s and lockstep over the UDP bus; codec: frame codec "
                             "vs cantools; recording: cost of recording on the loop thread; "
-                            "faults: the fault wrapper per frame (default: the whole suite)")
+                            "faults: the fault wrapper per frame; sweep: sweep points per second "
+                            "with 1 and 2 Ray workers (default: the whole suite)")
     bench.add_argument("--quick", action="store_true",
                        help="the suite with short runs and few repeats (a smoke test, about "
                             "a minute)")
