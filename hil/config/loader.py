@@ -31,7 +31,9 @@ import yaml
 from hil.config.yaml12 import Yaml12Dumper, parse_yaml, read_config_text, yaml_problem
 from hil.errors import ConfigError, ConfigWarning
 
-__all__ = ["ConfigWarning", "dump_yaml", "load_dataclass", "load_yaml", "parse_yaml", "read_yaml"]
+# parse_yaml is imported from here by other modules (read from hil.config.yaml12)
+__all__ = ["dump_yaml", "kind_of", "load_dataclass", "load_yaml", "parse_yaml", "read_yaml",
+           "to_data", "variant", "variant_list"]
 
 _MISSING = object()
 
