@@ -3,9 +3,12 @@
 
 ``ScriptedPlant`` answers each frame the master sends at once, from CiA 301/402 written out
 here by hand (not through the bench's own ``hil.canopen.slave`` or ``hil.drive``): boot-ups
-on NMT reset communication, expedited SDO from a store of object values (the shipped EDS's
-defaults), a CiA 402 state machine driven by the RPDO's controlword, and on each SYNC the
-TPDOs as the mappings the master wrote into the store say. A test scripts what goes wrong:
+on NMT reset communication (and reset node), NMT start, stop and pre-operational, heartbeats
+of the nodes operational or stopped (and of any node reset after the start-up), expedited SDO
+from a store of object values (the shipped EDS's defaults), a CiA 402 state machine driven by
+the RPDO's controlword, and on each SYNC the TPDOs as the mappings the master wrote into the
+store say; the torque actual value 0x6077 is the last target, clipped to 0x6072, in
+OPERATION ENABLED with mode 0x6061 = 10, else 0. A test scripts what goes wrong:
 a TPDO ``dropped`` or ``held`` (sent after the next SYNC, stamped before it), an SDO
 ``aborts``. ``ScriptedBus`` is the python-can bus both the master's canopen notifier thread and
 the controller's loop read: on an empty inbox, the loop's own thread lets the ``FakeClock``
@@ -30,6 +33,7 @@ NEXT_STATE = {("SOD", SHUTDOWN): "RTSO", ("RTSO", SWITCH_ON): "SO", ("SO", ENABL
               ("RTSO", ENABLE): "SO", ("OE", QUICK_STOP): "QS", ("SO", QUICK_STOP): "SOD",
               ("RTSO", QUICK_STOP): "SOD", ("SO", SHUTDOWN): "RTSO", ("OE", SHUTDOWN): "RTSO"}
 SIGNED = {0x02, 0x03, 0x04}  # CiA 301 INTEGER8/16/32
+HEARTBEAT = {"operational": 0x05, "stopped": 0x04, "pre-operational": 0x7F}
 ABORT_NO_OBJECT = 0x06020000
 
 
@@ -59,6 +63,7 @@ class ScriptedBus(can.BusABC):
                     self._cond.wait(0.005)
                 elif timeout:
                     self.clock.advance(timeout)
+                    self.inbox.extend(self.plant.heartbeats())  # (the time that passed)
             return self.inbox.popleft() if self.inbox else None
 
     def frames(self, cob_id: int) -> list[bytes]:
@@ -85,6 +90,7 @@ class ScriptedNode:
                 if isinstance(var.default, int):
                     self.values[(var.index, var.subindex)] = var.default
         self.nmt = "pre-operational"
+        self.beats = False  # heartbeats also while pre-operational (reset during a run)
 
     def var(self, index: int, sub: int):
         obj = self.od[index]
@@ -156,9 +162,14 @@ class ScriptedPlant:
         for nid, node in self.nodes.items():
             if node_id not in (0, nid):
                 continue
-            if command == 0x82:      # reset communication: a boot-up, pre-operational
+            if command in (0x81, 0x82):  # reset node / communication: a boot-up, pre-op
                 node.nmt = "pre-operational"
+                node.beats = node.beats or self.state == "OE"  # (a reset mid-run)
                 out.append(_frame(0x700 + nid, b"\x00"))
+                if command == 0x81:
+                    self.state = "SOD"
+            elif command == 0x02:
+                node.nmt = "stopped"
             elif command == 0x01:
                 node.nmt = "operational"
             elif command == 0x80:
@@ -197,7 +208,8 @@ class ScriptedPlant:
         for name, node, mapping, values in (
                 ("drive", self.drive, 0x1A00, {0x6041: STATUSWORD[self.state],
                                                0x6064: self.position(n),
-                                               0x6077: self.target_permille}),
+                                               0x6061: self.drive.values[(0x6061, 0)],
+                                               0x6077: self.applied_permille()}),
                 ("encoder", self.encoder, 0x1A00, {0x6004: self.angle(n)})):
             if node.nmt != "operational" or (n, name) in self.dropped:
                 continue
@@ -208,8 +220,20 @@ class ScriptedPlant:
                 self._late.append(_frame(cob & 0x7FF, node.pdo(mapping, values), 1.0))
             else:
                 out.append(_frame(cob & 0x7FF, node.pdo(mapping, values)))
-        if self.clock.now() - self._last_beat >= self._heartbeat_s:
-            self._last_beat = self.clock.now()
-            out += [_frame(0x700 + nid, b"\x05") for nid, node in self.nodes.items()
-                    if node.nmt == "operational"]
-        return out
+        return out + self.heartbeats()
+
+    def heartbeats(self) -> list[can.Message]:
+        """The heartbeats due by now (one per node per period, however long it was)."""
+        if self.clock.now() - self._last_beat < self._heartbeat_s:
+            return []
+        self._last_beat = self.clock.now()
+        return [_frame(0x700 + nid, bytes((HEARTBEAT[node.nmt],)))
+                for nid, node in self.nodes.items() if node.nmt != "pre-operational"
+                or node.beats]
+
+    def applied_permille(self) -> int:
+        """0x6077: the target clipped to 0x6072, only in OPERATION ENABLED in mode 10."""
+        if self.state != "OE" or self.drive.values[(0x6061, 0)] != 10:
+            return 0
+        limit = self.drive.values[(0x6072, 0)]
+        return max(-limit, min(limit, self.target_permille))

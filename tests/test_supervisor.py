@@ -57,4 +57,5 @@ def test_recover_brings_the_drive_back_and_counts_it():
     run(sup, 20, False, ENABLED)
     assert sup.cycle(20, True, FAULT) is not None  # a fault reset on the way back
     assert sup.cycle(21, True, ENABLED) is None and sup.resumed and sup.recoveries == 1
-    assert sup.outcome(True)[0] == "drive_fault" and "1 recovered" in sup.outcome(True)[1]
+    assert sup.outcome(True)[0] == "recovered" and "1 recovered" in sup.outcome(True)[1]
+    assert sup.outcome(False)[0] == "drive_fault"  # cycles that did not run to their end

@@ -66,6 +66,8 @@ def _outcome_exit(run_section: dict) -> int:
     """The exit code of a run's outcome; anything but completed says so on stderr."""
     from hil.control.supervisor import EXIT_CODES
 
-    if run_section["outcome"] != "completed":
+    if run_section["outcome"] == "recovered":  # whole, but not clean: said, as no error
+        print(f"recovered: {run_section['reason']}", file=sys.stderr)
+    elif run_section["outcome"] != "completed":
         print(f"error: {run_section['outcome']}: {run_section['reason']}", file=sys.stderr)
     return EXIT_CODES[run_section["outcome"]]

@@ -8,6 +8,7 @@ files and the frames on the bus, so the same code faces the simulated drive or a
   exchange;
 - ``link``: its view of the configured devices: TPDO decoding, heartbeat and EMCY consumer;
 - ``supervisor``: what the controller makes of the drive each cycle, and the run's outcome;
+- ``applied``: whether an enabled drive applies the force it is commanded (0x6077, 0x6061);
 - ``report``: what the controller counts and returns from ``run()``.
 
 May import: ``hil.errors``, ``hil.cycle``, ``hil.config``, ``hil.bus``, ``hil.canopen`` (not

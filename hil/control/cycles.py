@@ -3,7 +3,8 @@
 1. receive (``_receive_cycle``): wait for the tick, send its SYNC, take its TPDOs
    (``_receive``) into the node's ``Exchange``;
 2. decide (``_decide``): count what is missing or stale, let the supervisor judge the drive,
-   run the law (or hold its last command), send the RPDO;
+   run the law (or hold its last command), let it judge the force the drive applies, send
+   the RPDO;
 3. record (``_record``): the row, to the recorder.
 
 A mixin of ``ControllerNode`` (``hil.control.node``), which holds the state these steps
@@ -113,6 +114,7 @@ class ControlCycles:
                 s = law.last
                 x.internals = (s.sigma, s.sigma_dot, s.x_dot, s.phi_dot, s.w_n, s.switching_n)
             controlword = ENABLE_OPERATION
+            sup.applied(k, x.applied_n, x.u_n)
         else:  # the drive is down: no force, the controlword that brings it back
             x.u_n, x.internals, controlword = 0.0, NO_INTERNALS, recovering
         x.compute_s = perf_counter() - c0
@@ -171,9 +173,9 @@ class ControlCycles:
                     stale += 1
                     late += 1
                 elif mid == tpdo_id:
-                    sw, pos, fresh = link.drive_values(bytes(msg.data), counter)
+                    sw, pos, applied, fresh = link.drive_values(bytes(msg.data), counter)
                     if fresh:
-                        got_pos, x.x_m, x.statusword = True, pos, sw
+                        got_pos, x.x_m, x.statusword, x.applied_n = True, pos, sw, applied
                     else:
                         stale += 1
                 elif mid == enc_id:
@@ -191,6 +193,8 @@ class ControlCycles:
         if got_pos or got_ang:
             x.heard = now_fn()
         watch.check(now_fn())
+        if not got_pos:
+            x.applied_n = NAN  # nothing reported this cycle: not judged
         x.got_pos, x.got_ang, x.stale, x.late = got_pos, got_ang, stale, late
 
     def _other(self, msg) -> None:

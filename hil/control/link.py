@@ -17,11 +17,13 @@ import struct
 from collections.abc import Callable
 
 from hil.canopen.cia301 import NMT_STATE_NAMES
+from hil.canopen.cia402 import MODE_CST
 from hil.canopen.master import Configured, NodeLink
 from hil.canopen.pdo import Pdo
 from hil.errors import FrameError, NodeError, StopRun
 
 _EMCY = struct.Struct("<HB5s")
+NAN = float("nan")
 
 
 def _pdo_with(link: NodeLink, pdos: list[Pdo], index: int, what: str) -> Pdo:
@@ -46,9 +48,11 @@ class PlantLink:
         self.tpdo_id, self.enc_id, self.rpdo_id = (self.tpdo.cob_id, self.enc.cob_id,
                                                    self.rpdo.cob_id)
         ti, ei = self.tpdo.indices, self.enc.indices
-        self._sw, self._pos = ti.index(0x6041), ti.index(0x6064)
+
         self._angle = ei.index(0x6004)
         self._tpdo_echo = ti.index(0x2000) if 0x2000 in ti else None
+        # drive_values(data, counter): (statusword, x [m], applied force [N], fresh)
+        self.drive_values = _drive_reader(self.tpdo, s, self._tpdo_echo)
         self._enc_echo = ei.index(0x2000) if 0x2000 in ei else None
         self.tpdo_decode, self.enc_decode = self.tpdo.codec.decode, self.enc.codec.decode
         self.m_per_inc = s.position_m_per_increment
@@ -66,17 +70,30 @@ class PlantLink:
     def checks_counter(self) -> bool:
         return self._tpdo_echo is not None or self._enc_echo is not None
 
-    def drive_values(self, data: bytes, counter: int) -> tuple[int, float, bool]:
-        """(statusword, x [m], fresh) of the drive's TPDO."""
-        v = self.tpdo_decode(data)
-        fresh = self._tpdo_echo is None or v[self._tpdo_echo] == counter
-        return v[self._sw], v[self._pos] * self.m_per_inc, fresh
-
     def angle(self, data: bytes, counter: int) -> tuple[float, bool]:
         """(phi [rad], fresh) of the encoder's TPDO."""
         v = self.enc_decode(data)
         fresh = self._enc_echo is None or v[self._enc_echo] == counter
         return self.scaling.angle_rad(v[self._angle]), fresh
+
+
+def _drive_reader(tpdo: Pdo, s, echo: int | None) -> Callable[[bytes, int], tuple]:
+    """``drive_values(data, counter)``: (statusword, x [m], applied force [N], fresh) of the
+    drive's TPDO. The applied force is 0x6077's, 0 whenever the TPDO maps 0x6061 (mode of
+    operation display) and shows a mode other than cyclic synchronous torque (a drive applies
+    no force outside it), NaN when it maps no 0x6077 (``hil.control.applied``)."""
+    ti, decode, m_per_inc, n_per_pm = (tpdo.indices, tpdo.codec.decode,
+                                       s.position_m_per_increment, s.force_n_per_permille)
+    sw, pos = ti.index(0x6041), ti.index(0x6064)
+    torque = ti.index(0x6077) if 0x6077 in ti else None
+    mode = ti.index(0x6061) if 0x6061 in ti else None
+
+    def drive_values(data: bytes, counter: int) -> tuple[int, float, float, bool]:
+        v = decode(data)
+        applied = (NAN if torque is None else 0.0 if mode is not None and v[mode] != MODE_CST
+                   else v[torque] * n_per_pm)
+        return v[sw], v[pos] * m_per_inc, applied, echo is None or v[echo] == counter
+    return drive_values
 
 
 def _rpdo_encoder(rpdo: Pdo, n_per_permille: float) -> Callable[[int, float], bytes]:

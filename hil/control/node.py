@@ -44,6 +44,7 @@ from hil.canopen.master import Master
 from hil.canopen.network import Network
 from hil.config.faults import FRAME_FAULTS, HOLDING_FAULTS
 from hil.config.scenario import Scenario
+from hil.control.applied import ForceWatch
 from hil.control.cycles import LOCKSTEP_LOST_S, ControlCycles
 from hil.control.link import PlantLink, Watch
 from hil.control.report import ControllerReport
@@ -132,6 +133,10 @@ class ControllerNode(ControlCycles):
         self.bus.own_ids = frozenset({0x000, 0x080, self.link.rpdo_id,
                                       *(0x600 + n for n in self.link.nodes)})
         self.watch = Watch(self.link, self.network, self.clock.now(), self.event)
+        res_n = cfg.scaling.force_n_per_permille  # the drive's declared limits (0x6076, 0x6072)
+        limit_n = cfg.scaling.force_limit_permille(self.sc.drive.force_limit_n) * res_n
+        self.supervisor.force = ForceWatch(limit_n, res_n, self.sc.drive.delay_cycles,
+                                           self.sc.master.watchdog_cycles)
         heartbeat_s = self.watch.limits.get(cfg.drive.params.node_id)
         if heartbeat_s and self.window.realtime:  # (lockstep: LOCKSTEP_LOST_S decides)
             self.supervisor.verdict_cycles = math.ceil(heartbeat_s / self.sc.controller.period_s)

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from enum import Enum
 
@@ -84,7 +85,7 @@ class Exchange:
 
     __slots__ = ("tick", "deadline", "lateness_s", "statusword", "x_m", "phi_m", "got_pos",
                  "got_ang", "missing", "stale", "late", "heard", "t_sync", "t_rx", "ref", "u_n",
-                 "internals", "compute_s", "t_tx")
+                 "internals", "compute_s", "t_tx", "applied_n")
 
     def __init__(self):
         self.tick = -1           # the SYNC tick (k0 + k in the cycles)
@@ -92,6 +93,7 @@ class Exchange:
         self.lateness_s = 0.0    # how late the timer woke for the tick
         self.statusword = 0      # the last values received
         self.x_m = self.phi_m = 0.0
+        self.applied_n = math.nan  # the force the drive reports applying (NaN: not reported)
         self.got_pos = self.got_ang = False  # this SYNC's drive / encoder TPDO came
         self.missing = 0         # of the two TPDOs, how many did not come
         self.stale = 0           # TPDOs not answering this SYNC (and drained before it)

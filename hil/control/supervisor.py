@@ -2,11 +2,13 @@
 or end the run, and how the run ended (its outcome).
 
 Outcomes: ``completed`` (every cycle ran, no fault), ``drive_fault`` (the drive left
-OPERATION ENABLED: a fault, a quick stop of its own; with ``master.on_fault: recover`` the
-run goes on and the outcome still says so), ``node_lost`` (a node's heartbeat stopped, or
+OPERATION ENABLED: a fault, a quick stop of its own; or it stopped applying the commanded
+force while enabled, ``hil.control.applied``; with ``master.on_fault: recover`` the run goes
+on), ``recovered`` (``recover``: every cycle ran and every fault was recovered: the run is
+whole, but it is not the clean run ``completed`` stands for), ``node_lost`` (a node's heartbeat stopped, or
 the drive sent no valid TPDO for ``master.watchdog_cycles`` cycles and never again),
 ``interrupted`` (Ctrl-C, SIGTERM), ``failed`` (anything else). The exit code of a run says it
-(``hil.cli``: 0 only for ``completed``).
+(``hil.cli``: 0 only for ``completed``, 5 for ``recovered``).
 
 A drive that sends no valid TPDO for ``master.watchdog_cycles`` cycles may be gone, or only
 cut off for a while (a silent bus, a stalled process): the master cannot tell at once. With
@@ -20,15 +22,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from hil.control.applied import ForceWatch
 from hil.errors import StopRun
 from hil.canopen.cia402 import (DISABLE_VOLTAGE, QUICK_STOP, State,
                               next_controlword_towards_operation_enabled, state_from_statusword)
 
 _ENABLED = State.OPERATION_ENABLED
-OUTCOMES = ("completed", "drive_fault", "node_lost", "interrupted", "failed")
+OUTCOMES = ("completed", "recovered", "drive_fault", "node_lost", "interrupted", "failed")
 # the exit code of a run with each outcome (2 stays a configuration error, nothing run)
 EXIT_CODES = {"completed": 0, "failed": 1, "drive_fault": 3, "node_lost": 4,
-              "interrupted": 130}
+              "recovered": 5, "interrupted": 130}
 
 
 class Supervisor:
@@ -37,7 +40,7 @@ class Supervisor:
 
     def __init__(self, on_fault: str, watchdog_cycles: int, period_s: float,
                  event: Callable[[str, str], None], last_emcy: Callable[[], str] = lambda: "",
-                 verdict_cycles: int = 0):
+                 verdict_cycles: int = 0, force: ForceWatch | None = None):
         self.on_fault = on_fault
         self.watchdog_cycles = watchdog_cycles
         self.verdict_cycles = verdict_cycles  # stop: how long a silent drive may answer again
@@ -53,6 +56,7 @@ class Supervisor:
         self._controlword = DISABLE_VOLTAGE
         self._sw, self._state = None, None
         self.first_fault = ""
+        self.force = force        # is the enabled drive applying the force? (None: not judged)
 
     def _state_of(self, statusword: int) -> State:
         if statusword != self._sw:
@@ -112,11 +116,43 @@ class Supervisor:
         self._controlword = next_controlword_towards_operation_enabled(state, self._controlword)
         return self._controlword
 
+    def applied(self, k: int, applied_n: float, command_n: float) -> None:
+        """Cycle ``k`` of an enabled drive, after the law: does it apply the force
+        (``hil.control.applied``)? Not: a fault (``stop``: ``StopRun``), counted as downtime
+        until it applies the force again, which ``recover`` counts as a recovery."""
+        force = self.force
+        if force is None:
+            return
+        if self.resumed:  # enabled again: nothing from before the gap is judged
+            force.rest()
+        was = force.failing
+        if force.cycle(applied_n, command_n):
+            self.drive_faults += 1
+            start_s = (k - force.cycles + 1) * self.period_s
+            reason = (f"the drive applies no force while OPERATION_ENABLED from t = "
+                      f"{start_s:.3f} s: {force.text()}")
+            self._event("drive_fault", reason)
+            self.first_fault = self.first_fault or reason
+            if self.on_fault == "stop":
+                raise StopRun("drive_fault", reason)
+        if force.failing:
+            self.downtime_cycles += 1
+        elif was:
+            self.recoveries += 1
+            self._event("recovered", f"the drive applies the force again at t = "
+                                     f"{k * self.period_s:.3f} s")
+
     def outcome(self, completed: bool) -> tuple[str, str]:
-        """The outcome of cycles that ran to their end (``completed``) or not."""
+        """The outcome of cycles that ran to their end (``completed``) or not: ``recovered``
+        only when they did, under ``recover``, every fault recovered and the drive up at the
+        end."""
         if self.drive_faults:
             down_s = self.downtime_cycles * self.period_s
-            return "drive_fault", (f"{self.first_fault}; {self.drive_faults} fault(s), "
-                                   f"{self.recoveries} recovered, {down_s * 1e3:.0f} ms down"
-                                   + ("; the run completed" if completed else ""))
+            whole = (completed and self.on_fault == "recover" and not self.down
+                     and not (self.force is not None and self.force.failing)
+                     and self.recoveries >= self.drive_faults)
+            return "recovered" if whole else "drive_fault", (
+                f"{self.first_fault}; {self.drive_faults} fault(s), {self.recoveries} "
+                f"recovered, {down_s * 1e3:.0f} ms down" + ("; the run completed"
+                                                            if completed else ""))
         return "completed", ""

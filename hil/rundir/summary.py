@@ -231,7 +231,7 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
         when = (f"after {cycles * period:.3f} s" if cycles
                 else "during the start-up, before time zero")
         return "interrupted", f"stopped by {interrupted} {when}"
-    if said and said != "completed":  # a controller that crashed says failed, no reason
+    if said and said not in ("completed", "recovered"):  # a crashed one: failed, no reason
         return said, ctrl.get("reason") or "; ".join(failures)
     killed = [f for f in failures if "was killed by" in f]
     if killed:
@@ -240,7 +240,8 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
         return "failed", "; ".join(failures)
     if said is None:
         return "failed", "the controller left no outcome (it did not finish)"
-    if faults["watchdog_trips"]:
+    # recovered: every fault the controller saw was recovered; a trip it did not see was not
+    if faults["watchdog_trips"] > (faults["drive_faults"] if said == "recovered" else 0):
         first = next((e["text"] for e in faults["drive_events"] if e["kind"] == "watchdog"),
                      "")
         return "drive_fault", f"the drive's watchdog tripped at t = " \
@@ -253,6 +254,8 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
         return "failed", "a value became NaN or infinite"
     if control and control.get("diverged"):
         return "failed", "the loop diverged (tracking error or sway beyond their limits)"
+    if said == "recovered":  # the scenario covered, every fault recovered
+        return said, ctrl.get("reason", "")
     return "completed", ""
 
 

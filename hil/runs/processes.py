@@ -117,7 +117,7 @@ def controller_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path
         emit(ready="controller", bus=bus_cfg.name, realtime=rt)
         rep = node.run()
     emit(done="controller", cycles=rep.cycles, outcome=rep.outcome, reason=rep.reason)
-    if rep.outcome != "completed":
+    if rep.outcome not in ("completed", "recovered"):
         print(f"error: {rep.outcome}: {rep.reason}", file=sys.stderr, flush=True)
     return EXIT_CODES[rep.outcome]
 

@@ -197,7 +197,8 @@ def verdict_line(rows: list[dict]) -> str:
 def soak_scenario(minutes: float) -> Scenario:
     """paper_fig4 for ``minutes``: the 4 s move, then the crane at rest under disturbances.
     With ``master.on_fault: recover``: a stall of the machine that trips the drive's watchdog
-    is counted (and makes the run's outcome drive_fault) but does not end the soak."""
+    is counted (the run's outcome is then recovered, exit code 5, if every such fault was
+    recovered) but does not end the soak."""
     if not minutes > 0:
         raise ConfigError("crane-hil soak", [f"--minutes (={minutes}) must be > 0"])
     base = load_scenario(CONFIGS / "paper_fig4.yaml")
@@ -262,7 +263,8 @@ def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soa
     if code != 0:
         outcome = summary.get("run", {}).get("outcome", "no summary")
         recovered = faults.get("recoveries") or 0
-        print(f"the run did not complete: {outcome} (exit code {code})"
+        print(f"the run {'recovered' if outcome == 'recovered' else 'did not complete'}: "
+              f"{outcome} (exit code {code})"
               + (f", {recovered} recoveries, {faults.get('downtime_s', 0):.3f} s down"
                  if recovered else "") + f": see {run_dir}")
     print(f"wrote {out / 'soak.json'}")
