@@ -32,6 +32,32 @@ def _sdo_write(node, plant, index, value):
     _foreign(node, plant, 0x601, struct.pack("<BHBi", 0x23, index, 0, value))
 
 
+@pytest.mark.parametrize("command, said", [(0x02, "left OPERATIONAL, reports STOPPED since t = 0.0"),
+                                            (0x81, "was reset (boot-up at t = 0.0")])
+def test_a_foreign_nmt_command_is_the_reason_of_the_lost_drive(bench, command, said):
+    plants = []
+
+    def on_step(node, n):
+        if n == AT:
+            _foreign(node, plants[0], 0x000, bytes((command, 1)))
+
+    node, rep, plant, bus, rows = bench(script=plants.append, on_step=on_step,
+                                        duration_s=0.1)
+    assert rep.outcome == "node_lost"
+    assert rep.reason.startswith("drive " + said), rep.reason
+    assert "(NMT): it sends no PDO; no TPDO from the plant for 1.0 s" in rep.reason
+    assert [e[3] for e in rep.events if e[2] == "nmt"][-1].startswith("drive reports")
+
+
+def test_a_plant_silent_in_operational_keeps_the_silence_as_its_reason(bench):
+    def script(plant):
+        plant.dropped.update({(n, "drive") for n in range(8, 10_000)})
+        plant.dropped.update({(n, "encoder") for n in range(8, 10_000)})
+
+    node, rep, *_ = bench(script=script, duration_s=0.1)
+    assert rep.outcome == "node_lost" and rep.reason.startswith("no TPDO from the plant")
+
+
 def test_a_foreign_write_of_mode_0_mid_run_is_a_drive_fault(bench):
     plants = []
 

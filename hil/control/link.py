@@ -8,7 +8,9 @@ dictionary's units (``Scaling``). A TPDO that also maps 0x2000 echoes the SYNC c
 tells a stale TPDO from a fresh one.
 
 ``Watch`` is the heartbeat and EMCY consumer: the time each node was last heard, its NMT
-state, and the EMCYs it sent. ``drain`` empties the receive queue of TPDOs that came too late.
+state (and when it changed: a node that stopped sending PDOs because a foreign NMT command
+stopped or reset it said so in its heartbeat or boot-up, which is the cause to report, not
+the silence that followed), and the EMCYs it sent. ``drain`` empties the receive queue of TPDOs that came too late.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable
 
-from hil.canopen.cia301 import NMT_STATE_NAMES
+from hil.canopen.cia301 import INITIALISING, NMT_STATE_NAMES, OPERATIONAL
 from hil.canopen.cia402 import MODE_CST
 from hil.canopen.master import Configured, NodeLink
 from hil.canopen.pdo import Pdo
@@ -113,8 +115,11 @@ def _rpdo_encoder(rpdo: Pdo, n_per_permille: float) -> Callable[[int, float], by
 class Watch:
     """Heartbeat and EMCY consumer for the plant's nodes."""
 
-    def __init__(self, link: PlantLink, network, now: float, event):
+    def __init__(self, link: PlantLink, network, now: float, event,
+                 time_s: Callable[[], float] = lambda: 0.0):
         self._event = event
+        self._time_s = time_s  # the run's time [s] (the cycle's), for when a state changed
+        self.changes: list[tuple[float, int, int]] = []  # (t [s], node id, NMT state)
         master = network.master
         self.names = {nid: n.name for nid, n in link.nodes.items()}
         self.limits = {nid: n.params.heartbeat_producer * master.heartbeat_multiplier / 1000
@@ -134,8 +139,9 @@ class Watch:
             if nid in self.last_seen:
                 self.last_seen[nid] = now
                 self._deadline = min(t + self.limits[i] for i, t in self.last_seen.items())
-            if data[0] != self.state[nid]:
+            if data[0] != self.state[nid] or data[0] == INITIALISING:  # (every boot-up)
                 self.state[nid] = data[0]
+                self.changes.append((self._time_s(), nid, data[0]))
                 self._event("nmt", f"{self.names[nid]} reports "
                                    f"{NMT_STATE_NAMES.get(data[0], hex(data[0]))}")
             return True
@@ -157,6 +163,25 @@ class Watch:
                 raise StopRun("node_lost", f"heartbeat of {self.names[nid]} (node {nid}) lost: "
                               f"none for {(now - seen) * 1e3:.0f} ms (consumer time "
                               f"{self.limits[nid] * 1e3:.0f} ms)")
+
+    def nmt_cause(self) -> str:
+        """Why a node sends no PDO, as its NMT state said it (heartbeat, boot-up): the first
+        node not OPERATIONAL, since when, and whether it booted (was reset) on the way; ""
+        when every node is OPERATIONAL."""
+        for nid, name in self.names.items():
+            if self.state[nid] == OPERATIONAL:
+                continue
+            mine = [(t, s) for t, i, s in self.changes if i == nid]
+            if not mine:
+                return f"{name} reports {NMT_STATE_NAMES.get(self.state[nid], '?')}"
+            t, s = mine[-1]
+            boot = next((t for t, s in reversed(mine) if s == INITIALISING), None)
+            said = (f"{name} was reset (boot-up at t = {boot:.3f} s)" if boot is not None
+                    else f"{name} left OPERATIONAL")
+            if s != INITIALISING:
+                said += f", reports {NMT_STATE_NAMES.get(s, hex(s))} since t = {t:.3f} s"
+            return said + " (NMT): it sends no PDO"
+        return ""
 
     def last_emcy(self) -> str:
         if not self.emcy:

@@ -132,7 +132,8 @@ class ControllerNode(ControlCycles):
         self.link = PlantLink(cfg, self.network.master.sync_overflow)
         self.bus.own_ids = frozenset({0x000, 0x080, self.link.rpdo_id,
                                       *(0x600 + n for n in self.link.nodes)})
-        self.watch = Watch(self.link, self.network, self.clock.now(), self.event)
+        self.watch = Watch(self.link, self.network, self.clock.now(), self.event,
+                           lambda: self.t)
         res_n = cfg.scaling.force_n_per_permille  # the drive's declared limits (0x6076, 0x6072)
         limit_n = cfg.scaling.force_limit_permille(self.sc.drive.force_limit_n) * res_n
         self.supervisor.force = ForceWatch(limit_n, res_n, self.sc.drive.delay_cycles,
@@ -245,8 +246,10 @@ class ControllerNode(ControlCycles):
             if not completed:
                 rep.outcome, rep.reason = "interrupted", "stopped by a signal"
         except StopRun as stop:
-            rep.outcome, rep.reason = stop.outcome, stop.reason
-            self.event("end", f"{stop.outcome}: {stop.reason}")
+            cause = self.watch.nmt_cause() if stop.outcome == "node_lost" else ""
+            rep.outcome, rep.reason = stop.outcome, f"{cause}; {stop.reason}" if cause \
+                else stop.reason
+            self.event("end", f"{stop.outcome}: {rep.reason}")
         phases.enter(Phase.STOPPING)
         try:
             self.stop(timer)
