@@ -33,7 +33,7 @@ def _sdo_write(node, plant, index, value):
 
 
 @pytest.mark.parametrize("command, said", [(0x02, "left OPERATIONAL, reports STOPPED since t = 0.0"),
-                                            (0x81, "was reset (boot-up at t = 0.0")])
+                                            (0x81, "was reset (NMT boot-up at t = 0.0")])
 def test_a_foreign_nmt_command_is_the_reason_of_the_lost_drive(bench, command, said):
     plants = []
 
@@ -45,7 +45,7 @@ def test_a_foreign_nmt_command_is_the_reason_of_the_lost_drive(bench, command, s
                                         duration_s=0.1)
     assert rep.outcome == "node_lost"
     assert rep.reason.startswith("drive " + said), rep.reason
-    assert "(NMT): it sends no PDO; no TPDO from the plant for 1.0 s" in rep.reason
+    assert ": it sends no PDO; no TPDO from the plant for 1.0 s" in rep.reason
     assert [e[3] for e in rep.events if e[2] == "nmt"][-1].startswith("drive reports")
 
 

@@ -176,11 +176,12 @@ class Watch:
                 return f"{name} reports {NMT_STATE_NAMES.get(self.state[nid], '?')}"
             t, s = mine[-1]
             boot = next((t for t, s in reversed(mine) if s == INITIALISING), None)
-            said = (f"{name} was reset (boot-up at t = {boot:.3f} s)" if boot is not None
+            said = (f"{name} was reset (NMT boot-up at t = {boot:.3f} s)" if boot is not None
                     else f"{name} left OPERATIONAL")
             if s != INITIALISING:
-                said += f", reports {NMT_STATE_NAMES.get(s, hex(s))} since t = {t:.3f} s"
-            return said + " (NMT): it sends no PDO"
+                said += (f", reports {NMT_STATE_NAMES.get(s, hex(s))} since t = {t:.3f} s "
+                         "(NMT heartbeat)")
+            return said + ": it sends no PDO"
         return ""
 
     def last_emcy(self) -> str:
