@@ -87,9 +87,9 @@ def test_a_50_ms_silence_trips_the_drive_and_ends_the_run_as_a_drive_fault(tmp_p
 def test_with_on_fault_recover_the_run_goes_on_after_the_silence(tmp_path, crane_fmu):
     run = realtime_run(tmp_path, "recover", "silence:start_s=1.0,end_s=1.05",
                        scenario=THREE_S + RECOVER, fault_at_s=1.0)
-    assert run.code == 3, run.stderr[-2000:]
+    assert run.code == 5, run.stderr[-2000:]  # every fault recovered, the scenario covered
     s = run.summary
-    assert s["run"]["outcome"] == "drive_fault" and s["run"]["reason"].endswith(
+    assert s["run"]["outcome"] == "recovered" and s["run"]["reason"].endswith(
         "the run completed")
     assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 3000
     faults = s["faults"]
@@ -169,7 +169,7 @@ def test_a_drive_killed_at_7_s_of_10_is_a_lost_node_and_says_how_far_the_data_go
 def test_a_drive_paused_for_50_ms_trips_the_masters_watchdog_and_is_counted(tmp_path):
     run = crane_hil_run(tmp_path, "pause", "pause:process=drive,at_s=1.0,duration_s=0.05",
                         scenario=THREE_S + RECOVER, mode="realtime")
-    assert run.code == 3, run.stderr[-2000:]
+    assert run.code == 5, run.stderr[-2000:]  # recovered
     s = run.summary
     stop, cont = s["faults"]["signals"]
     assert (stop["signal"], cont["signal"]) == ("SIGSTOP", "SIGCONT")

@@ -167,7 +167,8 @@ def test_soak_scenario_and_bad_minutes(capsys):
 
 
 @pytest.mark.parametrize("verdict_, code, exit_code", [
-    ("pass", 0, 0), ("not judged", 0, 0), ("fail", 0, 1), ("pass", 1, 1)])
+    ("pass", 0, 0), ("not judged", 0, 0), ("fail", 0, 1), ("pass", 1, 1), ("pass", 5, 0),
+    ("pass", 3, 1), ("fail", 5, 1)])
 def test_cli_soak_exit_code(monkeypatch, verdict_, code, exit_code):
     import hil.runs.soak as soak
 

@@ -1,5 +1,6 @@
 """``crane-hil soak``: a long real-time run, the memory and CPU steal of every process;
-exit 1 when the verdict fails or the run did not complete."""
+exit 1 when the verdict fails or the run did not complete (a run that recovered every fault,
+outcome ``recovered``, completed: the soak recovers machine stalls on purpose)."""
 
 from __future__ import annotations
 
@@ -20,7 +21,9 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hil.control.supervisor import EXIT_CODES
     from hil.runs.soak import run_soak
 
     result = run_soak(args.minutes, args.bus, args.out)
-    return 1 if result["verdict"] == "fail" or result["soak"]["run_exit_code"] else 0
+    whole = result["soak"]["run_exit_code"] in (EXIT_CODES["completed"], EXIT_CODES["recovered"])
+    return 1 if result["verdict"] == "fail" or not whole else 0
