@@ -72,8 +72,8 @@ def _where(path: Path) -> str:
 
 def _path_exists(word: str) -> bool:
     word = word.rstrip(".:")
-    if word.rstrip("/") in GENERATED:
-        return True
+    if any(word.rstrip("/") == g or word.startswith(g + "/") for g in GENERATED):
+        return True  # what the build makes there exists only after a build: not judged
     if any(c in word for c in "*?"):
         return bool(glob.glob(str(ROOT / word)))
     return (ROOT / word).exists()
