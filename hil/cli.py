@@ -161,12 +161,13 @@ def _cmd_log(args: argparse.Namespace) -> int:
 
 def _cmd_probe(args: argparse.Namespace) -> int:
     from hil.bus.echo import EchoFreeBus
-    from hil.bus.transport import NodeBus, resolve_bus
+    from hil.bus.transport import open_bus, resolve_bus
     from hil.canopen.probe import probe, table
 
     cfg = resolve_bus(args.bus)
-    with NodeBus(cfg) as bus:
-        raw = EchoFreeBus(bus.bus) if cfg.interface == "udp_multicast" else bus.bus
+    with open_bus(cfg) as bus:
+        raw = bus.python_can
+        raw = EchoFreeBus(raw) if cfg.interface == "udp_multicast" else raw
         infos = probe(raw, only=args.node, listen_s=args.listen)
     print(table(infos, cfg.name))
     return 0 if infos else 1

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from hil.bus.netns import in_private_namespace
-from hil.bus.transport import BusConfig, NodeBus, resolve_bus
+from hil.bus.transport import BusConfig, open_bus, resolve_bus
 from hil.config.loader import load_yaml
 from hil.errors import BusError, ConfigError
 
@@ -53,7 +53,7 @@ def test_node_bus_refuses_udp_multicast_outside_a_namespace_whatever_the_config(
     monkeypatch.setattr(can, "Bus", must_not_open)
     unchecked = BusConfig(interface="udp_multicast", channel="239.74.163.2")  # no check()
     with pytest.raises(BusError, match="outside a private network namespace"):
-        NodeBus(unchecked)
+        open_bus(unchecked)
 
 
 @pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("unshare"),

@@ -21,7 +21,7 @@ import pytest
 import canopen
 from canopen_client import run_master
 from hil.bus.canlog import FrameLogger, read_log
-from hil.bus.transport import BusConfig, NodeBus
+from hil.bus.transport import BusConfig, open_bus
 from hil.canopen.dbc import dbc_text
 from hil.canopen.network import load_network
 from hil.canopen.od import scaling_of
@@ -119,7 +119,7 @@ def _at_rest_scenario() -> Scenario:
 def _drive_running(crane_fmu, cfg: BusConfig, finish_s: float = 0.0):
     """The simulated drive at rest, in lockstep, in a thread on ``cfg``'s bus, for the body
     of the ``with``; then ``finish_s`` for it to end its run by itself before it is stopped."""
-    with NodeBus(cfg) as drive_bus:
+    with open_bus(cfg) as drive_bus:
         node = DriveNode(_at_rest_scenario(), crane_fmu, load_network(), drive_bus, "lockstep")
         thread = threading.Thread(target=node.run, daemon=True)
         thread.start()
@@ -201,7 +201,7 @@ def test_the_controller_runs_a_drive_built_on_canopens_localnode(crane_fmu, tmp_
     channel = f"localnode-{os.getpid()}"
     cfg = BusConfig(interface="virtual", channel=channel)
     plant = LocalNodePlant(can.Bus(interface="virtual", channel=channel), crane_fmu, sc)
-    with NodeBus(cfg) as log_bus, NodeBus(cfg) as ctrl_bus:
+    with open_bus(cfg) as log_bus, open_bus(cfg) as ctrl_bus:
         logger = FrameLogger(log_bus, tmp_path / "frames.blf")
         log_thread = threading.Thread(target=logger.run, daemon=True)
         log_thread.start()
@@ -238,7 +238,7 @@ def test_a_lost_heartbeat_ends_the_run_within_the_consumer_time(crane_fmu, tmp_p
     sc = replace(sc, run=replace(sc.run, duration_s=10.0, settle_time_s=1.0))
     channel = f"heartbeat-{os.getpid()}"
     cfg = BusConfig(interface="virtual", channel=channel)
-    with NodeBus(cfg) as drive_bus, NodeBus(cfg) as ctrl_bus:
+    with open_bus(cfg) as drive_bus, open_bus(cfg) as ctrl_bus:
         drive = DriveNode(sc, crane_fmu, load_network(), drive_bus, "lockstep")
         thread = threading.Thread(target=drive.run, daemon=True)
         thread.start()

@@ -1,4 +1,4 @@
-"""Fault injection on a real python-can bus: two ``NodeBus``es on a private channel, a sender
+"""Fault injection on a real python-can bus: two buses of ``open_bus`` on a private channel, a sender
 at 1 kHz and a receiver whose bus has the faults; and a babbler on a bus of its own.
 
 The tests run on the virtual bus, and once more on the UDP multicast bus inside a private
@@ -21,7 +21,7 @@ import pytest
 from hil.bus.babble import Babbler
 from hil.bus.faults import (RETRANSMISSION_S, Babble, Corrupt, Delay, Drop, Duplicate,
                             FaultyBus, Reorder, Silence)
-from hil.bus.transport import BusConfig, NodeBus
+from hil.bus.transport import BusConfig, open_bus
 
 TPDO, ENC = 0x181, 0x182
 N = 300  # frames, one per ms: TPDO for even i, ENC for odd i
@@ -35,7 +35,7 @@ TRANSPORT = os.environ.get(TRANSPORT_ENV, "virtual")
 
 def private_channel() -> BusConfig:
     n = next(_channels)
-    if TRANSPORT == "udp_multicast":  # NodeBus refuses to open it outside a private namespace
+    if TRANSPORT == "udp_multicast":  # open_bus refuses to open it outside a private namespace
         return BusConfig(interface="udp_multicast", channel="239.74.163.2", port=43200 + n,
                          private_netns=True)
     return BusConfig(interface="virtual", channel=f"faults-{os.getpid()}-{n}")
@@ -45,7 +45,7 @@ def exchange(*faults):
     """Sends N frames at 1 kHz through a receiver with ``faults``; returns (the sender's
     wall time per index, [(arrival wall time, index, id)], the wrapper, its events)."""
     cfg, events = private_channel(), []
-    with NodeBus(cfg) as sender, NodeBus(cfg) as inner:
+    with open_bus(cfg) as sender, open_bus(cfg) as inner:
         t0 = time.monotonic()
         bus = FaultyBus(inner, "controller", faults, lambda: time.monotonic() - t0,
                         lambda *e: events.append(e))
@@ -144,7 +144,7 @@ def test_silence():
 
 def test_a_lost_frame_does_not_extend_the_receive_timeout():
     cfg = private_channel()
-    with NodeBus(cfg) as sender, NodeBus(cfg) as inner:
+    with open_bus(cfg) as sender, open_bus(cfg) as inner:
         bus = FaultyBus(inner, "controller", [Drop()], time.monotonic)
         timer = threading.Timer(0.1, sender.send, [can.Message(arbitration_id=TPDO)])
         timer.start()
@@ -159,7 +159,7 @@ def test_a_lost_frame_does_not_extend_the_receive_timeout():
 @pytest.mark.parametrize("rate_hz", [400.0, 1000.0])
 def test_babbler_sends_at_its_rate_for_its_window(rate_hz):
     cfg = private_channel()
-    with NodeBus(cfg) as own, NodeBus(cfg) as victim:
+    with open_bus(cfg) as own, open_bus(cfg) as victim:
         babbler = Babbler(own, Babble(id=0x000, rate_hz=rate_hz, dlc=8, end_s=0.5)).start()
         frames, deadline = [], time.monotonic() + 2.0
         while time.monotonic() < deadline:

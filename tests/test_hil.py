@@ -273,10 +273,10 @@ def test_default_bus_is_vcan0_if_present_else_private_udp():
 
 
 def test_udp_bus_refuses_to_run_outside_a_private_namespace():
-    from hil.bus.transport import BusError, NodeBus
+    from hil.bus.transport import BusError, open_bus
 
     with pytest.raises(BusError, match="outside a private network namespace"):
-        NodeBus(BusConfig(interface="udp_multicast", channel="239.74.163.2",
+        open_bus(BusConfig(interface="udp_multicast", channel="239.74.163.2",
                           private_netns=True))
 
 

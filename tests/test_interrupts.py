@@ -246,11 +246,11 @@ def test_a_stop_requested_before_time_zero_never_enables_the_drive(tmp_path, whe
     """The controller alone, on the virtual bus: stopped before it sends anything, or after
     it configured the drive, it ends interrupted and the drive never reaches time zero."""
     import threading
-    from hil.bus.transport import BusConfig, NodeBus
+    from hil.bus.transport import BusConfig, open_bus
     from hil.runs.assembly import node_session
     sc = load_scenario(ROOT / "configs" / "paper_fig3.yaml")
     cfg = BusConfig(channel=f"stop-{os.getpid()}-{when}")
-    with NodeBus(cfg) as b_drive, NodeBus(cfg) as b_ctrl, \
+    with open_bus(cfg) as b_drive, open_bus(cfg) as b_ctrl, \
             node_session("drive", sc, b_drive, "lockstep", tmp_path) as drive, \
             node_session("controller", sc, b_ctrl, "lockstep", tmp_path) as ctrl:
         (thread := threading.Thread(target=drive.run, daemon=True)).start()

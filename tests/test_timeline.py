@@ -219,18 +219,19 @@ def test_two_receivers_lay_the_same_timeline_from_the_same_timestamps():
 def test_node_bus_is_wire_timed_only_with_a_bitrate_on_an_emulated_bus():
     import can
 
-    from hil.bus.transport import BusConfig, NodeBus
+    from hil.bus.base import CanBus
+    from hil.bus.transport import BusConfig, open_bus
     from hil.config.loader import load_dataclass
     from hil.errors import ConfigError
 
     channel = f"nodebus-{time.monotonic_ns()}"
     plain = BusConfig(interface="virtual", channel=channel)
     timed = BusConfig(interface="virtual", channel=channel, bitrate=500_000)
-    with NodeBus(plain) as a, NodeBus(timed, frozenset({0x080})) as b:
-        assert a.wire is None and a.recv.__func__ is NodeBus.recv  # no cost without bitrate
-        assert b.wire is not None and b.recv == b.wire.recv
+    with open_bus(plain) as a, open_bus(timed, frozenset({0x080})) as b:
+        assert type(a) is CanBus  # no cost without bitrate
+        assert type(b) is WireTimedBus and type(b.bus) is CanBus and b.bus.own_ids == set()
         b.own_ids = frozenset({0x080, 0x201})  # as a node's assembly sets them
-        assert b.wire.own_ids == {0x080, 0x201}
+        assert b.own_ids == {0x080, 0x201} and b.bus.own_ids == set()
         t0 = time.monotonic()
         b.send(can.Message(arbitration_id=0x080, data=b"\x01", is_extended_id=False))
         a.send(can.Message(arbitration_id=0x181, data=bytes(8), is_extended_id=False))

@@ -12,7 +12,7 @@ import pytest
 from can.interfaces.udp_multicast.bus import SO_TIMESTAMPNS
 from can.interfaces.udp_multicast.utils import pack_message, unpack_message
 
-from hil.bus.udp import UdpFrames, _peek_id, _Template
+from hil.bus.udp import UdpBus, _peek_id, _Template
 
 FIELDS = ("arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame", "channel",
           "dlc", "data", "is_fd", "bitrate_switch", "error_state_indicator")
@@ -25,7 +25,7 @@ def frames():
     sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
     multicast = SimpleNamespace(_socket=sock, _send_destination=sock.getsockname(),
                                 timestamp_nanosecond=True)
-    yield UdpFrames(SimpleNamespace(_multicast=multicast))
+    yield UdpBus(SimpleNamespace(_multicast=multicast))
     sock.close()
 
 

@@ -4,8 +4,8 @@ Two set-ups, each figure the best of ``repeats`` loops of ``frames`` frames:
 
 - ``null``: a bus that returns a frame at once and sends nothing, so the figures are the
   wrapper's own cost, in us per ``recv(0.0)`` and per ``send(msg)``;
-- ``virtual``: two ``NodeBus``es on a private python-can virtual channel, in us per frame
-  (one ``send`` and one ``recv(0.0)``), with the receiver wrapped (rx faults: column
+- ``virtual``: two buses of ``open_bus`` on a private python-can virtual channel, in us per
+  frame (one ``send`` and one ``recv(0.0)``), with the receiver wrapped (rx faults: column
   ``rx_us``) or the sender (tx faults: ``tx_us``).
 
 Cases: bare (no wrapper), a fault on another ID, a 1 % drop on this ID, and 1 % drop +
@@ -25,7 +25,7 @@ from pathlib import Path
 import can
 
 from hil.bus.faults import Drop, Duplicate, FaultyBus, Reorder
-from hil.bus.transport import BusConfig, NodeBus
+from hil.bus.transport import BusConfig, open_bus
 
 CAN_ID = 0x181
 MSG = can.Message(arbitration_id=CAN_ID, data=bytes(8), is_extended_id=False)
@@ -90,7 +90,7 @@ def _virtual(case: str, channel: str, frames: int, repeats: int) -> dict:
     row = {"setup": "virtual", "case": case}
     cfg = BusConfig(interface="virtual", channel=channel)
     for column, direction in (("rx_us", "rx"), ("tx_us", "tx")):
-        with NodeBus(cfg) as a, NodeBus(cfg) as b:
+        with open_bus(cfg) as a, open_bus(cfg) as b:
             faults = _faults(case, direction)
             send = (_wrap(a, faults) if direction == "tx" else a).send
             recv = (_wrap(b, faults) if direction == "rx" else b).recv

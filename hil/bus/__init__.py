@@ -1,9 +1,12 @@
 """The CAN bus: frames, transports, and the log of what went over the wire.
 
 - ``codec``, ``layout``: the frame codec, compiled once from ``configs/crane.dbc``;
-- ``transport``: bus configs and ``NodeBus`` (python-can: socketcan, udp_multicast, virtual);
+- ``base``: ``NodeBus``, the bus a node sees (``recv``, ``send``, ``send_frame``, own IDs,
+  ``shutdown``), and ``CanBus``, a python-can bus as one; ``transport``: bus configs and
+  ``open_bus``, which builds a node's layers (transport, wire timing, faults) from them;
 - ``netns``: the private network namespace of the UDP multicast bus; ``udp``: its hot
   path (python-can's socket read and written directly, in python-can's wire format);
+  ``mmsg``: several datagrams in one system call (``sendmmsg``);
 - ``canlog``: the bus logger (BLF);
 - ``faults``: fault injection on a node's bus (drop, delay, duplicate, reorder, corrupt,
   silence), ``babble``: a babbling node, ``process_faults``: SIGKILL / SIGSTOP to a process

@@ -3,8 +3,8 @@
 ``Babbler(bus, spec, now)`` sends ``spec.dlc`` bytes at ``spec.id`` (a standard ID, or an
 extended one; data frames, or remote frames) every ``1 / rate_hz`` s of wall time while
 ``now()`` is in [``start_s``, ``end_s``); ``start()`` runs it in a thread,
-``run(stop)`` in the caller's. ``bus`` is a ``NodeBus`` (or anything with ``send``) opened
-where the other nodes' bus is: in the run's namespace or process.
+``run(stop)`` in the caller's. ``bus`` is a ``NodeBus`` (``open_bus``; or anything with
+``send``) opened where the other nodes' bus is: in the run's namespace or process.
 
 Frame k of the window is due at t_w + k / rate_hz (t_w: when the window opened), never "last
 + period", so the rate does not drift: a babbler that fell behind (a stall of its process)

@@ -1,4 +1,4 @@
-"""Fault injection on a node's bus: a wrapper with the ``recv``/``send`` of ``NodeBus``.
+"""Fault injection on a node's bus: ``FaultyBus``, a ``hil.bus.base.NodeBus`` around one.
 
 ``with_faults(bus, node, faults, now, on_event)`` returns ``bus`` itself when no frame fault
 applies to ``node`` (no cost at all), else a ``FaultyBus`` around it. The wrapper works the
@@ -33,6 +33,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 
+from hil.bus.base import NodeBus, classical_frame
 from hil.config.faults import (FAULT_KINDS, FRAME_FAULTS, PROCESS_FAULTS, RETRANSMISSION_S,
                                Babble, Corrupt, Delay, Drop, Duplicate, Kill, Pause, Reorder,
                                Silence, kind_name, parse_fault)
@@ -86,7 +87,7 @@ class _Injector:
         return not self.ids or can_id in self.ids
 
 
-class FaultyBus:
+class FaultyBus(NodeBus):
     """``recv``/``send`` of ``bus`` with the frame faults of ``faults`` that act on ``node``.
 
     node: ``drive`` or ``controller``; now: the node's time [s]; on_event: (wall, t, kind,
@@ -110,18 +111,15 @@ class FaultyBus:
             for d in DIRECTIONS:
                 if spec.direction in (d, "both"):
                     self._injectors[d].append(_Injector(spec, f"{spec.seed}:{node}:{d}:{index}"))
-        self._chains: dict[str, dict[int, tuple[_Injector, ...]]] = {d: {} for d in DIRECTIONS}
-        self._rx_chains, self._tx_chains = self._chains["rx"], self._chains["tx"]
+        self._rx_chains: dict[int, tuple[_Injector, ...]] = {}
+        self._tx_chains: dict[int, tuple[_Injector, ...]] = {}
         self._seq = itertools.count()
-        self._recv = bus.recv
-        self._send = bus.send
         self._rx_ready: deque = deque()
         self._rx_heap: list = []  # (due, seq, msg)
         self._rx_reordered: list = []  # (due, msg) held until the next delivery
         self._tx_heap: list = []
         self._tx_reordered: list = []
-        self._tx_lock = threading.Lock()
-        self._tx_cond = threading.Condition(self._tx_lock)
+        self._tx_cond = threading.Condition()
         self._tx_thread: threading.Thread | None = None
         self._closed = False
 
@@ -133,16 +131,19 @@ class FaultyBus:
     def own_ids(self, ids: frozenset[int]) -> None:
         self.inner.own_ids = ids
 
-    def __getattr__(self, name: str):  # cfg, bus, ...: those of the wrapped bus
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
+    @property
+    def cfg(self):
+        return self.inner.cfg
+
+    @property
+    def python_can(self):
+        return getattr(self.inner, "python_can", None)
 
     # -- the faults ------------------------------------------------------------------------
     def _chain(self, direction: str, can_id: int) -> tuple[_Injector, ...]:
         chain = tuple(sorted((f for f in self._injectors[direction] if f.selects(can_id)),
                              key=lambda f: f.kind not in LOSSES))  # stable: else as listed
-        self._chains[direction][can_id] = chain
+        (self._rx_chains if direction == "rx" else self._tx_chains)[can_id] = chain
         return chain
 
     def _event(self, t: float, kind: str, text: str) -> None:
@@ -244,7 +245,7 @@ class FaultyBus:
         if self._rx_heap:
             return self._recv_held(None if timeout is None else self.wall() + timeout)
         start = None if timeout is None else self.wall()
-        msg = self._recv(timeout)
+        msg = self.inner.recv(timeout)
         if msg is None:
             return None
         chain = self._rx_chains.get(msg.arbitration_id)
@@ -282,7 +283,7 @@ class FaultyBus:
             if heap:
                 early = max(early, MIN_WAIT_S)
                 wait = early if wait is None else min(wait, early)
-            msg = self._recv(wait)
+            msg = self.inner.recv(wait)
             if msg is None:
                 timed_out = True
                 continue
@@ -312,11 +313,11 @@ class FaultyBus:
         chain = self._tx_chains.get(msg.arbitration_id)
         if chain is None:
             chain = self._chain("tx", msg.arbitration_id)
-        with self._tx_lock:
+        with self._tx_cond:
             if self._tx_heap:
                 self._release_tx_due()
             if not chain:
-                self._send(msg)
+                self.inner.send(msg)
                 if self._tx_reordered:
                     self._release_reordered_tx()
                 return
@@ -330,9 +331,14 @@ class FaultyBus:
                                                        name=f"faults-tx-{self.node}")
                     self._tx_thread.start()
 
+    def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
+        """``send`` of a classical data frame, at once (each frame meets the faults at its
+        own time)."""
+        self.send(classical_frame(cob_id, data))
+
     def _sent(self, msg, copies: int = 1) -> None:
         for _ in range(copies):
-            self._send(msg)
+            self.inner.send(msg)
         if self._tx_reordered:
             self._release_reordered_tx()
 
@@ -392,9 +398,3 @@ class FaultyBus:
     def shutdown(self) -> None:
         self.close()
         self.inner.shutdown()
-
-    def __enter__(self) -> FaultyBus:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.shutdown()

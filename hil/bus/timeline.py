@@ -32,8 +32,10 @@ Limits of the model:
   the longest classical frame.
 
 ``BusTimeline`` is the pure timeline (times in, decisions out, no clock); ``WireTimedBus``
-wraps a python-can bus with it and a clock. No python-can import here: the bus is anything
-with ``recv(timeout)`` returning frames with python-can's ``Message`` attributes.
+(a ``hil.bus.base.NodeBus``) wraps the node's bus with it and a clock. No python-can import
+here: the bus below is anything with ``recv(timeout)`` returning frames with python-can's
+``Message`` attributes, opened without own identifiers (this layer needs the node's own
+frames: they take their slots); sending goes straight to it.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ import itertools
 import math
 from collections import deque
 
+from hil.bus.base import NodeBus
 from hil.bus.wire import INTERMISSION_BITS, MAX_DATA, frame_bits_max, message_bits
 from hil.cycle import FrameClock
 
@@ -122,8 +125,8 @@ class BusTimeline:
         return len(self._arrived) + len(self._ready)
 
 
-class WireTimedBus:
-    """``recv`` of ``bus`` (python-can) as a CAN bus of ``bitrate`` would deliver it, for a
+class WireTimedBus(NodeBus):
+    """``recv`` of ``bus`` as a CAN bus of ``bitrate`` would deliver it, for a
     node that sends ``own_ids`` (those take their slots, then are dropped).
 
     ``recv(timeout)`` returns the next frame at its virtual end of frame, or None at the
@@ -141,13 +144,20 @@ class WireTimedBus:
 
     def __init__(self, bus, bitrate: float, own_ids: frozenset[int] = frozenset(), *,
                  spin_s: float = 200e-6, clock=None):
+        super().__init__(own_ids)
         self.bus = bus
+        self.cfg = getattr(bus, "cfg", None)
+        self.python_can = getattr(bus, "python_can", bus)
         self.bitrate = bitrate
-        self.own_ids = own_ids
         self.timeline = BusTimeline(bitrate)
         self.clock = clock if clock is not None else FrameClock(spin_s)
         self.spin_s = spin_s
-        self.send = bus.send
+
+    def send(self, msg, timeout: float | None = None) -> None:
+        self.bus.send(msg, timeout)
+
+    def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
+        self.bus.send_frame(cob_id, data, more)
 
     def _add(self, msg, now: float) -> None:
         arrival = msg.timestamp or now
@@ -156,7 +166,7 @@ class WireTimedBus:
         except ValueError:  # not a classical frame (CAN FD, or DLC and data disagree)
             bits = frame_bits_max(MAX_DATA, extended=bool(msg.is_extended_id))
         self.timeline.add(arrival, msg.arbitration_id, bits, msg,
-                          deliver=msg.arbitration_id not in self.own_ids)
+                          deliver=msg.arbitration_id not in self._own_ids)
 
     def _drain(self) -> float:
         """Adds every frame already received; returns the time read before reading them, so

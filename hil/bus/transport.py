@@ -2,11 +2,12 @@
 
 ``configs/bus/*.yaml``: ``socketcan`` (vcan0, or a real can0), ``udp_multicast`` (inside a
 private network namespace the bench creates, see netns.py) and python-can ``virtual`` (one
-process, threads). The nodes see a ``NodeBus``: python-can's bus with the node's own frames
-filtered out (the UDP multicast bus delivers a sender's frames back to it).
+process, threads). The nodes see a ``hil.bus.base.NodeBus`` that ``open_bus`` builds:
+python-can's bus with the node's own frames filtered out (the UDP multicast bus delivers a
+sender's frames back to it), wire-timed and with faults where asked.
 
 ``bitrate`` on socketcan is documentation (a real interface's bitrate is set with ``ip link``);
-on the emulated buses (virtual, udp_multicast) it makes ``NodeBus.recv`` deliver each frame
+on the emulated buses (virtual, udp_multicast) it makes ``recv`` deliver each frame
 as a CAN bus at that bitrate would: after its exact wire time, queued and arbitrated lowest
 identifier first (``timeline.py``). Without it they deliver as fast as the host can.
 """
@@ -14,11 +15,13 @@ identifier first (``timeline.py``). Without it they deliver as fast as the host 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from controller.params import rule
+from hil.bus.base import CanBus, NodeBus, classical_frame
+from hil.bus.faults import with_faults
 from hil.bus.timeline import WireTimedBus
 from hil.config.loader import load_yaml
 from hil.errors import BusError, internal
@@ -107,140 +110,111 @@ def _receive_socket(bus, interface: str):
 
 def message_sender(send: Callable) -> Callable[[int, bytes], None]:
     """``send_frame(cob_id, data)`` over a bus's ``send(msg)``: a classical data frame."""
-    import can
-
-    def send_frame(cob_id: int, data: bytes) -> None:
-        send(can.Message(arbitration_id=cob_id, data=data, is_extended_id=False))
+    def send_frame(cob_id: int, data: bytes, more: bool = False) -> None:
+        send(classical_frame(cob_id, data))
     return send_frame
 
 
-class NodeBus:
-    """A python-can bus for one node: ``recv`` drops the frames whose IDs the node sends.
+def _open_python_can(cfg: BusConfig, wire_timed: bool):
+    """python-can's bus of ``cfg``, its receive buffer grown; refuses the UDP multicast bus
+    outside a private network namespace."""
+    import can
 
-    With ``cfg.wire_timed``, ``recv`` is ``WireTimedBus.recv`` (``self.wire``): frames come
-    at their virtual end of frame; ``precise_delivery=False`` (the logger) lets them come a
-    sleep's wake-up later instead of spinning for the exact time, timestamps unchanged."""
+    kwargs: dict = {"interface": cfg.interface, "channel": cfg.channel}
+    if cfg.interface == "udp_multicast":
+        kwargs.update(port=cfg.port, hop_limit=1, fd=False)
+    elif cfg.interface == "virtual":
+        # the wire timeline needs the node's own frames: they take their slots
+        kwargs.update(receive_own_messages=wire_timed)
+    if cfg.interface == "socketcan":
+        _check_socketcan(cfg.channel)
+    if cfg.private_netns or cfg.interface == "udp_multicast":
+        from hil.bus.netns import in_private_namespace
 
-    def __init__(self, cfg: BusConfig, own_ids: frozenset[int] = frozenset(), *,
-                 precise_delivery: bool = True):
-        import can
+        if not in_private_namespace():
+            raise BusError(f"refusing to open {cfg.name} outside a private network "
+                           "namespace (its multicast must not reach the host's network): "
+                           "use `crane-hil run`, which creates one, or `ip netns exec`")
+    try:
+        bus = can.Bus(**kwargs)
+    except (OSError, can.CanError, ValueError) as exc:
+        raise BusError(f"cannot open CAN bus {cfg.name}: {exc}") from exc
+    try:
+        _grow_receive_buffer(bus, cfg.interface)
+    except BaseException:
+        bus.shutdown()
+        raise
+    return bus
 
-        self.cfg = cfg
-        self.wire: WireTimedBus | None = None
-        self._own_ids = frozenset(own_ids)
-        kwargs: dict = {"interface": cfg.interface, "channel": cfg.channel}
-        if cfg.interface == "udp_multicast":
-            kwargs.update(port=cfg.port, hop_limit=1, fd=False)
-        elif cfg.interface == "virtual":
-            # the wire timeline needs the node's own frames: they take their slots
-            kwargs.update(receive_own_messages=cfg.wire_timed)
-        if cfg.interface == "socketcan":
-            self._check_socketcan(cfg.channel)
-        if cfg.private_netns or cfg.interface == "udp_multicast":
-            from hil.bus.netns import in_private_namespace
 
-            if not in_private_namespace():
-                raise BusError(f"refusing to open {cfg.name} outside a private network "
-                               "namespace (its multicast must not reach the host's network): "
-                               "use `crane-hil run`, which creates one, or `ip netns exec`")
-        try:
-            self.bus = can.Bus(**kwargs)
-        except (OSError, can.CanError, ValueError) as exc:
-            raise BusError(f"cannot open CAN bus {cfg.name}: {exc}") from exc
-        try:
-            self._grow_receive_buffer()
-        except BaseException:
-            self.bus.shutdown()
-            raise
-        self._recv = self.bus.recv
-        self.send = self.bus.send
-        self.send_frame = message_sender(self.bus.send)
-        self.frames = None
-        if cfg.interface == "udp_multicast":  # python-can's socket, read and written directly
-            from hil.bus.udp import UdpFrames
+def open_bus(cfg: BusConfig, own_ids: Iterable[int] = frozenset(), *,
+             precise_delivery: bool = True, node: str | None = None, faults: Sequence = (),
+             now: Callable[[], float] | None = None, on_event=None) -> NodeBus:
+    """The bus of one node, every layer built here (``hil.bus.base``):
 
-            self.frames = UdpFrames(self.bus, frozenset() if cfg.wire_timed else self._own_ids)
-            self._recv, self.send = self.frames.recv, self.frames.send
-            self.send_frame = self.frames.send_frame
-            if not cfg.wire_timed:
-                self.recv = self.frames.recv  # it drops the own frames before unpacking them
-        if cfg.wire_timed:
-            self.wire = WireTimedBus(self.frames or self.bus, cfg.bitrate, self._own_ids,
-                                     spin_s=200e-6 if precise_delivery else 0.0)
-            self.recv = self.wire.recv  # over the method: without a bitrate, recv is as it was
+    - the transport: ``UdpBus`` (python-can's UDP multicast socket, its fast path), else
+      ``CanBus`` (python-can's bus);
+    - with ``cfg.wire_timed``, a ``WireTimedBus`` over it (the transport then keeps the
+      node's own frames: they take their slots on the timeline); ``precise_delivery=False``
+      (the logger) lets frames come a sleep's wake-up later instead of spinning for the exact
+      time, timestamps unchanged;
+    - with frame faults of ``faults`` acting on ``node``, a ``FaultyBus`` over that, in the
+      node's time ``now()`` (``hil.bus.faults.with_faults``).
 
-    @property
-    def own_ids(self) -> frozenset[int]:
-        return self._own_ids
+    ``own_ids``: the identifiers the node sends, dropped on receive."""
+    raw = _open_python_can(cfg, cfg.wire_timed)
+    own = frozenset(own_ids)
+    transport_own = frozenset() if cfg.wire_timed else own
+    if cfg.interface == "udp_multicast":  # python-can's socket, read and written directly
+        from hil.bus.udp import UdpBus
 
-    @own_ids.setter
-    def own_ids(self, ids: frozenset[int]) -> None:
-        self._own_ids = frozenset(ids)
-        if self.wire is not None:
-            self.wire.own_ids = self._own_ids
-        elif self.frames is not None:
-            self.frames.own_ids = self._own_ids
+        bus: NodeBus = UdpBus(raw, transport_own, cfg)
+    else:
+        bus = CanBus(raw, transport_own, cfg)
+    if cfg.wire_timed:
+        bus = WireTimedBus(bus, cfg.bitrate, own, spin_s=200e-6 if precise_delivery else 0.0)
+    if node is not None and faults:
+        bus = with_faults(bus, node, faults, now, on_event)
+    return bus
 
-    RECEIVE_BUFFER_BYTES = 8 << 20
 
-    def _grow_receive_buffer(self) -> None:
-        """A node that falls behind for a moment (the logger, a loaded machine) must not lose
-        frames in the kernel: the default socket buffer holds ~200 KB, under 0.3 s of a
-        lockstep run."""
-        import socket
+RECEIVE_BUFFER_BYTES = 8 << 20
 
-        sock = _receive_socket(self.bus, self.cfg.interface)
-        if sock is None:
-            return  # the virtual bus has no socket
-        force = getattr(socket, "SO_RCVBUFFORCE", None)
-        try:  # root may exceed net.core.rmem_max
-            sock.setsockopt(socket.SOL_SOCKET, force if force and os.geteuid() == 0
-                            else socket.SO_RCVBUF, self.RECEIVE_BUFFER_BYTES)
-        except OSError:
-            pass
 
-    @staticmethod
-    def _check_socketcan(channel: str) -> None:
-        import socket
+def _grow_receive_buffer(bus, interface: str) -> None:
+    """A node that falls behind for a moment (the logger, a loaded machine) must not lose
+    frames in the kernel: the default socket buffer holds ~200 KB, under 0.3 s of a lockstep
+    run."""
+    import socket
 
-        if not hasattr(socket, "AF_CAN"):
-            raise BusError("this Python/kernel has no AF_CAN sockets: SocketCAN is unavailable")
-        iface = Path("/sys/class/net") / channel
-        if not iface.exists():
-            raise BusError(f"CAN interface {channel} does not exist (for vcan: modprobe vcan && "
-                           f"ip link add dev {channel} type vcan && ip link set up {channel})")
-        state = (iface / "operstate").read_text().strip() if (iface / "operstate").exists() else ""
-        flags = int((iface / "flags").read_text(), 16) if (iface / "flags").exists() else 1
-        if state == "down" or not flags & 1:
-            raise BusError(f"CAN interface {channel} is down (ip link set up {channel})")
+    sock = _receive_socket(bus, interface)
+    if sock is None:
+        return  # the virtual bus has no socket
+    force = getattr(socket, "SO_RCVBUFFORCE", None)
+    try:  # root may exceed net.core.rmem_max
+        sock.setsockopt(socket.SOL_SOCKET, force if force and os.geteuid() == 0
+                        else socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+    except OSError:
+        pass
 
-    def recv(self, timeout: float | None):
-        """The next frame not sent by this node, or None after ``timeout`` seconds."""
-        own = self._own_ids
-        if not own:
-            return self._recv(timeout)
-        import time
 
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while True:
-            msg = self._recv(timeout)
-            if msg is None or msg.arbitration_id not in own:
-                return msg
-            if deadline is not None:
-                timeout = max(0.0, deadline - time.monotonic())
+def _check_socketcan(channel: str) -> None:
+    import socket
 
-    def shutdown(self) -> None:
-        self.bus.shutdown()
-
-    def __enter__(self) -> NodeBus:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.shutdown()
+    if not hasattr(socket, "AF_CAN"):
+        raise BusError("this Python/kernel has no AF_CAN sockets: SocketCAN is unavailable")
+    iface = Path("/sys/class/net") / channel
+    if not iface.exists():
+        raise BusError(f"CAN interface {channel} does not exist (for vcan: modprobe vcan && "
+                       f"ip link add dev {channel} type vcan && ip link set up {channel})")
+    state = (iface / "operstate").read_text().strip() if (iface / "operstate").exists() else ""
+    flags = int((iface / "flags").read_text(), 16) if (iface / "flags").exists() else 1
+    if state == "down" or not flags & 1:
+        raise BusError(f"CAN interface {channel} is down (ip link set up {channel})")
 
 
 def frame_sender(bus) -> Callable[[int, bytes], None]:
-    """How a node sends a classical data frame on ``bus``: a ``NodeBus``'s ``send_frame`` (on
-    the UDP bus without a ``can.Message``), else a message through ``bus.send`` (a python-can
-    bus, or a wrapper such as the fault injector's, which must see every frame)."""
+    """How a node sends a classical data frame on ``bus``: its ``send_frame`` (a ``NodeBus``,
+    on the UDP bus without a ``can.Message``), else a message through ``bus.send`` (a test's
+    bus with ``send`` alone)."""
     return bus.send_frame if isinstance(bus, NodeBus) else message_sender(bus.send)

@@ -6,14 +6,16 @@ field by field, ``msgpack`` into a dict, ``Message(check=True)``, the bus's filt
 logging layers), and every node also receives its own frames back, which it then drops. At
 four frames a cycle per node that is most of a lockstep cycle (``crane-hil bench``).
 
-``UdpFrames`` speaks the same wire format on the same socket, so it and python-can (the
-logger, canopen's master during the start-up, a node of someone else) interoperate frame
-for frame:
+``UdpBus`` (a ``hil.bus.base.NodeBus``) speaks the same wire format on the same socket, so
+it and python-can (the logger, canopen's master during the start-up, a node of someone else)
+interoperate frame for frame:
 
 - ``send(msg)``: the bytes python-can's ``pack_message`` gives (tests/test_udp.py checks
   them byte for byte), from a template per identifier for the classical data frames the
   nodes send, else through ``pack_message`` itself; one ``sendto``; ``send_frame(cob_id,
   data)`` the same for a classical data frame, without building a ``can.Message``;
+  with ``more=True`` it is held and goes with the next frame sent without it, all in one
+  ``sendmmsg`` (``mmsg.py``: the peer wakes once for all of them);
 - ``recv(timeout)``: first a read that does not wait (``MSG_DONTWAIT``: a frame already
   queued costs one system call), only then a ``select`` for the time left; the kernel's
   receive timestamp, as python-can takes it; a frame whose identifier is in ``own_ids`` is
@@ -36,6 +38,8 @@ import can
 import msgpack
 from can.interfaces.udp_multicast.utils import pack_message
 
+from hil.bus.base import NodeBus
+from hil.bus.mmsg import BatchSender
 from hil.errors import BusError, internal
 
 _TIMESPEC = struct.Struct("@ll")
@@ -94,12 +98,13 @@ class _Template:
         return packed[k + 8:k + 8 + n]
 
 
-class UdpFrames:
+class UdpBus(NodeBus):
     """``recv``/``send`` on the socket of a python-can ``UdpMulticastBus`` (``bus``)."""
 
     MAX_DATAGRAM = 4096
 
-    def __init__(self, bus, own_ids: frozenset[int] = frozenset()):
+    def __init__(self, bus, own_ids: frozenset[int] = frozenset(), cfg=None):
+        super().__init__(own_ids)
         multicast = getattr(bus, "_multicast", None)
         sock = getattr(multicast, "_socket", None)
         dest = getattr(multicast, "_send_destination", None)
@@ -108,8 +113,8 @@ class UdpFrames:
                            "UdpMulticastBus._multicast._socket/_send_destination")
         if not getattr(multicast, "timestamp_nanosecond", False):
             raise BusError("this kernel gives no SO_TIMESTAMPNS receive timestamps")
-        self.bus = bus
-        self.own_ids = frozenset(own_ids)
+        self.python_can = bus
+        self.cfg = cfg
         self._sock = sock
         self._dest = dest
         self._anc = socket.CMSG_SPACE(_TIMESPEC.size)
@@ -117,6 +122,13 @@ class UdpFrames:
         sock.settimeout(None)  # blocking: a read with MSG_DONTWAIT never waits, select does
         self._sendto = sock.sendto
         self._recvmsg = sock.recvmsg
+        self._batch = BatchSender(sock, dest)
+        self._held: list[bytes] = []  # datagrams sent with more=True, not yet out
+
+    @property
+    def socket(self) -> socket.socket:
+        """The socket under python-can's bus (read and written here)."""
+        return self._sock
 
     # -- send ------------------------------------------------------------------------------
     def pack(self, msg) -> bytes:
@@ -132,19 +144,43 @@ class UdpFrames:
         return template.pack(msg.timestamp, bytes(data))
 
     def send(self, msg, timeout: float | None = None) -> None:
+        if self._held:
+            self._flush_or_raise()
         try:
             self._sendto(self.pack(msg), self._dest)
         except OSError as exc:
             raise can.CanOperationError("failed to send via socket") from exc
 
-    def send_frame(self, cob_id: int, data: bytes) -> None:
-        """``send`` of ``can.Message(arbitration_id=cob_id, data=data, is_extended_id=False)``
-        without the message (the nodes' cyclic frames: 5.1 instead of 8.1 us a frame)."""
+    def _template(self, cob_id: int) -> _Template:
         template = self._templates.get(cob_id)
         if template is None:
             template = self._templates[cob_id] = _Template(cob_id)
+        return template
+
+    def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
+        """``send`` of ``can.Message(arbitration_id=cob_id, data=data, is_extended_id=False)``
+        without the message (the nodes' cyclic frames: 5.1 instead of 8.1 us a frame);
+        ``more``: held, to go with the next frame in one system call."""
+        packed = self._template(cob_id).pack(0.0, data)
+        if more:
+            self._held.append(packed)
+            return
+        if self._held:
+            self._held.append(packed)
+            self._flush_or_raise()
+            return
         try:
-            self._sendto(template.pack(0.0, data), self._dest)
+            self._sendto(packed, self._dest)
+        except OSError as exc:
+            raise can.CanOperationError("failed to send via socket") from exc
+
+    def _flush(self) -> None:
+        held, self._held = self._held, []
+        self._batch.send(held)
+
+    def _flush_or_raise(self) -> None:
+        try:
+            self._flush()
         except OSError as exc:
             raise can.CanOperationError("failed to send via socket") from exc
 
@@ -163,7 +199,9 @@ class UdpFrames:
     def recv(self, timeout: float | None = None):
         """The next frame whose identifier is not in ``own_ids``, or None after ``timeout``
         seconds (None: wait for ever)."""
-        own, read, sock = self.own_ids, self._read, self._sock
+        if self._held:  # a frame sent with more=True never waits on a receive
+            self._flush_or_raise()
+        own, read, sock = self._own_ids, self._read, self._sock
         if sock.gettimeout() is not None:  # python-can's send with a timeout sets one
             sock.settimeout(None)  # (with one, a read would wait before MSG_DONTWAIT)
         deadline = None if timeout is None else time.monotonic() + timeout
@@ -181,10 +219,7 @@ class UdpFrames:
             if own and cob_id in own:
                 continue
             if cob_id is not None and cob_id <= 0x7FF:  # a classical frame as the nodes send
-                template = self._templates.get(cob_id)
-                if template is None:
-                    template = self._templates[cob_id] = _Template(cob_id)
-                payload = template.data(data)
+                payload = self._template(cob_id).data(data)
                 if payload is not None:
                     return can.Message(timestamp=stamp, arbitration_id=cob_id, data=payload,
                                        is_extended_id=False, check=False)
@@ -201,4 +236,10 @@ class UdpFrames:
             return msg
 
     def shutdown(self) -> None:
-        self.bus.shutdown()
+        try:
+            if self._held:  # frames sent with more=True and nothing after them
+                self._flush()
+        except OSError:
+            pass  # the bus is going away: as a send that failed
+        finally:
+            self.python_can.shutdown()

@@ -107,7 +107,10 @@ class ControllerNode:
         self.watch: Watch | None = None
 
     def _send(self, cob_id: int, data: bytes) -> float:
-        self._send_frame(cob_id, data)
+        # lockstep: the RPDO goes with the next frame, the next SYNC (the drive acts on it
+        # only then), in one system call: the drive wakes once for both (hil.bus.base)
+        more = self.mode == "lockstep" and self.link is not None and cob_id == self.link.rpdo_id
+        self._send_frame(cob_id, data, more)
         return self.clock.now()
 
     def _reject(self, kind: str, text: str) -> None:
@@ -120,7 +123,7 @@ class ControllerNode:
 
     # -- start-up ----------------------------------------------------------------------
     def configure(self) -> PlantLink:
-        raw = getattr(self.bus, "bus", self.bus)  # canopen reads the python-can bus itself
+        raw = getattr(self.bus, "python_can", None) or self.bus  # canopen reads python-can
         with Master(raw, self.network, self.event) as master:
             cfg = master.configure(self.period, self.sc.drive.force_limit_n)
         if cfg.mode_display != MODE_CST:

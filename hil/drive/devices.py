@@ -134,16 +134,20 @@ class Devices:
     # -- cyclic ------------------------------------------------------------------------
     def send_tpdos(self) -> None:
         """The synchronous TPDOs due at this SYNC (transmission type n: every n-th SYNC,
-        0: every SYNC)."""
-        send = self._send
+        0: every SYNC), encoded first, then sent in one go (``more``: the master wakes once
+        for all of them)."""
         count = self._sync_count
+        due = []
         for pdo, getters, every in self._tpdo_plan:
             if every > 1:
                 c = count.get(pdo.cob_id, 0) + 1
                 count[pdo.cob_id] = c % every
                 if c % every:
                     continue
-            send(pdo.cob_id, pdo.codec.encode(*[g() for g in getters]))
+            due.append((pdo.cob_id, pdo.codec.encode(*[g() for g in getters])))
+        send, last = self._send, len(due) - 1
+        for i, (cob_id, data) in enumerate(due):
+            send(cob_id, data, i < last)
 
     def send_event_tpdos(self, now: float) -> float:
         """The event-driven TPDOs whose data changed or whose event timer ran out; returns

@@ -3,7 +3,7 @@
 ``node_session`` is the one way a node is built and finished, used by the node processes
 (``processes.py``) and by the threaded runs of the virtual bus (``orchestrator.py``) alike:
 
-    with NodeBus(cfg) as bus, node_session("drive", scenario, bus, mode, out) as node:
+    with open_bus(cfg) as bus, node_session("drive", scenario, bus, mode, out) as node:
         node.run()
 
 Every node records into a ``NodeSink`` (its ``recorder``): the rows go into a shared-memory

@@ -47,7 +47,7 @@ from hil.bus.canlog import FrameLogger
 from hil.bus.load import WARN_LOAD, check_bitrate
 from hil.bus.netns import PrivateNetns
 from hil.bus.process_faults import ProcessFaults
-from hil.bus.transport import BusConfig, NodeBus
+from hil.bus.transport import BusConfig, open_bus
 from hil.canopen.dbc import cycle_frames
 from hil.canopen.network import load_network
 from hil.config.faults import PROCESS_FAULTS, Babble, kind_name
@@ -212,8 +212,8 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     failures: list[str] = []
     realtime = "threads (virtual bus)"
     with ExitStack() as stack:
-        b_log = stack.enter_context(NodeBus(bus, precise_delivery=False))
-        b_drive, b_ctrl = (stack.enter_context(NodeBus(bus)) for _ in range(2))
+        b_log = stack.enter_context(open_bus(bus, precise_delivery=False))
+        b_drive, b_ctrl = (stack.enter_context(open_bus(bus)) for _ in range(2))
         logger = FrameLogger(b_log, rd.frames)
         drive = stack.enter_context(node_session("drive", scenario, b_drive, mode, out,
                                                  realtime=realtime,
@@ -223,7 +223,7 @@ def _run_threads(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                                                 progress=progress))
         interrupts.on_stop(ctrl.stop_requested.set)
         stop_babble = threading.Event()
-        babblers = [Babbler(stack.enter_context(NodeBus(bus)), spec,
+        babblers = [Babbler(stack.enter_context(open_bus(bus)), spec,
                             lambda: ctrl.t if ctrl.started else -1.0)
                     for spec in _babbles(scenario)]
         babble_threads = [threading.Thread(target=b.run, args=(stop_babble,), daemon=True)

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from hil.bus.canlog import FrameLogger
-from hil.bus.transport import BusConfig, NodeBus
+from hil.bus.transport import BusConfig, open_bus
 from hil.config.scenario import Scenario
 from hil.cycle import try_realtime
 from hil.control.supervisor import EXIT_CODES
@@ -93,7 +93,7 @@ def drive_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path,
     die_with_parent()
     rt = _realtime("drive", mode)
     rid = (recording_id or new_recording_id()) if record else None
-    with NodeBus(bus_cfg) as bus, node_session("drive", scenario, bus, mode, out,
+    with open_bus(bus_cfg) as bus, node_session("drive", scenario, bus, mode, out,
                                                realtime=rt, recording_id=rid,
                                                exit_on_disable=exit_on_disable) as node:
         stop_on_signals(node.stop_event)
@@ -108,7 +108,7 @@ def controller_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path
     die_with_parent()
     rt = _realtime("controller", mode)
     rid = (recording_id or new_recording_id()) if record else None
-    with NodeBus(bus_cfg) as bus, node_session("controller", scenario, bus, mode, out,
+    with open_bus(bus_cfg) as bus, node_session("controller", scenario, bus, mode, out,
                                                realtime=rt, recording_id=rid,
                                                progress=lambda k, n: emit(progress=[k, n])
                                                ) as node:
@@ -125,7 +125,7 @@ def controller_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path
 def logger_main(bus_cfg: BusConfig, path: Path) -> int:
     die_with_parent()
     # wire-timed: the log needs the frames' times, not a precise wake-up for each
-    with NodeBus(bus_cfg, precise_delivery=False) as bus:
+    with open_bus(bus_cfg, precise_delivery=False) as bus:
         logger = FrameLogger(bus, path)
         stop_on_signals(logger.stop)
         emit(ready="logger", bus=bus_cfg.name)
@@ -147,7 +147,7 @@ def babble_main(bus_cfg: BusConfig, spec_json: str, t0: float | None) -> int:
     spec = load_dataclass(Babble, json.loads(spec_json), "babble")
     stop = threading.Event()
     stop_on_signals(stop)
-    with NodeBus(bus_cfg) as bus:
+    with open_bus(bus_cfg) as bus:
         emit(ready="babbler", bus=bus_cfg.name)
         if t0 is None:
             line = sys.stdin.readline()

@@ -1,0 +1,105 @@
+"""The bus a node sees: one small protocol, one explicit class per layer.
+
+Modelled on python-can (``can.BusABC`` and its interfaces): a node holds a ``NodeBus`` and
+calls
+
+- ``recv(timeout)``: the next frame not sent by the node itself (a ``can.Message``), or None
+  after ``timeout`` seconds (None: wait for ever);
+- ``send(msg)``: a ``can.Message``; ``send_frame(cob_id, data, more=False)``: a classical
+  data frame; ``more=True`` says another frame follows at once (as ``MSG_MORE`` does for a
+  socket): a transport that can send frames in one go (the UDP bus: one system call) holds
+  it until the next frame sent without ``more`` (or ``send``, or ``shutdown``) and sends
+  them together, so that the peer wakes once for all of them; the others send it at once;
+- ``own_ids``: the identifiers the node sends (given at construction; a node whose object
+  dictionary changes sets them again); ``shutdown()``; ``with`` closes it.
+
+The layers, each wrapping the next, are built by one function from the bus config and the
+faults (``hil.bus.transport.open_bus``):
+
+    FaultyBus (faults.py)  ->  WireTimedBus (timeline.py)  ->  UdpBus (udp.py) | CanBus (here)
+
+Each class says what its ``recv`` does: no layer replaces a method on an instance, so a call
+site's ``bus.recv`` is the method of the class of ``bus``. ``CanBus`` is any python-can bus
+(socketcan, virtual) with the node's own frames dropped; ``python_can`` is the python-can bus
+at the bottom, for the clients that want one (canopen's master, the logger's echo filter).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+
+
+class NodeBus:
+    """The protocol; a subclass implements ``recv``, ``send``, ``send_frame`` and ``shutdown``.
+    ``cfg``: the bus config (``hil.bus.transport.BusConfig``) it was opened from."""
+
+    cfg = None
+    python_can = None  # the python-can bus at the bottom (None: not a python-can bus)
+
+    def __init__(self, own_ids: Iterable[int] = frozenset()):
+        self._own_ids = frozenset(own_ids)
+
+    @property
+    def own_ids(self) -> frozenset[int]:
+        return self._own_ids
+
+    @own_ids.setter
+    def own_ids(self, ids: Iterable[int]) -> None:
+        self._own_ids = frozenset(ids)
+
+    def recv(self, timeout: float | None = None):
+        raise NotImplementedError
+
+    def send(self, msg, timeout: float | None = None) -> None:
+        raise NotImplementedError
+
+    def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
+        raise NotImplementedError
+
+    def shutdown(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.shutdown()
+
+
+def classical_frame(cob_id: int, data: bytes):
+    """A classical data frame of a standard identifier, as python-can's ``can.Message``."""
+    import can
+
+    return can.Message(arbitration_id=cob_id, data=data, is_extended_id=False)
+
+
+class CanBus(NodeBus):
+    """A python-can bus (``bus``: socketcan, virtual, or any ``can.BusABC``) for one node:
+    ``recv`` drops the frames whose identifiers are in ``own_ids``."""
+
+    def __init__(self, bus, own_ids: Iterable[int] = frozenset(), cfg=None):
+        super().__init__(own_ids)
+        self.python_can = bus
+        self.cfg = cfg
+
+    def recv(self, timeout: float | None = None):
+        recv, own = self.python_can.recv, self._own_ids
+        if not own:
+            return recv(timeout)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            msg = recv(timeout)
+            if msg is None or msg.arbitration_id not in own:
+                return msg
+            if deadline is not None:
+                timeout = max(0.0, deadline - time.monotonic())
+
+    def send(self, msg, timeout: float | None = None) -> None:
+        self.python_can.send(msg, timeout)
+
+    def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
+        self.python_can.send(classical_frame(cob_id, data))
+
+    def shutdown(self) -> None:
+        self.python_can.shutdown()

@@ -1,0 +1,103 @@
+"""``sendmmsg(2)`` for a socket with a fixed destination: several datagrams, one system call.
+
+Python's socket module has no ``sendmmsg``. Why the UDP bus wants it: on this kernel
+(``PREEMPT_NONE``) a datagram that wakes the peer node lets the peer preempt the sender at
+the return of its ``sendto`` when both run on one CPU; a drive sending its two TPDOs with two
+``sendto`` let the controller run between them, wake up for the first, find no second and
+sleep again (the drive's ``sendto`` took 84 us on average in a lockstep run, the
+controller's 19 us). With both datagrams queued by one call, the peer wakes once and finds
+both. Each frame is still a datagram of its own, so every receiver (python-can's own
+``UdpMulticastBus``, the logger, canopen's master) reads them as before.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import socket
+
+
+class _Iovec(ctypes.Structure):
+    _fields_ = [("iov_base", ctypes.c_void_p), ("iov_len", ctypes.c_size_t)]
+
+
+class _Msghdr(ctypes.Structure):
+    _fields_ = [("msg_name", ctypes.c_void_p), ("msg_namelen", ctypes.c_uint32),
+                ("msg_iov", ctypes.POINTER(_Iovec)), ("msg_iovlen", ctypes.c_size_t),
+                ("msg_control", ctypes.c_void_p), ("msg_controllen", ctypes.c_size_t),
+                ("msg_flags", ctypes.c_int)]
+
+
+class _Mmsghdr(ctypes.Structure):
+    _fields_ = [("msg_hdr", _Msghdr), ("msg_len", ctypes.c_uint)]
+
+
+def _libc_sendmmsg():
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+        fn = libc.sendmmsg
+    except (OSError, AttributeError):
+        return None
+    fn.argtypes = (ctypes.c_int, ctypes.POINTER(_Mmsghdr), ctypes.c_uint, ctypes.c_int)
+    fn.restype = ctypes.c_int
+    return fn
+
+
+_SENDMMSG = _libc_sendmmsg()
+
+
+def _sockaddr(family: int, dest: tuple) -> bytes:
+    """``struct sockaddr_in`` / ``sockaddr_in6`` of ``dest`` (host byte order family)."""
+    if family == socket.AF_INET:
+        return (family.to_bytes(2, "little") + dest[1].to_bytes(2, "big")
+                + socket.inet_pton(socket.AF_INET, dest[0]) + bytes(8))
+    flowinfo = dest[2] if len(dest) > 2 else 0
+    scope = dest[3] if len(dest) > 3 else 0
+    return (family.to_bytes(2, "little") + dest[1].to_bytes(2, "big")
+            + flowinfo.to_bytes(4, "big") + socket.inet_pton(socket.AF_INET6, dest[0])
+            + scope.to_bytes(4, "little"))
+
+
+class BatchSender:
+    """``send(datagrams)``: up to ``slots`` datagrams to ``dest`` on ``sock`` in one
+    ``sendmmsg``; more, or a libc without it, or a partial send: the rest by ``sendto``."""
+
+    MAX_DATAGRAM = 4096
+
+    def __init__(self, sock: socket.socket, dest: tuple, slots: int = 8):
+        self._sock, self._dest, self._fd = sock, dest, sock.fileno()
+        name = _sockaddr(sock.family, dest)
+        self._name = ctypes.create_string_buffer(name, len(name))
+        self._bufs = [ctypes.create_string_buffer(self.MAX_DATAGRAM) for _ in range(slots)]
+        self._iov = (_Iovec * slots)()
+        self._msgs = (_Mmsghdr * slots)()
+        for i, (buf, msg) in enumerate(zip(self._bufs, self._msgs)):
+            self._iov[i].iov_base = ctypes.addressof(buf)
+            hdr = msg.msg_hdr
+            hdr.msg_name = ctypes.addressof(self._name)
+            hdr.msg_namelen = len(name)
+            hdr.msg_iov = ctypes.pointer(self._iov[i])
+            hdr.msg_iovlen = 1
+
+    @property
+    def available(self) -> bool:
+        return _SENDMMSG is not None
+
+    def send(self, datagrams: list[bytes]) -> None:
+        """Raises ``OSError`` as ``sendto`` does."""
+        n = len(datagrams)
+        if _SENDMMSG is None or n > len(self._bufs) or n < 2:
+            for d in datagrams:
+                self._sock.sendto(d, self._dest)
+            return
+        iov, bufs, memmove = self._iov, self._bufs, ctypes.memmove
+        for i, d in enumerate(datagrams):
+            memmove(bufs[i], d, len(d))
+            iov[i].iov_len = len(d)
+        sent = _SENDMMSG(self._fd, self._msgs, n, 0)
+        if sent < 0:
+            err = ctypes.get_errno()
+            raise OSError(err, os.strerror(err))
+        for d in datagrams[sent:]:  # a partial send (the socket buffer was full)
+            self._sock.sendto(d, self._dest)
