@@ -140,3 +140,22 @@ def test_a_batch_is_one_system_call_and_a_batch_too_large_falls_back_to_sendto()
         assert CountingSocket.sendtos == 0 and queued(sock) == [b"one", b"two"]
         sender.send([b"a", b"b", b"c"])  # more than the slots
         assert CountingSocket.sendtos == 3 and queued(sock) == [b"a", b"b", b"c"]
+
+
+def test_the_kernel_drops_the_own_frames_and_passes_everything_else(udp):
+    bus, _ = udp
+    own = {0x000, 0x07F, 0x080, 0x0FF, 0x201, 0x7FF}
+    bus.own_ids = own
+    ids = [0x000, 0x001, 0x07F, 0x080, 0x081, 0x0FF, 0x100, 0x201, 0x202, 0x7FF, 0x700]
+    for i in ids:
+        bus.send_frame(i, b"\x01")
+    ext = can.Message(arbitration_id=0x12345, data=b"\1", is_extended_id=True)  # (0xce)
+    bus.send(ext)
+    bus.socket.sendto(b"short", bus._dest)  # shorter than the identifier's offset
+    got = queued(bus.socket)
+    assert [unpack_message(d).arbitration_id for d in got[:-2]] == [i for i in ids
+                                                                     if i not in own]
+    assert got[-2:] == [pack_message(ext), b"short"]
+    bus.own_ids = set()  # detached: every frame comes back
+    bus.send_frame(0x080, b"\x01")
+    assert [unpack_message(d).arbitration_id for d in queued(bus.socket)] == [0x080]

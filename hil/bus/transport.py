@@ -168,7 +168,11 @@ def open_bus(cfg: BusConfig, own_ids: Iterable[int] = frozenset(), *,
     if cfg.interface == "udp_multicast":  # python-can's socket, read and written directly
         from hil.bus.udp import UdpBus
 
-        bus: NodeBus = UdpBus(raw, transport_own, cfg)
+        try:
+            bus: NodeBus = UdpBus(raw, transport_own, cfg)
+        except BaseException:
+            raw.shutdown()
+            raise
     else:
         bus = CanBus(raw, transport_own, cfg)
     if cfg.wire_timed:

@@ -16,7 +16,8 @@ interoperate frame for frame:
   data)`` the same for a classical data frame, without building a ``can.Message``;
   with ``more=True`` it is held and goes with the next frame sent without it, all in one
   ``sendmmsg`` (``mmsg.py``: the peer wakes once for all of them);
-- ``recv(timeout)``: first a read that does not wait (``MSG_DONTWAIT``: a frame already
+- ``recv(timeout)``: the node's own frames are dropped by the kernel (``udp_filter.py``: a
+  socket filter on ``own_ids``: never queued, never read); first a read that does not wait (``MSG_DONTWAIT``: a frame already
   queued costs one system call), only then a ``select`` for the time left; the kernel's
   receive timestamp, as python-can takes it; a frame whose identifier is in ``own_ids`` is
   dropped before it is unpacked (the identifier sits at a fixed offset of python-can's
@@ -40,6 +41,7 @@ from can.interfaces.udp_multicast.utils import pack_message
 
 from hil.bus.base import NodeBus
 from hil.bus.mmsg import BatchSender
+from hil.bus.udp_filter import attach
 from hil.errors import BusError, internal
 
 _TIMESPEC = struct.Struct("@ll")
@@ -124,6 +126,17 @@ class UdpBus(NodeBus):
         self._recvmsg = sock.recvmsg
         self._batch = BatchSender(sock, dest)
         self._held: list[bytes] = []  # datagrams sent with more=True, not yet out
+        self.own_ids = self._own_ids  # the kernel's filter too
+
+    @property
+    def own_ids(self) -> frozenset[int]:
+        return self._own_ids
+
+    @own_ids.setter
+    def own_ids(self, ids) -> None:
+        """Also in the kernel: the socket's filter drops them before they are queued."""
+        self._own_ids = frozenset(ids)
+        attach(self._sock, self._own_ids)
 
     @property
     def socket(self) -> socket.socket:
