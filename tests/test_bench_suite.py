@@ -73,6 +73,13 @@ def test_lockstep_per_transport_equals_mil(quick):
         assert close(s["udp_recording_cost_ratio"],
                      udp[True]["us_per_cycle"] / udp[False]["us_per_cycle"])
         assert s["udp_cycles_per_s"] == udp[False]["cycles_per_s"]
+        floor = s["udp_hop_floor"]  # the same hops alone, as many cycles, in the same run
+        assert floor["cycles"] == udp[False]["cycles"]
+        assert close(floor["us_per_cycle"], 1e6 / floor["cycles_per_s"])
+        assert close(s["udp_ratio_to_hop_floor"],
+                     udp[False]["us_per_cycle"] / floor["us_per_cycle"])
+        row = next(t for t in r["targets"] if t["target"] == "lockstep / hop floor")
+        assert row["value"] == s["udp_ratio_to_hop_floor"] and row["info"]
 
 
 @pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2")
@@ -121,10 +128,13 @@ def test_bus_load_and_the_targets_table(quick):
                 "codec"]
     if udp_usable():
         expected += ["1 kHz SYNC lateness", "1 kHz stale or missing", "1 kHz skipped ticks",
-                     "2 kHz stale or missing", "RTT at 1 Mbit/s"]
+                     "2 kHz stale or missing", "RTT at 1 Mbit/s", "lockstep / hop floor"]
     assert set(expected) <= set(names)
     table = printed[printed.index("== targets"):]
     for t in r["targets"]:
-        assert t["holds"] in (True, False) or (t["holds"] is None and not udp_usable())
+        if t.get("info"):  # a figure to read, no limit: measured wherever its parts are
+            assert t["holds"] is None and (t["value"] is not None or not udp_usable())
+        else:
+            assert t["holds"] in (True, False) or (t["holds"] is None and not udp_usable())
         assert t["target"] in table
     assert "holds" in table.splitlines()[1]

@@ -7,7 +7,9 @@ virtual bus). Each figure comes with its baseline from the same ``crane-hil benc
 
 - lockstep: cycles per second and us per cycle, as a ratio to the MIL run of the same
   scenario (the in-process loop: plant, law, bus effects); with recording against without;
-  and whether the run equals that MIL run bit for bit (it must);
+  and whether the run equals that MIL run bit for bit (it must); over UDP also as a ratio
+  to the hop floor (``hops.py``: the same datagrams between two processes doing nothing
+  else), measured right after the run without recording, for as many cycles;
 - real time: SYNC lateness (p50, p99, p99.9, max) as a ratio to the floor (``floor.py``) run
   right before it for as long, at the nodes' priorities and CPUs; the ticks on fresh data,
   on stale or missing data, skipped (``hil.rundir.summary.cycle_quality``); the control
@@ -26,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from hil.bench.floor import POINTS, floors
+from hil.bench.hops import hop_floor
 from hil.bus.canlog import read_log
 from hil.bus.load import split_cycles
 from hil.bus.transport import resolve_bus, vcan0_exists
@@ -89,21 +92,25 @@ def _lockstep_row(sc, bus_name: str, out: Path, record: bool, mil, mil_us: float
 
 
 def lockstep_section(tmp: Path, seconds: float) -> dict:
-    """Lockstep on every transport here (recorded), and on UDP also without recording."""
+    """Lockstep on every transport here (recorded), and on UDP also without recording, then
+    the hop floor of that run (as many cycles)."""
     sc = scenario(seconds)
     mil_us, mil = _mil_us_per_cycle(sc)
-    rows = []
+    rows, section = [], {"sim_s": seconds, "mil_us_per_cycle": mil_us}
     for bus_name in lockstep_transports():
         rows.append(_lockstep_row(sc, bus_name, tmp / f"lockstep-{bus_name}", True, mil, mil_us))
         if bus_name == "udp_multicast":
             rows.append(_lockstep_row(sc, bus_name, tmp / f"lockstep-{bus_name}-norec", False,
                                       mil, mil_us))
+            section["udp_hop_floor"] = hop_floor(rows[-1]["cycles"])
+    section["rows"] = rows
     udp = {r["recording"]: r for r in rows if r["bus"] == "udp_multicast"}
-    section = {"sim_s": seconds, "mil_us_per_cycle": mil_us, "rows": rows}
     if len(udp) == 2:
         section["udp_cycles_per_s"] = udp[False]["cycles_per_s"]
         section["udp_recorded_cycles_per_s"] = udp[True]["cycles_per_s"]
         section["udp_recording_cost_ratio"] = udp[True]["us_per_cycle"] / udp[False]["us_per_cycle"]
+        section["udp_ratio_to_hop_floor"] = (udp[False]["us_per_cycle"]
+                                             / section["udp_hop_floor"]["us_per_cycle"])
     return section
 
 

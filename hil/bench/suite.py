@@ -8,7 +8,8 @@ Sections (``SECTIONS``), each with its baseline from the same run:
   right before each real-time run (its lateness p50/p99/p99.9/max);
 - ``mil``: MIL us per cycle / ``fmpy.simulate_fmu`` of the plant alone (``mil.py``);
 - ``lockstep``: cycles/s per transport / the MIL run, with / without recording, and equal
-  to MIL bit for bit (``runs.py``);
+  to MIL bit for bit (``runs.py``); over UDP / the hop floor, the same datagrams between two
+  processes doing nothing else (``hops.py``);
 - ``realtime``: 1 kHz and 2 kHz over UDP at SCHED_FIFO: lateness / floor, ticks on fresh,
   stale or missing data and skipped, TPDOs late or missing, control effect / lockstep;
 - ``recording``: the cost of a row on the loop / an empty call (``recording.py``);
@@ -93,9 +94,11 @@ class _Clock:
             self._name = ""
 
 
-def _target(name: str, figure: str, value, limit: str, holds: bool | None) -> dict:
-    return {"target": name, "figure": figure, "value": value, "limit": limit,
-            "holds": holds}
+def _target(name: str, figure: str, value, limit: str, holds: bool | None,
+            info: bool = False) -> dict:
+    """A row of the targets table; ``info``: a figure quoted for reading, with no limit."""
+    row = {"target": name, "figure": figure, "value": value, "limit": limit, "holds": holds}
+    return {**row, "info": True} if info else row
 
 
 def not_fresh_pct(row: dict) -> float | None:
@@ -118,6 +121,11 @@ def targets(r: dict) -> list[dict]:
     rate = r["lockstep"].get("udp_cycles_per_s")
     out.append(_target("lockstep over UDP", "cycles/s (private namespace, no recording)",
                        rate, ">= 5000", None if rate is None else rate >= 5000))
+    floor = r["lockstep"].get("udp_hop_floor")
+    out.append(_target("lockstep / hop floor", "UDP us/cycle / the same 4 hops alone (same run)",
+                       r["lockstep"].get("udp_ratio_to_hop_floor"),
+                       f"floor {floor['cycles_per_s']:.0f} cycles/s" if floor else "-",
+                       None, info=True))
     equal = all(row["equals_mil"] for row in r["lockstep"]["rows"])
     out.append(_target("lockstep equals MIL", "every transport, every column, ==", equal,
                        "bit for bit", equal))

@@ -18,7 +18,8 @@ def print_targets(rows: list[dict]) -> None:
     heading("targets")
     print(f"{'target':<26} {'figure':<52} {'value':>12} {'limit':>24}  holds")
     for t in rows:
-        verdict = {True: "yes", False: "NO", None: "not measured"}[t["holds"]]
+        verdict = ("(figure)" if t.get("info") and t["value"] is not None else
+                   {True: "yes", False: "NO", None: "not measured"}[t["holds"]])
         print(f"{t['target']:<26} {t['figure']:<52} {fmt(t['value']):>12} "
               f"{t['limit']:>24}  {verdict}")
 
@@ -45,6 +46,11 @@ def print_lockstep(s: dict) -> None:
               f"{'yes' if row['equals_mil'] else 'NO':>6} {row['frames_logged']:>7}")
     if "udp_recording_cost_ratio" in s:
         print(f"UDP with / without recording: {s['udp_recording_cost_ratio']:.2f}x per cycle")
+    if "udp_ratio_to_hop_floor" in s:
+        f = s["udp_hop_floor"]
+        print(f"hop floor (the same 4 hops between two processes, nothing else): "
+              f"{f['cycles_per_s']:.0f} cycles/s, {f['us_per_cycle']:.1f} us/cycle; UDP "
+              f"lockstep without recording / floor: {s['udp_ratio_to_hop_floor']:.2f}x")
 
 
 def print_realtime(s: dict) -> None:
