@@ -43,25 +43,13 @@ def test_cli_prints_one_line_for_every_project_error(exc_class, monkeypatch, cap
     def boom(args):
         raise exc
 
-    monkeypatch.setattr(cli, "_cmd_fmu_build", boom)
+    monkeypatch.setattr(cli.fmu, "run", boom)
     code = cli.main(["fmu", "build"])
     err = capsys.readouterr().err
     assert code == (2 if issubclass(exc_class, errors.ConfigError) else 1)
     assert err.startswith("error: ") and "Traceback" not in err
     if exc_class is not errors.ConfigError:  # a config error lists its problems below
         assert err.count("\n") == 1
-
-
-def test_fmpy_internal_missing_names_fmpy_and_its_version():
-    import fmpy
-
-    from hil.plant.fmu import _raw_functions
-
-    class NoFunctions:
-        pass
-
-    with pytest.raises(errors.LibraryError, match=f"fmpy {fmpy.__version__}.*_functions"):
-        _raw_functions(NoFunctions(), "fmi2DoStep")
 
 
 def test_python_can_internal_missing_names_python_can_and_its_version():

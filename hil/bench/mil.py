@@ -1,6 +1,9 @@
 """Benchmark ``mil``: MIL cost per cycle on the paper scenarios, next to the plant alone
-stepped through our fast path and through fmpy's own ``simulate_fmu`` (same FMU, same 1 ms
-step, same run).
+stepped through our fast path (``hil.plant.binding``), through fmpy's public ``FMU2Slave``
+calls (``setReal``, ``doStep``, ``getReal``: what the fast path would cost without its own
+binding) and through fmpy's own ``simulate_fmu`` (same FMU, same 1 ms step, same run); the
+same three for the FMI 3.0 crane (``FMU3Slave``). Every ratio is to the FMI 2.0
+``simulate_fmu``.
 
 Target: a MIL cycle (plant, law, bus effects, bookkeeping) costs at most
 ``TARGET_RATIO`` times a ``simulate_fmu`` step of the plant alone, both from this run. Each
@@ -25,7 +28,12 @@ from hil.runs.mil import run_mil
 PAPER = ("paper_fig3", "paper_fig4", "paper_fig5")
 TARGET_RATIO = 1.5  # MIL us per cycle / fmpy.simulate_fmu us per step
 PLANT = "plant alone, CranePlant fast path"
+FMU2SLAVE = "plant alone, fmpy FMU2Slave public API"
 SIMULATE_FMU = "plant alone, fmpy.simulate_fmu"
+PLANT3 = "plant alone (FMI 3.0), CranePlant fast path"
+FMU3SLAVE = "plant alone (FMI 3.0), fmpy FMU3Slave public API"
+SIMULATE_FMU3 = "plant alone (FMI 3.0), fmpy.simulate_fmu"
+PLANT_CASES = (PLANT, FMU2SLAVE, SIMULATE_FMU, PLANT3, FMU3SLAVE, SIMULATE_FMU3)
 
 
 def _plant_alone_us(fmu, n: int = 10000) -> float:
@@ -34,6 +42,24 @@ def _plant_alone_us(fmu, n: int = 10000) -> float:
         for k in range(n):
             plant.outputs()
             plant.step(1e-3, 1.0, 0.0, 0.0, 2.24)
+        return (time.perf_counter() - t0) / n * 1e6
+
+
+def _fmpy_slave_us(fmu, n: int = 10000) -> float:
+    """The loop of ``_plant_alone_us`` through fmpy's public calls (``FMU2Slave`` or
+    ``FMU3Slave``) on the same kind of instance."""
+    with CranePlant(fmu, PlantParams().fmu_start_values(), 2.24) as plant:
+        slave, vr = plant.slave, plant.value_references()
+        get, put = ((slave.getReal, slave.setReal) if plant.fmi_version == 2
+                    else (slave.getFloat64, slave.setFloat64))
+        inputs, outputs = vr[:4], vr[4:]
+        t, h = 0.0, 1e-3
+        t0 = time.perf_counter()
+        for k in range(n):
+            get(outputs)
+            put(inputs, [1.0, 0.0, 0.0, 2.24])
+            slave.doStep(t, h)
+            t += h
         return (time.perf_counter() - t0) / n * 1e6
 
 
@@ -48,13 +74,13 @@ def _simulate_fmu_us(fmu, n: int = 10000) -> float:
 
 def mil_rows(best_us: dict[str, float], repeats: int) -> dict:
     """The result's rows and verdict from the best us per step of each case (the MIL cases
-    named by scenario, the plant alone as ``PLANT`` and ``SIMULATE_FMU``)."""
+    named by scenario, the plant alone as ``PLANT_CASES``)."""
     sim = best_us[SIMULATE_FMU]
     rows = [{"case": f"MIL {name} (AFSMC, best of {repeats})", "scenario": name,
              "us_per_step": best_us[name], "ratio_to_simulate_fmu": best_us[name] / sim,
              "target_met": best_us[name] / sim <= TARGET_RATIO} for name in PAPER]
     rows += [{"case": case, "us_per_step": best_us[case],
-              "ratio_to_simulate_fmu": best_us[case] / sim} for case in (PLANT, SIMULATE_FMU)]
+              "ratio_to_simulate_fmu": best_us[case] / sim} for case in PLANT_CASES]
     worst = max(rows[:len(PAPER)], key=lambda r: r["ratio_to_simulate_fmu"])
     return {
         "rows": rows,
@@ -82,7 +108,7 @@ def print_mil(result: dict) -> None:
 def bench_mil(out: Path, repeats: int = 5, duration_s: float | None = None) -> dict:
     """``duration_s``: cut the scenarios (and the plant-alone loops) to this length (a smoke
     test); default their own 10 s."""
-    fmu = fmu_path()
+    fmu, fmu3 = fmu_path(), fmu_path(fmi_version=3)
     scenarios = {name: load_scenario(CONFIGS / f"{name}.yaml") for name in PAPER}
     if duration_s is not None:
         scenarios = {name: replace(s, run=replace(s.run, duration_s=duration_s,
@@ -97,8 +123,11 @@ def bench_mil(out: Path, repeats: int = 5, duration_s: float | None = None) -> d
     for _ in range(repeats):
         for name, s in scenarios.items():
             keep(name, run_mil(s, fmu).summary["run"]["us_per_cycle"])
-        keep(PLANT, _plant_alone_us(fmu, n))
-        keep(SIMULATE_FMU, _simulate_fmu_us(fmu, n))
+        for crane, cases in ((fmu, (PLANT, FMU2SLAVE, SIMULATE_FMU)),
+                             (fmu3, (PLANT3, FMU3SLAVE, SIMULATE_FMU3))):
+            for case, measure in zip(cases, (_plant_alone_us, _fmpy_slave_us,
+                                             _simulate_fmu_us)):
+                keep(case, measure(crane, n))
     result = {
         "benchmark": "mil",
         "machine": platform.node(),

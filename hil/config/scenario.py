@@ -1,6 +1,6 @@
 """A scenario file: the plant, the payload, disturbances, reference, controller and drive.
 
-Defaults are the paper's (Sec. IV); see configs/*.yaml and the README's config reference.
+Defaults are the paper's (Sec. IV); see configs/*.yaml and docs/config.md.
 
 A scenario is also checked against what a run of it would hold in memory (``memory_problems``):
 a run longer than ``MAX_DURATION_S``, or one whose disturbance grid (every run) or MIL rows (a
@@ -46,7 +46,16 @@ class RunParams:
 
 @dataclass(frozen=True)
 class PlantParams:
-    """The FMU's parameters (eq. 25); names map to FMU variables in ``fmu_start_values``."""
+    """The plant: the project's crane FMU and its parameters (eq. 25; names map to FMU
+    variables in ``fmu_start_values``), or a plant FMU of your own.
+
+    ``fmi_version``: 2 or 3, the standard of the project's crane FMU. ``fmu``: the path of
+    your own FMU (FMI 2.0 or 3.0 co-simulation; relative to the working
+    directory); then ``variables`` maps the bench's roles (``hil.plant.roles``: force,
+    eta_x, eta_phi, payload_mass in; x, phi, x_dot, phi_dot out) to its variable names,
+    ``start_values`` sets its parameters by its own names, and the crane's parameters below
+    are not used. The FMU is checked when a run opens it (``hil.plant.check``).
+    """
 
     M_kg: float = rule(">", 0, default=2.70)
     l_m: float = rule(">", 0, default=0.795)
@@ -62,6 +71,17 @@ class PlantParams:
     phi0_rad: float = 0.2
     x_dot0_m_per_s: float = 0.0
     phi_dot0_rad_per_s: float = 0.0
+    # the project's crane as an FMI 2.0 or an FMI 3.0 FMU (the same model.c: equal results)
+    fmi_version: int = rule("in", (2, 3), default=2)
+    fmu: str = ""
+    variables: dict[str, str] = field(default_factory=dict)
+    start_values: dict[str, float] = field(default_factory=dict)
+
+    def check(self) -> list[str]:
+        if not self.fmu and (self.variables or self.start_values):
+            return ["variables and start_values name the variables of your own FMU: "
+                    "give its path as plant.fmu"]
+        return []
 
     def fmu_start_values(self) -> dict[str, float | int]:
         return {
