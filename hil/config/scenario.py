@@ -119,6 +119,46 @@ class DisturbanceParams:
 
 
 @dataclass(frozen=True)
+class ActuatorParams:
+    """The drive's force loop (an ablation, off by default: the paper's ideal actuator):
+    a first-order lag of ``lag_s`` and a rate limit on the applied force, after the clip to
+    the force limit (``hil.plant.effects.Actuator``); 0 leaves each out."""
+
+    lag_s: float = rule(">=", 0, default=0.0)
+    rate_limit_n_per_s: float = rule(">=", 0, default=0.0)
+
+
+@dataclass(frozen=True)
+class SensorNoiseParams:
+    """Noise on the measured position and angle, added before the encoders quantise
+    (``hil.plant.effects.SensorNoise``): white, or band-limited with ``bandwidth_hz`` > 0;
+    from ``seed``. A std of 0 (the default) leaves that channel exact."""
+
+    position_std_m: float = rule(">=", 0, default=0.0)
+    angle_std_rad: float = rule(">=", 0, default=0.0)
+    bandwidth_hz: float = rule(">=", 0, default=0.0)
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """What the controller measures. ``ideal_measurement`` (MIL only): the law reads the
+    plant's x and phi as they are (no quantisation, no noise) and its command acts at once
+    and exactly (no delay, no force quantisation; still clipped to the force limit): the
+    paper's continuous-time loop, to tell what the bench's sampling costs."""
+
+    ideal_measurement: bool = False
+    noise: SensorNoiseParams = nested(SensorNoiseParams)
+
+    def check(self) -> list[str]:
+        n = self.noise
+        if self.ideal_measurement and (n.position_std_m > 0 or n.angle_std_rad > 0):
+            return ["sensors.ideal_measurement measures the true state: give no "
+                    "sensors.noise with it"]
+        return []
+
+
+@dataclass(frozen=True)
 class DriveParams:
     """What the drive and the bus do to the loop (the MIL run models the same).
 
@@ -141,6 +181,7 @@ class DriveParams:
     # zero_force: quick stop with F = 0; brake: the drive damps the trolley, F = -gain x_dot.
     fault_reaction: str = rule("in", ("zero_force", "brake"), default="zero_force")
     brake_gain_n_s_per_m: float = rule(">=", 0, default=50.0)
+    actuator: ActuatorParams = nested(ActuatorParams)
 
 
 @dataclass(frozen=True)
@@ -181,6 +222,7 @@ class Scenario:
     drive: DriveParams = nested(DriveParams)
     master: MasterParams = nested(MasterParams)
     metrics: MetricsParams = nested(MetricsParams)
+    sensors: SensorParams = nested(SensorParams)
     # faults injected on purpose (docs/faults.md): on the bus, a babbling node, processes
     faults: tuple = variant_list(FAULT_KINDS)
     # the CANopen network (master, nodes, EDS, PDO mappings): a path, else in configs/
@@ -225,10 +267,15 @@ class Scenario:
 
 def hil_problems(scenario: Scenario) -> list[str]:
     """What a scenario asks that only a MIL run can do (a HIL run refuses it, exit 2)."""
+    problems = []
     if scenario.drive.delay_cycles < 1:
-        return [f"drive.delay_cycles (={scenario.drive.delay_cycles}) must be >= 1 in a HIL "
-                "run: a drive applies a target at a SYNC after it came (0 is MIL only)"]
-    return []
+        problems.append(f"drive.delay_cycles (={scenario.drive.delay_cycles}) must be >= 1 in "
+                        "a HIL run: a drive applies a target at a SYNC after it came (0 is MIL "
+                        "only)")
+    if scenario.sensors.ideal_measurement:
+        problems.append("sensors.ideal_measurement is MIL only: over CAN the frames quantise "
+                        "and the drive applies a target at a SYNC after it came")
+    return problems
 
 
 def _gib(n_bytes: float) -> str:

@@ -9,6 +9,11 @@ Cycle k, at t_k = k T:
   4. the FMU advances by T with that force and the disturbances and payload at t_k.
 This is the timing a CiA 402 drive in a cyclic synchronous mode gives the CAN bench.
 
+The ablations of the scenario act where the drive applies them (``hil.plant.effects``):
+sensor noise is added to x and phi before step 1 quantises them, the actuator's lag and rate
+limit act on the force of step 3 after its clip; ``sensors.ideal_measurement`` leaves out the
+quantisations and the delay of steps 1 and 3 (MIL only).
+
 The run yields the same tables as a HIL run (the drive's and the controller's, columns as in
 ``hil.rundir.schema``; the columns only a bus has are NaN) and joins them into the signals
 the same way.
@@ -32,7 +37,7 @@ from hil.canopen.network import load_network
 from hil.canopen.od import scaling_of
 from hil.config.scenario import Scenario
 from hil.canopen.cia402 import ENABLE_OPERATION, SHUTDOWN, Cia402
-from hil.plant.effects import CommandDelay, clip, quantise
+from hil.plant.effects import Actuator, CommandDelay, SensorNoise, clip, quantise
 from hil.plant.fmu import open_plant
 from hil.recording.rrd import write_recording
 from hil.rundir.files import write_run
@@ -81,7 +86,7 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
     eta_x, eta_phi = scenario.disturbance_signals()
     inputs = list(zip(eta_x.on_grid(n), eta_phi.on_grid(n),
                       [scenario.payload(k * period) for k in range(n)]))
-    delay = CommandDelay(drive.delay_cycles)
+    q, delay, measured, actuate = _effects(scenario)
     # the units of the network's object dictionaries, as the master reads them back
     units = scaling_of(load_network(scenario.network))
     pos_res, ang_res = units.position_m_per_increment, units.angle_rad_per_unit
@@ -99,9 +104,10 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
             t = k * period
             x, phi, x_dot, phi_dot = outputs()
             x_d, x_d_dot, x_d_ddot = ref(t)
-            x_q, phi_q = quantise(x, pos_res), quantise(phi, ang_res)
+            x_n, phi_n = measured(k, x, phi)
+            x_q, phi_q = q(x_n, pos_res), q(phi_n, ang_res)
             u = step(x_q, phi_q, x_d, x_d_dot, x_d_ddot)
-            applied = clip(quantise(push(u), force_res), limit)
+            applied = actuate(clip(q(push(u), force_res), limit))
             ex, ep, m = inputs[k]
             append((t, x, phi, x_dot, phi_dot, x_q, phi_q, x_d, x_d_dot, x_d_ddot, u, applied,
                     ex, ep, m))
@@ -118,6 +124,21 @@ def run_mil(scenario: Scenario, fmu_path, progress: Progress | None = None) -> R
     signals = join_signals(drive_table, controller_table)
     return RunResult(signals, mil_summary(scenario, signals, wall), drive_table,
                      controller_table)
+
+
+def _exact(value: float, resolution: float) -> float:
+    """``quantise`` left out (ideal measurement): the value itself."""
+    return value
+
+
+def _effects(scenario: Scenario):
+    """(the quantisation, the command's delay, the sensors, the actuator) of the loop, as
+    the drive applies them or as the ablations of the scenario change them."""
+    period, ideal = scenario.period_s, scenario.sensors.ideal_measurement
+    return (_exact if ideal else quantise,
+            CommandDelay(0 if ideal else scenario.drive.delay_cycles),
+            SensorNoise.of(scenario.sensors.noise, period, scenario.n_cycles).measured,
+            Actuator.of(scenario.drive.actuator, period).apply)
 
 
 @contextmanager
