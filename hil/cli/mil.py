@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from hil.cli.common import CONTROLLERS, NETWORK_HELP, ProgressBar, load_scenario
@@ -20,6 +21,10 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args, mil=True)  # validate before anything is built or run
+    from hil.sweep.point import scenario_warnings
+
+    for line in scenario_warnings(scenario):  # the AFSMC's assumptions the plant violates
+        print(f"WARNING: {line}", file=sys.stderr)
     from hil.plant.build import fmu_path
     from hil.rundir.prepare import prepare_run_dir
     from hil.rundir.summary import summary_table

@@ -44,8 +44,11 @@ def run(args: argparse.Namespace) -> int:
     from hil.rundir.schema import RunDir
     from hil.rundir.summary import summary_table
     from hil.runs.orchestrator import check_run, run_hil
+    from hil.sweep.point import scenario_warnings
 
     scenario = load_scenario(args)
+    for line in scenario_warnings(scenario):  # the AFSMC's assumptions the plant violates
+        print(f"WARNING: {line}", file=sys.stderr)
     bus = resolve_bus(args.bus)
     check_run(scenario, bus)  # refused before --out is touched: a bitrate too low, ...
     prepare_run_dir(args.out)
