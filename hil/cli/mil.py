@@ -21,20 +21,19 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args, mil=True)  # validate before anything is built or run
-    from hil.sweep.point import scenario_warnings
-
-    for line in scenario_warnings(scenario):  # the AFSMC's assumptions the plant violates
-        print(f"WARNING: {line}", file=sys.stderr)
     from hil.plant.build import fmu_path
     from hil.rundir.prepare import prepare_run_dir
     from hil.rundir.summary import summary_table
     from hil.runs.mil import run_mil, write_mil
+    from hil.sweep.point import scenario_warnings
 
     prepare_run_dir(args.out)
+    for line in scenario_warnings(scenario):  # after any error: that stays one line
+        print(f"WARNING: {line}", file=sys.stderr)
 
     fmu = fmu_path()
     result = run_mil(scenario, fmu, progress=ProgressBar(f"mil {scenario.name}"))
     rd = write_mil(args.out, result)
     print(summary_table(result.summary))
-    print(f"wrote {rd.summary}, {rd.signals} and {rd.recording}")
+    print(f"wrote {rd.summary}, {rd.signals}, {rd.node_table('controller')} and {rd.recording}")
     return 0

@@ -47,11 +47,11 @@ def run(args: argparse.Namespace) -> int:
     from hil.sweep.point import scenario_warnings
 
     scenario = load_scenario(args)
-    for line in scenario_warnings(scenario):  # the AFSMC's assumptions the plant violates
-        print(f"WARNING: {line}", file=sys.stderr)
     bus = resolve_bus(args.bus)
     check_run(scenario, bus)  # refused before --out is touched: a bitrate too low, ...
     prepare_run_dir(args.out)
+    for line in scenario_warnings(scenario):  # after any error: that stays one line
+        print(f"WARNING: {line}", file=sys.stderr)
     print(f"bus: {bus.name}" + (" (in a private network namespace)" if bus.private_netns else "")
           + f", mode: {args.mode}", file=sys.stderr)
     result = run_hil(scenario, bus, args.mode, args.out,
