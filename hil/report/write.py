@@ -5,9 +5,12 @@
 - ``<name>_paper.png`` for every run: (a) trolley position x and reference x_ref, (b) sway
   angle phi, (c) control effort (force applied by the drive, the command lighter) and, when
   the payload mass varies (Fig. 5), (d) payload mass;
-- ``<name>_timing.png`` for every HIL run (a run dir with ``controller.arrow``): SYNC lateness,
+- ``<name>_timing.png`` for every HIL run (a run dir with ``controller.arrow``, not MIL): SYNC lateness,
   RTT and compute time of the controller, the SYNC period seen by the drive, and a
   histogram of the SYNC lateness;
+- ``<name>_diagnostics.png`` for every run whose controller table holds the law's internals:
+  theta at its projection bounds, the terms of the command, the sigma phase portrait
+  (``diagnostics``);
 - for every scenario given with two or more controllers: ``<scenario>_comparison.png``
   (position error, sway and force per controller overlaid) and ``<scenario>_comparison.md``
   (the control metrics per controller; also printed).
@@ -23,6 +26,7 @@ from pathlib import Path
 
 from hil.errors import RunDirError
 from hil.report.comparison import comparison_table, plot_comparison
+from hil.report.diagnostics import has_diagnostics, plot_diagnostics
 from hil.report.paper import plot_paper
 from hil.report.run import Run, load_run
 from hil.report.style import safe_filename
@@ -53,8 +57,11 @@ def write_report(run_dirs: list[Path], out: Path | None = None) -> list[Path]:
         if names[base] > 1:  # two dirs with the same name: do not overwrite
             base = f"{base}_{names[base]}"
         done(plot_paper(run, out / f"{base}_paper.png"))
-        if run.controller is not None and any(k in run.controller for k in TIMING_COLUMNS):
+        if run.mode != "mil" and run.controller is not None and any(
+                k in run.controller for k in TIMING_COLUMNS):  # a MIL run has no bus timing
             done(plot_timing(run, out / f"{base}_timing.png"))
+        if has_diagnostics(run):
+            done(plot_diagnostics(run, out / f"{base}_diagnostics.png"))
 
     by_scenario: dict[str, list[Run]] = {}
     for run in runs:

@@ -43,7 +43,17 @@ def join_signals(drive: Table | None, controller: Table | None) -> Table:
 
 
 def _scenario_part(scenario: Scenario) -> dict:
-    return {"scenario": scenario.name, "controller": scenario.controller.kind}
+    """The scenario's name and law; for the AFSMC also what its diagnostics need (``law``):
+    the projection bounds of theta_f and theta_g (eq. 7) and mu / g_, the gain on sigma in the
+    command (eq. 22), so that a report tells the time at the bounds from the run directory."""
+    c = scenario.controller
+    part = {"scenario": scenario.name, "controller": c.kind}
+    if c.kind == "afsmc":
+        a = c.adaptation
+        part["law"] = {"theta_f_bounds": [a.theta_f_min, a.theta_f_max],
+                       "theta_g_bounds": [a.theta_g_min, a.theta_g_max],
+                       "sigma_gain_n": c.mu_per_s / c.g_lower}
+    return part
 
 
 def _cost(cycles: int, period: float, wall_s: float) -> dict:

@@ -42,6 +42,7 @@ from hil.plant.fmu import open_plant
 from hil.recording.rrd import write_recording
 from hil.rundir.files import write_run
 from hil.rundir.schema import CONTROLLER, DRIVE, RunDir, Table
+from hil.rundir.stream import write_table
 from hil.rundir.summary import join_signals, mil_summary
 
 Progress = Callable[[int, int], None]
@@ -174,8 +175,11 @@ def _tables(rows, internals, adaptive, adaptive_names, period) -> tuple[Table, T
 
 
 def write_mil(out: str | Path, result: RunResult, record: bool = True) -> RunDir:
-    """Writes a MIL run's signals.csv, summary.json and (``record``) recording.rrd."""
+    """Writes a MIL run's signals.csv, summary.json, the controller's table (controller.arrow,
+    as a HIL run's: the law's internals the report's diagnostics draw) and (``record``)
+    recording.rrd."""
     rd = RunDir(write_run(out, result.signals, result.summary))
+    write_table(rd.node_table("controller"), "controller", result.controller)
     if record:
         write_recording(rd.recording, str(uuid.uuid4()),
                         {"drive": result.drive, "controller": result.controller})
