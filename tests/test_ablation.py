@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.config.scenario import SensorNoiseParams, hil_problems, load_scenario
+from hil.config.scenario import MEMORY_LIMIT_BYTES, SensorNoiseParams, hil_problems, \
+    load_scenario, memory_problems
 from hil.errors import ConfigError
 from hil.plant.effects import Actuator, SensorNoise, clip, quantise
 from hil.runs.mil import run_mil
@@ -74,6 +75,17 @@ def test_sensor_noise_has_its_std_and_band_limited_noise_is_smoother(bandwidth_h
     # lag-1 correlation: about 0 for white noise, near 1 for 10 Hz at 1 kHz
     r = np.corrcoef(noise.x_m[:-1], noise.x_m[1:])[0, 1]
     assert (abs(r) < 0.05) if bandwidth_hz == 0 else (r > 0.9)
+
+
+def test_sensor_noise_off_holds_no_grid_and_on_counts_in_the_memory_check():
+    assert len(SensorNoise(0.0, 0.0, 0.0, 0, PERIOD_S, 10 ** 6).x_m) == 1
+    # a run whose disturbance grid alone fits, but not with the two noise grids
+    sc = _scenario()
+    duration_s = 0.75 * MEMORY_LIMIT_BYTES / (2 * 48) * PERIOD_S
+    long = replace(sc, run=replace(sc.run, duration_s=duration_s, settle_time_s=1.0))
+    assert not memory_problems(long)
+    (problem,) = memory_problems(with_noise(long, angle_std_rad=1e-3))
+    assert "disturbance and sensor-noise grids (4 x" in problem
 
 
 # --- the scenario keys ---

@@ -29,6 +29,7 @@ MEMORY_LIMIT_BYTES = 2 << 30  # 2 GiB, for what one process of a run holds in me
 # AFSMC, 1.3 kB with the SMC. Both rounded up.
 GRID_BYTES_PER_POINT = 48
 DISTURBANCE_CHANNELS = 2  # eta_x, eta_phi
+NOISE_CHANNELS = 2  # sensors.noise on: its position and angle grids, held as the disturbances'
 MIL_BYTES_PER_CYCLE = 3 << 10
 
 
@@ -284,15 +285,21 @@ def _gib(n_bytes: float) -> str:
 
 def memory_problems(scenario: Scenario, *, mil: bool = False) -> list[str]:
     """What a run of ``scenario`` would hold beyond ``MEMORY_LIMIT_BYTES``, as config problems:
-    the disturbance grid (every run; ``DisturbanceSignal`` makes it), and with ``mil`` the MIL
+    the disturbance grid (every run; ``DisturbanceSignal`` makes it; with ``sensors.noise`` on,
+    the noise's grids too: ``hil.plant.effects.SensorNoise``), and with ``mil`` the MIL
     run's rows too. The HIL nodes stream their rows to disk, so only the grid counts for them."""
     period, duration = scenario.controller.period_s, scenario.run.duration_s
     where = f"run.duration_s (={duration:g}) at controller.period_s (={period:g})"
     limit = f"more than the limit of {_gib(MEMORY_LIMIT_BYTES)}"
     grid_points = scenario.grid_points
-    grid = DISTURBANCE_CHANNELS * grid_points * GRID_BYTES_PER_POINT
+    noise = scenario.sensors.noise
+    channels = DISTURBANCE_CHANNELS + (
+        NOISE_CHANNELS if noise.position_std_m > 0 or noise.angle_std_rad > 0 else 0)
+    grid = channels * grid_points * GRID_BYTES_PER_POINT
     if grid > MEMORY_LIMIT_BYTES:
-        return [f"{where}: the disturbance grid ({DISTURBANCE_CHANNELS} x {grid_points} points "
+        what = "disturbance grid" if channels == DISTURBANCE_CHANNELS else \
+            "disturbance and sensor-noise grids"
+        return [f"{where}: the {what} ({channels} x {grid_points} points "
                 f"x {GRID_BYTES_PER_POINT} B) would take {_gib(grid)}, {limit}"]
     cycles = scenario.n_cycles
     if mil and cycles * MIL_BYTES_PER_CYCLE > MEMORY_LIMIT_BYTES:

@@ -88,9 +88,9 @@ class SensorNoise:
 
     def __init__(self, position_std_m: float, angle_std_rad: float, bandwidth_hz: float,
                  seed: int, period_s: float, n_cycles: int):
-        rng = np.random.default_rng(seed)
         self.off = position_std_m <= 0 and angle_std_rad <= 0
-        n = max(n_cycles, 1)
+        n = 1 if self.off else max(n_cycles, 1)  # off: no grid held (a day at 1 kHz: GBs)
+        rng = np.random.default_rng(seed)
         # both channels drawn whatever their std: one's noise never depends on the other's
         white = rng.standard_normal((2, n + _SETTLE))
         self.x_m, self.phi_rad = (_shaped(w, bandwidth_hz, period_s)[-n:] * std
