@@ -19,7 +19,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 # The studies of docs/reproduction.md: each sweep of configs/sweeps/, then its report.
-STUDIES := payload_rope adaptation period_delay disturbance random_plant
+STUDIES := payload_rope adaptation period_delay disturbance random_plant sensors_actuator
 reproduce: $(STAMP)
 	@for s in $(STUDIES); do \
 	  $(BIN)/crane-hil sweep configs/sweeps/$$s.yaml --out runs/sweeps/$$s && \
