@@ -8,7 +8,9 @@ dictionary's units (``Scaling``). A TPDO that also maps 0x2000 echoes the SYNC c
 tells a stale TPDO from a fresh one.
 
 ``Watch`` is the heartbeat and EMCY consumer: the time each node was last heard, its NMT
-state, and the EMCYs it sent. ``drain`` empties the receive queue of TPDOs that came too late.
+state (and when it changed: a node that stopped sending PDOs because a foreign NMT command
+stopped or reset it said so in its heartbeat or boot-up, which is the cause to report, not
+the silence that followed), and the EMCYs it sent. ``drain`` empties the receive queue of TPDOs that came too late.
 """
 
 from __future__ import annotations
@@ -16,12 +18,14 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable
 
-from hil.canopen.cia301 import NMT_STATE_NAMES
+from hil.canopen.cia301 import INITIALISING, NMT_STATE_NAMES, OPERATIONAL
+from hil.canopen.cia402 import MODE_CST
 from hil.canopen.master import Configured, NodeLink
 from hil.canopen.pdo import Pdo
 from hil.errors import FrameError, NodeError, StopRun
 
 _EMCY = struct.Struct("<HB5s")
+NAN = float("nan")
 
 
 def _pdo_with(link: NodeLink, pdos: list[Pdo], index: int, what: str) -> Pdo:
@@ -46,9 +50,11 @@ class PlantLink:
         self.tpdo_id, self.enc_id, self.rpdo_id = (self.tpdo.cob_id, self.enc.cob_id,
                                                    self.rpdo.cob_id)
         ti, ei = self.tpdo.indices, self.enc.indices
-        self._sw, self._pos = ti.index(0x6041), ti.index(0x6064)
+
         self._angle = ei.index(0x6004)
         self._tpdo_echo = ti.index(0x2000) if 0x2000 in ti else None
+        # drive_values(data, counter): (statusword, x [m], applied force [N], fresh)
+        self.drive_values = _drive_reader(self.tpdo, s, self._tpdo_echo)
         self._enc_echo = ei.index(0x2000) if 0x2000 in ei else None
         self.tpdo_decode, self.enc_decode = self.tpdo.codec.decode, self.enc.codec.decode
         self.m_per_inc = s.position_m_per_increment
@@ -66,17 +72,30 @@ class PlantLink:
     def checks_counter(self) -> bool:
         return self._tpdo_echo is not None or self._enc_echo is not None
 
-    def drive_values(self, data: bytes, counter: int) -> tuple[int, float, bool]:
-        """(statusword, x [m], fresh) of the drive's TPDO."""
-        v = self.tpdo_decode(data)
-        fresh = self._tpdo_echo is None or v[self._tpdo_echo] == counter
-        return v[self._sw], v[self._pos] * self.m_per_inc, fresh
-
     def angle(self, data: bytes, counter: int) -> tuple[float, bool]:
         """(phi [rad], fresh) of the encoder's TPDO."""
         v = self.enc_decode(data)
         fresh = self._enc_echo is None or v[self._enc_echo] == counter
         return self.scaling.angle_rad(v[self._angle]), fresh
+
+
+def _drive_reader(tpdo: Pdo, s, echo: int | None) -> Callable[[bytes, int], tuple]:
+    """``drive_values(data, counter)``: (statusword, x [m], applied force [N], fresh) of the
+    drive's TPDO. The applied force is 0x6077's, 0 whenever the TPDO maps 0x6061 (mode of
+    operation display) and shows a mode other than cyclic synchronous torque (a drive applies
+    no force outside it), NaN when it maps no 0x6077 (``hil.control.applied``)."""
+    ti, decode, m_per_inc, n_per_pm = (tpdo.indices, tpdo.codec.decode,
+                                       s.position_m_per_increment, s.force_n_per_permille)
+    sw, pos = ti.index(0x6041), ti.index(0x6064)
+    torque = ti.index(0x6077) if 0x6077 in ti else None
+    mode = ti.index(0x6061) if 0x6061 in ti else None
+
+    def drive_values(data: bytes, counter: int) -> tuple[int, float, float, bool]:
+        v = decode(data)
+        applied = (NAN if torque is None else 0.0 if mode is not None and v[mode] != MODE_CST
+                   else v[torque] * n_per_pm)
+        return v[sw], v[pos] * m_per_inc, applied, echo is None or v[echo] == counter
+    return drive_values
 
 
 def _rpdo_encoder(rpdo: Pdo, n_per_permille: float) -> Callable[[int, float], bytes]:
@@ -96,8 +115,11 @@ def _rpdo_encoder(rpdo: Pdo, n_per_permille: float) -> Callable[[int, float], by
 class Watch:
     """Heartbeat and EMCY consumer for the plant's nodes."""
 
-    def __init__(self, link: PlantLink, network, now: float, event):
+    def __init__(self, link: PlantLink, network, now: float, event,
+                 time_s: Callable[[], float] = lambda: 0.0):
         self._event = event
+        self._time_s = time_s  # the run's time [s] (the cycle's), for when a state changed
+        self.changes: list[tuple[float, int, int]] = []  # (t [s], node id, NMT state)
         master = network.master
         self.names = {nid: n.name for nid, n in link.nodes.items()}
         self.limits = {nid: n.params.heartbeat_producer * master.heartbeat_multiplier / 1000
@@ -117,8 +139,9 @@ class Watch:
             if nid in self.last_seen:
                 self.last_seen[nid] = now
                 self._deadline = min(t + self.limits[i] for i, t in self.last_seen.items())
-            if data[0] != self.state[nid]:
+            if data[0] != self.state[nid] or data[0] == INITIALISING:  # (every boot-up)
                 self.state[nid] = data[0]
+                self.changes.append((self._time_s(), nid, data[0]))
                 self._event("nmt", f"{self.names[nid]} reports "
                                    f"{NMT_STATE_NAMES.get(data[0], hex(data[0]))}")
             return True
@@ -140,6 +163,26 @@ class Watch:
                 raise StopRun("node_lost", f"heartbeat of {self.names[nid]} (node {nid}) lost: "
                               f"none for {(now - seen) * 1e3:.0f} ms (consumer time "
                               f"{self.limits[nid] * 1e3:.0f} ms)")
+
+    def nmt_cause(self) -> str:
+        """Why a node sends no PDO, as its NMT state said it (heartbeat, boot-up): the first
+        node not OPERATIONAL, since when, and whether it booted (was reset) on the way; ""
+        when every node is OPERATIONAL."""
+        for nid, name in self.names.items():
+            if self.state[nid] == OPERATIONAL:
+                continue
+            mine = [(t, s) for t, i, s in self.changes if i == nid]
+            if not mine:
+                return f"{name} reports {NMT_STATE_NAMES.get(self.state[nid], '?')}"
+            t, s = mine[-1]
+            boot = next((t for t, s in reversed(mine) if s == INITIALISING), None)
+            said = (f"{name} was reset (NMT boot-up at t = {boot:.3f} s)" if boot is not None
+                    else f"{name} left OPERATIONAL")
+            if s != INITIALISING:
+                said += (f", reports {NMT_STATE_NAMES.get(s, hex(s))} since t = {t:.3f} s "
+                         "(NMT heartbeat)")
+            return said + ": it sends no PDO"
+        return ""
 
     def last_emcy(self) -> str:
         if not self.emcy:
