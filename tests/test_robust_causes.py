@@ -50,6 +50,8 @@ def test_a_bad_multicast_group_is_reported_by_its_cause(tmp_path):
                           timeout=120)
     assert proc.returncode == 1
     last = proc.stderr.strip().splitlines()[-1]
-    assert last.startswith("error: the logger process did not report 'ready' (exit code 1): "
-                           "cannot open CAN bus udp_multicast:10.1.2.3"), last
+    # the exit code may not be reaped yet when its stdout ends (it reads 1 or None)
+    assert last.startswith("error: the logger process did not report 'ready' (exit code "), last
+    assert last.endswith("): cannot open CAN bus udp_multicast:10.1.2.3: could not create or "
+                         "configure socket"), last
     assert "not properly shut down" not in last
