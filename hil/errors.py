@@ -92,7 +92,8 @@ class RunDirError(CraneHilError):
 
 
 class DiskSpaceError(CraneHilError):
-    """The disk cannot hold a node's data: the space could not be reserved before the run."""
+    """The disk cannot hold a run's data: the space could not be reserved before the run, or
+    the disk filled while it ran (what was measured until then stays readable)."""
 
 
 class RunError(CraneHilError):

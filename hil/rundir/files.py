@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import math
 from dataclasses import dataclass, field
@@ -19,21 +20,31 @@ import numpy as np
 
 from hil.errors import RunDirError
 from hil.rundir.schema import RunDir, Schema, Table
+from hil.rundir.space import write_atomic
 from hil.rundir.stream import read_stream, write_table
 
 
 def write_run(out_dir: str | Path, signals: Table, summary: dict) -> Path:
-    """Writes DIR/signals.csv and DIR/summary.json; returns DIR."""
+    """Writes DIR/signals.csv and DIR/summary.json, each complete or not at all (a full disk
+    raises DiskSpaceError, one line); returns DIR."""
     rd = RunDir(out_dir)
     rd.path.mkdir(parents=True, exist_ok=True)
-    np.savetxt(rd.signals, signals.array, delimiter=",", fmt="%.17g",
-               header=",".join(signals.columns), comments="")
+    write_atomic(rd.signals, signals_csv(signals))
     write_json(rd.summary, summary)
     return rd.path
 
 
+def signals_csv(signals: Table) -> bytes:
+    """The text of ``signals.csv``: a header of the column names, one row per cycle."""
+    text = io.BytesIO()
+    np.savetxt(text, signals.array, delimiter=",", fmt="%.17g",
+               header=",".join(signals.columns), comments="")
+    return text.getvalue()
+
+
 def write_json(path: Path, value) -> None:
-    path.write_text(json.dumps(_json_safe(value), indent=2) + "\n")
+    """``value`` as JSON into ``path``, complete or not at all (``space.write_atomic``)."""
+    write_atomic(Path(path), (json.dumps(_json_safe(value), indent=2) + "\n").encode())
 
 
 def _json_safe(value):

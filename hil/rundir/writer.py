@@ -20,11 +20,9 @@ pipe it reads to its end first (the node closed it, or died).
 
 from __future__ import annotations
 
-import errno
 import json
 import os
 import select
-import shutil
 import subprocess
 import sys
 import time
@@ -34,46 +32,13 @@ import numpy as np
 
 from hil.errors import DiskSpaceError, RunDirError
 from hil.rundir.ring import Ring, RingReader, consumer_priority
+from hil.rundir.space import is_full, reserve, write_atomic
 from hil.rundir.stream import StreamFile, reserve_bytes
 
 POLL_S = 0.05
 BLOCK_ROWS = 1000
 BLOCK_S = 0.5
 COUNTERS_S = 2.0
-
-
-def reserve(fd: int, nbytes: int, what: str, path: Path) -> None:
-    """Reserves ``nbytes`` for the file ``fd`` (``path``), or raises DiskSpaceError."""
-    try:
-        os.posix_fallocate(fd, 0, nbytes)
-        return
-    except OSError as exc:
-        if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL):  # ENOSPC, EDQUOT, EFBIG, ...
-            free = _free_bytes(path.parent)
-            raise DiskSpaceError(
-                f"not enough disk space for the {what} in {path.parent}: it needs "
-                f"{_mb(nbytes)}, {_mb(free)} free ({exc.strerror})") from exc
-    free = _free_bytes(path.parent)  # a file system without fallocate: check at least
-    if free < nbytes:
-        raise DiskSpaceError(f"not enough disk space for the {what} in {path.parent}: it "
-                             f"needs {_mb(nbytes)}, {_mb(free)} free")
-
-
-def _free_bytes(path: Path) -> int:
-    try:
-        return shutil.disk_usage(path).free
-    except OSError:
-        return 0
-
-
-def _mb(n: int) -> str:
-    return f"{n / 1e6:.1f} MB"
-
-
-def write_json_atomic(path: Path, value: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(value, indent=2) + "\n")
-    os.replace(tmp, path)
 
 
 class DataWriter:
@@ -126,6 +91,8 @@ class DataWriter:
         if self.result.get("lost"):
             raise RunDirError(f"the {self.node} data writer lost {self.result['lost']} rows "
                               "(ring overrun)")
+        if self.result.get("disk_full"):
+            raise DiskSpaceError(f"the disk filled during the run: {self.result['disk_full']}")
         return self.result
 
 
@@ -137,6 +104,7 @@ class _EventDrain:
         self.pipe, self.file = pipe_fd, file_fd
         self.ended = pipe_fd is None
         self._partial = b""
+        self.unwritten = 0  # event lines the full disk did not take
 
     def wait(self, timeout_s: float) -> None:
         """Until an event comes, at most ``timeout_s``."""
@@ -172,18 +140,74 @@ class _EventDrain:
                 os.close(fd)
 
     def _write(self, data: bytes) -> None:
+        """Appends ``data``; on a full disk the lines it could not take are counted (the pipe
+        is still drained: the node never waits)."""
         view = memoryview(data)
-        while view:
-            view = view[os.write(self.file, view):]
+        try:
+            while view and not self.unwritten:
+                view = view[os.write(self.file, view):]
+        except OSError as exc:
+            if not is_full(exc):
+                raise
+        self.unwritten += bytes(view).count(b"\n")
+
+
+class _TableOut:
+    """``NODE.arrow`` as the writer writes it: within its reservation, so a full disk only
+    stops it when the run outgrew that (then later rows are counted, not written: the file
+    ends at its last complete block) or when the counters file found no room."""
+
+    def __init__(self, fd: int, node: str, columns: tuple[str, ...]):
+        self.fd = fd
+        self.out = StreamFile(fd, node, columns)
+        self.unwritten = 0
+        self.full = ""  # the first write the full disk refused, one line
+
+    def write(self, rows: np.ndarray) -> None:
+        for i in range(0, len(rows), BLOCK_ROWS):
+            block = rows[i:i + BLOCK_ROWS]
+            if self.unwritten:
+                self.unwritten += len(block)
+                continue
+            try:
+                self.out.write(block)
+            except OSError as exc:
+                if not is_full(exc):
+                    raise
+                self.note(f"{len(block)} rows and the rest not written to the table "
+                          f"({exc.strerror})")
+                self.unwritten += len(block)
+
+    def counters(self, path: Path, value: dict) -> None:
+        try:
+            write_atomic(path, value)
+        except DiskSpaceError as exc:
+            self.note(str(exc))
+
+    def note(self, text: str) -> None:
+        self.full = self.full or text
+
+    def close(self) -> None:
+        """The end-of-stream marker (or, on a full disk, the end at the last complete
+        block); the unused rest of the reservation goes back."""
+        try:
+            end = self.out.close()
+        except OSError as exc:
+            if not is_full(exc):
+                raise
+            self.note(f"the table's end marker not written ({exc.strerror})")
+            end = self.out.offset
+        os.ftruncate(self.fd, end)
+        os.fsync(self.fd)
+        os.close(self.fd)
 
 
 def _serve(cfg: dict) -> None:
     consumer_priority()
     ring = RingReader(cfg["ring_fd"])
-    fd = cfg["table_fd"]
     counters_path = Path(cfg["counters"])
     parent = cfg["parent"]
-    out = StreamFile(fd, cfg["node"], tuple(cfg["columns"]))
+    out = _TableOut(cfg["table_fd"], cfg["node"], tuple(cfg["columns"]))
     events = _EventDrain(*(cfg.get("events") or (None, None)))
     pending: list = []
     n_pending = 0
@@ -201,25 +225,27 @@ def _serve(cfg: dict) -> None:
         if n_pending >= BLOCK_ROWS or (n_pending and due):
             rows = np.concatenate(pending)
             n = len(rows) if due else len(rows) - len(rows) % BLOCK_ROWS  # whole blocks
-            for i in range(0, n, BLOCK_ROWS):
-                out.write(rows[i:min(n, i + BLOCK_ROWS)])
+            out.write(rows[:n])
             pending, n_pending, last_block = [rows[n:]], len(rows) - n, now
         if closed or now - last_counters >= COUNTERS_S:
             last_counters = now
             current = ring.counters()
             if current and current != counters:
                 counters = current
-                write_json_atomic(counters_path, {**current, "realtime": cfg["realtime"],
-                                                  "final": False})
+                out.counters(counters_path, (json.dumps(
+                    {**current, "realtime": cfg["realtime"], "final": False}, indent=2)
+                    + "\n").encode())
         if closed:
             break
         events.wait(POLL_S)
     events.finish()
-    os.ftruncate(fd, out.close())  # the unused rest of the reservation goes back
-    os.fsync(fd)
-    os.close(fd)
+    out.close()
+    if events.unwritten:
+        out.note(f"{events.unwritten} events not written to the events file")
+    result = {"rows": out.out.rows, "lost": ring.lost, "unwritten_rows": out.unwritten,
+              "disk_full": out.full}
     try:
-        print(json.dumps({"rows": out.rows, "lost": ring.lost}), flush=True)
+        print(json.dumps(result), flush=True)
     except OSError:  # the node is gone, and its end of the pipe with it
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 

@@ -34,6 +34,7 @@ from hil.bus.transport import BusConfig, open_bus
 from hil.config.faults import Babble
 from hil.config.loader import to_data
 from hil.config.scenario import Scenario
+from hil.errors import CraneHilError
 from hil.plant.build import fmu_path
 from hil.rundir.schema import RunDir
 from hil.runs.assembly import node_session
@@ -265,9 +266,18 @@ class ThreadLineup:
         self.threads[name].start()
 
     def _session(self, role: str, bus, **options):
+        """The node's session, whose end (its files closed) is a failure of that node if it
+        raises (a disk that filled), as a node process's would be."""
+        self._stack.push(lambda *exc: self._ended(role, exc[1]))  # exits after the session
         return self._stack.enter_context(node_session(
             role, self.scenario, bus, self.mode, self.out, realtime=self.REALTIME,
             recording_id=self.recording_id, **options))
+
+    def _ended(self, role: str, exc: BaseException | None) -> bool:
+        if isinstance(exc, CraneHilError):
+            self.failures.append(f"{role}: {exc}")
+            return True  # reported: the other nodes' sessions still end
+        return False
 
     def start_logger(self, stopped: threading.Event) -> None:
         self.logger = FrameLogger(self.b_log, RunDir(self.out).frames)

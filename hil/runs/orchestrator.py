@@ -42,13 +42,14 @@ from hil.canopen.network import load_network
 from hil.config.faults import PROCESS_FAULTS, kind_name
 from hil.config.loader import dump_yaml
 from hil.config.scenario import Scenario, hil_problems, memory_problems
-from hil.errors import ConfigError, RecordingError, RunError, StartInterrupted
+from hil.errors import ConfigError, CraneHilError, RecordingError, RunError, StartInterrupted
 from hil.plant.build import fmu_path
 from hil.plant.fmu import check_scenario_plant
 from hil.recording.rrd import merge_recordings
-from hil.rundir.files import write_run
+from hil.rundir.files import write_json, write_run
 from hil.rundir.machine import node_timing
-from hil.rundir.schema import NODES, RunDir, Table
+from hil.rundir.schema import NODES, SIGNALS, RunDir, Table
+from hil.rundir.space import Reservation
 from hil.rundir.summary import control_effect, hil_summary
 from hil.runs.assembly import new_recording_id
 from hil.runs.children import Interrupts
@@ -57,6 +58,8 @@ from hil.runs.machine import MachineSampler, machine_summary
 from hil.runs.mil import run_mil
 
 MODES = ("lockstep", "realtime")
+CSV_BYTES_PER_VALUE = 25  # "%.17g" and its comma: at most 24 characters and 1
+SUMMARY_BYTES = 1 << 20   # about 20 kB today
 
 
 @dataclass
@@ -150,10 +153,13 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
         stale.unlink(missing_ok=True)
     dump_yaml(scenario, rd.scenario)
     dump_yaml(bus, rd.bus)
+    results_bytes = SUMMARY_BYTES + CSV_BYTES_PER_VALUE * len(SIGNALS.columns) * (
+        scenario.n_cycles + 1)
     wall0 = time.monotonic()
     lineup_of = ThreadLineup if bus.interface == "virtual" else ProcessLineup
     injected = Injected()
-    with Interrupts() as interrupts:
+    with Reservation(out, "results", results_bytes, "signals and summary") as results_room, \
+            Interrupts() as interrupts:
         with MachineSampler() as machine, lineup_of(
                 scenario, bus, mode, out, new_recording_id() if record else None, progress,
                 injected) as lineup:
@@ -175,5 +181,21 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                                              gaps, loop[0] if loop else None, events)
         if "realtime" in summary:
             summary["realtime"].update(lockstep_reference(scenario, summary["control"]))
-        write_run(out, signals, summary)
+        results_room.release()
+        write_results(out, signals, summary)
     return HilResult(signals, summary, out)
+
+
+def write_results(out: Path, signals: Table, summary: dict) -> None:
+    """``signals.csv`` and ``summary.json`` into their held room; should the disk still refuse
+    ``signals.csv``, the summary says so (outcome ``failed``, the cause in one line) and is
+    written alone; one that cannot be written raises its one-line error."""
+    try:
+        write_run(out, signals, summary)
+    except CraneHilError as exc:
+        if RunDir(out).signals.exists() and not RunDir(out).summary.exists():
+            raise  # the signals were written, the summary was not: nothing can say so
+        run = summary["run"]
+        run["reason"] = "; ".join(r for r in (run.get("reason"), str(exc)) if r)
+        run["outcome"] = "failed"
+        write_json(RunDir(out).summary, summary)

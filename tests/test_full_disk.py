@@ -1,0 +1,86 @@
+"""A disk that fills mid-run loses nothing already measured (issue 17, item 3).
+
+A short lockstep run on the virtual bus writes into a small tmpfs (you need root to mount
+one); once its frames are flowing, the test fills the tmpfs with a file of its own. The run
+must end with outcome ``failed`` and the cause in one line (no traceback), each node's table
+must hold the rows it measured (the tables are inside their reservations), the summary and
+``signals.csv`` must be written from what exists (their room is held from the start), and no
+``*.tmp`` or reservation file may be left behind.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hil.rundir.files import read_node, read_signals
+from hil.rundir.schema import NODES
+
+ROOT = Path(__file__).resolve().parents[1]
+TMPFS_MIB = 80  # above prepare_run_dir's 64 MiB, a few runs of 10 s at most
+SCENARIO = "name: full-disk\nrun: {duration_s: 10.0, settle_time_s: 1.0}\n"
+
+needs_root = pytest.mark.skipif(os.geteuid() != 0, reason="mounting a tmpfs needs root")
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={TMPFS_MIB}m", "tmpfs", str(mnt)],
+                   check=True)
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=True)
+
+
+def _fill(directory: Path) -> None:
+    """Writes into ``directory`` until the disk refuses."""
+    with open(directory / "filler", "wb") as f:
+        try:
+            while True:
+                f.write(b"\0" * (1 << 20))
+                f.flush()
+        except OSError:
+            pass
+
+
+@needs_root
+def test_a_disk_that_fills_mid_run_ends_failed_with_every_measured_row_readable(
+        tmp_path, small_disk):
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(SCENARIO)
+    out = small_disk / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", str(cfg), "--out",
+                             str(out), "--bus", "virtual", "--mode", "lockstep"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 120
+    frames = out / "frames.blf"
+    while not (frames.exists() and frames.stat().st_size > 100_000):
+        assert proc.poll() is None and time.monotonic() < deadline, "the run did not start"
+        time.sleep(0.02)
+    _fill(small_disk)
+    _, stderr = proc.communicate(timeout=300)
+    assert "Traceback" not in stderr, stderr[-3000:]
+    assert proc.returncode != 0
+    summary = json.loads((out / "summary.json").read_text())
+    run = summary["run"]
+    assert run["outcome"] == "failed"
+    assert "No space left on device" in run["reason"] and "\n" not in run["reason"]
+    errors = [ln for ln in stderr.splitlines() if ln.startswith("error")]
+    assert len(errors) <= 1, stderr[-3000:]
+    signals = read_signals(out / "signals.csv")
+    assert len(signals.array) > 0
+    for node in NODES:
+        table = read_node(out, node).table
+        assert table is not None and len(table.array) > 0, node
+    controller_rows = len(read_node(out, "controller").table.array)
+    assert controller_rows >= len(signals.array)  # every measured row is there
+    left = [p.name for p in out.iterdir() if p.name.endswith((".tmp", ".reserve"))]
+    assert not left, left
