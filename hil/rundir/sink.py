@@ -25,10 +25,7 @@ from pathlib import Path
 from hil.errors import CraneHilError
 from hil.rundir.ring import DEFAULT_CAPACITY, Ring
 from hil.rundir.schema import RunDir
-from hil.rundir.space import Reservation
 from hil.rundir.writer import DataWriter
-
-COUNTERS_BYTES = 1 << 16  # the room held for the final NODE.json (about 2 kB today)
 
 
 def event_line(t: float, cycle: int, kind: str, text: str) -> bytes:
@@ -164,9 +161,6 @@ class NodeSink:
         rd.path.mkdir(parents=True, exist_ok=True)
         self.node = node
         self.columns = tuple(columns)
-        # the final counters find room on a disk the run filled
-        self.counters_room = Reservation(rd.path, rd.node_counters(node).name,
-                                         COUNTERS_BYTES, f"{node}'s counters")
         self.ring = Ring(self.columns, capacity, name=node)
         self.events = EventChannel(rd.node_events(node))
         try:
@@ -176,7 +170,6 @@ class NodeSink:
         except BaseException:
             self.events.close()
             self.events.path.unlink(missing_ok=True)  # nothing ran: nothing left behind
-            self.counters_room.release()
             self.ring.release()
             raise
         self.events.started()
@@ -205,9 +198,9 @@ class NodeSink:
 
     def close(self, timeout_s: float = 60.0) -> dict:
         """Closes the ring and waits for every consumer to finish; raises the first failure
-        (the data writer's before the recorder's) once all are closed, and releases the room
-        held for the final counters, which the caller writes next. Returns the data
-        writer's ``{"rows", "lost", ...}``."""
+        (the data writer's before the recorder's) once all are closed. The room the data
+        writer held for the final counters is free then: the caller writes them next.
+        Returns the data writer's ``{"rows", "lost", ...}``."""
         if self._closed:
             return self.writer.result
         self._closed = True
@@ -220,7 +213,6 @@ class NodeSink:
             except CraneHilError as exc:
                 failures.append(exc)
         self.ring.release()
-        self.counters_room.release()
         if len(failures) == 1:
             raise failures[0]
         if failures:

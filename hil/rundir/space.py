@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import errno
 import os
+import shutil
 from pathlib import Path
 
 from hil.errors import DiskSpaceError, RunDirError
@@ -45,10 +46,9 @@ def reserve(fd: int, nbytes: int, what: str, path: Path) -> None:
 
 def free_bytes(path: Path) -> int:
     try:
-        st = os.statvfs(path)
+        return shutil.disk_usage(path).free
     except OSError:
         return 0
-    return st.f_bavail * st.f_frsize
 
 
 def _mb(n: int) -> str:
@@ -56,14 +56,22 @@ def _mb(n: int) -> str:
 
 
 class Reservation:
-    """``nbytes`` held in the hidden file ``DIR/.NAME.reserve`` until ``release()`` (or the
-    end of its ``with`` block, whatever happened in it)."""
+    """``nbytes`` held in the hidden file ``DIR/.NAME.reserve`` from ``hold()`` (at once
+    unless ``held=False``) until ``release()`` (or the end of its ``with`` block, whatever
+    happened in it)."""
 
-    def __init__(self, directory: Path, name: str, nbytes: int, what: str):
+    def __init__(self, directory: Path, name: str, nbytes: int, what: str, *,
+                 held: bool = True):
         self.path = Path(directory) / f".{name}.reserve"
+        self.nbytes, self.what = nbytes, what
+        if held:
+            self.hold()
+
+    def hold(self) -> None:
+        """Allocates the room, or raises DiskSpaceError (no file left behind)."""
         fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o644)
         try:
-            reserve(fd, nbytes, what, self.path)
+            reserve(fd, self.nbytes, self.what, self.path)
         except BaseException:
             os.close(fd)
             self.path.unlink(missing_ok=True)

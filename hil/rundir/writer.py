@@ -32,13 +32,14 @@ import numpy as np
 
 from hil.errors import DiskSpaceError, RunDirError
 from hil.rundir.ring import Ring, RingReader, consumer_priority
-from hil.rundir.space import is_full, reserve, write_atomic
+from hil.rundir.space import Reservation, is_full, reserve, write_atomic
 from hil.rundir.stream import StreamFile, reserve_bytes
 
 POLL_S = 0.05
 BLOCK_ROWS = 1000
 BLOCK_S = 0.5
 COUNTERS_S = 2.0
+COUNTERS_BYTES = 1 << 16  # the room held for the final NODE.json (about 2 kB today)
 
 
 class DataWriter:
@@ -54,8 +55,11 @@ class DataWriter:
         self.table_path = Path(table_path)
         self.reserved = reserve_bytes(len(ring.columns), expected_rows)
         fd = os.open(self.table_path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.counters_room = Reservation(Path(counters_path).parent, Path(counters_path).name,
+                                         COUNTERS_BYTES, f"{node}'s counters", held=False)
         try:
             reserve(fd, self.reserved, f"{node}'s data", self.table_path)
+            self.counters_room.hold()  # the final counters find room on a disk the run filled
             config = {"node": node, "columns": list(ring.columns), "ring_fd": ring.fd,
                       "table_fd": fd, "counters": str(counters_path), "realtime": realtime,
                       "parent": os.getpid(), "events": events}
@@ -66,6 +70,7 @@ class DataWriter:
         except BaseException:
             os.close(fd)
             self.table_path.unlink(missing_ok=True)
+            self.counters_room.release()
             raise
         os.close(fd)
         self.result: dict = {}
@@ -75,13 +80,16 @@ class DataWriter:
         return self._proc.pid
 
     def close(self, timeout_s: float = 60.0) -> dict:
-        """Waits until the writer has written everything (the ring must be closed); returns
-        ``{"rows": written, "lost": overwritten before written}``."""
+        """Waits until the writer has written everything (the ring must be closed), then
+        frees the room held for the final counters; returns ``{"rows": written, "lost":
+        overwritten before written, "unwritten_rows", "disk_full"}``."""
         try:
             out, _ = self._proc.communicate(timeout=timeout_s)
         except subprocess.TimeoutExpired:
             self._proc.kill()
             out, _ = self._proc.communicate()
+        finally:
+            self.counters_room.release()
         lines = [ln for ln in out.splitlines() if ln.startswith("{")]
         self.result = json.loads(lines[-1]) if lines else {}
         code = self._proc.returncode

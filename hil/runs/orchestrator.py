@@ -73,17 +73,21 @@ class HilResult:
         return self.summary["run"]["outcome"]
 
 
-def _choreograph(lineup: Lineup, scenario: Scenario, interrupts: Interrupts) -> list[str]:
+def _choreograph(lineup: Lineup, scenario: Scenario, interrupts: Interrupts,
+                 results_room: Reservation) -> list[str]:
     """One run, whatever its nodes are: the logger, the drive, the babblers and the controller
     start in that order, each ready before the next (the babblers before the controller, so
     that a window from 0 s loses nothing); the controller is followed to its end, the
     babblers stop with it (they babble in its time), the drive is waited for, and whatever
     still runs is stopped, the last started first. A stop during the start-up starts nothing
-    more. Returns the failures, one line each."""
+    more. The room of the run's results is held once the drive has its own (a disk too small
+    for the run names the drive's data first) and before anything moves. Returns the
+    failures, one line each."""
     stopped = interrupts.requested
     try:
         lineup.start_logger(stopped)
         lineup.start_drive(stopped)
+        results_room.hold()
         for spec in babbles(scenario):
             lineup.start_babbler(spec, stopped)
         lineup.start_controller(stopped)
@@ -158,12 +162,12 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     wall0 = time.monotonic()
     lineup_of = ThreadLineup if bus.interface == "virtual" else ProcessLineup
     injected = Injected()
-    with Reservation(out, "results", results_bytes, "signals and summary") as results_room, \
-            Interrupts() as interrupts:
+    with Reservation(out, "results", results_bytes, "signals and summary",
+                     held=False) as results_room, Interrupts() as interrupts:
         with MachineSampler() as machine, lineup_of(
                 scenario, bus, mode, out, new_recording_id() if record else None, progress,
                 injected) as lineup:
-            failures = _choreograph(lineup, scenario, interrupts)
+            failures = _choreograph(lineup, scenario, interrupts, results_room)
         wall = time.monotonic() - wall0
         parts = [rd.node_recording(n) for n in NODES]
         recorded = any(p.exists() and p.stat().st_size for p in parts)
