@@ -17,14 +17,18 @@ from pathlib import Path
 
 import pytest
 
+from hil.bus.canlog import read_log
 from hil.rundir.files import read_node, read_signals
 from hil.rundir.schema import NODES
+from test_hil import udp_usable
 
 ROOT = Path(__file__).resolve().parents[1]
 TMPFS_MIB = 80  # above prepare_run_dir's 64 MiB, a few runs of 10 s at most
 SCENARIO = "name: full-disk\nrun: {duration_s: 10.0, settle_time_s: 1.0}\n"
 
 needs_root = pytest.mark.skipif(os.geteuid() != 0, reason="mounting a tmpfs needs root")
+BUSES = ["virtual", pytest.param("udp_multicast", marks=pytest.mark.skipif(
+    not udp_usable(), reason="needs iproute2 for the private network namespace"))]
 
 
 @pytest.fixture
@@ -51,13 +55,16 @@ def _fill(directory: Path) -> None:
 
 
 @needs_root
+@pytest.mark.parametrize("bus", BUSES)
 def test_a_disk_that_fills_mid_run_ends_failed_with_every_measured_row_readable(
-        tmp_path, small_disk):
+        tmp_path, small_disk, bus):
+    """On the virtual bus the nodes and the logger are threads; over UDP they are processes,
+    whose causes come from their stderr files on the full disk."""
     cfg = tmp_path / "s.yaml"
     cfg.write_text(SCENARIO)
     out = small_disk / "run"
     proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", str(cfg), "--out",
-                             str(out), "--bus", "virtual", "--mode", "lockstep"],
+                             str(out), "--bus", bus, "--mode", "lockstep"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     deadline = time.monotonic() + 120
@@ -73,6 +80,7 @@ def test_a_disk_that_fills_mid_run_ends_failed_with_every_measured_row_readable(
     run = summary["run"]
     assert run["outcome"] == "failed"
     assert "No space left on device" in run["reason"] and "\n" not in run["reason"]
+    assert "no message" not in run["reason"]  # every process told its cause
     errors = [ln for ln in stderr.splitlines() if ln.startswith("error")]
     assert len(errors) <= 1, stderr[-3000:]
     signals = read_signals(out / "signals.csv")
@@ -82,5 +90,6 @@ def test_a_disk_that_fills_mid_run_ends_failed_with_every_measured_row_readable(
         assert table is not None and len(table.array) > 0, node
     controller_rows = len(read_node(out, "controller").table.array)
     assert controller_rows >= len(signals.array)  # every measured row is there
+    assert len(read_log(frames)) > 0  # the log up to its last complete container
     left = [p.name for p in out.iterdir() if p.name.endswith((".tmp", ".reserve"))]
     assert not left, left

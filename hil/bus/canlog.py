@@ -6,6 +6,7 @@ Vector tools). ``read_log`` returns the frames back, for tests and reports.
 
 from __future__ import annotations
 
+import errno
 import heapq
 import itertools
 import math
@@ -14,6 +15,8 @@ import time
 from pathlib import Path
 
 import can
+
+from hil.errors import DiskSpaceError
 
 
 class FrameLogger:
@@ -65,18 +68,29 @@ class FrameLogger:
             self.count += 1
 
     def run(self) -> int:
+        """Logs until ``stop``; returns the frames logged. A full disk ends it with a
+        DiskSpaceError (one line): the log then ends at its last complete container."""
         writer = can.BLFWriter(str(self.path))
         try:
-            while not self.stop.is_set():
-                msg = self.bus.recv(0.05)
-                if msg is not None:
-                    self._take(msg)
-                    self.stop.wait(self.batch_s)
-                self._write(writer, self._wall() - self.hold_s)
-            self._take(self.bus.recv(0.0))  # what is still queued
-        finally:
-            self._write(writer, math.inf)
-            writer.stop()
+            try:
+                while not self.stop.is_set():
+                    msg = self.bus.recv(0.05)
+                    if msg is not None:
+                        self._take(msg)
+                        self.stop.wait(self.batch_s)
+                    self._write(writer, self._wall() - self.hold_s)
+                self._take(self.bus.recv(0.0))  # what is still queued
+            finally:
+                try:
+                    self._write(writer, math.inf)
+                finally:
+                    writer.stop()
+        except OSError as exc:
+            if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+                raise
+            raise DiskSpaceError(f"{self.path.name}: the disk filled after {self.count} "
+                                 f"frames ({exc.strerror}): the log ends at its last "
+                                 "complete container") from exc
         return self.count
 
 

@@ -55,6 +55,25 @@ def _mb(n: int) -> str:
     return f"{n / 1e6:.1f} MB"
 
 
+FALLOC_FL_KEEP_SIZE = 1  # linux/falloc.h
+
+
+def hold_appends(fd: int, nbytes: int) -> None:
+    """Allocates ``nbytes`` past the end of the file ``fd`` without changing its size, so
+    that appends up to then find room on a disk that fills (``fallocate(2)`` with
+    ``FALLOC_FL_KEEP_SIZE``; nothing where the file system cannot: appends then compete for
+    what is free). A full disk raises DiskSpaceError."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.fallocate(fd, FALLOC_FL_KEEP_SIZE, ctypes.c_int64(0), ctypes.c_int64(nbytes)) == 0:
+        return
+    err = ctypes.get_errno()
+    if err in FULL:
+        raise DiskSpaceError(f"not enough disk space: {_mb(nbytes)} held for a log file "
+                             f"({os.strerror(err)})")
+
+
 class Reservation:
     """``nbytes`` held in the hidden file ``DIR/.NAME.reserve`` from ``hold()`` (at once
     unless ``held=False``) until ``release()`` (or the end of its ``with`` block, whatever

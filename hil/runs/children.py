@@ -26,9 +26,13 @@ from pathlib import Path
 
 from hil.errors import RunError, StartInterrupted
 from hil.rundir.schema import RunDir
+from hil.rundir.space import hold_appends
 from hil.runs.processes import PARENT_ENV
 
 
+# A child's error lines on a disk the run filled (held past the end of its file: they stay
+# allocated with it, 16 KiB a process).
+STDERR_ROOM_BYTES = 1 << 14
 # The cause is near the top of a failing child's stderr: no more of it is read than this.
 STDERR_HEAD_BYTES = 1 << 20
 TRACEBACK = "Traceback (most recent call last):"
@@ -64,6 +68,11 @@ class Child:
         self.lines: queue.Queue = queue.Queue()
         self.stderr_path = RunDir(out).stderr(name)
         self._stderr = open(self.stderr_path, "w")
+        try:
+            hold_appends(self._stderr.fileno(), STDERR_ROOM_BYTES)  # its cause fits a full disk
+        except BaseException:
+            self._stderr.close()
+            raise
         env = dict(os.environ, **{PARENT_ENV: str(os.getpid())})
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._stderr,
                                      stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
