@@ -230,13 +230,22 @@ class RunDir:
         return self.path / f".{node}.lock"
 
     def node_results(self, node: str) -> list[Path]:
-        """What a node writes (run alone, it replaces only these)."""
+        """What a node writes (run alone, it replaces only these), with what a killed one may
+        leave of its counters (``space.py``: the room held for them, a write not renamed)."""
+        counters = self.node_counters(node)
         return [self.node_table(node), self.legacy_node_table(node), self.node_events(node),
-                self.node_counters(node), self.node_recording(node)]
+                counters, self.node_recording(node), *_leftovers(counters)]
 
     def results(self) -> list[Path]:
         """What one run writes and a new run into the same directory must not inherit: every
         file a run of either kind (MIL or HIL) writes, nothing else."""
         per_node = [p for n in NODES for p in self.node_results(n)]
         return [*per_node, *(self.stderr(p) for p in PROCESSES), self.signals, self.summary,
-                self.recording, self.frames, self.scenario, self.bus]
+                self.recording, self.frames, self.scenario, self.bus,
+                self.path / ".results.reserve", *_leftovers(self.signals),
+                *_leftovers(self.summary)]
+
+
+def _leftovers(path: Path) -> list[Path]:
+    """The hidden files a process killed while it wrote ``path`` leaves (``space.py``)."""
+    return [path.with_name(f".{path.name}.reserve"), path.with_name(f".{path.name}.tmp")]
