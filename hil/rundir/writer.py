@@ -143,6 +143,8 @@ class _EventDrain:
             self.wait(remaining)
             self.drain()
         self._write(self._partial)
+        if self.file is not None:  # the room held past its end goes back
+            os.ftruncate(self.file, os.fstat(self.file).st_size)
         for fd in (self.pipe, self.file):
             if fd is not None:
                 os.close(fd)

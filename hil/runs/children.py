@@ -30,8 +30,8 @@ from hil.rundir.space import hold_appends
 from hil.runs.processes import PARENT_ENV
 
 
-# A child's error lines on a disk the run filled (held past the end of its file: they stay
-# allocated with it, 16 KiB a process).
+# A child's error lines on a disk the run filled (held past the end of its file until the
+# child is waited for).
 STDERR_ROOM_BYTES = 1 << 14
 # The cause is near the top of a failing child's stderr: no more of it is read than this.
 STDERR_HEAD_BYTES = 1 << 20
@@ -143,7 +143,8 @@ class Child:
             self.proc.kill()
             code = self.proc.wait()
         self._reader.join(1.0)
-        self._stderr.close()
+        os.ftruncate(self._stderr.fileno(), os.fstat(self._stderr.fileno()).st_size)
+        self._stderr.close()  # the room held past its end went back just before
         return code
 
 
