@@ -29,3 +29,16 @@ def test_a_lockstep_point_equals_its_mil_point(tmp_path, crane_fmu):
         a, b = mil[METRIC_PREFIX + m], lockstep[METRIC_PREFIX + m]
         assert a == b or (math.isnan(a) and math.isnan(b)), m
     assert math.isnan(lockstep["diag.w_rms_n"]) and mil["diag.w_rms_n"] > 0
+
+
+def test_a_sweep_file_is_read_as_a_config_is(tmp_path):
+    # bounded, a regular file, every key once (a device was read until memory ran out)
+    from hil.errors import ConfigError
+    from hil.sweep.spec import load_sweep
+
+    with pytest.raises(ConfigError, match="not a regular file"):
+        load_sweep("/dev/zero")
+    twice = tmp_path / "twice.yaml"
+    twice.write_text("base: paper_fig3\nbase: paper_fig4\n")
+    with pytest.raises(ConfigError, match="duplicate key 'base'"):
+        load_sweep(twice)

@@ -40,9 +40,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from hil.config.loader import load_dataclass, parse_yaml, to_data
 from hil.config.scenario import Scenario, load_scenario
+from hil.config.yaml12 import read_config_text, yaml_problem
 from hil.errors import ConfigError
 
 MODES = ("mil", "lockstep")
@@ -214,7 +216,13 @@ def load_sweep(path: str | Path) -> Sweep:
     """Reads a sweep file and expands its points (``ConfigError`` for a bad file or point)."""
     path = Path(path)
     source = str(path)
-    spec = parse_yaml(path.read_text())
+    duplicates: list[str] = []
+    try:  # read as a scenario is: a regular file of a bounded size, every key once
+        spec = parse_yaml(read_config_text(path), duplicates)
+    except yaml.YAMLError as exc:
+        raise ConfigError(source, [f"not valid YAML: {yaml_problem(exc)}"]) from exc
+    if duplicates:
+        raise ConfigError(source, duplicates)
     if not isinstance(spec, dict) or "base" not in spec:
         raise ConfigError(source, ["a sweep file is a mapping with a base scenario"])
     if unknown := set(spec) - _TOP_KEYS:
