@@ -7,6 +7,8 @@ import math
 from dataclasses import asdict
 from pathlib import Path
 
+import pytest
+
 from hil.rundir.schema import METRIC_PREFIX, RESULT_METRICS
 from hil.sweep.point import run_point
 from hil.sweep.spec import load_sweep
