@@ -36,6 +36,7 @@ from hil.canopen.cia301 import (ABORT_DEVICE_STATE, ABORT_NOT_EXIST, ABORT_NOT_M
                                  NMT_START, NMT_STATES, NMT_STOP, OPERATIONAL, PDO_INVALID,
                                  PRE_OPERATIONAL, STOPPED)
 from hil.canopen.pdo import Pdo, compile_pdo, mapped_variables, split_entry
+from hil.canopen.sdo_gate import SdoGate
 from hil.errors import ConfigError, internal
 
 _EMCY = struct.Struct("<HB5s")
@@ -72,6 +73,7 @@ class Slave:
         self.od = self.local.object_dictionary
         self.nmt_state = INITIALISING
         self.sdo_cob_id = 0x600 + node_id
+        self._sdo_gate = SdoGate(name, self.local.sdo, lambda data: send(0x580 + node_id, data))
         self.tpdos: list[Pdo] = []
         self.rpdos: dict[int, Pdo] = {}  # by COB-ID
         self._heartbeat_due: float | None = None
@@ -199,11 +201,17 @@ class Slave:
 
     # -- SDO and EMCY ------------------------------------------------------------------
     def on_sdo(self, data: bytes, timestamp: float) -> None:
+        """An SDO request; one canopen's server cannot take raises ``FrameError`` (counted by
+        the node), in every NMT state (``hil.canopen.sdo_gate``)."""
+        gate = self._sdo_gate
+        gate.check_length(data)  # no request at all: refused whatever the state
         if self.nmt_state in (STOPPED, INITIALISING):
             return  # a stopped device does not answer SDO
         self.sdo_requests += 1
+        gate.check(data)
         try:
             self.local.sdo.on_request(self.sdo_cob_id, data, timestamp)
+            gate.after(data)
         finally:
             self._values.clear()  # a download stored a value (after its write callbacks)
 

@@ -194,13 +194,18 @@ class ControlCycles:
         x.got_pos, x.got_ang, x.stale, x.late = got_pos, got_ang, stale, late
 
     def _other(self, msg) -> None:
-        """A frame that is no TPDO of the plant's: a heartbeat or an EMCY, else rejected."""
+        """A frame that is no TPDO of the plant's: a heartbeat or an EMCY, else rejected (a
+        malformed one too: ``_drain`` hands frames here outside ``_receive``'s guard)."""
         mid = msg.arbitration_id
         if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
             self._reject("extended" if msg.is_extended_id else "remote"
                          if msg.is_remote_frame else "error", f"0x{mid:X}")
-        elif not self.watch.on_frame(mid, bytes(msg.data), self.clock.now()):
-            self._reject("unknown_id", f"0x{mid:03X}")
+            return
+        try:
+            if not self.watch.on_frame(mid, bytes(msg.data), self.clock.now()):
+                self._reject("unknown_id", f"0x{mid:03X}")
+        except FrameError as exc:
+            self._reject("malformed", str(exc))
 
     def _drain(self) -> int:
         """Lockstep with frame faults, before a SYNC: what came after the last receive gave

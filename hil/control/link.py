@@ -109,11 +109,13 @@ class Watch:
         self.emcy: list[tuple[int, int, int]] = []  # (node id, code, register)
 
     def on_frame(self, cob_id: int, data: bytes, now: float) -> bool:
-        """Heartbeats and EMCYs of the plant's nodes; False for any other frame."""
+        """Heartbeats and EMCYs of the plant's nodes; False for any other frame, a
+        ``FrameError`` for one on their COB-IDs that is none (``_check``)."""
         nid = cob_id & 0x7F
         if nid not in self.names:
             return False
-        if cob_id & 0x780 == 0x700 and len(data) == 1:
+        self._check(cob_id, data)
+        if cob_id & 0x780 == 0x700:
             if nid in self.last_seen:
                 self.last_seen[nid] = now
                 self._deadline = min(t + self.limits[i] for i, t in self.last_seen.items())
@@ -122,13 +124,25 @@ class Watch:
                 self._event("nmt", f"{self.names[nid]} reports "
                                    f"{NMT_STATE_NAMES.get(data[0], hex(data[0]))}")
             return True
-        if cob_id & 0x780 == 0x080 and len(data) == 8:
+        if cob_id & 0x780 == 0x080:
             code, register, _ = _EMCY.unpack(data)
             self.emcy.append((nid, code, register))
             self._event("emcy", f"{self.names[nid]}: EMCY 0x{code:04X} (error register "
                                 f"0x{register:02X})" + (" error reset" if code == 0 else ""))
             return True
         return False
+
+    def _check(self, cob_id: int, data: bytes) -> None:
+        """CiA 301: a heartbeat is 1 byte, an NMT state (a boot-up 0); an EMCY 8 bytes. A
+        frame on a node's heartbeat ID that is no heartbeat does not count as the node heard
+        (nor changes the state it reports)."""
+        name = self.names[cob_id & 0x7F]
+        if cob_id & 0x780 == 0x700 and (len(data) != 1 or data[0] not in NMT_STATE_NAMES):
+            raise FrameError(f"heartbeat of {name}: {data.hex() or 'no data'}, not 1 byte with "
+                             "an NMT state (CiA 301)", value=bytes(data))
+        if cob_id & 0x780 == 0x080 and len(data) != 8:
+            raise FrameError(f"EMCY of {name}: {len(data)} bytes (CiA 301: 8)",
+                             value=bytes(data), allowed="8")
 
     def check(self, now: float) -> None:
         """Ends the run (``StopRun``, node_lost) when a node's heartbeat is overdue (the

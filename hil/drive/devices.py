@@ -19,9 +19,14 @@ from collections.abc import Callable
 from hil.canopen.network import Network
 from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling, import_od
 from hil.canopen.pdo import Pdo
-from hil.canopen.cia301 import OPERATIONAL
+from hil.canopen.cia301 import (NMT_PRE_OPERATIONAL, NMT_RESET_COMMUNICATION, NMT_RESET_NODE,
+                                NMT_START, NMT_STOP, OPERATIONAL)
 from hil.drive.encoder import RotaryEncoder
 from hil.drive.servo import LIVE, ServoDrive
+from hil.errors import FrameError
+
+NMT_COMMANDS = frozenset({NMT_START, NMT_STOP, NMT_PRE_OPERATIONAL, NMT_RESET_NODE,
+                          NMT_RESET_COMMUNICATION})
 
 
 class Devices:
@@ -69,6 +74,11 @@ class Devices:
         return True
 
     def _nmt(self, data: bytes, now: float) -> None:
+        """An NMT command (CiA 301: 2 bytes, a command specifier it defines): any other frame
+        on 0x000 is refused (``FrameError``, counted), not handed to the slaves."""
+        if len(data) != 2 or data[0] not in NMT_COMMANDS:
+            raise FrameError(f"NMT frame {data.hex() or 'without data'}: not 2 bytes with a "
+                             "CiA 301 command")
         if any([s.on_nmt(data) for s in self.slaves]):
             self.rebuild()
 
