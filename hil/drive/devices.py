@@ -58,6 +58,8 @@ class Devices:
         self.dirty = True
         self.rpdo_fresh = False
         self._received: tuple | None = None  # (writes, values) of a synchronous RPDO
+        self._window: list[tuple[int, str]] = []  # (COB-ID, name) of each synchronous
+        #   RPDO received since the last SYNC
 
     def power_on(self) -> None:
         for s in self.slaves:
@@ -94,8 +96,11 @@ class Devices:
         writes = tuple((servo.writer(v.index), v.index, v.sub, v.index not in LIVE)
                        for v in pdo.variables)
         if pdo.synchronous:
+            key = (pdo.cob_id, pdo.codec.name)
+
             def handle(data: bytes, now: float) -> None:  # acts at the next SYNC
                 self._received = (writes, decode(data))  # a wrong length: FrameError, counted
+                self._window.append(key)
                 self.rpdo_fresh = True
         else:
             def handle(data: bytes, now: float) -> None:
@@ -104,12 +109,29 @@ class Devices:
                 self._write(writes, values)
         return handle
 
-    def take_rpdo(self) -> None:
-        """At a SYNC: the synchronous RPDO received since the last one acts now."""
+    def take_rpdo(self, slots: int = 1) -> None:
+        """At a SYNC taken for ``slots`` SYNC slots (the lost ones included): the synchronous
+        RPDO received since the last one acts now. A master sends one per slot: more of one
+        RPDO in the window are counted ``rpdo_forged`` (``_forged``)."""
+        if len(self._window) > slots:
+            self._forged(slots)
+        self._window.clear()
         if self._received is not None:
             self._write(*self._received)
             self._received = None
         self.rpdo_fresh = False
+
+    def _forged(self, slots: int) -> None:
+        """More synchronous RPDOs of one COB-ID in a SYNC window than it has slots: a second
+        source's or a duplicate (a CAN frame names no sender: the window tells). As a CiA 301
+        device's buffer of a synchronous RPDO, the last one received before the SYNC acts;
+        each one beyond the slots is counted and, the first ten, reported."""
+        for key in sorted(set(self._window)):
+            (cob_id, name), n = key, self._window.count(key)
+            for _ in range(n - slots):
+                self._reject("rpdo_forged", f"{name} (0x{cob_id:03X}): {n} in one SYNC window "
+                             f"of {slots} slot(s), a second source's or a duplicate: the last "
+                             "one acts")
 
     def _write(self, writes, values) -> None:
         """An RPDO's entries, each as an SDO download of its object would be written."""

@@ -211,7 +211,7 @@ class DriveNode:
                     self.event("deadline_miss", f"no RPDO before SYNC slot {self.seq}")
                 if self.watchdog.on_sync(on_time or not self.servo.force_enabled):
                     self._trip()
-        devices.take_rpdo()
+        devices.take_rpdo(slots)
         x, phi, x_dot, phi_dot = self.crane.plant.outputs()
         self._put_into_effect(x_dot)
         self._report_state(x, phi, counter)
