@@ -7,7 +7,8 @@ A second RPDO in one SYNC window once drove the trolley 16 m with no frame count
 from __future__ import annotations
 
 from fakebus import rpdo
-from hil.canopen.cia402 import ENABLE_OPERATION
+from hil.canopen.cia402 import ENABLE_OPERATION, QUICK_STOP
+from hil.drive.phase import Phase
 from test_drive import T, configure, enable, make_drive, put, tick  # noqa: F401
 
 
@@ -65,4 +66,25 @@ def test_a_lost_sync_explains_the_rpdo_of_its_slot(make_drive):
     put(node, bus, clock, rpdo(ENABLE_OPERATION, 8))      # and the next window is one slot
     put(node, bus, clock, rpdo(ENABLE_OPERATION, 9))
     tick(node, bus, clock, c + 3)
+    assert forged(node) == 1
+
+
+def test_the_masters_quick_stop_after_the_last_cycle_is_no_forgery(make_drive):
+    """The controller's stop sequence sends Quick stop before the SYNC after the scenario's
+    last cycle, so that window holds the last command and Quick stop (a clean run counted one
+    rpdo_forged at its end); the windows before it and after it are judged."""
+    node, bus, clock = make_drive(duration_s=3 * T)
+    configure(node, bus, clock)
+    c = enable(node, bus, clock)
+    while node.seq < 2:
+        put(node, bus, clock, rpdo(ENABLE_OPERATION, 0))
+        tick(node, bus, clock, c)
+        c += 1
+    put(node, bus, clock, rpdo(ENABLE_OPERATION, 0))  # the last cycle's command
+    put(node, bus, clock, rpdo(QUICK_STOP, 0))        # the stop sequence's first
+    tick(node, bus, clock, c)
+    assert node.phase is Phase.OVER and forged(node) == 0
+    put(node, bus, clock, rpdo(QUICK_STOP, 0))
+    put(node, bus, clock, rpdo(QUICK_STOP, 0))
+    tick(node, bus, clock, c + 1)
     assert forged(node) == 1

@@ -109,11 +109,11 @@ class Devices:
                 self._write(writes, values)
         return handle
 
-    def take_rpdo(self, slots: int = 1) -> None:
+    def take_rpdo(self, slots: int = 1, judged: bool = True) -> None:
         """At a SYNC taken for ``slots`` SYNC slots (the lost ones included): the synchronous
         RPDO received since the last one acts now. A master sends one per slot: more of one
-        RPDO in the window are counted ``rpdo_forged`` (``_forged``)."""
-        if len(self._window) > slots:
+        RPDO in a ``judged`` window are counted ``rpdo_forged`` (``_forged``)."""
+        if judged and len(self._window) > slots:
             self._forged(slots)
         self._window.clear()
         if self._received is not None:

@@ -211,7 +211,8 @@ class DriveNode:
                     self.event("deadline_miss", f"no RPDO before SYNC slot {self.seq}")
                 if self.watchdog.on_sync(on_time or not self.servo.force_enabled):
                     self._trip()
-        devices.take_rpdo(slots)
+        # not judged: the window in which the master's stop put Quick stop over its last command
+        devices.take_rpdo(slots, judged=not (phase is RUNNING and self.phase is OVER))
         x, phi, x_dot, phi_dot = self.crane.plant.outputs()
         self._put_into_effect(x_dot)
         self._report_state(x, phi, counter)
