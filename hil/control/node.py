@@ -44,6 +44,7 @@ from hil.canopen.master import Master
 from hil.canopen.network import Network
 from hil.config.faults import FRAME_FAULTS, HOLDING_FAULTS
 from hil.config.scenario import Scenario
+from hil.control.applied import ForceWatch
 from hil.control.cycles import LOCKSTEP_LOST_S, ControlCycles
 from hil.control.link import PlantLink, Watch
 from hil.control.report import ControllerReport
@@ -108,7 +109,10 @@ class ControllerNode(ControlCycles):
         return self.phases.started
 
     def _send(self, cob_id: int, data: bytes) -> float:
-        self._send_frame(cob_id, data)
+        # lockstep: the RPDO goes with the next frame, the next SYNC (the drive acts on it
+        # only then), in one system call: the drive wakes once for both (hil.bus.base)
+        more = not self.window.realtime and self.link is not None and cob_id == self.link.rpdo_id
+        self._send_frame(cob_id, data, more)
         return self.clock.now()
 
     def _reject(self, kind: str, text: str) -> None:
@@ -121,7 +125,7 @@ class ControllerNode(ControlCycles):
 
     # -- start-up ----------------------------------------------------------------------
     def configure(self) -> PlantLink:
-        raw = getattr(self.bus, "bus", self.bus)  # canopen reads the python-can bus itself
+        raw = getattr(self.bus, "python_can", None) or self.bus  # canopen reads python-can
         with Master(raw, self.network, self.event) as master:
             cfg = master.configure(self.sc.controller.period_s, self.sc.drive.force_limit_n)
         if cfg.mode_display != MODE_CST:
@@ -131,7 +135,12 @@ class ControllerNode(ControlCycles):
         self.link = PlantLink(cfg, self.network.master.sync_overflow)
         self.bus.own_ids = frozenset({0x000, 0x080, self.link.rpdo_id,
                                       *(0x600 + n for n in self.link.nodes)})
-        self.watch = Watch(self.link, self.network, self.clock.now(), self.event)
+        self.watch = Watch(self.link, self.network, self.clock.now(), self.event,
+                           lambda: self.t)
+        res_n = cfg.scaling.force_n_per_permille  # the drive's declared limits (0x6076, 0x6072)
+        limit_n = cfg.scaling.force_limit_permille(self.sc.drive.force_limit_n) * res_n
+        self.supervisor.force = ForceWatch(limit_n, res_n, self.sc.drive.delay_cycles,
+                                           self.sc.master.watchdog_cycles)
         heartbeat_s = self.watch.limits.get(cfg.drive.params.node_id)
         if heartbeat_s and self.window.realtime:  # (lockstep: LOCKSTEP_LOST_S decides)
             self.supervisor.verdict_cycles = math.ceil(heartbeat_s / self.sc.controller.period_s)
@@ -240,8 +249,10 @@ class ControllerNode(ControlCycles):
             if not completed:
                 rep.outcome, rep.reason = "interrupted", "stopped by a signal"
         except StopRun as stop:
-            rep.outcome, rep.reason = stop.outcome, stop.reason
-            self.event("end", f"{stop.outcome}: {stop.reason}")
+            cause = self.watch.nmt_cause() if stop.outcome == "node_lost" else ""
+            rep.outcome, rep.reason = stop.outcome, f"{cause}; {stop.reason}" if cause \
+                else stop.reason
+            self.event("end", f"{stop.outcome}: {rep.reason}")
         phases.enter(Phase.STOPPING)
         try:
             self.stop(timer)

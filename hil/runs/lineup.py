@@ -30,7 +30,7 @@ from hil.bus.babble import Babbler
 from hil.bus.canlog import FrameLogger
 from hil.bus.netns import PrivateNetns
 from hil.bus.process_faults import ProcessFaults
-from hil.bus.transport import BusConfig, NodeBus
+from hil.bus.transport import BusConfig, open_bus
 from hil.config.faults import Babble
 from hil.config.loader import to_data
 from hil.config.scenario import Scenario
@@ -185,7 +185,7 @@ class ProcessLineup:
                 self.progress(*item["progress"])
         code = ctrl.proc.wait()
         if code != 0 and "outcome" not in ctrl.done:  # an outcome is not a failure
-            self.failures.append(f"controller {exit_text(code)}: {ctrl.last_error()}")
+            self.failures.append(f"controller {exit_text(code)}: {ctrl.first_error()}")
 
     def _started(self, t0_wall: float) -> None:
         """Time zero: the process faults start their clocks, the babblers are told."""
@@ -200,7 +200,7 @@ class ProcessLineup:
         try:
             code = drive.proc.wait(timeout_s)
             if code != 0:
-                self.failures.append(f"drive {exit_text(code)}: {drive.last_error()}")
+                self.failures.append(f"drive {exit_text(code)}: {drive.first_error()}")
         except subprocess.TimeoutExpired:
             self.failures.append("drive did not finish: stopped")
 
@@ -221,7 +221,7 @@ class ProcessLineup:
     def _stop_child(self, child: Child) -> None:
         code = child.stop()
         if child.name in ("logger", "babbler") and code not in (0, -15):
-            self.failures.append(f"{child.name} {exit_text(code)}: {child.last_error()}")
+            self.failures.append(f"{child.name} {exit_text(code)}: {child.first_error()}")
         if child.name == "babbler":
             self.injected.babbled += child.done.get("sent", 0)
 
@@ -246,8 +246,8 @@ class ThreadLineup:
         self._stack = ExitStack()
 
     def __enter__(self) -> ThreadLineup:
-        self.b_log = self._stack.enter_context(NodeBus(self.bus, precise_delivery=False))
-        self.b_drive, self.b_ctrl = (self._stack.enter_context(NodeBus(self.bus))
+        self.b_log = self._stack.enter_context(open_bus(self.bus, precise_delivery=False))
+        self.b_drive, self.b_ctrl = (self._stack.enter_context(open_bus(self.bus))
                                      for _ in range(2))
         return self
 
@@ -278,7 +278,7 @@ class ThreadLineup:
         self._thread("drive", self.drive.run)
 
     def start_babbler(self, spec: Babble, stopped: threading.Event) -> None:
-        babbler = Babbler(self._stack.enter_context(NodeBus(self.bus)), spec, self._run_time)
+        babbler = Babbler(self._stack.enter_context(open_bus(self.bus)), spec, self._run_time)
         thread = threading.Thread(target=babbler.run, args=(self.stop_babble,), daemon=True)
         thread.start()
         self.babblers.append((babbler, thread))
