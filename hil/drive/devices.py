@@ -112,7 +112,9 @@ class Devices:
     def take_rpdo(self, slots: int = 1, judged: bool = True) -> None:
         """At a SYNC taken for ``slots`` SYNC slots (the lost ones included): the synchronous
         RPDO received since the last one acts now. A master sends one per slot: more of one
-        RPDO in a ``judged`` window are counted ``rpdo_forged`` (``_forged``)."""
+        RPDO in a ``judged`` window are counted ``rpdo_forged`` (``_forged``). The drive node
+        judges every window but the one that ends the scenario: the master's stop sequence puts
+        Quick stop over its last cycle's command before that SYNC."""
         if judged and len(self._window) > slots:
             self._forged(slots)
         self._window.clear()

@@ -213,7 +213,6 @@ class DriveNode:
                     self.event("deadline_miss", f"no RPDO before SYNC slot {self.seq}")
                 if self.watchdog.on_sync(on_time or not self.servo.force_enabled):
                     self._trip()
-        # not judged: the window in which the master's stop put Quick stop over its last command
         devices.take_rpdo(slots, judged=not (phase is RUNNING and self.phase is OVER))
         x, phi, x_dot, phi_dot = self.crane.plant.outputs()
         self._put_into_effect(x_dot)
