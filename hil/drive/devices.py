@@ -19,9 +19,14 @@ from collections.abc import Callable
 from hil.canopen.network import Network
 from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling, import_od
 from hil.canopen.pdo import Pdo
-from hil.canopen.cia301 import OPERATIONAL
+from hil.canopen.cia301 import (NMT_PRE_OPERATIONAL, NMT_RESET_COMMUNICATION, NMT_RESET_NODE,
+                                NMT_START, NMT_STOP, OPERATIONAL)
 from hil.drive.encoder import RotaryEncoder
 from hil.drive.servo import LIVE, ServoDrive
+from hil.errors import FrameError
+
+NMT_COMMANDS = frozenset({NMT_START, NMT_STOP, NMT_PRE_OPERATIONAL, NMT_RESET_NODE,
+                          NMT_RESET_COMMUNICATION})
 
 
 class Devices:
@@ -53,6 +58,8 @@ class Devices:
         self.dirty = True
         self.rpdo_fresh = False
         self._received: tuple | None = None  # (writes, values) of a synchronous RPDO
+        self._window: list[tuple[int, str]] = []  # (COB-ID, name) of each synchronous
+        #   RPDO received since the last SYNC
 
     def power_on(self) -> None:
         for s in self.slaves:
@@ -69,6 +76,11 @@ class Devices:
         return True
 
     def _nmt(self, data: bytes, now: float) -> None:
+        """An NMT command (CiA 301: 2 bytes, a command specifier it defines): any other frame
+        on 0x000 is refused (``FrameError``, counted), not handed to the slaves."""
+        if len(data) != 2 or data[0] not in NMT_COMMANDS:
+            raise FrameError(f"NMT frame {data.hex() or 'without data'}: not 2 bytes with a "
+                             "CiA 301 command")
         if any([s.on_nmt(data) for s in self.slaves]):
             self.rebuild()
 
@@ -84,8 +96,11 @@ class Devices:
         writes = tuple((servo.writer(v.index), v.index, v.sub, v.index not in LIVE)
                        for v in pdo.variables)
         if pdo.synchronous:
+            key = (pdo.cob_id, pdo.codec.name)
+
             def handle(data: bytes, now: float) -> None:  # acts at the next SYNC
                 self._received = (writes, decode(data))  # a wrong length: FrameError, counted
+                self._window.append(key)
                 self.rpdo_fresh = True
         else:
             def handle(data: bytes, now: float) -> None:
@@ -94,12 +109,31 @@ class Devices:
                 self._write(writes, values)
         return handle
 
-    def take_rpdo(self) -> None:
-        """At a SYNC: the synchronous RPDO received since the last one acts now."""
+    def take_rpdo(self, slots: int = 1, judged: bool = True) -> None:
+        """At a SYNC taken for ``slots`` SYNC slots (the lost ones included): the synchronous
+        RPDO received since the last one acts now. A master sends one per slot: more of one
+        RPDO in a ``judged`` window are counted ``rpdo_forged`` (``_forged``). The drive node
+        judges every window but the one that ends the scenario: the master's stop sequence puts
+        Quick stop over its last cycle's command before that SYNC."""
+        if judged and len(self._window) > slots:
+            self._forged(slots)
+        self._window.clear()
         if self._received is not None:
             self._write(*self._received)
             self._received = None
         self.rpdo_fresh = False
+
+    def _forged(self, slots: int) -> None:
+        """More synchronous RPDOs of one COB-ID in a SYNC window than it has slots: a second
+        source's or a duplicate (a CAN frame names no sender: the window tells). As a CiA 301
+        device's buffer of a synchronous RPDO, the last one received before the SYNC acts;
+        each one beyond the slots is counted and, the first ten, reported."""
+        for key in sorted(set(self._window)):
+            (cob_id, name), n = key, self._window.count(key)
+            for _ in range(n - slots):
+                self._reject("rpdo_forged", f"{name} (0x{cob_id:03X}): {n} in one SYNC window "
+                             f"of {slots} slot(s), a second source's or a duplicate: the last "
+                             "one acts")
 
     def _write(self, writes, values) -> None:
         """An RPDO's entries, each as an SDO download of its object would be written."""
