@@ -1,5 +1,6 @@
 """``crane-hil soak``: a long real-time run, the memory and CPU steal of every process;
-exit 1 when the verdict fails or the run did not complete."""
+exit 1 when a verdict (growth, peak RSS, disk per hour) fails or the run did not
+complete."""
 
 from __future__ import annotations
 
@@ -23,4 +24,6 @@ def run(args: argparse.Namespace) -> int:
     from hil.runs.soak import run_soak
 
     result = run_soak(args.minutes, args.bus, args.out)
-    return 1 if result["verdict"] == "fail" or result["soak"]["run_exit_code"] else 0
+    failed = (result["verdict"] == "fail" or result.get("peak_verdict") == "fail"
+              or not result.get("disk", {}).get("ok", True))
+    return 1 if failed or result["soak"]["run_exit_code"] else 0

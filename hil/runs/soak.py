@@ -14,6 +14,11 @@ and set-up are over by then); the growth is its last sample before the control l
 process grows by more than ``TARGET_MB`` per ``TARGET_WINDOW_S`` (a shorter soak is
 extrapolated, and says so). MB are 10^6 bytes. Writes ``DIR/soak.json``, ``DIR/scenario.yaml``
 and the run directory ``DIR/run``.
+
+Two bounds for hour-long recorded runs, over the whole run, its end included (where the
+files are closed and the summary computed): the peak RSS of every process, short-lived ones
+too, at most ``PEAK_TARGET_MB``; and the run directory's disk use (allocated blocks) per hour
+of the scenario's time, at most ``DISK_TARGET_GB_PER_HOUR`` (GB are 10^9 bytes).
 """
 
 from __future__ import annotations
@@ -41,6 +46,8 @@ from hil.runs.machine import MachineSampler, PeriodicSampler, machine_summary
 WARMUP_S = 10.0
 TARGET_MB = 20.0
 TARGET_WINDOW_S = 600.0
+PEAK_TARGET_MB = 300.0
+DISK_TARGET_GB_PER_HOUR = 2.5
 _HIL_ROLES = {"run": "crane-hil run", "log": "logger"}
 
 
@@ -194,6 +201,50 @@ def verdict_line(rows: list[dict]) -> str:
     return f"{target}: " + ("PASS" if not bad else "FAIL: " + ", ".join(bad)) + extrapolated
 
 
+def peaks(series: dict) -> list[dict]:
+    """The highest RSS of every process sampled, over its whole life: process, pid, max_mb,
+    at_s (s since the series' time 0), ok (within ``PEAK_TARGET_MB``); highest first."""
+    rows = []
+    for (pid, _), (label, points) in series.items():
+        at_s, mb = max(points, key=lambda p: p[1])
+        rows.append({"process": label, "pid": pid, "max_mb": mb, "at_s": at_s,
+                     "ok": mb <= PEAK_TARGET_MB})
+    return sorted(rows, key=lambda r: -r["max_mb"])
+
+
+def peak_line(rows: list[dict]) -> str:
+    """PASS or FAIL against the peak target, naming the highest process either way."""
+    target = f"peak RSS target (every process, the run's end included, <= {PEAK_TARGET_MB:g} MB)"
+    if not rows:
+        return f"{target}: not judged, no process sampled"
+    bad = [f"{r['process']} {r['max_mb']:.0f} MB at {r['at_s']:.0f} s" for r in rows
+           if not r["ok"]]
+    top = rows[0]
+    return f"{target}: " + ("FAIL: " + ", ".join(bad) if bad else
+                            f"PASS (highest: {top['process']} {top['max_mb']:.0f} MB)")
+
+
+def disk_use(run_dir: Path, recorded_s: float) -> dict:
+    """The run directory's disk use: bytes allocated (st_blocks, so a reservation not given
+    back counts) in all and by file, and per hour of ``recorded_s`` (the scenario time the
+    run covered), against ``DISK_TARGET_GB_PER_HOUR``."""
+    by_file = {p.name: p.stat().st_blocks * 512 for p in sorted(Path(run_dir).iterdir())
+               if p.is_file()}
+    total = sum(by_file.values())
+    per_hour = total / recorded_s * 3600.0 / 1e9 if recorded_s > 0 else math.nan
+    return {"bytes": total, "recorded_s": recorded_s, "gb_per_hour": per_hour,
+            "target_gb_per_hour": DISK_TARGET_GB_PER_HOUR,
+            "ok": per_hour <= DISK_TARGET_GB_PER_HOUR, "by_file": by_file}
+
+
+def disk_line(disk: dict) -> str:
+    per_file = sorted(disk["by_file"].items(), key=lambda kv: -kv[1])[:4]
+    return (f"disk per recorded hour (target <= {DISK_TARGET_GB_PER_HOUR:g} GB): "
+            f"{disk['gb_per_hour']:.2f} GB, {'PASS' if disk['ok'] else 'FAIL'} "
+            f"({disk['bytes'] / 1e6:.0f} MB for {disk['recorded_s']:.0f} s; largest: "
+            + ", ".join(f"{n} {b / 1e6:.0f} MB" for n, b in per_file) + ")")
+
+
 def soak_scenario(minutes: float) -> Scenario:
     """paper_fig4 for ``minutes``: the 4 s move, then the crane at rest under disturbances.
     With ``master.on_fault: recover``: a stall of the machine that trips the drive's watchdog
@@ -237,6 +288,8 @@ def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soa
                            until_s=loop[1] - rss.t0 if loop else math.inf)
     if not rss.series:
         raise MachineError(f"no process of the run could be sampled (exit code {code})")
+    peak_rows = peaks(rss.series)
+    disk = disk_use(run_dir, summary.get("run", {}).get("sim_s", 0.0))
     timing, faults = summary.get("timing", {}), summary.get("faults", {})
     result = {
         "soak": {"minutes": minutes, "bus": bus_name, "run_dir": str(run_dir),
@@ -251,19 +304,30 @@ def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soa
         "processes": rows,
         "short_lived": short,
         "verdict": verdict(rows),
+        "peaks": peak_rows,
+        "peak_verdict": "pass" if all(r["ok"] for r in peak_rows) else "fail",
+        "disk": disk,
         "machine": machine_part,
         "rss_mb": {f"{label} ({pid})": points for (pid, _), (label, points)
                    in rss.series.items()},
     }
     write_json(out / "soak.json", result)
-    print(rss_table(rows))
-    print(verdict_line(rows))
-    print("\n".join(machine_lines(machine_part)))
+    _print_result(result, summary, run_dir)
+    print(f"wrote {out / 'soak.json'}")
+    return result
+
+
+def _print_result(result: dict, summary: dict, run_dir: Path) -> None:
+    """The tables and verdict lines of a soak, and why its run did not complete."""
+    print(rss_table(result["processes"]))
+    print(verdict_line(result["processes"]))
+    print(peak_line(result["peaks"]))
+    print(disk_line(result["disk"]))
+    print("\n".join(machine_lines(result["machine"])))
+    code, faults = result["soak"]["run_exit_code"], summary.get("faults", {})
     if code != 0:
         outcome = summary.get("run", {}).get("outcome", "no summary")
         recovered = faults.get("recoveries") or 0
         print(f"the run did not complete: {outcome} (exit code {code})"
               + (f", {recovered} recoveries, {faults.get('downtime_s', 0):.3f} s down"
                  if recovered else "") + f": see {run_dir}")
-    print(f"wrote {out / 'soak.json'}")
-    return result
