@@ -57,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     _stop_signals(signal.SIG_IGN)  # the outcome is written: a signal now would belie it
     print(summary_table(result.summary))
     rd = RunDir(result.out)  # an interrupted run may not have got as far as some of them
-    wrote = [p.name for p in (rd.summary, rd.signals, rd.frames, rd.recording) if p.exists()]
+    wrote = [p.name for p in (rd.summary, rd.signals, rd.frames) if p.exists()]
+    wrote += [p.name for p in rd.recordings()]  # the nodes' files: one recording
     print(f"wrote {result.out}/{', '.join(wrote)}")
     return _outcome_exit(result.summary["run"])
 

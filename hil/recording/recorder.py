@@ -15,9 +15,9 @@ If the node dies, even by SIGKILL, the recorder notices (its parent changes), se
 in the ring and closes the file properly: the recording holds everything up to the end.
 
 Node data goes first: every ``DISK_CHECK_S`` the recorder checks the free space where it
-writes, and when it falls below ``DISK_RESERVE_BYTES`` plus the size of its file so far
-(room for the merge into ``recording.rrd``), it stops recording: an event in the recording
-and in ``NODE_events.jsonl`` (kind ``recording_stopped``), a line on stderr, the file closed.
+writes, and when it falls below ``DISK_RESERVE_BYTES``, it stops recording: an event in the
+recording and in ``NODE_events.jsonl`` (kind ``recording_stopped``), a line on stderr, the
+file closed. (The nodes' files are not merged after the run, so no room is kept for a copy.)
 """
 
 from __future__ import annotations
@@ -101,17 +101,14 @@ class _EventTail:
 
 def _low_disk(cfg: dict) -> str | None:
     """Why recording must stop now, or None."""
-    path = Path(cfg["path"])
     try:
-        free = shutil.disk_usage(path.parent).free
-        size = path.stat().st_size if path.exists() else 0
+        free = shutil.disk_usage(Path(cfg["path"]).parent).free
     except OSError:
         return None
-    if free >= cfg["disk_reserve_bytes"] + size:
+    if free >= cfg["disk_reserve_bytes"]:
         return None
     return (f"recording stopped: {free / 1e6:.0f} MB free on the disk, below the reserve of "
-            f"{cfg['disk_reserve_bytes'] / 1e6:.0f} MB plus the recording's "
-            f"{size / 1e6:.0f} MB (the node's data goes on)")
+            f"{cfg['disk_reserve_bytes'] / 1e6:.0f} MB (the node's data goes on)")
 
 
 class _Blocks:

@@ -1,13 +1,14 @@
-"""Rerun files: sending blocks of rows, the recording of a finished run, merging the nodes'
-files, reading a recording back, and the ``rerun`` command line.
+"""Rerun files: sending blocks of rows, the recording of a finished run, reading a recording
+back, and the ``rerun`` command line.
 
 One ``rr.log`` call costs 24-32 us here, so a node's loop never calls Rerun: it copies each
 cycle's numbers into a shared-memory ring, and a recorder process sends them in blocks with
 ``rr.send_columns`` (``recorder.py``). Both processes of a HIL run use the same application
-id and recording id and write their own file (``drive.rrd``, ``controller.rrd``); the
-orchestrator merges them with ``rerun rrd merge`` into ``recording.rrd``. A file of a process
-killed with SIGKILL has no footer: merging with ``--continue-on-error`` reads it up to where
-the data stopped (``merge_recordings``).
+id and recording id and write their own file (``drive.rrd``, ``controller.rrd``). They are
+not merged: the viewer opens both files as one recording (Rerun joins the files of one
+recording id), and ``read_recording`` reads them together. A merge (``rerun rrd merge``)
+held the whole recording in memory: 1.6 GB at the end of a 10-minute run at 1 kHz, and a
+second copy on disk.
 """
 
 from __future__ import annotations
@@ -103,27 +104,18 @@ def rerun_cli() -> str:
     return exe
 
 
-def merge_recordings(inputs: list[Path], out: Path) -> Path:
-    """``rerun rrd merge --continue-on-error``: also repairs files without footer."""
-    paths = [str(p) for p in inputs if p.exists() and p.stat().st_size > 0]
-    if not paths:
-        raise RecordingError(f"no recording to merge into {out}")
-    try:
-        subprocess.run([rerun_cli(), "rrd", "merge", "--continue-on-error", *paths, "-o",
-                        str(out)], check=True, capture_output=True, env=rerun_env(),
-                       timeout=120)
-    except (OSError, subprocess.SubprocessError) as exc:
-        raise RecordingError(f"cannot merge {', '.join(paths)} into {out}: {exc}") from exc
-    return out
-
-
-def read_recording(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
-    """A recording read back with rerun-sdk's own reader: {entity: {"cycle", "sim_time",
-    "values"}} for the scalar entities (values: n x k), {"text": [...]} for the text logs."""
+def read_recording(paths: str | Path | list[Path]) -> dict[str, dict[str, np.ndarray]]:
+    """A recording read back with rerun-sdk's own reader, from one file or from all the files
+    of a run (``RunDir.recordings()``; ``RrdReader`` reads one file each): {entity: {"cycle",
+    "sim_time", "values"}} for the scalar entities (values: n x k, in cycle order),
+    {"text": [...]} for the text logs."""
     import rerun.chunk as rrc
 
+    files = [paths] if isinstance(paths, str | Path) else list(paths)
+    if not files:
+        raise RecordingError("no recording file to read")
     parts: dict[str, list] = {}
-    for chunk in rrc.RrdReader(str(path)).store().stream():
+    for chunk in (c for f in files for c in rrc.RrdReader(str(f)).store().stream()):
         if chunk.is_static:
             continue
         batch = chunk.to_record_batch()

@@ -14,16 +14,17 @@ from urllib.parse import quote
 from hil.errors import RecordingError
 from hil.recording.rrd import rerun_cli, rerun_env
 from hil.recording.webproxy import WebProxy
-from hil.rundir.schema import RunDir
+from hil.rundir.schema import NODES, RunDir
 
 RERUN_START_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 10.0
 
 
 def view(run_dir: Path, web: bool, web_port: int = 9090, grpc_port: int = 9876) -> int:
-    """Opens DIR/recording.rrd in the Rerun viewer: native where a display exists, else (or
+    """Opens the run's recording in the Rerun viewer: native where a display exists, else (or
     with ``web``) the web viewer served on 127.0.0.1 only (Rerun's default is every
-    interface). Blocks until Ctrl-C.
+    interface). Blocks until Ctrl-C. A HIL run's recording is its nodes' files, given to
+    Rerun together: one recording id, so the viewer shows them as one recording.
 
     The web viewer page is served through ``WebProxy`` on ``web_port``: it adds a
     Content-Security-Policy, so the browser refuses every request of the page that is not to
@@ -34,21 +35,25 @@ def view(run_dir: Path, web: bool, web_port: int = 9090, grpc_port: int = 9876) 
     browser that only lets 127.0.0.1 through (tests/test_viewer_browser.py). Rerun is started
     with ``--serve-web``, never ``--web-viewer``: that would open a browser at Rerun's own
     port, past the proxy. With a display, ``webbrowser`` opens the printed address instead."""
-    path = RunDir(run_dir).recording
-    if not path.exists():
-        raise RecordingError(f"{path} does not exist (run `crane-hil run` or `crane-hil mil` "
-                             "with --out pointing there first)")
+    rd = RunDir(run_dir)
+    files = rd.recordings()
+    if not files:
+        names = ", ".join(p.name for p in (rd.recording, *map(rd.node_recording, NODES)))
+        raise RecordingError(f"{rd.path} holds no recording (none of {names}): run "
+                             "`crane-hil run` or `crane-hil mil` with --out pointing there first")
+    paths = [str(p) for p in files]
     has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     if not web and has_display:
-        return _run(subprocess.Popen([rerun_cli(), str(path)], env=rerun_env()))
+        return _run(subprocess.Popen([rerun_cli(), *paths], env=rerun_env()))
     with WebProxy(web_port, _free_port(), grpc_port) as proxy:  # fails early if the port is taken
-        cmd = [rerun_cli(), str(path), "--serve-web", "--bind", "127.0.0.1",
+        cmd = [rerun_cli(), *paths, "--serve-web", "--bind", "127.0.0.1",
                "--web-viewer-port", str(proxy.upstream_port), "--port", str(grpc_port)]
         proc = subprocess.Popen(cmd, env=rerun_env())
-        return _run(proc, lambda: _serve(proxy, proc, path, grpc_port, has_display))
+        return _run(proc, lambda: _serve(proxy, proc, ", ".join(p.name for p in files),
+                                          grpc_port, has_display))
 
 
-def _serve(proxy: WebProxy, proc: subprocess.Popen, path: Path, grpc_port: int,
+def _serve(proxy: WebProxy, proc: subprocess.Popen, names: str, grpc_port: int,
            open_browser: bool) -> None:
     """Once Rerun's web server answers: the proxy in front of it, its address printed (and
     opened with a display)."""
@@ -57,7 +62,7 @@ def _serve(proxy: WebProxy, proc: subprocess.Popen, path: Path, grpc_port: int,
     source = quote(f"rerun+http://127.0.0.1:{grpc_port}/proxy", safe="")
     url = f"http://127.0.0.1:{proxy.port}/?url={source}"
     print(f"web viewer: {url}\n"
-          f"  (serving {path}, gRPC on 127.0.0.1:{grpc_port}; the page reaches nothing but "
+          f"  (serving {names}, gRPC on 127.0.0.1:{grpc_port}; the page reaches nothing but "
           "127.0.0.1; Ctrl-C to stop)", flush=True)
     if open_browser:
         webbrowser.open(url)

@@ -128,9 +128,10 @@ class RunDir:
 
     ``scenario.yaml`` and ``bus.yaml``: exactly what ran; ``signals.csv`` and
     ``summary.json``: the results; ``frames.blf``: every CAN frame; ``recording.rrd``: the
-    Rerun recording; per node ``NODE.arrow`` (its table, ``hil.rundir.stream``),
-    ``NODE_events.jsonl``, ``NODE.json`` (counters), ``NODE.rrd`` (its part of the recording)
-    and ``NODE.stderr`` (a process's messages). ``NODE.npz`` is the table of run directories
+    Rerun recording of a MIL run (and of a HIL run written before its nodes' files were
+    opened together, unmerged); per node ``NODE.arrow`` (its table, ``hil.rundir.stream``),
+    ``NODE_events.jsonl``, ``NODE.json`` (counters), ``NODE.rrd`` (its part of a HIL run's
+    recording: ``recordings``) and ``NODE.stderr`` (a process's messages). ``NODE.npz`` is the table of run directories
     written before the Arrow files; it is still read.
     ``.lock`` and ``.NODE.lock``: the locks of the processes writing it
     (``hil.rundir.prepare``).
@@ -187,6 +188,15 @@ class RunDir:
 
     def node_recording(self, node: str) -> Path:
         return self.path / f"{node}.rrd"
+
+    def recordings(self) -> list[Path]:
+        """The files of the run's Rerun recording, to be opened together: ``recording.rrd``
+        where it exists (a MIL run, or a HIL run whose files were merged), else the nodes'
+        ``NODE.rrd`` that hold data (one recording id; merging them would hold the whole
+        recording in memory at the end of the run)."""
+        if self.recording.is_file():
+            return [self.recording]
+        return [p for p in map(self.node_recording, NODES) if p.is_file() and p.stat().st_size]
 
     def stderr(self, process: str) -> Path:
         return self.path / f"{process}.stderr"

@@ -42,13 +42,12 @@ from hil.canopen.network import load_network
 from hil.config.faults import PROCESS_FAULTS, kind_name
 from hil.config.loader import dump_yaml
 from hil.config.scenario import Scenario, hil_problems, memory_problems
-from hil.errors import ConfigError, RecordingError, RunError, StartInterrupted
+from hil.errors import ConfigError, RunError, StartInterrupted
 from hil.plant.build import fmu_path
 from hil.plant.fmu import check_scenario_plant
-from hil.recording.rrd import merge_recordings
 from hil.rundir.files import write_run
 from hil.rundir.machine import node_timing
-from hil.rundir.schema import NODES, RunDir, Table
+from hil.rundir.schema import RunDir, Table
 from hil.rundir.summary import control_effect, hil_summary
 from hil.runs.assembly import new_recording_id
 from hil.runs.children import Interrupts
@@ -159,13 +158,6 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                 injected) as lineup:
             failures = _choreograph(lineup, scenario, interrupts)
         wall = time.monotonic() - wall0
-        parts = [rd.node_recording(n) for n in NODES]
-        recorded = any(p.exists() and p.stat().st_size for p in parts)
-        if record and (recorded or not interrupts.signal_name):  # else stopped before any
-            try:  # one recording of both sides; also repairs a file cut short by SIGKILL
-                merge_recordings(parts, rd.recording)
-            except RecordingError as exc:
-                failures.append(f"recording: cannot merge the nodes' recordings: {exc}")
         signals, summary = hil_summary(out, scenario, mode=mode, bus=bus.name, wall_s=wall,
                                        failures=failures,
                                        interrupted=interrupts.signal_name)
