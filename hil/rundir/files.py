@@ -97,22 +97,24 @@ def write_node(out_dir: str | Path, node: str, table: Table, events: list,
     write_json(rd.node_counters(node), counters)
 
 
-def read_node(out_dir: str | Path, node: str) -> NodeOutput:
+def read_node(out_dir: str | Path, node: str,
+              columns: tuple[str, ...] | None = None) -> NodeOutput:
     """A node's files; each missing file gives an empty part (a node killed early), a table
     cut short (a crash) its rows up to the last complete block, an event line cut short
-    nothing."""
+    nothing. ``columns``: only those of the table's columns (its Arrow file is read for them
+    alone; an hour at 1 kHz is 1.3 GB of the controller's 46 columns)."""
     rd = RunDir(out_dir)
     out = NodeOutput()
     path, legacy = rd.node_table(node), rd.legacy_node_table(node)
     if path.is_file():
-        content = read_stream(path)
+        content = read_stream(path, columns)
         out.table, out.complete, out.units = content.table, content.complete, content.units
     elif legacy.is_file():
         with np.load(legacy, allow_pickle=False) as z:
             if "rows" in z and "columns" in z:
-                columns = tuple(str(c) for c in z["columns"])
-                rows = np.asarray(z["rows"], dtype=float).reshape(-1, len(columns))
-                out.table, out.complete = Table(Schema(node, columns), rows), True
+                names = tuple(str(c) for c in z["columns"])  # all of them: an old, short run
+                rows = np.asarray(z["rows"], dtype=float).reshape(-1, len(names))
+                out.table, out.complete = Table(Schema(node, names), rows), True
     ev = rd.node_events(node)
     if ev.is_file():
         out.events = _events(ev)

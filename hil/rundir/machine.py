@@ -88,7 +88,7 @@ def node_timing(run_dir: Path) -> tuple[dict[str, list[dict]], tuple[float, floa
     end of the scenario by itself); the watchdog events."""
     gaps, starts, ends, events = {}, {}, [], []
     for node in NODES:
-        output = read_node(run_dir, node)
+        output = read_node(run_dir, node, ("wall",))
         if output.table is not None and len(output.table):
             wall = output.table["wall"]
             gaps[node] = longest_gaps(wall)

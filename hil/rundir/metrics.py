@@ -39,7 +39,7 @@ def control_metrics(signals: Table, period_s: float, settle_time_s: float,
     err = x - x_ref
     settled = t >= settle_time_s - 1e-12
     duration = len(t) * period_s
-    finite = bool(np.all(np.isfinite(np.stack([x, phi, x_dot, force_cmd, force_applied]))))
+    finite = all(bool(np.isfinite(v).all()) for v in (x, phi, x_dot, force_cmd, force_applied))
     if all_finite is not None:
         finite = finite and all_finite
     with np.errstate(invalid="ignore"):

@@ -23,6 +23,13 @@ from hil.rundir.schema import SIGNALS, Table
 _FROM_DRIVE = ("t", "x", "phi", "x_dot", "phi_dot", "force_applied", "eta_x", "eta_phi",
                "payload_mass")
 _FROM_CONTROLLER = ("x_ref", "force_cmd", "sigma")
+# What the summary reads of each table (of the controller's 46 columns, 9): the end of a long
+# run holds no more than that (tests/test_long_runs.py).
+_TIMING_COLUMNS = ("sync_lateness_us", "rtt_us", "compute_us", "slack_us")
+SUMMARY_COLUMNS = {
+    "drive": ("seq", "wall", *_FROM_DRIVE, "dt", "own_timer"),
+    "controller": ("seq", *_FROM_CONTROLLER, *_TIMING_COLUMNS, "missing"),
+}
 
 
 def join_signals(drive: Table | None, controller: Table | None) -> Table:
@@ -70,14 +77,16 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
                 failures: list[str], interrupted: str = "") -> tuple[Table, dict]:
     """Reads the nodes' files in ``out``; returns (signals, summary). ``interrupted``: the
     signal that stopped the run, if one did."""
-    drive, ctrl = read_node(out, "drive"), read_node(out, "controller")
+    drive, ctrl = (read_node(out, node, SUMMARY_COLUMNS[node]) for node in ("drive",
+                                                                            "controller"))
     signals = join_signals(drive.table, ctrl.table)
     both = np.isfinite(signals["x"]) & np.isfinite(signals["force_cmd"])
     period = scenario.controller.period_s
     expected = scenario.n_cycles
     finite = (_finite(drive.table, ("x", "phi", "x_dot", "phi_dot", "force_applied"))
               and _finite(ctrl.table, ("force_cmd",)))
-    control = (control_metrics(signals.where(both), period, scenario.run.settle_time_s,
+    on_both = signals if both.all() else signals.where(both)  # no copy of a whole run
+    control = (control_metrics(on_both, period, scenario.run.settle_time_s,
                                all_finite=finite) if both.any() else {})
     d, c = drive.table, ctrl.table
     timing = _timing(drive, ctrl)
@@ -123,8 +132,7 @@ def _timing(drive, ctrl) -> dict:
     dt, own = _column(d, "dt"), _column(d, "own_timer")
     sync_period = dt[1:] * 1e6 if len(dt) > 1 else np.array([])
     return {
-        **{key: percentiles(_column(c, key))
-           for key in ("sync_lateness_us", "rtt_us", "compute_us", "slack_us")},
+        **{key: percentiles(_column(c, key)) for key in _TIMING_COLUMNS},
         "sync_period_at_drive_us": percentiles(sync_period[own[1:] == 0] if len(own) > 1
                                                else sync_period),
         "deadline_misses": int(drive.counters.get("deadline_misses", 0)),

@@ -41,7 +41,7 @@ from hil.canopen.dbc import cycle_frames
 from hil.canopen.network import load_network
 from hil.config.faults import PROCESS_FAULTS, kind_name
 from hil.config.loader import dump_yaml
-from hil.config.scenario import Scenario, hil_problems, memory_problems
+from hil.config.scenario import MIL_BYTES_PER_CYCLE, Scenario, hil_problems, memory_problems
 from hil.errors import ConfigError, RunError, StartInterrupted
 from hil.plant.build import fmu_path
 from hil.plant.fmu import check_scenario_plant
@@ -56,6 +56,8 @@ from hil.runs.machine import MachineSampler, machine_summary
 from hil.runs.mil import run_mil
 
 MODES = ("lockstep", "realtime")
+# What the end of a run may hold for its lockstep reference: about 53 s at 1 kHz.
+REFERENCE_LIMIT_BYTES = 160 * 10**6
 
 
 @dataclass
@@ -116,9 +118,16 @@ def check_run(scenario: Scenario, bus: BusConfig) -> tuple[float, str] | None:
 def lockstep_reference(scenario: Scenario, control: dict) -> dict:
     """The control effect of real time: the run's control metrics next to the lockstep run's
     of the same scenario. A lockstep run equals the MIL run bit for bit, so the in-process MIL
-    run (about 20 us a cycle) stands in for it; one that would not fit in memory is left out
-    and says so."""
+    run (about 20 us a cycle) stands in for it. It holds every cycle in memory
+    (``MIL_BYTES_PER_CYCLE``), in this process: one over ``REFERENCE_LIMIT_BYTES`` is left out
+    and says so, so that the end of a long run stays within the orchestrator's bound (a
+    10-minute run's reference would take 1.8 GB; a 1-minute one took 120 MB here)."""
     problems = memory_problems(scenario, mil=True)
+    need = scenario.n_cycles * MIL_BYTES_PER_CYCLE
+    if not problems and need > REFERENCE_LIMIT_BYTES:
+        problems = [f"a MIL run of {scenario.n_cycles} cycles would take {need / 1e6:.0f} MB "
+                    f"in the orchestrator, over the {REFERENCE_LIMIT_BYTES / 1e6:.0f} MB it "
+                    "keeps for a reference (run `crane-hil mil` on the scenario instead)"]
     if problems:
         return {"lockstep_reference": {"source": "none", "reason": problems[0]}}
     t0 = time.perf_counter()
