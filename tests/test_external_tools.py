@@ -21,6 +21,7 @@ from hil.bus.transport import resolve_bus
 from hil.config.scenario import load_scenario
 from hil.recording.rrd import rerun_cli, rerun_env
 from hil.rundir.files import read_node
+from hil.rundir.schema import RunDir
 from hil.runs.orchestrator import run_hil
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -115,8 +116,11 @@ def test_cantools_decodes_the_log_with_the_shipped_dbc(run_dir):
     assert np.ptp(x_meas) > 0.05  # the trolley moved: the comparison says something
 
 
-def test_rerun_rrd_verify_loads_the_recording(run_dir):
-    proc = subprocess.run([rerun_cli(), "rrd", "verify", str(run_dir / "recording.rrd")],
+@pytest.mark.parametrize("node", ["drive", "controller"])
+def test_rerun_rrd_verify_loads_the_recording(run_dir, node):
+    path = RunDir(run_dir).node_recording(node)
+    assert path in RunDir(run_dir).recordings()
+    proc = subprocess.run([rerun_cli(), "rrd", "verify", str(path)],
                           capture_output=True, text=True, env=rerun_env(), timeout=300)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert "verified without error" in proc.stdout + proc.stderr

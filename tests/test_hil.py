@@ -25,7 +25,7 @@ from hil.bus.canlog import read_log
 from hil.bus.codec import FrameCodec
 from hil.runs.mil import run_mil
 from hil.rundir.files import read_node
-from hil.rundir.schema import NODES, SIGNALS
+from hil.rundir.schema import NODES, SIGNALS, RunDir
 from hil.rundir.summary import summary_table
 from hil.bus.netns import list_namespaces
 from hil.runs.orchestrator import run_hil
@@ -234,7 +234,7 @@ def test_killed_controller_trips_the_watchdog_and_the_crane_keeps_being_recorded
     # the recording: the controller's part up to the kill, the drive's to the end
     from hil.recording.rrd import read_recording
 
-    rec = read_recording(out / "recording.rrd")
+    rec = read_recording(RunDir(out).recordings())
     n_ctrl = len(rec["/controller/force_cmd"]["cycle"])
     assert 200 <= n_ctrl < 6000
     assert rec["/plant/x"]["sim_time"][-1] == pytest.approx(5.999, abs=2e-3)
@@ -345,5 +345,6 @@ def test_a_short_realtime_run_completes_on_vcan0(tmp_path):
                   if e["kind"] not in ("sdo", "state", "nmt", "identity")][:20] for n in NODES}
     assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 100, (s["run"], events)
     assert s["timing"]["sync_lateness_us"]["n"] == s["run"]["cycles"]
-    assert (tmp_path / "run" / "recording.rrd").exists()
+    assert [p.name for p in RunDir(tmp_path / "run").recordings()] == ["drive.rrd",
+                                                                       "controller.rrd"]
     assert (tmp_path / "run" / "frames.blf").exists()

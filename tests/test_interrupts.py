@@ -28,6 +28,7 @@ from hil.canopen.cia402 import DISABLE_VOLTAGE, ENABLE_OPERATION, QUICK_STOP, St
     state_from_statusword
 from hil.recording.rrd import read_recording, rerun_cli, rerun_env
 from hil.rundir.files import read_node, read_signals, read_summary
+from hil.rundir.schema import RunDir
 from hil.runs.orchestrator import run_hil
 from conftest import network_variant
 
@@ -110,11 +111,13 @@ def _readable(out: Path) -> dict:
             assert output.complete and output.counters["final"], node
     if (out / "frames.blf").exists():
         read_log(out / "frames.blf")  # python-can's BLFReader, to the end of the file
-    if (out / "recording.rrd").exists():
-        read_recording(out / "recording.rrd")  # rerun.chunk's reader
-        verify = subprocess.run([rerun_cli(), "rrd", "verify", str(out / "recording.rrd")],
-                                capture_output=True, text=True, env=rerun_env(), timeout=60)
-        assert verify.returncode == 0, verify.stderr
+    assert not (out / "recording.rrd").exists()  # the nodes' files are not merged
+    if files := RunDir(out).recordings():
+        read_recording(files)  # rerun.chunk's reader
+        for path in files:
+            verify = subprocess.run([rerun_cli(), "rrd", "verify", str(path)],
+                                    capture_output=True, text=True, env=rerun_env(), timeout=60)
+            assert verify.returncode == 0, verify.stderr
     return summary
 
 
@@ -133,7 +136,7 @@ def test_a_signal_mid_run_stops_both_nodes_in_order_and_keeps_every_file(tmp_pat
     assert proc.returncode == 130, stderr
     assert stderr.strip().splitlines()[-1].startswith(
         f"error: interrupted: stopped by {signame} after ")
-    assert "wrote " in stdout and "recording.rrd" in stdout
+    assert "wrote " in stdout and "drive.rrd, controller.rrd" in stdout
     _nothing_left(proc, out)
     s = _readable(out)
     run = s["run"]
@@ -164,7 +167,7 @@ def test_a_signal_mid_run_stops_both_nodes_in_order_and_keeps_every_file(tmp_pat
     ends = [w for i, w in enumerate(words) if i == 0 or w != words[i - 1]]
     assert ends[-3:] == [ENABLE_OPERATION, QUICK_STOP, DISABLE_VOLTAGE]
     assert (frames[-1].arbitration_id, bytes(frames[-1].data)) == (0x000, bytes((0x80, 0)))
-    rec = read_recording(out / "recording.rrd")
+    rec = read_recording(RunDir(out).recordings())
     assert len(rec["/plant/x"]["cycle"]) == len(drive.table)
     assert len(rec["/controller/force_cmd"]["cycle"]) == len(ctrl.table)
 
@@ -196,8 +199,10 @@ def test_a_signal_during_the_start_up_ends_truthfully(tmp_path, when):
     if when == "while the drive starts":
         assert not (out / "controller.stderr").exists()  # not started after the signal
     assert not any(e["kind"] == "start" for e in read_node(out, "drive").events)
-    for name in ("summary.json", "signals.csv", "frames.blf", "recording.rrd"):
+    for name in ("summary.json", "signals.csv", "frames.blf"):
         assert (name in stdout) == (out / name).exists(), name  # "wrote" says what is there
+    for path in (out / "drive.rrd", out / "controller.rrd"):  # those that hold a recording
+        assert (path.name in stdout) == (path in RunDir(out).recordings()), path.name
 
 
 def test_a_signal_that_comes_while_the_stop_events_lock_is_held_still_stops_the_node():

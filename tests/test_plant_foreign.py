@@ -17,7 +17,7 @@ from hil.bus.transport import resolve_bus
 from hil.config.scenario import load_scenario
 from hil.paths import CONFIGS
 from hil.plant.fmu import CranePlant, open_plant
-from hil.rundir.schema import SIGNALS
+from hil.rundir.schema import SIGNALS, RunDir
 from hil.runs.mil import run_mil
 from hil.runs.orchestrator import run_hil
 
@@ -110,7 +110,7 @@ def test_a_real_time_run_with_the_foreign_plant(other_crane, tmp_path):
     assert s["run"]["outcome"] == "completed", s["run"]
     assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 1000
     assert s["control"]["all_finite"]
-    assert (tmp_path / "run" / "recording.rrd").exists()
+    assert len(RunDir(tmp_path / "run").recordings()) == 2  # the drive's and the controller's
 
 
 def test_crane_plant_keeps_its_default_roles(crane_fmu):

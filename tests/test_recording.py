@@ -14,6 +14,7 @@ from hil.recording.layout import CONTROLLER_LAYOUT, DRIVE_LAYOUT
 from hil.recording.rrd import read_recording, rerun_env
 from hil.config.scenario import load_scenario
 from hil.bus.transport import resolve_bus
+from hil.rundir.schema import RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
 DRIVE_ENTITIES = {"/" + e for e, _ in DRIVE_LAYOUT}
@@ -50,9 +51,12 @@ def test_mil_recording_has_every_cycle_and_matches_the_summary(tmp_path):
     assert m.min() == pytest.approx(0.5) and m.max() == pytest.approx(2.0)
 
 
-def test_hil_recording_merges_both_processes(tmp_path):
+def test_hil_recording_is_both_nodes_files_read_together(tmp_path):
     r = run_hil(short("paper_fig4", 1.0), resolve_bus("virtual"), "lockstep", tmp_path)
-    rec = read_recording(tmp_path / "recording.rrd")
+    files = RunDir(tmp_path).recordings()
+    assert [p.name for p in files] == ["drive.rrd", "controller.rrd"]  # not merged
+    assert not (tmp_path / "recording.rrd").exists()
+    rec = read_recording(files)
     for entity in DRIVE_ENTITIES | MASTER_ENTITIES:
         assert np.array_equal(rec[entity]["cycle"], np.arange(1000)), entity
     x = rec["/plant/x"]["values"][:, 0]
@@ -72,10 +76,11 @@ def test_hil_recording_merges_both_processes(tmp_path):
     assert np.percentile(lateness, 99) == r.summary["timing"]["sync_lateness_us"]["p99"]
     import rerun.chunk as rrc
 
-    reader = rrc.RrdReader(str(tmp_path / "recording.rrd"))
-    (store,) = reader.recordings()
-    assert store.application_id == "crane-hil"
-    assert reader.blueprints(), "the default blueprint is in the recording"
+    readers = [rrc.RrdReader(str(p)) for p in files]
+    stores = [store for reader in readers for store in reader.recordings()]
+    assert {(s.application_id, s.recording_id) for s in stores} == {
+        ("crane-hil", stores[0].recording_id)}  # one recording in two files
+    assert any(reader.blueprints() for reader in readers), "the default blueprint is in one"
 
 
 NODE = """

@@ -206,3 +206,45 @@ def test_node_timing_of_a_run_dir(tmp_path):
     assert len(gaps["drive"]) == 5
     assert events == [{"node": "drive", **trip}]
     assert node_timing(tmp_path / "empty") == ({}, None, [])
+
+
+def test_peaks_cover_every_process_its_end_included():
+    from hil.runs.soak import PEAK_TARGET_MB, peak_line, peaks
+
+    merge = ("rerun", [100.0, 900.0, 200.0])  # lives 3 s, at the end: too short for a growth
+    rows = peaks(series(("drive", [50.0] * 20 + [120.0]), merge))
+    assert [(r["process"], r["max_mb"], r["at_s"], r["ok"]) for r in rows] == [
+        ("rerun", 900.0, 2.0, False), ("drive", 120.0, 20.0, True)]
+    assert peak_line(rows) == (f"peak RSS target (every process, the run's end included, <= "
+                               f"{PEAK_TARGET_MB:g} MB): FAIL: rerun 900 MB at 2 s")
+    assert peak_line(rows[1:]).endswith(": PASS (highest: drive 120 MB)")
+    assert [r["ok"] for r in peaks(series(("x", [PEAK_TARGET_MB]), ("y", [PEAK_TARGET_MB + 0.1])))
+            ] == [False, True]
+
+
+def test_disk_use_counts_allocated_blocks_per_recorded_hour(tmp_path):
+    from hil.runs.soak import DISK_TARGET_GB_PER_HOUR, disk_line, disk_use
+
+    (tmp_path / "drive.arrow").write_bytes(b"x" * 1_000_000)
+    with open(tmp_path / "controller.arrow", "wb") as f:  # a reservation not given back
+        os.posix_fallocate(f.fileno(), 0, 3_000_000)
+    (tmp_path / "sub").mkdir()
+    disk = disk_use(tmp_path, recorded_s=3.6)
+    assert disk["by_file"]["controller.arrow"] >= 3_000_000 and "sub" not in disk["by_file"]
+    assert disk["bytes"] == sum(disk["by_file"].values())
+    assert disk["gb_per_hour"] == pytest.approx(disk["bytes"] / 1e6)  # 3.6 s: 1000 x
+    assert disk["ok"] == (disk["gb_per_hour"] <= DISK_TARGET_GB_PER_HOUR)
+    assert disk_use(tmp_path, 0.0)["ok"] is False  # nothing recorded: nothing to judge by
+    line = disk_line(disk)
+    assert line.startswith(f"disk per recorded hour (target <= {DISK_TARGET_GB_PER_HOUR:g} GB)"
+                           f": {disk['gb_per_hour']:.2f} GB, FAIL (")
+    assert "largest: controller.arrow 3 MB, drive.arrow 1 MB" in line
+
+
+def test_recorded_time_is_the_longer_of_the_two_nodes():
+    from hil.runs.soak import recorded_s
+
+    run = {"sim_s": 58.0, "drive_rows": 600000, "period_s": 1e-3}  # the drive ran on alone
+    assert recorded_s({"run": run}) == pytest.approx(600.0)
+    assert recorded_s({"run": {**run, "drive_rows": 1000}}) == 58.0
+    assert recorded_s({}) == 0.0  # no summary

@@ -19,7 +19,7 @@ from leaks import children
 from hil.errors import DiskSpaceError, RunDirError
 from hil.rundir.files import read_node, write_node
 from hil.rundir.ring import Ring, RingReader
-from hil.rundir.schema import CONTROLLER, DRIVE, UNITS, Schema, Table
+from hil.rundir.schema import CONTROLLER, DRIVE, UNITS, RunDir, Schema, Table
 from hil.rundir.sink import NodeSink
 from hil.rundir.stream import EOS, StreamFile, read_stream, reserve_bytes, write_table
 
@@ -519,7 +519,7 @@ def test_a_run_without_recording_still_has_its_tables(tmp_path):
     s = load_scenario(ROOT / "configs" / "paper_fig3.yaml")
     s = replace(s, run=replace(s.run, duration_s=1.0, settle_time_s=0.5))
     r = run_hil(s, resolve_bus("virtual"), "lockstep", tmp_path, record=False)
-    assert not (tmp_path / "recording.rrd").exists() and not (tmp_path / "drive.rrd").exists()
+    assert RunDir(tmp_path).recordings() == [] and not (tmp_path / "drive.rrd").exists()
     for node in ("drive", "controller"):
         out = read_node(tmp_path, node)
         assert out.complete and len(out.table) == 1000, node

@@ -237,6 +237,13 @@ def disk_use(run_dir: Path, recorded_s: float) -> dict:
             "ok": per_hour <= DISK_TARGET_GB_PER_HOUR, "by_file": by_file}
 
 
+def recorded_s(summary: dict) -> float:
+    """The scenario time a run's files cover: its cycles, or the drive's rows where it ran on
+    alone after losing its master (s)."""
+    run = summary.get("run", {})
+    return max(run.get("sim_s", 0.0), run.get("drive_rows", 0) * run.get("period_s", 0.0))
+
+
 def disk_line(disk: dict) -> str:
     per_file = sorted(disk["by_file"].items(), key=lambda kv: -kv[1])[:4]
     return (f"disk per recorded hour (target <= {DISK_TARGET_GB_PER_HOUR:g} GB): "
@@ -289,7 +296,7 @@ def run_soak(minutes: float, bus: str | None = None, out: str | Path = "runs/soa
     if not rss.series:
         raise MachineError(f"no process of the run could be sampled (exit code {code})")
     peak_rows = peaks(rss.series)
-    disk = disk_use(run_dir, summary.get("run", {}).get("sim_s", 0.0))
+    disk = disk_use(run_dir, recorded_s(summary))
     timing, faults = summary.get("timing", {}), summary.get("faults", {})
     result = {
         "soak": {"minutes": minutes, "bus": bus_name, "run_dir": str(run_dir),
