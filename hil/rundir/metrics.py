@@ -95,10 +95,11 @@ def honest_metrics(signals: Table, period_s: float, params: MetricsParams,
         signals[c] for c in ("t", "x", "phi", "x_ref", "force_cmd", "force_applied"))
     err = x - x_ref
     after = t >= params.startup_s - 1e-12
-    values = signals.array
+    values = signals.array  # column by column: no copy of a whole run (an hour: 350 MB)
     always = [i for i, c in enumerate(signals.columns) if c not in NAN_WHEN_NOT_STEPPED]
-    finite = bool(all_finite and not np.isinf(values).any()
-                  and np.all(np.isfinite(values[:, always])))
+    finite = bool(all_finite
+                  and not any(np.isinf(values[:, i]).any() for i in range(values.shape[1]))
+                  and all(np.isfinite(values[:, i]).all() for i in always))
     with np.errstate(invalid="ignore"):
         beyond = np.abs(cmd) > force_limit_n
         lost = ((np.abs(err) > params.diverged_error_m)
