@@ -128,9 +128,8 @@ def read_stream(path: str | Path, columns: tuple[str, ...] | None = None) -> Str
 
     Two passes over the file, block by block: the first counts the rows, the second copies
     each block's columns into the one array that holds them, so a reader holds what it asked
-    for once, and one block. Not through a memory map (its pages count in the reader's RSS
-    while mapped) and with the system allocator, which gives a block's memory back (Arrow's
-    default pool kept it: 250 MB of RSS for a 10-minute drive table of 67 MB)."""
+    for once, and one block (``_open`` says how it reads). A 10-minute run's summary read
+    its tables in 842 MB of RSS in all, 271 MB so."""
     import pyarrow as pa
     import pyarrow.ipc as ipc
 
@@ -156,11 +155,15 @@ def read_stream(path: str | Path, columns: tuple[str, ...] | None = None) -> Str
 
 
 def _open(path: Path):
+    """(the file, a stream reader or None). A plain Python file, read one message at a time:
+    neither a memory map (Arrow's reader touched a third of the pages of a 222 MB table even
+    for one column, and mapped pages count in the RSS) nor Arrow's own file (its pool kept
+    what it read: 250 MB of RSS for a 10-minute drive table of 67 MB)."""
     import pyarrow as pa
     import pyarrow.ipc as ipc
 
     try:
-        source = pa.memory_map(str(path))
+        source = open(path, "rb")  # noqa: SIM115 - closed by the callers' with
     except OSError as exc:
         raise RunDirError(f"{path}: cannot read: {exc}") from exc
     try:
@@ -186,7 +189,7 @@ def _count_rows(path: Path):
             ended = True
         except (pa.ArrowInvalid, OSError):
             pass  # a message cut short: the blocks before it are whole
-        return rows, ended and source.tell() == source.size(), reader.schema
+        return rows, ended and source.tell() == os.fstat(source.fileno()).st_size, reader.schema
 
 
 def _batches(path: Path, rows: int):

@@ -91,18 +91,23 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
     signal that stopped the run, if one did."""
     drive, ctrl = (read_node(out, node, SUMMARY_COLUMNS[node]) for node in ("drive",
                                                                             "controller"))
-    signals = join_signals(drive.table, ctrl.table)
-    both = np.isfinite(signals["x"]) & np.isfinite(signals["force_cmd"])
+    d, c = drive.table, ctrl.table
     period = scenario.controller.period_s
     expected = scenario.n_cycles
-    finite = (_finite(drive.table, ("x", "phi", "x_dot", "phi_dot", "force_applied"))
-              and _finite(ctrl.table, ("force_cmd",)))
-    on_both = signals if both.all() else signals.where(both)  # no copy of a whole run
-    control = summary_metrics(scenario, on_both, finite)
-    d, c = drive.table, ctrl.table
+    finite = (_finite(d, ("x", "phi", "x_dot", "phi_dot", "force_applied"))
+              and _finite(c, ("force_cmd",)))
     timing = _timing(drive, ctrl)
     cycles = len(c) if c is not None else 0
     faults = _faults(drive, ctrl, period)
+    rows = {"drive_rows": len(d) if d is not None else 0, "loop_cycles_per_s": _loop_rate(d)}
+    quality = cycle_quality(c, timing) if mode == "realtime" else None
+    signals = join_signals(d, c)
+    del d, c  # what follows reads the joined rows: the nodes' tables go first (a long run)
+    drive.table = ctrl.table = None
+    both = np.isfinite(signals["x"]) & np.isfinite(signals["force_cmd"])
+    on_both = signals if both.all() else signals.where(both)  # no copy of a whole run
+    control = summary_metrics(scenario, on_both, finite)
+    del on_both
     outcome, reason = run_outcome(ctrl.counters, faults, failures, interrupted, cycles,
                                   expected, control, period)
     summary = {
@@ -119,15 +124,14 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
             "expected_cycles": expected,
             # the share of the scenario both sides recorded: what the control metrics cover
             "coverage": float(both.sum() / expected) if expected else 0.0,
-            "drive_rows": len(d) if d is not None else 0,
-            "loop_cycles_per_s": _loop_rate(d),
+            **rows,
             "realtime": {"controller": ctrl.counters.get("realtime", ""),
                          "drive": drive.counters.get("realtime", "")},
             "failures": failures,
         },
     }
-    if mode == "realtime":
-        summary["realtime"] = cycle_quality(c, timing)
+    if quality is not None:
+        summary["realtime"] = quality
     return signals, summary
 
 
