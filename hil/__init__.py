@@ -15,7 +15,7 @@ inside functions):
                            SYNC consumer, watchdog (never imported by control/)
     control/               the master's side: the controller node, its view of the
                            devices, the supervisor and the run's outcome
-    recording/             Rerun: the recorder process, layouts, merge, read back, viewer
+    recording/             Rerun: the recorder process, layouts, read back, viewer
     report/                PNG figures and tables of run directories
     runs/                  MIL, node assembly, node processes, the HIL orchestrator
     bench/                 benchmarks

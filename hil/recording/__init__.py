@@ -3,7 +3,8 @@
 - ``recorder``: ``Recorder``, the recorder process that reads a node's shared-memory ring
   (``hil.rundir.ring``, next to the data writer) and sends it to a ``.rrd`` file in blocks;
 - ``layout``: which column goes to which entity, the default blueprint;
-- ``rrd``: sending blocks, recordings of finished runs, merging, reading back, the CLI env;
+- ``rrd``: sending blocks, recordings of finished runs, reading a run's files back together,
+  the CLI env;
 - ``viewer``: ``crane-hil view``;
 - ``webproxy``: the local proxy that serves the web viewer page with a Content-Security-Policy,
   so that the page reaches nothing but 127.0.0.1.
