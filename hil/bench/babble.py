@@ -15,7 +15,7 @@ import threading
 import time
 
 from hil.bus.babble import Babbler
-from hil.bus.transport import BusConfig, NodeBus
+from hil.bus.transport import BusConfig, open_bus
 from hil.config.faults import Babble
 
 RATES_HZ = (400.0, 1000.0, 5000.0)
@@ -26,7 +26,7 @@ def babbler_row(rate_hz: float, window_s: float, channel: str) -> dict:
     """One babbler of ``rate_hz`` for ``window_s`` [s] of wall time, its frames received on a
     second bus of the channel."""
     cfg = BusConfig(interface="virtual", channel=channel)
-    with NodeBus(cfg) as own, NodeBus(cfg) as victim:
+    with open_bus(cfg) as own, open_bus(cfg) as victim:
         babbler = Babbler(own, Babble(id=0x000, rate_hz=rate_hz, dlc=8, end_s=window_s))
         thread = threading.Thread(target=babbler.run, daemon=True, name="babbler")
         thread.start()

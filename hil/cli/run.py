@@ -44,11 +44,14 @@ def run(args: argparse.Namespace) -> int:
     from hil.rundir.schema import RunDir
     from hil.rundir.summary import summary_table
     from hil.runs.orchestrator import check_run, run_hil
+    from hil.sweep.point import scenario_warnings
 
     scenario = load_scenario(args)
     bus = resolve_bus(args.bus)
     check_run(scenario, bus)  # refused before --out is touched: a bitrate too low, ...
     prepare_run_dir(args.out)
+    for line in scenario_warnings(scenario):  # after any error: that stays one line
+        print(f"WARNING: {line}", file=sys.stderr)
     print(f"bus: {bus.name}" + (" (in a private network namespace)" if bus.private_netns else "")
           + f", mode: {args.mode}", file=sys.stderr)
     result = run_hil(scenario, bus, args.mode, args.out,
@@ -67,6 +70,8 @@ def _outcome_exit(run_section: dict) -> int:
     """The exit code of a run's outcome; anything but completed says so on stderr."""
     from hil.control.supervisor import EXIT_CODES
 
-    if run_section["outcome"] != "completed":
+    if run_section["outcome"] == "recovered":  # whole, but not clean: said, as no error
+        print(f"recovered: {run_section['reason']}", file=sys.stderr)
+    elif run_section["outcome"] != "completed":
         print(f"error: {run_section['outcome']}: {run_section['reason']}", file=sys.stderr)
     return EXIT_CODES[run_section["outcome"]]

@@ -50,7 +50,17 @@ def join_signals(drive: Table | None, controller: Table | None) -> Table:
 
 
 def _scenario_part(scenario: Scenario) -> dict:
-    return {"scenario": scenario.name, "controller": scenario.controller.kind}
+    """The scenario's name and law; for the AFSMC also what its diagnostics need (``law``):
+    the projection bounds of theta_f and theta_g (eq. 7) and mu / g_, the gain on sigma in the
+    command (eq. 22), so that a report tells the time at the bounds from the run directory."""
+    c = scenario.controller
+    part = {"scenario": scenario.name, "controller": c.kind}
+    if c.kind == "afsmc":
+        a = c.adaptation
+        part["law"] = {"theta_f_bounds": [a.theta_f_min, a.theta_f_max],
+                       "theta_g_bounds": [a.theta_g_min, a.theta_g_max],
+                       "sigma_gain_n": c.mu_per_s / c.g_lower}
+    return part
 
 
 def _cost(cycles: int, period: float, wall_s: float) -> dict:
@@ -243,7 +253,7 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
         when = (f"after {cycles * period:.3f} s" if cycles
                 else "during the start-up, before time zero")
         return "interrupted", f"stopped by {interrupted} {when}"
-    if said and said != "completed":  # a controller that crashed says failed, no reason
+    if said and said not in ("completed", "recovered"):  # a crashed one: failed, no reason
         return said, ctrl.get("reason") or "; ".join(failures)
     killed = [f for f in failures if "was killed by" in f]
     if killed:
@@ -252,7 +262,8 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
         return "failed", "; ".join(failures)
     if said is None:
         return "failed", "the controller left no outcome (it did not finish)"
-    if faults["watchdog_trips"]:
+    # recovered: every fault the controller saw was recovered; a trip it did not see was not
+    if faults["watchdog_trips"] > (faults["drive_faults"] if said == "recovered" else 0):
         first = next((e["text"] for e in faults["drive_events"] if e["kind"] == "watchdog"),
                      "")
         return "drive_fault", f"the drive's watchdog tripped at t = " \
@@ -265,6 +276,8 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
         return "failed", "a value became NaN or infinite"
     if control and control.get("diverged"):
         return "failed", "the loop diverged (tracking error or sway beyond their limits)"
+    if said == "recovered":  # the scenario covered, every fault recovered
+        return said, ctrl.get("reason", "")
     return "completed", ""
 
 

@@ -30,7 +30,7 @@ from hil.bus.babble import Babbler
 from hil.bus.canlog import FrameLogger
 from hil.bus.netns import PrivateNetns
 from hil.bus.process_faults import ProcessFaults
-from hil.bus.transport import BusConfig, NodeBus
+from hil.bus.transport import BusConfig, open_bus
 from hil.config.faults import Babble
 from hil.config.loader import to_data
 from hil.config.scenario import Scenario
@@ -246,8 +246,8 @@ class ThreadLineup:
         self._stack = ExitStack()
 
     def __enter__(self) -> ThreadLineup:
-        self.b_log = self._stack.enter_context(NodeBus(self.bus, precise_delivery=False))
-        self.b_drive, self.b_ctrl = (self._stack.enter_context(NodeBus(self.bus))
+        self.b_log = self._stack.enter_context(open_bus(self.bus, precise_delivery=False))
+        self.b_drive, self.b_ctrl = (self._stack.enter_context(open_bus(self.bus))
                                      for _ in range(2))
         return self
 
@@ -278,7 +278,7 @@ class ThreadLineup:
         self._thread("drive", self.drive.run)
 
     def start_babbler(self, spec: Babble, stopped: threading.Event) -> None:
-        babbler = Babbler(self._stack.enter_context(NodeBus(self.bus)), spec, self._run_time)
+        babbler = Babbler(self._stack.enter_context(open_bus(self.bus)), spec, self._run_time)
         thread = threading.Thread(target=babbler.run, args=(self.stop_babble,), daemon=True)
         thread.start()
         self.babblers.append((babbler, thread))
