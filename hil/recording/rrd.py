@@ -7,7 +7,7 @@ cycle's numbers into a shared-memory ring, and a recorder process sends them in 
 id and recording id and write their own file (``drive.rrd``, ``controller.rrd``). They are
 not merged: the viewer opens both files as one recording (Rerun joins the files of one
 recording id), and ``read_recording`` reads them together. A merge (``rerun rrd merge``)
-held the whole recording in memory: 1.6 GB at the end of a 10-minute run at 1 kHz, and a
+grew with the recording (its process: 170 MB after a 1-minute run at 1 kHz) and kept a
 second copy on disk.
 """
 
