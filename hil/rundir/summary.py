@@ -23,6 +23,13 @@ from hil.rundir.schema import SIGNALS, Table
 _FROM_DRIVE = ("t", "x", "phi", "x_dot", "phi_dot", "force_applied", "eta_x", "eta_phi",
                "payload_mass")
 _FROM_CONTROLLER = ("x_ref", "force_cmd", "sigma")
+# What the summary reads of each table (of the controller's 46 columns, 9): the end of a long
+# run holds no more than that (tests/test_long_runs.py).
+_TIMING_COLUMNS = ("sync_lateness_us", "rtt_us", "compute_us", "slack_us")
+SUMMARY_COLUMNS = {
+    "drive": ("seq", "wall", *_FROM_DRIVE, "dt", "own_timer"),
+    "controller": ("seq", *_FROM_CONTROLLER, *_TIMING_COLUMNS, "missing"),
+}
 
 
 def join_signals(drive: Table | None, controller: Table | None) -> Table:
@@ -92,18 +99,25 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
                 failures: list[str], interrupted: str = "") -> tuple[Table, dict]:
     """Reads the nodes' files in ``out``; returns (signals, summary). ``interrupted``: the
     signal that stopped the run, if one did."""
-    drive, ctrl = read_node(out, "drive"), read_node(out, "controller")
-    signals = join_signals(drive.table, ctrl.table)
-    both = np.isfinite(signals["x"]) & np.isfinite(signals["force_cmd"])
+    drive, ctrl = (read_node(out, node, SUMMARY_COLUMNS[node]) for node in ("drive",
+                                                                            "controller"))
+    d, c = drive.table, ctrl.table
     period = scenario.controller.period_s
     expected = scenario.n_cycles
-    finite = (_finite(drive.table, ("x", "phi", "x_dot", "phi_dot", "force_applied"))
-              and _finite(ctrl.table, ("force_cmd",)))
-    control = summary_metrics(scenario, signals.where(both), finite)
-    d, c = drive.table, ctrl.table
+    finite = (_finite(d, ("x", "phi", "x_dot", "phi_dot", "force_applied"))
+              and _finite(c, ("force_cmd",)))
     timing = _timing(drive, ctrl)
     cycles = len(c) if c is not None else 0
     faults = _faults(drive, ctrl, period)
+    rows = {"drive_rows": len(d) if d is not None else 0, "loop_cycles_per_s": _loop_rate(d)}
+    quality = cycle_quality(c, timing) if mode == "realtime" else None
+    signals = join_signals(d, c)
+    del d, c  # what follows reads the joined rows: the nodes' tables go first (a long run)
+    drive.table = ctrl.table = None
+    both = np.isfinite(signals["x"]) & np.isfinite(signals["force_cmd"])
+    on_both = signals if both.all() else signals.where(both)  # no copy of a whole run
+    control = summary_metrics(scenario, on_both, finite)
+    del on_both
     outcome, reason = run_outcome(ctrl.counters, faults, failures, interrupted, cycles,
                                   expected, control, period)
     summary = {
@@ -120,15 +134,14 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
             "expected_cycles": expected,
             # the share of the scenario both sides recorded: what the control metrics cover
             "coverage": float(both.sum() / expected) if expected else 0.0,
-            "drive_rows": len(d) if d is not None else 0,
-            "loop_cycles_per_s": _loop_rate(d),
+            **rows,
             "realtime": {"controller": ctrl.counters.get("realtime", ""),
                          "drive": drive.counters.get("realtime", "")},
             "failures": failures,
         },
     }
-    if mode == "realtime":
-        summary["realtime"] = cycle_quality(c, timing)
+    if quality is not None:
+        summary["realtime"] = quality
     return signals, summary
 
 
@@ -144,8 +157,7 @@ def _timing(drive, ctrl) -> dict:
     dt, own = _column(d, "dt"), _column(d, "own_timer")
     sync_period = dt[1:] * 1e6 if len(dt) > 1 else np.array([])
     return {
-        **{key: percentiles(_column(c, key))
-           for key in ("sync_lateness_us", "rtt_us", "compute_us", "slack_us")},
+        **{key: percentiles(_column(c, key)) for key in _TIMING_COLUMNS},
         "sync_period_at_drive_us": percentiles(sync_period[own[1:] == 0] if len(own) > 1
                                                else sync_period),
         "deadline_misses": int(drive.counters.get("deadline_misses", 0)),
