@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -97,3 +98,21 @@ def test_a_mil_summary_shows_the_peak_after_the_start_up_below_the_limit(crane_f
     assert 0 < c["command_beyond_limit_share"] < 0.5
     assert c["chattering_after_startup_n_per_s"] != c["chattering_n_per_s"]
     assert "peak force after start-up" in summary_table(summary)
+
+
+def test_the_table_of_a_summary_read_back_from_json_shows_missing_figures(crane_fmu):
+    # a run stalled before its settle time has NaN metrics: null in summary.json, and the
+    # table must still print (it raised TypeError on a real-time run that stopped early)
+    import json
+
+    from hil.runs.mil import run_mil
+
+    s = load_scenario(ROOT / "configs" / "paper_fig4.yaml")
+    s = replace(s, run=replace(s.run, duration_s=1.0, settle_time_s=0.5))
+    summary = json.loads(json.dumps(run_mil(s, crane_fmu).summary, allow_nan=True)
+                         .replace("NaN", "null"))
+    summary["control"]["max_abs_error_after_settle_m"] = None
+    summary["control"]["settling_time_sway_s"] = None
+    table = summary_table(summary)
+    assert re.search(r"max error after settle +nan mm", table), table
+    assert re.search(r"settling time \(sway\) +nan s", table), table

@@ -356,8 +356,8 @@ def summary_table(summary: dict) -> str:
             continue
         if key == "final_error_m" and last_s < end_s - 1.5 * run["period_s"]:
             label = f"error at t = {last_s:.3f} s"  # where the data end, not the scenario
-        v = summary[section][key]
-        text = f"{v:d}" if isinstance(v, int) else f"{v * scale:.4g}"
+        v = summary[section][key]  # NaN (never settled, no data after settle) is null in JSON
+        text = f"{v:d}" if isinstance(v, int) else _num(None if v is None else v * scale, ".4g")
         lines.append(f"  {label:<26} {text:>12} {unit}")
     timing = summary.get("timing")
     if timing:
