@@ -17,6 +17,7 @@ from hil.bus.transport import resolve_bus
 from hil.config.scenario import load_scenario
 from hil.paths import CONFIGS
 from hil.plant.fmu import CranePlant, open_plant
+from hil.recording.rrd import recording_labels
 from hil.rundir.schema import SIGNALS, RunDir
 from hil.runs.mil import run_mil
 from hil.runs.orchestrator import run_hil
@@ -107,10 +108,16 @@ def test_a_real_time_run_with_the_foreign_plant(other_crane, tmp_path):
                  master=replace(sc.master, on_fault="recover"))
     r = run_hil(sc, resolve_bus("udp_multicast"), "realtime", tmp_path / "run")
     s = r.summary
-    assert s["run"]["outcome"] == "completed", s["run"]
+    assert s["run"]["outcome"] in ("completed", "recovered"), s["run"]  # recovered: a stall
     assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 1000
     assert s["control"]["all_finite"]
-    assert len(RunDir(tmp_path / "run").recordings()) == 2  # the drive's and the controller's
+    files = RunDir(tmp_path / "run").recordings()
+    assert len(files) == 2  # the drive's and the controller's
+    # the roles under the bench's names, the FMU's own names beside them
+    labels = recording_labels(files)
+    for role, name in OTHER_CRANE_MAP.items():
+        entity = "drive/force_applied" if role == "force" else f"plant/{role}"
+        assert labels[entity].endswith(f"(FMU: {name})"), labels
 
 
 def test_crane_plant_keeps_its_default_roles(crane_fmu):

@@ -38,3 +38,9 @@ ROLES = (
 BY_NAME = {r.name: r for r in ROLES}
 INPUTS = tuple(r.name for r in ROLES if r.causality == INPUT)
 OUTPUTS = tuple(r.name for r in ROLES if r.causality == OUTPUT)
+
+
+def fmu_names(variables: dict[str, str]) -> dict[str, str]:
+    """Role -> the FMU's name for it, as ``plant.variables`` maps them (a role it does not
+    list has the bench's own name): what a recording shows beside the role."""
+    return {r.name: variables.get(r.name, r.name) for r in ROLES}

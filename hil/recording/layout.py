@@ -40,6 +40,16 @@ CONTROLLER_LAYOUT = (
     ("timing/controller/missing", ["missing"]),
 )
 LAYOUTS = {"drive": DRIVE_LAYOUT, "controller": CONTROLLER_LAYOUT}
+
+
+def plant_labels(fmu_names: dict[str, str]) -> dict[str, str]:
+    """``plant/ROLE`` -> ``ROLE (FMU: NAME)``: the series name of each plant entity, the
+    bench's role beside the FMU's own variable (``hil.plant.roles.fmu_names``)."""
+    labels = {f"plant/{role}": f"{role} (FMU: {name})" for role, name in fmu_names.items()
+              if any(entity == f"plant/{role}" for entity, _ in DRIVE_LAYOUT)}
+    if "force" in fmu_names:  # the force the drive applies is the FMU's force input
+        labels["drive/force_applied"] = f"force_applied (FMU: {fmu_names['force']})"
+    return labels
 LATENESS_COLUMN = "sync_lateness_us"  # of the controller: a histogram at the end
 
 

@@ -53,15 +53,18 @@ class Recorder:
 
     def __init__(self, ring: Ring, path: str | Path, recording_id: str, node: str,
                  events: str | Path, *, blueprint: bool = False,
-                 disk_reserve_bytes: int = DISK_RESERVE_BYTES):
+                 disk_reserve_bytes: int = DISK_RESERVE_BYTES,
+                 labels: dict[str, str] | None = None):
         """``node`` names the layout (``layout.LAYOUTS``); ``events``: the node's
         ``NODE_events.jsonl``; ``blueprint``: store the default blueprint in this file (one
-        file of a run does); ``disk_reserve_bytes``: the free space recording never takes."""
+        file of a run does); ``disk_reserve_bytes``: the free space recording never takes;
+        ``labels``: entity -> the name its series shows (a plant FMU's own variable names
+        beside the bench's roles)."""
         self.node = node
         config = {"path": str(path), "recording_id": recording_id,
                   "columns": list(ring.columns), "node": node, "blueprint": blueprint,
                   "ring_fd": ring.fd, "events": str(events), "parent": os.getpid(),
-                  "disk_reserve_bytes": disk_reserve_bytes}
+                  "disk_reserve_bytes": disk_reserve_bytes, "labels": labels or {}}
         self._proc = subprocess.Popen([sys.executable, "-m", "hil.recording.recorder",
                                        json.dumps(config)], pass_fds=(ring.fd,),
                                       stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -216,6 +219,8 @@ def _serve(cfg: dict) -> None:
     node = cfg["node"]
     rec = rr.RecordingStream(APP_ID, recording_id=cfg["recording_id"])
     rec.save(cfg["path"], default_blueprint=default_blueprint() if cfg["blueprint"] else None)
+    for entity, label in cfg.get("labels", {}).items():  # static: once, before any row
+        rec.log(entity, rr.SeriesLines(names=[label]), static=True)
     blocks = _Blocks(rec, resolve(LAYOUTS[node], columns), columns)
     stopped = _follow(cfg, ring, events, rec, blocks)
     if stopped:

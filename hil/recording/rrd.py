@@ -104,6 +104,21 @@ def rerun_cli() -> str:
     return exe
 
 
+def recording_labels(paths: str | Path | list[Path]) -> dict[str, str]:
+    """Entity -> the series name a recording gives it (static ``SeriesLines``): the plant's
+    entities carry the bench's role and the FMU's own variable, ``x (FMU: pos)``."""
+    import rerun.chunk as rrc
+
+    files = [paths] if isinstance(paths, str | Path) else list(paths)
+    out = {}
+    for chunk in (c for f in files for c in rrc.RrdReader(str(f)).store().stream()):
+        batch = chunk.to_record_batch()
+        if chunk.is_static and "SeriesLines:names" in batch.schema.names:
+            names = batch.column("SeriesLines:names").to_pylist()[-1]
+            out[str(chunk.entity_path).lstrip("/")] = names[0] if names else ""
+    return out
+
+
 def read_recording(paths: str | Path | list[Path]) -> dict[str, dict[str, np.ndarray]]:
     """A recording read back with rerun-sdk's own reader, from one file or from all the files
     of a run (``RunDir.recordings()``; ``RrdReader`` reads one file each): {entity: {"cycle",

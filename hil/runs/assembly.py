@@ -29,6 +29,8 @@ from hil.config.scenario import Scenario
 from hil.control.node import ControllerNode
 from hil.drive.node import DriveNode
 from hil.plant.build import fmu_path
+from hil.plant.roles import fmu_names
+from hil.recording.layout import plant_labels
 from hil.recording.recorder import Recorder
 from hil.rundir.files import write_json
 from hil.rundir.schema import CONTROLLER, DRIVE, RunDir
@@ -56,8 +58,11 @@ def open_sink(role: str, scenario: Scenario, out: Path, columns: tuple[str, ...]
     sink = NodeSink(out, role, columns, expected_rows(scenario), realtime=realtime)
     if recording_id:
         try:
+            labels = (plant_labels(fmu_names(dict(scenario.plant.variables)))
+                      if role == "drive" else None)
             sink.attach(Recorder(sink.ring, rd.node_recording(role), recording_id, role,
-                                 rd.node_events(role), blueprint=role == "controller"))
+                                 rd.node_events(role), blueprint=role == "controller",
+                                 labels=labels))
         except BaseException:
             sink.close()
             raise
