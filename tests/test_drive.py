@@ -150,10 +150,10 @@ def test_missing_rpdos_are_deadline_misses_and_trip_the_watchdog(make_drive):
     assert node.report.deadline_misses == 3 and node.report.watchdog_trips == 1
     assert node.servo.sm.state is State.FAULT and node.crane.applied_n == 0.0
     code, register, _ = struct.unpack("<HB5s", bus.frames(0x080 + DRIVE_ID)[0])
-    assert (code, register & 1) == (0x8130, 1)  # EMCY: heartbeat/life guard error
+    assert (code, register & 1) == (0x8250, 1)  # EMCY: RPDO timeout (CiA 301)
     assert state(bus) is State.FAULT
     put(node, bus, clock, sdo_upload(DRIVE_ID, 0x603F, 0))
-    assert sdo_reply(bus, DRIVE_ID) == ("ok", 0x8130)
+    assert sdo_reply(bus, DRIVE_ID) == ("ok", 0x8250)
     kinds = [e[2] for e in node.report.events]
     assert kinds.count("deadline_miss") == 3 and "watchdog" in kinds
     put(node, bus, clock, rpdo(FAULT_RESET, 0))  # rising edge of bit 7, at the next SYNC
@@ -322,7 +322,8 @@ def test_leaving_operational_while_enabled_faults_the_drive(make_drive):
     bus.clear()
     put(node, bus, clock, nmt(NMT_PRE_OP))  # 0x6007 = 1 in the EDS: fault
     assert node.servo.sm.state is State.FAULT
-    assert struct.unpack("<HB5s", bus.frames(0x080 + DRIVE_ID)[0])[0] == 0x8130
+    # EMCY: communication, generic (no heartbeat was lost: 0x8130 would say so)
+    assert struct.unpack("<HB5s", bus.frames(0x080 + DRIVE_ID)[0])[0] == 0x8100
 
 
 def test_bad_frames_are_counted_by_kind_never_fatal(make_drive):
@@ -381,17 +382,21 @@ def test_an_old_or_second_masters_sync_steps_nothing(make_drive):
     assert node.t == pytest.approx(2 * T)
 
 
-def test_without_a_counter_a_sync_too_early_is_from_a_second_source(make_drive):
+def test_without_a_counter_every_sync_steps_the_drive_even_one_too_early(make_drive):
+    """A real drive steps on every SYNC: one 0.2 ms after the last (jitter, or a second
+    source: nothing tells them apart without a counter) steps the crane by its wall time."""
     node, bus, clock = make_drive(mode="realtime")
     configure(node, bus, clock)
     for cw in (SHUTDOWN, ENABLE_OPERATION):
         put(node, bus, clock, rpdo(cw, 0))
         tick(node, bus, clock, None)
     tick(node, bus, clock, None)
-    tick(node, bus, clock, None, dt=0.0002)  # 0.2 ms after the last: ignored
+    tick(node, bus, clock, None, dt=0.0002)
     tick(node, bus, clock, None, dt=0.0008)
-    assert [r[COL["seq"]] for r in node.recorder.rows] == [0, 1, 2]
-    assert node.report.rejected_syncs == 1
+    rows = node.recorder.rows
+    assert [r[COL["seq"]] for r in rows] == [0, 1, 2, 3]
+    assert [r[COL["dt"]] for r in rows[2:]] == pytest.approx([0.0002, 0.0008])
+    assert node.report.rejected_syncs == 0
 
 
 def test_after_sync_was_lost_the_next_counter_is_the_new_reference(make_drive):

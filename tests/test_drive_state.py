@@ -119,26 +119,27 @@ def test_an_answer_at_once_leaves_nothing_pending(make_drive):
 
 # -- 0x1006 ------------------------------------------------------------------------------------
 
-def _early_sync_taken(node, bus, clock, period_us) -> bool:
-    """Time zero with SYNCs without a counter, then one 0.8 ms after the last: a second
-    source's for a period of 2 ms, the next one for 1 ms."""
+def _slots_lost_by_a_late_sync(node, bus, clock, period_us) -> int:
+    """Time zero with SYNCs without a counter, then one 2 ms after the last: one slot lost
+    for a period of 1 ms, none for 2 ms."""
     configure(node, bus, clock, overflow=0)
     put(node, bus, clock, sdo_download(DRIVE_ID, 0x1006, 0, period_us, 4))
     assert sdo_reply(bus, DRIVE_ID) == ("ok", 0)
     for cw in (SHUTDOWN, ENABLE_OPERATION, ENABLE_OPERATION):
         put(node, bus, clock, rpdo(cw, 0))
         tick(node, bus, clock, dt=period_us * 1e-6)
-    before = node.report.rejected_syncs
+    before = node.report.lost_syncs
     put(node, bus, clock, rpdo(ENABLE_OPERATION, 0))
-    tick(node, bus, clock, dt=0.0008)
-    return node.report.rejected_syncs == before
+    tick(node, bus, clock, dt=0.002)
+    assert node.report.rejected_syncs == 0  # every SYNC steps the drive
+    return node.report.lost_syncs - before
 
 
 def test_the_sync_period_the_drive_expects_is_its_0x1006_as_the_master_writes_it(make_drive):
     node, bus, clock = make_drive(mode="realtime")
-    assert _early_sync_taken(node, bus, clock, 1000)
+    assert _slots_lost_by_a_late_sync(node, bus, clock, 1000) == 1
     node, bus, clock = make_drive(mode="realtime")
-    assert not _early_sync_taken(node, bus, clock, 2000)
+    assert _slots_lost_by_a_late_sync(node, bus, clock, 2000) == 0
     assert node.sync.period_s == 0.002 and node.period == T  # the run's time base stays
     assert node.watchdog.sync_timeout_s == pytest.approx(3.5 * 0.002)
     put(node, bus, clock, sdo_upload(DRIVE_ID, 0x1006, 0))

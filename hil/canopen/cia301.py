@@ -30,8 +30,11 @@ ABORT_VALUE_HIGH = 0x06090031
 ABORT_VALUE_LOW = 0x06090032
 ABORT_DEVICE_STATE = 0x08000022
 
-# EMCY error codes (CiA 301 table 21) and error register bits (0x1001).
+# EMCY error codes (CiA 301 table 21, CiA 402 for 0x8700) and error register bits (0x1001);
+# docs/canopen.md lists which cause sends which.
 EMCY_RESET = 0x0000               # error reset or no error
-EMCY_COMMUNICATION = 0x8130       # life guard or heartbeat error
-EMCY_SYNC_LOST = 0x8700           # sync controller (SYNC lost)
+EMCY_COMMUNICATION = 0x8100       # communication, generic (NMT left OPERATIONAL: 0x6007)
+EMCY_HEARTBEAT = 0x8130           # life guard or heartbeat error (0x1016 consumer)
+EMCY_RPDO_TIMEOUT = 0x8250        # RPDO timeout (no synchronous RPDO for 0x2003 SYNCs)
+EMCY_SYNC_LOST = 0x8700           # sync controller (CiA 402: no SYNC for 0x2002 periods)
 ERROR_REGISTER_COMMUNICATION = 0x11  # generic + communication

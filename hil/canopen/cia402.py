@@ -106,6 +106,9 @@ SW_WARNING = 1 << 7
 SW_REMOTE = 1 << 9
 SW_TARGET_REACHED = 1 << 10
 SW_INTERNAL_LIMIT_ACTIVE = 1 << 11
+# Bit 12 is the mode's: in the cyclic synchronous modes (CSP, CSV, CST) "target value
+# ignored" (0) or "drive follows the command value" (1), set while OPERATION ENABLED.
+SW_DRIVE_FOLLOWS = 1 << 12
 
 # (mask, value) of bits 0..3, 5, 6 per state, as in the standard's statusword table.
 STATUSWORD_PATTERNS: dict[State, tuple[int, int]] = {

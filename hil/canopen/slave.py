@@ -7,7 +7,9 @@ applies RPDOs nor sends TPDOs):
 
 - NMT: boot-up message (0x700 + id, ``00``) at power-on and after a reset, then
   PRE-OPERATIONAL; start, stop, pre-operational, reset node, reset communication;
-- heartbeat producer (0x1017, ms) with the NMT state;
+- heartbeat producer (0x1017, ms) with the NMT state; heartbeat consumer (0x1016, sub n:
+  node id << 16 | time in ms, 0 = not used, the default): armed by the first heartbeat of
+  that node, it calls ``on_heartbeat_lost`` once when the next one is overdue;
 - SDO server gated by the NMT state (none in STOPPED), with CiA 301 abort codes: unknown
   object 0x06020000, unknown sub-index 0x06090011, read-only 0x06010002, wrong length
   0x06070010 (LocalNode), value range 0x06090030/31/32 and PDO rules (here and in devices);
@@ -18,7 +20,8 @@ applies RPDOs nor sends TPDOs):
 - EMCY (0x080 + id, ``<HB5s>``).
 
 A device (the servo drive, the encoder) subclasses it: ``read_object`` answers live objects,
-``write_object`` checks and acts on writes, ``on_reset`` and ``on_nmt_change`` react.
+``write_object`` checks and acts on writes, ``on_reset``, ``on_nmt_change`` and
+``on_heartbeat_lost`` react.
 """
 
 from __future__ import annotations
@@ -75,6 +78,7 @@ class Slave:
         self.tpdos: list[Pdo] = []
         self.rpdos: dict[int, Pdo] = {}  # by COB-ID
         self._heartbeat_due: float | None = None
+        self._consumed: dict[int, float] = {}  # node id -> when its heartbeat is due (armed)
         self._values: dict[tuple[int, int], object] = {}  # decoded by value()
         self.sdo_requests = 0
         self.emcy_sent = 0
@@ -129,6 +133,9 @@ class Slave:
     def on_nmt_change(self, old: int, new: int) -> None:
         """After the NMT state changed (not for resets)."""
 
+    def on_heartbeat_lost(self, node_id: int, time_ms: int) -> None:
+        """A heartbeat this device consumes (0x1016) is overdue."""
+
     def _on_read(self, index, subindex, od):
         return self.read_object(index, subindex)
 
@@ -154,6 +161,7 @@ class Slave:
         self._values.clear()
         self.on_reset(application)
         self.tpdos, self.rpdos = [], {}
+        self._consumed = {}  # disarmed: the next heartbeat arms it again
         self._send(0x700 + self.node_id, b"\x00")
         self.nmt_state = PRE_OPERATIONAL
         self._heartbeat_due = None
@@ -182,7 +190,38 @@ class Slave:
             self.on_nmt_change(old, new)
         return True
 
+    def consumed_heartbeats(self) -> dict[int, int]:
+        """0x1016 as it is now: node id -> consumer time [ms], the entries in use."""
+        if 0x1016 not in self.od:
+            return {}
+        entries = (self.value(0x1016, s) for s in range(1, self.value(0x1016, 0) + 1))
+        return {e >> 16 & 0x7F: e & 0xFFFF for e in entries if e >> 16 & 0x7F and e & 0xFFFF}
+
+    def on_heartbeat(self, node_id: int, now: float) -> None:
+        """A heartbeat (or boot-up) of a node this device consumes: armed until then + time."""
+        time_ms = self.consumed_heartbeats().get(node_id)
+        if time_ms and self.nmt_state != INITIALISING:
+            self._consumed[node_id] = now + time_ms / 1000.0
+
+    def _consume(self, now: float) -> float:
+        """The heartbeats overdue now (each once, until the node is heard again); returns
+        when the next one is due (inf if none is armed)."""
+        for node_id, due in list(self._consumed.items()):
+            if now >= due:
+                del self._consumed[node_id]
+                time_ms = self.consumed_heartbeats().get(node_id, 0)
+                self._event("heartbeat_lost", f"{self.name}: no heartbeat of node {node_id} "
+                                              f"for {time_ms} ms (0x1016)")
+                self.on_heartbeat_lost(node_id, time_ms)
+        return min(self._consumed.values(), default=float("inf"))
+
     def poll(self, now: float) -> float:
+        """Sends the heartbeat when due and checks those consumed; returns when the next
+        thing is due (inf if nothing)."""
+        consumed = self._consume(now) if self._consumed else float("inf")
+        return min(consumed, self._produce(now))
+
+    def _produce(self, now: float) -> float:
         """Sends the heartbeat when due; returns when it is next due (inf if off)."""
         period_ms = self.value(0x1017) if self.nmt_state != INITIALISING else 0
         if not period_ms:

@@ -9,7 +9,8 @@ its NMT state or the master writes an object (a PDO mapping or a unit may have c
 It receives the servo's RPDOs (CiA 301): an event-driven RPDO's entries are written at
 once, a synchronous one's are kept until the next SYNC (``take_rpdo``), the one buffer a
 received command waits in. Each entry is written through the servo's writer of its object,
-the function an SDO download of that object goes through (``ServoDrive.writer``).
+the function an SDO download of that object goes through (``ServoDrive.writer``). A
+heartbeat a device consumes (its 0x1016) goes to that device.
 """
 
 from __future__ import annotations
@@ -28,8 +29,10 @@ class Devices:
     """``on_frame(cob_id, data, now)`` takes every frame that is not the node's own;
     ``on_sync(data, now)`` goes to the drive node, ``reject(kind, text)`` counts an RPDO
     entry the servo refused; ``servo_hooks`` go to ``ServoDrive`` (``transitions``,
-    ``switched_off``, ``sync_period``, ``delay_cycles``). ``rpdo_fresh``: an RPDO came
-    since the last ``take_rpdo``."""
+    ``switched_off``, ``timing``, ``delay_cycles``, ``watchdog_cycles``). ``rpdo_fresh``:
+    an RPDO came since the last ``take_rpdo``; ``rpdo_synchronous``: the servo has a valid
+    synchronous RPDO (one is then expected at every SYNC; an event-driven one comes when
+    its data change)."""
 
     def __init__(self, network: Network, bus, send: Callable[[int, bytes], None],
                  event: Callable[[str, str], None], on_sync: Callable,
@@ -52,6 +55,7 @@ class Devices:
         self.sync_id = 0x080
         self.dirty = True
         self.rpdo_fresh = False
+        self.rpdo_synchronous = False
         self._received: tuple | None = None  # (writes, values) of a synchronous RPDO
 
     def power_on(self) -> None:
@@ -76,6 +80,12 @@ class Devices:
         def handle(data: bytes, now: float) -> None:
             slave.on_sdo(data, now)
             self.dirty = True  # the next SYNC rebuilds: an object may have changed
+        return handle
+
+    def _heartbeat(self, node_id: int) -> Callable[[bytes, float], None]:
+        def handle(data: bytes, now: float) -> None:
+            for s in self.slaves:
+                s.on_heartbeat(node_id, now)
         return handle
 
     def _rpdo(self, pdo: Pdo) -> Callable[[bytes, float], None]:
@@ -127,6 +137,9 @@ class Devices:
             dispatch[s.sdo_cob_id] = self._sdo(s)
         for cob_id, pdo in servo.rpdos.items():
             dispatch[cob_id] = self._rpdo(pdo)
+        self.rpdo_synchronous = any(pdo.synchronous for pdo in servo.rpdos.values())
+        for node_id in {n for s in self.slaves for n in s.consumed_heartbeats()}:
+            dispatch.setdefault(0x700 + node_id, self._heartbeat(node_id))
         self._dispatch = dispatch
         self.scaling = Scaling.from_objects(
             {n: servo.value(i, s) for n, (i, s) in DRIVE_UNITS.items()},
@@ -152,7 +165,8 @@ class Devices:
 
     def _servo_getters(self) -> dict[int, Callable[[], float]]:
         s = self.servo
-        return {0x6041: lambda: s.sm.statusword, 0x6064: lambda: s.position_increments,
+        return {0x6041: lambda: s.statusword, 0x6064: lambda: s.position_increments,
+                0x606C: lambda: s.velocity_increments_s,
                 0x6077: lambda: s.torque_permille, 0x6061: lambda: s.mode,
                 0x603F: lambda: s.error_code, 0x6071: lambda: s.target_permille,
                 0x2000: lambda: s.sync_counter}

@@ -27,13 +27,13 @@ in ``lockstep``, by the wall time since the last SYNC in ``realtime`` (a late SY
 on hardware). The period the SYNC consumer expects is the drive's own 0x1006 (communication
 cycle period, us), as a CiA 301 device's: the master writes it by SDO; when nothing did, the
 EDS default 0 expects none (no SYNC is judged by its time, and the no-SYNC watchdog waits
-``drive.lockstep_sync_timeout_s``, as in lockstep). A SYNC counter (CiA 301, 1..0x1019)
-counts lost slots; a repeated or old SYNC, or a second source's, steps nothing
-(``hil.drive.sync``).
+``drive.lockstep_sync_timeout_s``, as in lockstep). Every SYNC steps the drive, as a real
+one's; a SYNC counter (CiA 301, 1..0x1019) counts lost slots, and a repeated or old SYNC, or
+a second source's, steps nothing (``hil.drive.sync``).
 
-The watchdog (no SYNC, or no RPDO in time, for N cycles, while enabled) starts the fault
-reaction and the drive sends an EMCY; if SYNCs have stopped, the drive runs the crane on its
-own timer to the end of the scenario, so the motion after the fault is still recorded.
+The watchdog (no SYNC for 0x2002 periods, or no synchronous RPDO for 0x2003 SYNCs, while
+enabled) starts the fault reaction with its EMCY; if SYNCs have stopped, the drive runs the
+crane on its own timer to the end of the scenario, so the motion after the fault is recorded.
 """
 
 from __future__ import annotations
@@ -44,7 +44,6 @@ from contextlib import closing
 
 from hil.bus.rejected import count_rejected
 from hil.bus.transport import frame_sender
-from hil.canopen.cia301 import EMCY_COMMUNICATION
 from hil.canopen.cia402 import QUICK_STOP, State
 from hil.canopen.network import Network
 from hil.config.scenario import Scenario, hil_problems
@@ -98,7 +97,8 @@ class DriveNode:
         self.devices = Devices(network, bus, frame_sender(bus), self.event,
                                on_sync=self.on_sync, reject=self._reject,
                                transitions=self._transitions, switched_off=self._switched_off,
-                               sync_period=self._expect_period, delay_cycles=d.delay_cycles)
+                               timing=self._set_timing, delay_cycles=d.delay_cycles,
+                               watchdog_cycles=d.watchdog_cycles)
         self.servo = self.devices.servo
 
     @property
@@ -140,15 +140,13 @@ class DriveNode:
         if self.exit_on_disable and self.phase in (RUNNING, OVER, OWN_TIMER):
             self._move(ENDED)
 
-    def _expect_period(self, period_us: int) -> None:
-        """0x1006 written (or reset): the SYNC period the drive expects [us], 0 for none."""
-        period_s = period_us * 1e-6
-        self.sync.period_s = period_s
-        d = self.sc.drive
-        # N SYNCs missed: none for N + 1/2 periods (a SYNC 2 ms late is not 3 lost)
-        self.watchdog.sync_timeout_s = ((d.watchdog_cycles + 0.5) * period_s
-                                        if self.mode != "lockstep" and period_s
-                                        else d.lockstep_sync_timeout_s)
+    def _set_timing(self, period_us: int, sync_loss: int, rpdo_timeout: int) -> None:
+        """0x1006 (the SYNC period the drive expects [us], 0 for none), 0x2002 and 0x2003
+        (the watchdog's, in periods) written or reset."""
+        self.sync.period_s = period_us * 1e-6
+        timed = self.sync.period_s if self.mode != "lockstep" else 0.0
+        self.watchdog.set_timing(timed, sync_loss, rpdo_timeout,
+                                 self.sc.drive.lockstep_sync_timeout_s)
 
     # -- frames -----------------------------------------------------------------------
     def _reject(self, kind: str, text: str) -> None:
@@ -184,6 +182,8 @@ class DriveNode:
             self.event(kind, text)
         if verdict.held:
             self.event("sync_held", verdict.held)
+        if verdict.rate:
+            self.event("sync_rate", verdict.rate)
         if not verdict.slots:
             return
         rep.syncs += 1
@@ -205,7 +205,7 @@ class DriveNode:
                 self.seq += slots
                 dt = self.period * slots if self.mode == "lockstep" else now - prev_wall
                 self._advance(dt)
-                on_time = devices.rpdo_fresh
+                on_time = devices.rpdo_fresh or not devices.rpdo_synchronous
                 if not on_time and self.servo.force_enabled:
                     rep.deadline_misses += 1
                     self.event("deadline_miss", f"no RPDO before SYNC slot {self.seq}")
@@ -214,7 +214,7 @@ class DriveNode:
         devices.take_rpdo()
         x, phi, x_dot, phi_dot = self.crane.plant.outputs()
         self._put_into_effect(x_dot)
-        self._report_state(x, phi, counter)
+        self._report_state(x, phi, x_dot, counter)
         self.answer.row = (x, phi, x_dot, phi_dot, dt, on_time, now)
         self._answer()
         if not self.answer.deferred:
@@ -223,7 +223,7 @@ class DriveNode:
     def _sync_on_own_timer(self, counter: int | None) -> None:
         """The own timer steps the crane; a SYNC gets the state reported."""
         self.devices.take_rpdo()
-        self._report_state(*self.crane.plant.outputs()[:2], counter)
+        self._report_state(*self.crane.plant.outputs()[:3], counter)
         self._answer()
         if self.phase is OWN_TIMER and self.servo.force_enabled:  # after a fault reset
             self._move(RUNNING, "own_timer", "SYNC back and the drive enabled: the own timer "
@@ -261,10 +261,11 @@ class DriveNode:
         if self.answer.row is not None:
             self._finish_sync()
 
-    def _report_state(self, x: float, phi: float, counter: int | None) -> None:
+    def _report_state(self, x: float, phi: float, x_dot: float, counter: int | None) -> None:
         servo, devices = self.servo, self.devices
         scaling, encoder = devices.scaling, devices.encoder
         servo.position_increments = x / scaling.position_m_per_increment
+        servo.velocity_increments_s = x_dot / scaling.position_m_per_increment  # 0x606C
         servo.torque_permille = self.crane.applied_n / scaling.force_n_per_permille
         encoder.phi_rad = phi
         servo.sync_counter = encoder.sync_counter = counter or 0
@@ -295,7 +296,7 @@ class DriveNode:
         ex, ep, m = crane.inputs
         # DRIVE's column order
         row = (self.seq, self.t, x, phi, x_dot, phi_dot, crane.applied_n, ex, ep, m,
-               self.servo.sm.statusword, dt, on_time, self.phase is OWN_TIMER, now)
+               self.servo.statusword, dt, on_time, self.phase is OWN_TIMER, now)
         self.report.cycles += 1
         if self.recorder is not None:
             self.recorder.record(row)
@@ -304,7 +305,7 @@ class DriveNode:
         self.report.watchdog_trips += 1
         self.event("watchdog", f"watchdog tripped: {self.watchdog.reason}; fault reaction "
                                 f"{self.sc.drive.fault_reaction}")
-        self.servo.fault(EMCY_COMMUNICATION, self.watchdog.reason)
+        self.servo.fault(self.watchdog.code, self.watchdog.reason)
         self.crane.applied_n = self._reaction_force(self.crane.plant.outputs()[2])
 
     def _own_tick(self, now: float) -> None:
@@ -388,5 +389,8 @@ class DriveNode:
             if self.stop_event.is_set() and self.servo.sm.state is State.OPERATION_ENABLED:
                 self.servo.controlword(QUICK_STOP)  # stopped from outside: the drive stops
                 self.event("stop", "stopped by a signal: quick stop")
-        self.report.sdo_requests = sum(s.sdo_requests for s in self.devices.slaves)
-        return self.report
+        rep = self.report
+        rep.sdo_requests = sum(s.sdo_requests for s in self.devices.slaves)
+        rep.sync_jitter_max_us = self.sync.jitter_max_s * 1e6
+        rep.sync_jitter_rms_us = self.sync.jitter_rms_s * 1e6
+        return rep

@@ -11,14 +11,23 @@ What the objects mean (``configs/canopen/crane_drive.eds``):
   OPERATION ENABLED with mode 10;
 - 0x6071 target torque, 0x6072 max torque, 0x6077 torque actual value: per mille of 0x6076
   (rated force, mN). The applied force is the target clipped to +-0x6072;
-- 0x6064 position actual value: encoder increments (see ``hil.canopen.od``);
+- 0x6064 position actual value: encoder increments (see ``hil.canopen.od``); 0x606C
+  velocity actual value: increments per second (the plant's x_dot in the same unit);
+- 0x6041 bit 12 (CST): 1 "drive follows the command value" while OPERATION ENABLED in
+  mode 10, 0 "target value ignored" otherwise (``SW_DRIVE_FOLLOWS``);
 - 0x6007 abort connection option code (1 fault, 2 disable voltage, 3 quick stop, 0 nothing)
   when the NMT state leaves OPERATIONAL while enabled; 0x605A quick stop option code: 5..8,
   the drive stays in QUICK STOP ACTIVE (the only behaviour it implements);
-- 0x603F error code, with an EMCY on each fault and an EMCY 0x0000 on fault reset;
+- 0x603F error code, with an EMCY on each fault and an EMCY 0x0000 on fault reset (the
+  codes: docs/canopen.md);
 - 0x1006 communication cycle period (CiA 301, us): the SYNC period the drive expects
-  (``sync_period``); 0, the EDS default, is CiA 301's "not used": no period is expected;
-- 0x2000 (manufacturer): the counter of the SYNC the TPDO answers, for stale detection.
+  (``timing``); 0, the EDS default, is CiA 301's "not used": no period is expected;
+- 0x1016 consumer heartbeat time (``hil.canopen.slave``): the master's heartbeat lost while
+  enabled is a loss of connection, handled as 0x6007 says (1: fault, EMCY 0x8130);
+- manufacturer objects: 0x2000 the counter of the SYNC the TPDO answers (stale detection);
+  0x2001 1 = steps the plant once per SYNC (lockstep capable; const); 0x2002 SYNC loss and
+  0x2003 RPDO timeout, in SYNC periods (``hil.drive.watchdog``; 0: off; their defaults
+  are the scenario's ``drive.watchdog_cycles``, written at power-on and reset node).
 
 An object written means the same whichever way it came: an SDO download (``write_object``,
 from the SDO server) and an RPDO entry (``hil.drive.devices``) go through the one table of
@@ -32,14 +41,15 @@ from __future__ import annotations
 from canopen.sdo import SdoAbortedError
 
 from hil.canopen.cia301 import (ABORT_VALUE_HIGH, ABORT_VALUE_LOW, ABORT_VALUE_RANGE,
-                                EMCY_COMMUNICATION, EMCY_SYNC_LOST, ERROR_REGISTER_COMMUNICATION,
-                                OPERATIONAL)
-from hil.canopen.cia402 import (MODE_BITS, MODE_CST, SWITCHED_ON_STATES, Cia402, Command,
-                                State, command_from_controlword)
+                                EMCY_COMMUNICATION, EMCY_HEARTBEAT,
+                                ERROR_REGISTER_COMMUNICATION, OPERATIONAL)
+from hil.canopen.cia402 import (MODE_BITS, MODE_CST, SW_DRIVE_FOLLOWS, SWITCHED_ON_STATES, Cia402,
+                                Command, State, command_from_controlword)
 from hil.canopen.slave import Slave
 from hil.plant.effects import CommandDelay
 
 LIVE = frozenset({0x6040, 0x6071})  # held by the drive: read live, never stored
+TIMING = (0x1006, 0x2002, 0x2003)  # the period expected, SYNC loss, RPDO timeout
 
 
 class ServoDrive(Slave):
@@ -49,25 +59,29 @@ class ServoDrive(Slave):
     The target torque enters by ``writer(0x6071)`` only and is held in ``target_permille``;
     ``target_in_effect()`` gives the one in effect at this SYNC, ``drive.delay_cycles - 1``
     SYNCs old. Hooks: ``transitions(list)`` for each CiA 402 move, ``switched_off()`` for a
-    new Disable voltage to a switched-on drive, ``sync_period(us)`` when 0x1006 is written
-    or reset."""
+    new Disable voltage to a switched-on drive, ``timing(period_us, sync_loss, rpdo_timeout)``
+    when 0x1006, 0x2002 or 0x2003 is written or reset. ``watchdog_cycles``: what 0x2002 and
+    0x2003 hold after power-on and reset node (the scenario's)."""
 
-    def __init__(self, *args, transitions=None, switched_off=None, sync_period=None,
-                 delay_cycles: int = 1, **kwargs):
+    def __init__(self, *args, transitions=None, switched_off=None, timing=None,
+                 delay_cycles: int = 1, watchdog_cycles: int = 3, **kwargs):
         nothing = (lambda *a: None)
         self._transitions = transitions or nothing
         self._switched_off = switched_off or nothing
-        self._sync_period = sync_period or nothing
+        self._timing = timing or nothing
+        self._watchdog_cycles = watchdog_cycles
         self._writers = {0x6040: self._write_controlword, 0x6060: self._write_mode,
                          0x6071: self._write_target, 0x6072: self._write_max_torque,
                          0x6007: self._write_abort_option, 0x605A: self._write_quick_stop_option,
                          0x6076: self._write_rated_torque, 0x608F: self._write_position_unit,
-                         0x6092: self._write_position_unit, 0x1006: self._write_cycle_period}
+                         0x6092: self._write_position_unit,
+                         **{i: self._timing_writer(i) for i in TIMING}}
         super().__init__(*args, **kwargs)
         self._delay = CommandDelay(delay_cycles - 1)  # the targets held after the first
         self.sm = Cia402()            # made again, with its transitions recorded, at boot
         self._restart()
         self.position_increments = 0.0  # 0x6064, set by the node at each SYNC
+        self.velocity_increments_s = 0.0  # 0x606C
         self.torque_permille = 0.0      # 0x6077
         self.sync_counter = 0           # 0x2000
 
@@ -76,10 +90,14 @@ class ServoDrive(Slave):
             self.sm = Cia402()
             self._transitions(self.sm.start_transitions)
             self._restart()
-        self._sync_period(self.value(0x1006))  # a reset of either kind restores 0x1006
+        self._timing(*self._timing_values())  # a reset of either kind restores 0x1006
 
     def _restart(self) -> None:
-        """The application's objects back to their defaults (construction, reset node)."""
+        """The application's objects back to their defaults (construction, reset node); the
+        watchdog's objects to the scenario's."""
+        for index in (0x2002, 0x2003):
+            if index in self.od:
+                self.store(index, 0, min(self._watchdog_cycles, 0xFFFF))  # UNSIGNED16
         self.controlword_value = self.value(0x6040)
         self.target_permille = 0
         self._delay.clear()
@@ -90,6 +108,12 @@ class ServoDrive(Slave):
     @property
     def force_enabled(self) -> bool:
         return self.sm.force_enabled and self.mode == MODE_CST
+
+    @property
+    def statusword(self) -> int:
+        """0x6041: the state machine's, with bit 12 of the cyclic mode (CiA 402)."""
+        sw = self.sm.statusword
+        return sw | SW_DRIVE_FOLLOWS if self.force_enabled else sw
 
     def target_in_effect(self) -> int:
         """The target [per mille] in effect at this SYNC: the one written ``delay_cycles``
@@ -122,8 +146,9 @@ class ServoDrive(Slave):
 
     # -- the object dictionary ---------------------------------------------------------
     def read_object(self, index: int, sub: int):
-        return {0x6041: lambda: self.sm.statusword, 0x6061: lambda: self.mode,
+        return {0x6041: lambda: self.statusword, 0x6061: lambda: self.mode,
                 0x6064: lambda: round(self.position_increments),
+                0x606C: lambda: _int32(self.velocity_increments_s),
                 0x6077: lambda: max(-32768, min(32767, round(self.torque_permille))),
                 0x6040: lambda: self.controlword_value,
                 0x6071: lambda: self.target_permille, 0x603F: lambda: self.error_code,
@@ -184,20 +209,42 @@ class ServoDrive(Slave):
         if sub in (1, 2) and value == 0:
             raise SdoAbortedError(ABORT_VALUE_LOW)
 
-    def _write_cycle_period(self, sub: int, value: int) -> None:
-        self._sync_period(value)
+    def _timing_writer(self, index: int):
+        """0x1006, 0x2002, 0x2003: the watchdog's timing with the new value (the writer runs
+        before the value is stored)."""
+        def write(sub: int, value: int) -> None:
+            self._timing(*(value if i == index else v
+                           for i, v in zip(TIMING, self._timing_values())))
+        return write
+
+    def _timing_values(self) -> tuple[int, int, int]:
+        """0x1006, 0x2002, 0x2003 as they are (an EDS without the last two: the scenario's)."""
+        return tuple(self.value(i) if i in self.od else self._watchdog_cycles
+                     for i in TIMING)
 
     def on_nmt_change(self, old: int, new: int) -> None:
+        if old == OPERATIONAL:
+            self._connection_lost(EMCY_COMMUNICATION, "NMT left OPERATIONAL while enabled")
+
+    def on_heartbeat_lost(self, node_id: int, time_ms: int) -> None:
+        self._connection_lost(EMCY_HEARTBEAT, f"no heartbeat of node {node_id} for "
+                                              f"{time_ms} ms (0x1016) while enabled")
+
+    def _connection_lost(self, code: int, why: str) -> None:
         """0x6007: what losing the master's connection does while enabled (CiA 402)."""
-        if old != OPERATIONAL or self.sm.state is not State.OPERATION_ENABLED:
+        if self.sm.state is not State.OPERATION_ENABLED:
             return
         option = self.value(0x6007)
         if option == 1:
-            self.fault(EMCY_COMMUNICATION, "NMT left OPERATIONAL while enabled (0x6007 = 1)")
+            self.fault(code, f"{why} (0x6007 = 1)")
         elif option == 2:
             self.controlword(0x00)   # disable voltage
         elif option == 3:
             self.controlword(0x02)   # quick stop
+
+
+def _int32(value: float) -> int:
+    return max(-(1 << 31), min((1 << 31) - 1, round(value)))
 
 
 def _store_only(sub: int, value) -> None:

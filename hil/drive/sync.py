@@ -1,22 +1,31 @@
 """The drive's SYNC consumer: which SYNCs step the crane, and by how many slots.
 
 CiA 301: with the overflow value 0x1019 set, a SYNC carries a counter 1..0x1019 that its
-producer advances every slot; without it, no data. The drive steps the crane by the slots
-since the last SYNC it took, so a SYNC must never be taken twice, nor from a second source
-(a second master, a babbling node). It steps nothing for:
+producer advances every slot; without it, no data. A real drive steps on every SYNC it gets:
+jitter is measured (``jitter_max_s``, ``jitter_rms_s``), never a reason to drop a frame, and
+the reference the next SYNC is judged against moves with every SYNC taken (a rejected SYNC
+never moving it locked a master out after one stall: every later SYNC was "too soon"). The
+drive steps the crane by the slots since the last SYNC it took, so a SYNC must never be taken
+twice, nor from a second source (a second master, a babbling node). Where there is a counter,
+it tells them apart; a SYNC steps nothing when it is:
 
-- a SYNC unlike the first ones (without a counter where they had one, or the other way round),
+- unlike the first ones (without a counter where they had one, or the other way round),
   or with a counter outside 1..0x1019: a second source's;
 - the same counter again (a duplicate), or a counter behind the last one (an old SYNC, or a
-  second master's);
-- a counter ahead by n > 1, which means n - 1 lost slots, or a second master whose counter
-  runs ahead. In real time such a SYNC must come at least n - 1.5 periods after the last one
-  (a master that skipped ticks sends it that late; a second source's comes at any time). In
-  lockstep a master sends each slot's RPDO before the next SYNC: a jump before the RPDO of the
-  last slot is a second source's, and one after it is held until the next SYNC, which either
-  follows it (it was the master's: taken with its lost slots) or follows the last SYNC taken
-  (it was a second source's). The held SYNC is not answered.
-- without a counter, in real time, a SYNC less than half a period after the last one.
+  second master's).
+
+A counter ahead by n > 1 means n - 1 lost slots. In real time it is taken whenever it comes
+(a master back from a stall sends the slot it is at, however late or early its tick falls),
+the lost slots counted. In lockstep a master sends each slot's RPDO before the next SYNC: a
+jump before the RPDO of the last slot is a second source's, and one after it is held until
+the next SYNC, which either follows it (it was the master's: taken with its lost slots) or
+follows the last SYNC taken (it was a second source's). The held SYNC is not answered.
+
+Without a counter nothing tells a second source's SYNC from the master's: each is taken, as a
+real drive does, the slots counted from the wall time since the last one (at least one). In
+real time, a SYNC rate far from the expected period (more than ``RATE_TOLERANCE`` off over
+``RATE_WINDOW`` periods) is reported (``Verdict.rate``): a second source, or a master at
+another period.
 
 Before time zero (``stepping`` false) only the first two rules apply. Pure bookkeeping, no
 I/O: the drive asks ``judge`` at every SYNC and counts and records what it says.
@@ -24,8 +33,12 @@ I/O: the drive asks ``judge`` at every SYNC and counts and records what it says.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+
+RATE_WINDOW = 200       # periods over which the SYNC rate is judged (no counter, real time)
+RATE_TOLERANCE = 0.25   # SYNCs per period more than 25 % off the expected one: reported
 
 
 @dataclass
@@ -37,6 +50,7 @@ class Verdict:
     lost: int = 0
     rejected: list[tuple[str, str]] = field(default_factory=list)
     held: str = ""  # why the SYNC is held (lockstep), if it is
+    rate: str = ""  # the SYNC rate is far from the expected period (no counter), if it is
 
 
 _NEXT = Verdict(slots=1)  # what judge says of the master's next SYNC (shared: read, not changed)
@@ -47,7 +61,9 @@ class SyncGate:
     the drive's 0x1019 as it is now; ``lockstep``: the run's mode; ``period_s``: the SYNC
     period expected (the drive's 0x1006, which it sets here when written; 0: none expected,
     so no SYNC is judged by its time). ``last_counter``, ``last_wall``: of the last SYNC
-    taken."""
+    taken. ``jitter_max_s``, ``jitter_rms_s``: of the SYNCs taken in real time while
+    stepping, how far each came from its slot (the wall time since the last one minus the
+    slots it stepped times the period)."""
 
     def __init__(self, period_s: float, lockstep: bool, overflow: Callable[[], int]):
         self.period_s = period_s
@@ -55,9 +71,17 @@ class SyncGate:
         self.overflow = overflow
         self.last_counter: int | None = None
         self.last_wall = 0.0
+        self.jitter_max_s = 0.0
+        self._jitter_sq_s2, self._jitter_n = 0.0, 0
+        self._window: tuple[float | None, int] = (None, 0)  # (its start, SYNCs since)
         self._with_counter: bool | None = None  # what the first SYNC was like
+        self._taken = False    # a SYNC was taken: last_wall is one's
         self._paired = False   # the last SYNC taken came after an RPDO (the master pairs them)
         self._held: int | None = None  # lockstep: the counter of a jump waiting for the next
+
+    @property
+    def jitter_rms_s(self) -> float:
+        return math.sqrt(self._jitter_sq_s2 / self._jitter_n) if self._jitter_n else 0.0
 
     def judge(self, counter: int | None, now: float, stepping: bool,
               rpdo_fresh: bool) -> Verdict:
@@ -68,6 +92,8 @@ class SyncGate:
         # the master's next SYNC, the one case of every cycle: taken without more ado
         if (counter is not None and last is not None and self._held is None
                 and counter == last % (overflow or 256) + 1):
+            if stepping and not self.lockstep and self.period_s:
+                self._measure(now - self.last_wall, 1)
             self._remember(counter, now, rpdo_fresh)
             return _NEXT
         if (foreign := self._foreign(counter, overflow)) is not None:
@@ -93,14 +119,42 @@ class SyncGate:
         return None
 
     def _without_counter(self, now: float, stepping: bool, rpdo_fresh: bool) -> Verdict:
-        """No counter: in real time the wall time since the last SYNC tells the slots (with
-        no period expected, 0x1006 = 0, each SYNC is one)."""
-        timed = stepping and not self.lockstep and self.period_s > 0.0
-        if timed and now - self.last_wall < 0.5 * self.period_s:
-            return self._reject("sync_early", f"SYNC {(now - self.last_wall) * 1e6:.0f} us "
-                                "after the last (a second source?)")
-        slots = max(1, round((now - self.last_wall) / self.period_s)) if timed else 1
-        return self._take(None, now, rpdo_fresh, slots)
+        """No counter: every SYNC is taken; in real time the wall time since the last SYNC
+        tells the slots (at least one; with no period expected, 0x1006 = 0, each is one)."""
+        if not (stepping and not self.lockstep and self.period_s > 0.0 and self._taken):
+            return self._take(None, now, rpdo_fresh, 1)
+        elapsed = now - self.last_wall
+        slots = max(1, round(elapsed / self.period_s))
+        self._measure(elapsed, slots)
+        verdict = self._take(None, now, rpdo_fresh, slots)
+        verdict.rate = self._rate(now)
+        return verdict
+
+    def _rate(self, now: float) -> str:
+        """The SYNCs of the window against its length in periods, once the window is full:
+        the text of a rate far from the expected one ("" when it is not, or not yet)."""
+        start, n = self._window
+        if start is None or now <= start:
+            self._window = (now, 0)
+            return ""
+        span, n = now - start, n + 1
+        if span < RATE_WINDOW * self.period_s:
+            self._window = (start, n)
+            return ""
+        self._window = (now, 0)
+        per_period = n * self.period_s / span
+        if abs(per_period - 1.0) <= RATE_TOLERANCE:
+            return ""
+        return (f"{n} SYNCs in {span * 1e3:.1f} ms: one every {span / n * 1e6:.0f} us where "
+                f"0x1006 expects {self.period_s * 1e6:.0f} us (a second source, or another "
+                "period?)")
+
+    def _measure(self, elapsed_s: float, slots: int) -> None:
+        """The jitter of a SYNC taken in real time: how far it came from its slot."""
+        off = abs(elapsed_s - slots * self.period_s)
+        self.jitter_max_s = max(self.jitter_max_s, off)
+        self._jitter_sq_s2 += off * off
+        self._jitter_n += 1
 
     def _counted(self, counter: int, now: float, stepping: bool, rpdo_fresh: bool,
                 wrap: int) -> Verdict:
@@ -128,15 +182,11 @@ class SyncGate:
 
     def _jump(self, counter: int, now: float, rpdo_fresh: bool, ahead: int,
               verdict: Verdict) -> Verdict:
-        """A counter ahead by more than one while stepping: lost slots, or a second source's
-        (the module's docstring says how each mode tells them apart)."""
+        """A counter ahead by more than one while stepping: lost slots, or (lockstep) a
+        second source's (the module's docstring says how each mode tells them apart)."""
         if not self.lockstep:
-            elapsed = now - self.last_wall
-            if elapsed < (ahead - 1.5) * self.period_s:
-                return self._reject("sync_out_of_order", f"SYNC counter {counter} after "
-                                    f"{self.last_counter}, {elapsed * 1e3:.2f} ms later: too "
-                                    f"soon for {ahead - 1} lost slot(s), a second source's",
-                                    verdict)
+            if self.period_s:
+                self._measure(now - self.last_wall, ahead)
         elif self._paired and not rpdo_fresh:
             return self._reject("sync_out_of_order", f"SYNC counter {counter} after "
                                 f"{self.last_counter} before the RPDO of its slot: a second "
@@ -165,6 +215,7 @@ class SyncGate:
     def _remember(self, counter: int | None, now: float, rpdo_fresh: bool) -> None:
         """The SYNC taken: the reference for the next one."""
         self.last_counter, self.last_wall, self._paired = counter, now, rpdo_fresh
+        self._taken = True
 
     @staticmethod
     def _reject(kind: str, text: str, verdict: Verdict | None = None) -> Verdict:
