@@ -25,7 +25,7 @@ from hil.bus.transport import BusConfig, NodeBus
 from hil.canopen.dbc import dbc_text
 from hil.canopen.network import load_network
 from hil.canopen.od import scaling_of
-from hil.config.scenario import DriveParams, PlantParams, RunParams, Scenario, load_scenario
+from hil.config.scenario import PlantParams, RunParams, Scenario, load_scenario
 from hil.drive.node import DriveNode
 from hil.plant.fmu import CranePlant
 from hil.runs.assembly import node_session
@@ -107,12 +107,12 @@ def _open_loop_positions(crane_fmu, forces_n):
 
 
 def _at_rest_scenario() -> Scenario:
-    # canopen's master sends no RPDO at the SYNCs its producer sends while it enables the
-    # drive (``node.state = ...`` waits for the state by TPDO): the drive's watchdog, which
-    # wants an RPDO at every SYNC, is set for such a master here (on a slow machine more
-    # than 3 SYNCs pass before the producer stops)
+    # the default watchdog (drive.watchdog_cycles: 3): canopen's master sends no RPDO at the
+    # SYNCs its producer sends while it enables the drive, and needs none, since its RPDO1 is
+    # event-driven (the EDS's 255): the drive's RPDO timeout (0x2003) watches a synchronous
+    # RPDO only, as a real drive's deadline monitoring
     return Scenario(run=RunParams(duration_s=10.0, settle_time_s=1.0),
-                    plant=PlantParams(phi0_rad=0.0), drive=DriveParams(watchdog_cycles=1000))
+                    plant=PlantParams(phi0_rad=0.0))
 
 
 @contextlib.contextmanager
@@ -148,6 +148,7 @@ def test_canopens_master_runs_the_simulated_drive_on_the_virtual_bus(crane_fmu):
                         finish_s=5) as node:
         out = run_master(can.Bus(interface="virtual", channel=channel), FORCES)
     assert node.ended  # Disable voltage after the run
+    assert node.report.watchdog_trips == 0 and node.report.rejected_syncs == 0
     _check_master_result(out, crane_fmu)
     assert node.report.rejected_frames.get("malformed", 0) == 0
 

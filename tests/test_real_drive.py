@@ -266,3 +266,20 @@ def test_the_gate_takes_each_sync_of_a_recorded_jittery_producer():
         assert v.slots >= 1 and not v.rejected
     # the largest: 0.4 ms after the late one, one slot, 4.6 ms off (12 ms: two slots, 2 off)
     assert gate.jitter_max_s == pytest.approx(4.6e-3)
+
+
+def test_the_dbc_decodes_a_negative_rope_angle_as_negative():
+    """CiA 406's position value is unsigned modulo 0x6002 = 2^22: the DBC declares its low
+    22 bits signed, so cantools reads -0.1 rad as -0.1 rad (it read about 6.18 rad)."""
+    import math
+
+    import cantools
+
+    from hil.paths import DBC
+
+    db = cantools.database.load_file(str(DBC))
+    units = 1 << 22
+    raw = round(-0.1 / (2 * math.pi / units)) % units  # what the encoder sends
+    frame = db.get_message_by_name("ENCODER_TPDO1")
+    assert frame.decode(struct.pack("<I", raw))["position_value"] == pytest.approx(-0.1, abs=2e-6)
+    assert frame.decode(struct.pack("<I", 1000))["position_value"] > 0

@@ -32,9 +32,23 @@ def _units(scaling: Scaling) -> dict[int, tuple[float, str, str]]:
     return {0x6071: force, 0x6077: force, 0x6072: force,
             0x6064: (scaling.position_m_per_increment, "m",
                      "trolley position in m: encoder increments (0x608F, 0x6092)"),
-            0x6004: (scaling.angle_rad_per_unit, "rad",
-                     f"rope angle in rad, unsigned modulo {scaling.angle_range_units} "
-                     "measuring units: values above half the range are negative angles")}
+            0x6004: (scaling.angle_rad_per_unit, "rad", _angle_comment(scaling))}
+
+
+def _signed_angle_bits(scaling: Scaling) -> int:
+    """n when the encoder's range 0x6002 is 2^n (0: it is not, the value stays unsigned)."""
+    r = scaling.angle_range_units
+    return r.bit_length() - 1 if r > 1 and r & (r - 1) == 0 else 0
+
+
+def _angle_comment(scaling: Scaling) -> str:
+    n = _signed_angle_bits(scaling)
+    what = "rope angle in rad: CiA 406 position value 0x6004, measuring units"
+    if n:
+        return (f"{what} modulo 2^{n} (0x6002), its low {n} bits read as signed (two's "
+                "complement): a negative angle is negative")
+    return (f"{what} unsigned modulo {scaling.angle_range_units} (0x6002): values above "
+            "half the range are negative angles")
 
 
 def _signal(name: str, start: int, bits: int, signed: bool, receivers: list[str],
@@ -88,7 +102,10 @@ def database(network: Network) -> Database:
                     factor, unit, what = units.get(obj.index, (1.0, "", ""))
                     comment = f"0x{obj.index:04X}:{obj.sub_index} {var.name}" + \
                         (f": {what}" if what else "")
-                    signals.append(_signal(signal_name(var.name), bit, bits, signed, rx,
+                    width = bits
+                    if obj.index == 0x6004 and 0 < (n := _signed_angle_bits(scaling)) < bits:
+                        width, signed = n, True  # the signed angle; the bits above are 0
+                    signals.append(_signal(signal_name(var.name), bit, width, signed, rx,
                                            comment, factor, unit))
                     bit += bits
                 cob = pdo_cob_id(kind, number, node.node_id, pdo.cob_id)
