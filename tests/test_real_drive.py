@@ -20,6 +20,8 @@ from hil.drive.node import DriveNode
 from hil.drive.sync import SyncGate
 from hil.drive.watchdog import Watchdog
 from test_canopen import EDS
+from test_hil import no_leaks  # noqa: F401 (autouse)
+from test_outcomes import SHORT, crane_hil_run, needs_udp
 from test_drive import (COL, DRIVE_ID, T, configure, enable, make_drive, put,  # noqa: F401
                         rpdo, sdo_download, sdo_reply, sdo_upload, tick)
 
@@ -233,7 +235,7 @@ def test_canopens_sync_producer_runs_the_drive_with_the_default_watchdog(crane_f
           f"trips {rep.watchdog_trips}")
     assert len(armed) >= 300 and rep.rejected_syncs == 0
     assert rep.syncs == len(arrivals)  # each stepped the drive
-    assert rep.sync_jitter_max_us > 0.0
+    assert rep.sync_jitter_max_us > 0
     # the gate alone, on the recorded arrivals: each taken, the reference moving with each
     gate = SyncGate(SYNC_PERIOD_S, False, lambda: 0)
     assert all(gate.judge(None, t, True, False).slots >= 1 for t in arrivals)
@@ -283,3 +285,32 @@ def test_the_dbc_decodes_a_negative_rope_angle_as_negative():
     frame = db.get_message_by_name("ENCODER_TPDO1")
     assert frame.decode(struct.pack("<I", raw))["position_value"] == pytest.approx(-0.1, abs=2e-6)
     assert frame.decode(struct.pack("<I", 1000))["position_value"] > 0
+
+
+# --- the project's master after a stall, in real time --------------------------------------
+
+@needs_udp
+@pytest.mark.parametrize("stall_ms", [2, 5, 20])
+def test_a_stalled_master_is_followed_after_its_stall_never_locked_out(tmp_path, stall_ms):
+    """The controller (the SYNC producer) stopped for 2, 5 and 20 ms: its SYNCs come late,
+    then with the slots it skipped. The drive takes each (it used to reject every later one
+    as too soon for its lost slots, and trip). A stall longer than the SYNC loss time (3.5
+    ms) trips the drive, and under ``on_fault: recover`` the run goes on: either way the run
+    reaches the end of the scenario, with no SYNC rejected."""
+    run = crane_hil_run(tmp_path, f"stall{stall_ms}",
+                        f"pause:process=controller,at_s=1.0,duration_s={stall_ms / 1000}",
+                        scenario=SHORT + "master: {on_fault: recover}\n", mode="realtime")
+    s = run.summary
+    outcome, faults = s["run"], s["faults"]
+    jitter = s["timing"]["sync_jitter_at_drive_us"]
+    print(f"stall {stall_ms} ms: {outcome['outcome']} ({outcome['reason']}); lost slots "
+          f"{faults['lost_syncs']}, rejected {faults['rejected_syncs']}, trips "
+          f"{faults['watchdog_trips']}, recoveries {faults['recoveries']}, jitter max "
+          f"{jitter['max']:.0f} us rms {jitter['rms']:.0f} us")
+    assert run.code in (0, 3), run.stderr[-2000:]
+    assert outcome["outcome"] == "completed" or outcome["reason"].endswith("the run completed")
+    assert faults["rejected_syncs"] == 0
+    assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 2000
+    assert faults["watchdog_trips"] <= faults["recoveries"] + (outcome["outcome"] == "completed")
+    assert not [e for e in run.events("drive") if "too soon" in e["text"]]
+    assert jitter["max"] >= jitter["rms"] > 0  # measured at the drive, in the summary

@@ -391,6 +391,6 @@ class DriveNode:
                 self.event("stop", "stopped by a signal: quick stop")
         rep = self.report
         rep.sdo_requests = sum(s.sdo_requests for s in self.devices.slaves)
-        rep.sync_jitter_max_us = self.sync.jitter_max_s * 1e6
-        rep.sync_jitter_rms_us = self.sync.jitter_rms_s * 1e6
+        rep.sync_jitter_max_us = round(self.sync.jitter_max_s * 1e6)
+        rep.sync_jitter_rms_us = round(self.sync.jitter_rms_s * 1e6)
         return rep

@@ -17,9 +17,10 @@ class DriveReport:
     syncs: int = 0
     lost_syncs: int = 0
     rejected_syncs: int = 0   # repeated, old, or a second source's: they step nothing
-    # how far the SYNCs taken in real time came from their slots (hil.drive.sync) [us]
-    sync_jitter_max_us: float = 0.0
-    sync_jitter_rms_us: float = 0.0
+    # how far the SYNCs taken in real time came from their slots (hil.drive.sync), whole us
+    # (the node's counters are integers)
+    sync_jitter_max_us: int = 0
+    sync_jitter_rms_us: int = 0
     frames_in: int = 0
     rejected_frames: dict = field(default_factory=dict)  # by kind
     sdo_requests: int = 0

@@ -117,7 +117,7 @@ def _column(table: Table | None, name: str) -> np.ndarray:
 
 def _timing(drive, ctrl) -> dict:
     """The ``timing`` section: the controller's lateness, RTT, compute and slack, the SYNC
-    period the drive saw (while it followed SYNC), and the counters of late or missing
+    period and jitter the drive saw (while it followed SYNC), and the counters of late or missing
     frames and of missed deadlines and ticks."""
     d, c = drive.table, ctrl.table
     dt, own = _column(d, "dt"), _column(d, "own_timer")
@@ -127,6 +127,9 @@ def _timing(drive, ctrl) -> dict:
            for key in ("sync_lateness_us", "rtt_us", "compute_us", "slack_us")},
         "sync_period_at_drive_us": percentiles(sync_period[own[1:] == 0] if len(own) > 1
                                                else sync_period),
+        # how far each SYNC came from its slot at the drive (real time; hil.drive.sync)
+        "sync_jitter_at_drive_us": {k: int(drive.counters.get(f"sync_jitter_{k}_us", 0))
+                                    for k in ("max", "rms")},
         "deadline_misses": int(drive.counters.get("deadline_misses", 0)),
         "stale_frames": int(ctrl.counters.get("stale_frames", 0)),
         "late_tpdos": int(ctrl.counters.get("late_tpdos", 0)),
