@@ -146,8 +146,8 @@ def test_lockstep_reproduces_mil_and_logs_every_frame(transport, name, crane_fmu
     for k in (0, 1, n // 2, n - 1):
         _, (_, t_f), (_, e_f), (_, r_f) = cyclic[4 * k: 4 * k + 4]
         assert tpdo.decode_values(t_f)["position_actual_value"] == quantise(x[k], 1e-6)
-        assert enc.decode_values(e_f)["position_value"] == \
-            (round(phi[k] / unit) % 2 ** 22) * unit
+        # the DBC reads the CiA 406 value (unsigned modulo 2^22) as the signed angle
+        assert enc.decode_values(e_f)["position_value"] == round(phi[k] / unit) * unit
         assert rpdo.decode_values(r_f)["target_torque"] == quantise(cmd[k], 0.1)
         assert rpdo.decode_values(r_f)["controlword"] == 0x0F
 
