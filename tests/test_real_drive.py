@@ -145,35 +145,41 @@ def _listen(channel: str, stop: threading.Event, arrivals: list) -> None:
                 arrivals.append(msg.timestamp - offset)
 
 
-def _canopen_master_with_sync_producer(bus, node_id=DRIVE_ID) -> dict:
-    """canopen 2.4 as a user runs a CiA 402 drive: 0x1006 and 0x1016 by SDO, TPDO1 and a
-    TPDO2 with statusword and 0x606C on every SYNC, CST, OPERATIONAL, the SyncProducer
-    running from the enable on, torque by the event-driven RPDO1 (the EDS's 255), a master
-    heartbeat of 100 ms; at the end the heartbeat stops."""
+def _bring_up(net, node_id=DRIVE_ID):
+    """canopen 2.4 as a user brings up a CiA 402 drive: 0x1006 and 0x1016 by SDO, a master
+    heartbeat of 100 ms, TPDO1 and a TPDO2 with statusword and 0x606C on every SYNC, CST,
+    OPERATIONAL; returns the node and the heartbeat's task."""
+    node = canopen.BaseNode402(node_id, str(EDS / "crane_drive.eds"))
+    net.add_node(node)
+    booted = threading.Event()
+    node.nmt.add_heartbeat_callback(lambda state: booted.set() if state == 0 else None)
+    node.nmt.state = "RESET COMMUNICATION"
+    assert booted.wait(5), "no boot-up after NMT reset communication"
+    node.sdo[0x1006].raw = round(SYNC_PERIOD_S * 1e6)
+    node.sdo[0x1016][1].raw = MASTER_ID << 16 | 300
+    heartbeat = net.send_periodic(0x700 + MASTER_ID, b"\x05", 0.1)
+    node.tpdo.read()
+    node.rpdo.read()
+    node.tpdo[1].trans_type = 1
+    node.tpdo[2].clear()
+    node.tpdo[2].add_variable(0x6041)
+    node.tpdo[2].add_variable(0x606C)
+    node.tpdo[2].trans_type = 1
+    node.tpdo[2].enabled = True
+    node.tpdo.save()
+    node.setup_402_state_machine()
+    node.op_mode = "CYCLIC SYNCHRONOUS TORQUE"
+    node.nmt.state = "OPERATIONAL"
+    return node, heartbeat
+
+
+def _canopen_master_with_sync_producer(bus) -> dict:
+    """The SyncProducer running from the enable on, torque by the event-driven RPDO1 (the
+    EDS's 255) for 2 s; at the end the heartbeat stops."""
     net = canopen.Network(bus)
     net.connect()
     try:
-        node = canopen.BaseNode402(node_id, str(EDS / "crane_drive.eds"))
-        net.add_node(node)
-        booted = threading.Event()
-        node.nmt.add_heartbeat_callback(lambda state: booted.set() if state == 0 else None)
-        node.nmt.state = "RESET COMMUNICATION"
-        assert booted.wait(5), "no boot-up after NMT reset communication"
-        node.sdo[0x1006].raw = round(SYNC_PERIOD_S * 1e6)
-        node.sdo[0x1016][1].raw = MASTER_ID << 16 | 300
-        heartbeat = net.send_periodic(0x700 + MASTER_ID, b"\x05", 0.1)
-        node.tpdo.read()
-        node.rpdo.read()
-        node.tpdo[1].trans_type = 1
-        node.tpdo[2].clear()
-        node.tpdo[2].add_variable(0x6041)
-        node.tpdo[2].add_variable(0x606C)
-        node.tpdo[2].trans_type = 1
-        node.tpdo[2].enabled = True
-        node.tpdo.save()
-        node.setup_402_state_machine()
-        node.op_mode = "CYCLIC SYNCHRONOUS TORQUE"
-        node.nmt.state = "OPERATIONAL"
+        node, heartbeat = _bring_up(net)
         out = {"consumer_heartbeat": node.sdo[0x1016][1].raw}
         net.sync.start(SYNC_PERIOD_S)
         try:
@@ -193,6 +199,70 @@ def _canopen_master_with_sync_producer(bus, node_id=DRIVE_ID) -> dict:
         return out
     finally:
         net.disconnect()
+
+
+def _canopen_master_stepping(bus, steps: int) -> dict:
+    """Enabled with the SyncProducer running (as tests/canopen_client.py), then one SYNC
+    per step with 40 N by RPDO before it, TPDO2 read after each; then the heartbeat stops."""
+    net = canopen.Network(bus)
+    net.connect()
+    try:
+        node, heartbeat = _bring_up(net)
+        net.sync.start(SYNC_PERIOD_S)
+        try:
+            node.state = "OPERATION ENABLED"
+        finally:
+            net.sync.stop()
+        time.sleep(0.2)
+        tpdo2, read = node.tpdo[2], []
+        for _ in range(steps):
+            node.rpdo[1]["Target torque"].raw = 400
+            node.rpdo[1].transmit()
+            with tpdo2.receive_condition:
+                before = tpdo2.timestamp
+                net.sync.transmit()
+                assert tpdo2.receive_condition.wait_for(
+                    lambda: tpdo2.timestamp != before, 2.0), "no TPDO2 after SYNC"
+            read.append((tpdo2["Statusword"].raw, tpdo2["Velocity actual value"].raw))
+        heartbeat.stop()
+        emcy = node.emcy.wait(0x8130, 2.0)
+        return {"read": read, "emcy": emcy, "statusword_after": node.sdo[0x6041].raw,
+                "error_code": node.sdo[0x603F].raw}
+    finally:
+        net.disconnect()
+
+
+def test_canopens_master_reads_0x606c_and_bit_12_and_its_heartbeat_is_supervised(crane_fmu):
+    """Lockstep (nothing here depends on the machine's load): TPDO2 carries bit 12 set in
+    OPERATION ENABLED and 0x606C equal to the drive's x_dot in increments/s at each SYNC;
+    the master's heartbeat stopped, the drive faults with EMCY 0x8130 within 0x1016's 300 ms
+    (the no-SYNC watchdog of lockstep waits 2 s: the heartbeat is what trips)."""
+    channel = f"real-drive-ls-{time.monotonic_ns()}"
+    sc = Scenario(run=RunParams(duration_s=60.0, settle_time_s=1.0),
+                  plant=PlantParams(phi0_rad=0.0))
+    with can.Bus(interface="virtual", channel=channel) as drive_bus:
+        node = DriveNode(sc, crane_fmu, load_network(), drive_bus, "lockstep",
+                         recorder=RowCollector())
+        thread = threading.Thread(target=node.run, daemon=True)
+        thread.start()
+        try:
+            out = _canopen_master_stepping(can.Bus(interface="virtual", channel=channel), 100)
+        finally:
+            node.stop_event.set()
+            thread.join(5)
+    rep, per_increment = node.report, node.devices.scaling.position_m_per_increment
+    assert rep.watchdog_trips == 0 and rep.rejected_syncs == 0
+    assert all(sw & SW_DRIVE_FOLLOWS and sw & 0x6F == 0x27 for sw, _ in out["read"])
+    x_dots = [round(r[COL["x_dot"]] / per_increment) for r in node.recorder.rows]
+    read = [v for _, v in out["read"]]
+    # the rows at rest before the first step (the producer's SYNCs from time zero on), then
+    # one per step (then the own timer's, after the fault)
+    start = x_dots.index(read[1]) - 1
+    assert read[0] == 0 and x_dots[start:start + len(read)] == read
+    assert out["read"][-1][1] > 0.01 / per_increment  # 40 N for 0.1 s: above 1 cm/s
+    assert out["emcy"] is not None and out["emcy"].code == 0x8130
+    assert out["error_code"] == 0x8130
+    assert out["statusword_after"] & 0x4F == 0x08 and not out["statusword_after"] & SW_DRIVE_FOLLOWS
 
 
 def test_canopens_sync_producer_runs_the_drive_with_the_default_watchdog(crane_fmu):
