@@ -66,8 +66,8 @@ class SyncGate:
     slots it stepped times the period)."""
 
     def __init__(self, period_s: float, lockstep: bool, overflow: Callable[[], int]):
-        self.period_s = period_s
         self.lockstep = lockstep
+        self.period_s = period_s
         self.overflow = overflow
         self.last_counter: int | None = None
         self.last_wall = 0.0
@@ -78,6 +78,15 @@ class SyncGate:
         self._taken = False    # a SYNC was taken: last_wall is one's
         self._paired = False   # the last SYNC taken came after an RPDO (the master pairs them)
         self._held: int | None = None  # lockstep: the counter of a jump waiting for the next
+
+    @property
+    def period_s(self) -> float:
+        return self._period_s
+
+    @period_s.setter
+    def period_s(self, value: float) -> None:
+        self._period_s = value
+        self._timed = value > 0.0 and not self.lockstep  # SYNCs judged by their time
 
     @property
     def jitter_rms_s(self) -> float:
@@ -92,9 +101,14 @@ class SyncGate:
         # the master's next SYNC, the one case of every cycle: taken without more ado
         if (counter is not None and last is not None and self._held is None
                 and counter == last % (overflow or 256) + 1):
-            if stepping and not self.lockstep and self.period_s:
-                self._measure(now - self.last_wall, 1)
-            self._remember(counter, now, rpdo_fresh)
+            if stepping and self._timed:  # _measure(elapsed, 1), inline: every cycle's
+                off = now - self.last_wall - self._period_s
+                off = -off if off < 0.0 else off
+                if off > self.jitter_max_s:
+                    self.jitter_max_s = off
+                self._jitter_sq_s2 += off * off
+                self._jitter_n += 1
+            self.last_counter, self.last_wall, self._paired = counter, now, rpdo_fresh
             return _NEXT
         if (foreign := self._foreign(counter, overflow)) is not None:
             return foreign
