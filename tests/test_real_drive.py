@@ -4,7 +4,10 @@ CiA 402 master reads and sets (0x606C, statusword bit 12, 0x1016, the watchdog's
 ``SyncProducer`` (a Python thread, jitter of milliseconds) running the drive in real time
 with the default watchdog."""
 
+import json
 import struct
+import subprocess
+import sys
 import threading
 import time
 
@@ -19,7 +22,8 @@ from hil.config.scenario import PlantParams, RunParams, Scenario
 from hil.drive.node import DriveNode
 from hil.drive.sync import SyncGate
 from hil.drive.watchdog import Watchdog
-from test_canopen import EDS
+from hil.rundir.files import read_node
+from test_canopen import EDS, ROOT
 from test_hil import no_leaks  # noqa: F401 (autouse)
 from test_outcomes import SHORT, crane_hil_run, needs_udp
 from test_drive import (COL, DRIVE_ID, T, configure, enable, make_drive, put,  # noqa: F401
@@ -384,3 +388,38 @@ def test_a_stalled_master_is_followed_after_its_stall_never_locked_out(tmp_path,
     assert faults["watchdog_trips"] <= faults["recoveries"] + (outcome["outcome"] == "completed")
     assert not [e for e in run.events("drive") if "too soon" in e["text"]]
     assert jitter["max"] >= jitter["rms"] > 0  # measured at the drive, in the summary
+
+
+@needs_udp
+def test_a_second_master_without_counter_steps_the_drive_and_its_rate_is_reported(tmp_path):
+    """A master whose SYNCs carry no counter (``sync_overflow: 0``) and a second source's
+    counterless SYNCs at 200 Hz: nothing tells them apart, so each steps the drive, as on a
+    real drive. What the run reports: a ``sync_rate`` event for each 200-period window (about
+    1.2 SYNCs a period against 0x1006), a deadline miss at each SYNC that came without its
+    RPDO, no SYNC rejected."""
+    network = tmp_path / "network.yaml"
+    text = (ROOT / "configs" / "canopen" / "crane.yaml").read_text()
+    network.write_text(text.replace("sync_overflow: 240", "sync_overflow: 0"))
+    for eds in ("crane_drive.eds", "crane_encoder.eds"):
+        (tmp_path / eds).write_text((EDS / eds).read_text())
+    cfg = tmp_path / "scenario.yaml"
+    cfg.write_text(SHORT + "master: {on_fault: recover}\n")
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "hil.cli", "run", str(cfg), "--network",
+                           str(network), "--out", str(out), "--bus", "udp_multicast", "--mode",
+                           "realtime", "--no-recording", "--fault",
+                           "babble:id=0x080,dlc=0,rate_hz=200,end_s=1.5"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert (out / "summary.json").exists(), proc.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    events = read_node(out, "drive").events
+    rates = [e for e in events if e["kind"] == "sync_rate"]
+    print(f"{summary['run']['outcome']}: {len(rates)} sync_rate events, e.g. "
+          f"{rates[0]['text'] if rates else '-'}; deadline misses "
+          f"{summary['timing']['deadline_misses']}, babbled "
+          f"{summary['faults']['injected']['babbler']['babble']}")
+    assert summary["faults"]["rejected_syncs"] == 0
+    # 1.5 s of babble: 7 windows of 200 ms (one may fall in a stall of the machine)
+    assert len(rates) >= 5 and all("where 0x1006 expects 1000 us" in e["text"] for e in rates)
+    assert summary["timing"]["deadline_misses"] >= 0.5 * summary["faults"]["injected"][
+        "babbler"]["babble"]

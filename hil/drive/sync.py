@@ -38,7 +38,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 RATE_WINDOW = 200       # periods over which the SYNC rate is judged (no counter, real time)
-RATE_TOLERANCE = 0.25   # SYNCs per period more than 25 % off the expected one: reported
+RATE_TOLERANCE = 0.1    # SYNCs per period more than 10 % off the expected one: reported
 
 
 @dataclass
