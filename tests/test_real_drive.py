@@ -266,7 +266,8 @@ def test_canopens_master_reads_0x606c_and_bit_12_and_its_heartbeat_is_supervised
     assert out["read"][-1][1] > 0.01 / per_increment  # 40 N for 0.1 s: above 1 cm/s
     assert out["emcy"] is not None and out["emcy"].code == 0x8130
     assert out["error_code"] == 0x8130
-    assert out["statusword_after"] & 0x4F == 0x08 and not out["statusword_after"] & SW_DRIVE_FOLLOWS
+    after = out["statusword_after"]
+    assert after & 0x4F == 0x08 and not after & SW_DRIVE_FOLLOWS  # FAULT: target ignored
 
 
 def test_canopens_sync_producer_runs_the_drive_with_the_default_watchdog(crane_fmu):
@@ -370,7 +371,8 @@ def test_a_stalled_master_is_followed_after_its_stall_never_locked_out(tmp_path,
     then with the slots it skipped. The drive takes each (it used to reject every later one
     as too soon for its lost slots, and trip). A stall longer than the SYNC loss time (3.5
     ms) trips the drive, and under ``on_fault: recover`` the run goes on: either way the run
-    reaches the end of the scenario, with no SYNC rejected."""
+    reaches the end of the scenario, with no SYNC rejected. (SIGSTOP and SIGCONT take their
+    own time: a 2 ms pause may leave more than 3.5 ms without SYNC, seen once.)"""
     run = crane_hil_run(tmp_path, f"stall{stall_ms}",
                         f"pause:process=controller,at_s=1.0,duration_s={stall_ms / 1000}",
                         scenario=SHORT + "master: {on_fault: recover}\n", mode="realtime")
@@ -381,8 +383,9 @@ def test_a_stalled_master_is_followed_after_its_stall_never_locked_out(tmp_path,
           f"{faults['lost_syncs']}, rejected {faults['rejected_syncs']}, trips "
           f"{faults['watchdog_trips']}, recoveries {faults['recoveries']}, jitter max "
           f"{jitter['max']:.0f} us rms {jitter['rms']:.0f} us")
-    assert run.code in (0, 3), run.stderr[-2000:]
-    assert outcome["outcome"] == "completed" or outcome["reason"].endswith("the run completed")
+    # completed (exit 0), or recovered (exit 5: every trip recovered, the scenario covered)
+    assert (run.code, outcome["outcome"]) in ((0, "completed"), (5, "recovered")), \
+        run.stderr[-2000:]
     assert faults["rejected_syncs"] == 0
     assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 2000
     assert faults["watchdog_trips"] <= faults["recoveries"] + (outcome["outcome"] == "completed")

@@ -31,9 +31,8 @@ EDS default 0 expects none (no SYNC is judged by its time, and the no-SYNC watch
 one's; a SYNC counter (CiA 301, 1..0x1019) counts lost slots, and a repeated or old SYNC, or
 a second source's, steps nothing (``hil.drive.sync``).
 
-The watchdog (no SYNC for 0x2002 periods, or no synchronous RPDO for 0x2003 SYNCs, while
-enabled) starts the fault reaction with its EMCY; if SYNCs have stopped, the drive runs the
-crane on its own timer to the end of the scenario, so the motion after the fault is recorded.
+The watchdog (``hil.drive.watchdog``, while enabled) starts the fault reaction with its EMCY;
+if SYNCs have stopped, the crane runs on the drive's own timer to the scenario's end.
 """
 
 from __future__ import annotations
@@ -143,8 +142,7 @@ class DriveNode:
             self._move(ENDED)
 
     def _set_timing(self, period_us: int, sync_loss: int, rpdo_timeout: int) -> None:
-        """0x1006 (the SYNC period the drive expects [us], 0 for none), 0x2002 and 0x2003
-        (the watchdog's, in periods) written or reset."""
+        """0x1006 (the SYNC period expected [us], 0: none), 0x2002, 0x2003 written or reset."""
         self.sync.period_s = period_us * 1e-6
         timed = self.sync.period_s if self.mode != "lockstep" else 0.0
         self.watchdog.set_timing(timed, sync_loss, rpdo_timeout,
@@ -396,6 +394,5 @@ class DriveNode:
                 self.event("stop", "stopped by a signal: quick stop")
         rep = self.report
         rep.sdo_requests = sum(s.sdo_requests for s in self.devices.slaves)
-        rep.sync_jitter_max_us = round(self.sync.jitter_max_s * 1e6)
-        rep.sync_jitter_rms_us = round(self.sync.jitter_rms_s * 1e6)
+        rep.sync_jitter_max_us, rep.sync_jitter_rms_us = self.sync.jitter_us()
         return rep

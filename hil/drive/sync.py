@@ -88,6 +88,10 @@ class SyncGate:
         self._period_s = value
         self._timed = value > 0.0 and not self.lockstep  # SYNCs judged by their time
 
+    def jitter_us(self) -> tuple[int, int]:
+        """(max, rms) of the jitter, whole us (the drive's report holds integers)."""
+        return round(self.jitter_max_s * 1e6), round(self.jitter_rms_s * 1e6)
+
     @property
     def jitter_rms_s(self) -> float:
         return math.sqrt(self._jitter_sq_s2 / self._jitter_n) if self._jitter_n else 0.0
