@@ -1,16 +1,20 @@
 """The crane as the drive steps it: the FMU with what drives it from one SYNC to the next,
-the force in effect and the disturbances and payload, held together so the node keeps one
+the force in effect and the disturbances and payload, the actuator that turns the target
+into that force and the sensors that measure the crane, held together so the node keeps one
 object for the plant side of a cycle."""
 
 from __future__ import annotations
 
 from hil.config.scenario import Scenario
+from hil.plant.effects import Actuator, SensorNoise
 from hil.plant.fmu import open_plant
 
 
 class Crane:
     """``applied_n``: the force in effect until the next SYNC [N]; ``inputs``: (eta_x [N],
-    eta_phi [N m], payload [kg]) in effect until the next SYNC, taken by ``take_inputs``."""
+    eta_phi [N m], payload [kg]) in effect until the next SYNC, taken by ``take_inputs``;
+    ``actuator``: the drive's force loop (the MIL run's, as in its loop); ``noise``: what
+    the sensors add to x and phi (``noise.measured``)."""
 
     def __init__(self, scenario: Scenario, fmu_path):
         # the project's crane (FMI 2.0 or 3.0) or the user's FMU, checked (hil.plant)
@@ -19,6 +23,9 @@ class Crane:
         self._signals = (*scenario.disturbance_signals(), scenario.payload)
         self.applied_n = 0.0
         self.inputs = (0.0, 0.0, scenario.payload(0.0))
+        period = scenario.period_s
+        self.noise = SensorNoise.of(scenario.sensors.noise, period, scenario.n_cycles)
+        self.actuator = Actuator.of(scenario.drive.actuator, period)
 
     def step(self, dt_s: float) -> None:
         ex, ep, m = self.inputs

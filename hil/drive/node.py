@@ -55,7 +55,7 @@ from hil.drive.report import DriveReport
 from hil.drive.sync import SyncGate
 from hil.drive.watchdog import Watchdog
 from hil.errors import ConfigError, FrameError
-from hil.plant.effects import Actuator, SensorNoise, clip
+from hil.plant.effects import clip
 
 WAITING, RUNNING, OVER, OWN_TIMER, ENDED = (Phase.WAITING, Phase.RUNNING, Phase.OVER,
                                             Phase.OWN_TIMER, Phase.ENDED)
@@ -85,8 +85,6 @@ class DriveNode:
         self.period = scenario.period_s  # nominal [s]: lockstep's slot, the own timer's tick
         self.n_cycles = scenario.n_cycles
         self.crane = Crane(scenario, fmu_path)
-        self.noise = SensorNoise.of(scenario.sensors.noise, self.period, self.n_cycles)
-        self.actuator = Actuator.of(d.actuator, self.period)  # the MIL run's, as in its loop
         # the SYNC consumer: its expected period and no-SYNC time follow 0x1006
         self.watchdog = Watchdog(d.watchdog_cycles, d.lockstep_sync_timeout_s)
         self.sync = SyncGate(0.0, mode == "lockstep",
@@ -264,7 +262,7 @@ class DriveNode:
     def _report_state(self, x: float, phi: float, x_dot: float, counter: int | None) -> None:
         servo, devices = self.servo, self.devices
         scaling, encoder = devices.scaling, devices.encoder
-        x, phi = self.noise.measured(self.seq, x, phi)  # cycle 0 until time zero
+        x, phi = self.crane.noise.measured(self.seq, x, phi)  # cycle 0 until time zero
         servo.position_increments = x / scaling.position_m_per_increment
         servo.velocity_increments_s = x_dot / scaling.position_m_per_increment  # 0x606C
         servo.torque_permille = self.crane.applied_n / scaling.force_n_per_permille
@@ -280,10 +278,10 @@ class DriveNode:
         if servo.force_enabled:
             res = self.devices.scaling.force_n_per_permille
             # as the MIL run: clip(quantised)
-            self.crane.applied_n = self.actuator.apply(
+            self.crane.applied_n = self.crane.actuator.apply(
                 clip(servo.target_in_effect() * res, servo.max_permille * res))
         else:
-            self.actuator.reset()
+            self.crane.actuator.reset()
             self.crane.applied_n = self._reaction_force(x_dot)
             servo.forget_targets()  # enabled again: no target from before
 
