@@ -82,7 +82,7 @@ def test_an_aborted_sdo_names_the_node_the_object_and_the_abort_code(plant):
 
 def test_a_node_without_boot_up_is_named(plant):
     net = load_network()
-    net = replace(net, master=replace(net.master, boot_timeout_ms=50))
+    net = replace(net, master=replace(net.master, boot_time=50))
     object.__setattr__(net, "source", load_network().source)
     plant.nodes.pop(2)  # the encoder is not on the bus
     with pytest.raises(NodeError, match=r"encoder \(node 2\) sent no boot-up within 50 ms"):

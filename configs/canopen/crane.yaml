@@ -8,7 +8,7 @@ master:
   sync_overflow: 240        # SYNC carries a counter 1..240 (0x1019); 0: SYNC without data
   heartbeat_consumer: true  # a node silent for heartbeat_multiplier x its period ends the run
   heartbeat_multiplier: 3
-  boot_timeout_ms: 5000
+  boot_time: 5000          # ms for every boot-up (Lely: boot_time)
 
 nodes:
   drive:

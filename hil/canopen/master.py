@@ -34,6 +34,10 @@ from hil.canopen.pdo import Pdo, compile_pdo, entry, mapped_variables
 from hil.errors import NodeError
 
 PROFILES = {"drive": 402, "encoder": 406}
+IDENTITY = ((1, "vendor"), (2, "product"), (3, "revision"), (4, "serial"))
+IDENTITY_KEYS = {"vendor": "vendor_id", "product": "product_code",
+                 "revision": "revision_number", "serial": "serial_number"}
+STEPS_PER_SYNC = 0x2001  # the bench's drive: 1 = it steps its plant once per SYNC
 SDO_TIMEOUT_S = 1.0  # canopen's default 0.3 s is short for an emulated guest
 
 
@@ -55,6 +59,9 @@ class Configured:
     drive: NodeLink
     encoder: NodeLink
     mode_display: int
+    # the drive has no max torque 0x6072: the master clips the target torque to this (per
+    # mille), else None (the drive clips it)
+    master_limit_permille: int | None = None
 
 
 class Master:
@@ -84,6 +91,12 @@ class Master:
     def _sdo(self, link: NodeLink, index: int, sub: int, value: int | None = None):
         what = f"{link.name} (node {link.params.node_id}) 0x{index:04X}:{sub}"
         try:
+            if value is not None and index not in link.remote.object_dictionary:
+                # asked for by the network file, absent from the EDS: sent as 32 bits, and
+                # the device's abort (0x06020000 if it lacks it) names what went wrong
+                link.remote.sdo.download(index, sub, int(value).to_bytes(4, "little"))
+                self._event("sdo", f"{what} = {value:#x} (not in its EDS)")
+                return value
             var = link.remote.sdo[index]
             if not isinstance(link.remote.object_dictionary[index],
                               canopen.objectdictionary.ODVariable):
@@ -109,12 +122,12 @@ class Master:
                 lambda state, ev=booted[role]: ev.set() if state == 0 else None)
         self.net.nmt.send_command(NMT_RESET_COMMUNICATION)  # to every node
         self._event("nmt", "reset communication (all nodes)")
-        deadline = time.monotonic() + self.network.master.boot_timeout_ms / 1000
+        deadline = time.monotonic() + self.network.master.boot_time / 1000
         for role, ev in booted.items():
             if not ev.wait(max(0.0, deadline - time.monotonic())):
                 link = self.links[role]
                 raise NodeError(f"{link.name} (node {link.params.node_id}) sent no boot-up "
-                                f"within {self.network.master.boot_timeout_ms} ms of the NMT "
+                                f"within {self.network.master.boot_time} ms of the NMT "
                                 "reset communication: is it on the bus, with this node id?")
             self._event("nmt", f"{self.links[role].name}: boot-up")
 
@@ -127,8 +140,8 @@ class Master:
                                           for m in pdo.mapping], f"{link.name} {kind} {number}")
         self._sdo(link, comm, 1, cob_id | PDO_INVALID)
         self._sdo(link, comm, 2, pdo.transmission)
-        if pdo.event_timer_ms:
-            self._sdo(link, comm, 5, pdo.event_timer_ms)
+        if pdo.event_timer:
+            self._sdo(link, comm, 5, pdo.event_timer)
         self._sdo(link, mapping, 0, 0)
         for i, v in enumerate(variables, 1):
             self._sdo(link, mapping, i, entry(v.index, v.sub, v.bits))
@@ -154,36 +167,120 @@ class Master:
                                    variables, saturate=frozenset(v.name for v in variables)))
         return out
 
-    def configure(self, period_s: float, force_limit_n: float) -> Configured:
+    def _has(self, link: NodeLink, index: int, sub: int = 0) -> bool:
+        """Whether the node's EDS has the object and it is writable: the master writes a
+        communication object only where the device has it (CiA 301: 0x1006 and 0x1019 are
+        optional for a SYNC consumer, 0x1016 and 0x1017 for every node)."""
+        od = link.remote.object_dictionary
+        if index not in od:
+            return False
+        obj = od[index]
+        if hasattr(obj, "subindices"):
+            if sub not in obj.subindices:
+                return False
+            obj = obj[sub]
+        return "w" in obj.access_type
+
+    def _check_identity(self, link: NodeLink) -> None:
+        """Device type 0x1000 against the role, 0x1018 against the network file where it gives
+        ``vendor_id``, ``product_code``, ``revision_number``, ``serial_number`` (as Lely's
+        master checks a slave before it configures it)."""
+        role, nid = link.params.role, link.params.node_id
+        device_type = self._sdo(link, 0x1000, 0)
+        if device_type & 0xFFFF != PROFILES[role]:
+            raise NodeError(f"{link.name} (node {nid}) has device type 0x{device_type:08X}: "
+                            f"profile {device_type & 0xFFFF}, not CiA {PROFILES[role]} as its "
+                            f"role {role} needs")
+        link.identity = {n: self._sdo(link, 0x1018, s) for s, n in IDENTITY if
+                         s <= 1 or self._readable(link, 0x1018, s)}
+        self._event("identity", f"{link.name}: device type 0x{device_type:08X}, "
+                    + ", ".join(f"{k} 0x{v:08X}" for k, v in link.identity.items()))
+        for sub, name in IDENTITY:
+            expected = getattr(link.params, IDENTITY_KEYS[name])
+            if expected is not None and link.identity.get(name) != expected:
+                raise NodeError(f"{link.name} (node {nid}) 0x1018:{sub} {name} is "
+                                f"0x{link.identity.get(name, 0):08X}, the network file's "
+                                f"{IDENTITY_KEYS[name]} 0x{expected:08X}: another device?")
+
+    def _readable(self, link: NodeLink, index: int, sub: int) -> bool:
+        obj = link.remote.object_dictionary.get(index)
+        return obj is not None and sub in getattr(obj, "subindices", {})
+
+    def _communication(self, link: NodeLink, period_s: float) -> None:
+        """SYNC consumption (0x1006 off while 0x1019 is set, then the period), where the node
+        has those objects; a node without them follows every SYNC it sees."""
+        m = self.network.master
+        if self._has(link, 0x1006):
+            self._sdo(link, 0x1006, 0, 0)
+        if self._has(link, 0x1019):
+            self._sdo(link, 0x1019, 0, m.sync_overflow)
+        if self._has(link, 0x1006):
+            self._sdo(link, 0x1006, 0, round(period_s * 1e6))
+
+    def _heartbeats(self, link: NodeLink) -> None:
+        """The node's heartbeat producer 0x1017, and its consumer 0x1016:1 of the master's
+        heartbeat when the network file asks for it (Lely: ``heartbeat_consumer`` of a slave,
+        time = the master's ``heartbeat_producer`` x ``heartbeat_multiplier``)."""
+        p, m = link.params, self.network.master
+        if self._has(link, 0x1017):
+            self._sdo(link, 0x1017, 0, p.heartbeat_producer)
+        elif p.heartbeat_producer:
+            raise NodeError(f"{link.name} (node {p.node_id}) has no 0x1017 in its EDS: it "
+                            f"cannot produce the heartbeat_producer {p.heartbeat_producer} ms "
+                            "the network file asks for")
+        if p.heartbeat_consumer and m.heartbeat_producer:
+            consumer_ms = round(m.heartbeat_producer * m.heartbeat_multiplier)
+            self._sdo(link, 0x1016, 1, (m.node_id << 16) | consumer_ms)
+
+    def configure(self, period_s: float, force_limit_n: float,
+                  lockstep: bool = False) -> Configured:
+        """Brings the network up in the order of a Lely master: boot-up, identity, the
+        configuration, NMT start (``lockstep``: only with a drive that steps per SYNC)."""
         m = self.network.master
         if m.sync_period is not None and abs(m.sync_period - period_s * 1e6) > 0.5:
             raise NodeError(f"network file: master.sync_period {m.sync_period} us differs "
                             f"from the scenario's controller.period_s {period_s} s")
         self.reset_and_wait_for_boot_ups()
-        for role, link in self.links.items():
-            device_type = self._sdo(link, 0x1000, 0)
-            if device_type & 0xFFFF != PROFILES[role]:
-                raise NodeError(f"{link.name} (node {link.params.node_id}) has device type "
-                                f"0x{device_type:08X}: profile {device_type & 0xFFFF}, not "
-                                f"CiA {PROFILES[role]} as its role {role} needs")
-            link.identity = {n: self._sdo(link, 0x1018, s) for s, n in
-                             ((1, "vendor"), (2, "product"), (3, "revision"), (4, "serial"))}
-            self._event("identity", f"{link.name}: device type 0x{device_type:08X}, "
-                        + ", ".join(f"{k} 0x{v:08X}" for k, v in link.identity.items()))
-            self._sdo(link, 0x1006, 0, 0)
-            self._sdo(link, 0x1019, 0, m.sync_overflow)
-            self._sdo(link, 0x1006, 0, round(period_s * 1e6))
+        for link in self.links.values():
+            self._check_identity(link)
+        if lockstep:
+            self._refuse_lockstep_unless_stepping(self.links["drive"])
+        for link in self.links.values():
+            self._communication(link, period_s)
             for kind in ("rpdo", "tpdo"):
                 for number, pdo in sorted(getattr(link.params, kind).items()):
                     self._remap(link, kind, number, pdo)
-            self._sdo(link, 0x1017, 0, link.params.heartbeat_producer)
+            self._heartbeats(link)
             for w in link.params.sdo:
                 self._sdo(link, w.index, w.sub_index, w.value)
+        return self._read_back(force_limit_n)
+
+    def _refuse_lockstep_unless_stepping(self, drive: NodeLink) -> None:
+        """Lockstep time is the SYNC count: only a drive that steps its plant once per SYNC
+        (0x2001 = 1, the bench's drive) runs it; one that integrates wall time would report a
+        run that completed with a tracking far from MIL's."""
+        nid = drive.params.node_id
+        has = STEPS_PER_SYNC in drive.remote.object_dictionary
+        value = self._sdo(drive, STEPS_PER_SYNC, 0) if has else None
+        if value != 1:
+            said = "has no 0x2001" if value is None else f"has 0x2001 = {value}"
+            raise NodeError(f"lockstep refused: {drive.name} (node {nid}) {said} (steps per "
+                            "SYNC = 1 in its EDS): it may not step once per SYNC; run it "
+                            "in realtime")
+
+    def _read_back(self, force_limit_n: float) -> Configured:
+        """The units and the mode in effect, the max torque, every PDO as the devices hold
+        it; then NMT start."""
         drive, enc = self.links["drive"], self.links["encoder"]
         scaling = Scaling.from_objects(
             {n: self._sdo(drive, i, s) for n, (i, s) in DRIVE_UNITS.items()},
             {n: self._sdo(enc, i, s) for n, (i, s) in ENCODER_UNITS.items()})
-        self._sdo(drive, 0x6072, 0, scaling.force_limit_permille(force_limit_n))
+        drive_limits = self._has(drive, 0x6072)
+        if drive_limits:
+            self._sdo(drive, 0x6072, 0, scaling.force_limit_permille(force_limit_n))
+        else:
+            self._event("sdo", f"{drive.name} has no max torque 0x6072: the master clips the "
+                        f"target torque to +-{force_limit_n:g} N itself")
         mode = self._sdo(drive, 0x6061, 0)
         for link in self.links.values():
             link.tpdos = self._read_pdos(link, "tpdo")
@@ -191,7 +288,8 @@ class Master:
         for link in self.links.values():
             link.remote.nmt.send_command(NMT_START)
             self._event("nmt", f"{link.name}: start")
-        return Configured(scaling, drive, enc, mode)
+        return Configured(scaling, drive, enc, mode,
+                          None if drive_limits else scaling.force_limit_permille(force_limit_n))
 
 
 def _bits(od, mapped) -> int:

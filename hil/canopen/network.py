@@ -1,40 +1,67 @@
-"""The network file: the CANopen network the controller drives, in the shape of the bus files of
-ros2_canopen and Lely's ``dcfgen``.
+"""The network file: the CANopen network the controller drives, a bus file as ros2_canopen and
+Lely's ``dcfgen`` write it (``docs/canopen.md``, Network file):
 
+    options: {dcf_path: ""}       # ros2_canopen: where the dcf files are ("@BUS_CONFIG_PATH@"
+                                  # and "" mean this file's directory)
     master:
       node_id: 127
+      driver: ros2_canopen::MasterDriver   # ros2_canopen's; recorded, not used here
+      package: canopen_master_driver
+      sync_period: 1000           # us; absent: the scenario's controller.period_s
       sync_overflow: 240          # SYNC counter 1..240 (0: SYNC without counter)
-      heartbeat_consumer: true
-      heartbeat_multiplier: 3     # consumer time = producer time x this
+      heartbeat_consumer: true    # the master watches the nodes' heartbeats
+      heartbeat_multiplier: 3     # Lely: a node's consumer time of the master's heartbeat
+                                  # = heartbeat_producer x this; the bench also takes it as
+                                  # the default of each node's (the master's consumer time)
+      heartbeat_producer: 0       # ms, the master's own heartbeat (0: none)
+      boot_time: 5000             # ms to wait for every boot-up (alias: boot_timeout_ms)
+    defaults: {...}               # keys every node has unless it gives its own
     nodes:
       drive:                      # the node's name
         node_id: 1
-        dcf: crane_drive.eds      # relative to this file
-        role: drive               # which part of the bench: drive or encoder
+        dcf: crane_drive.eds      # relative to options.dcf_path
+        role: drive               # bench extension; absent: from 0x1000 in the EDS
         heartbeat_producer: 100   # ms, written to 0x1017
+        heartbeat_consumer: false # Lely: the node watches the master's heartbeat (0x1016)
+        vendor_id: 0              # identity checked against 0x1018 where given
         sdo: [{index: 0x6060, sub_index: 0, value: 10}]
-        rpdo: {1: {enabled: true, cob_id: auto, transmission: 1,
+        rpdo: {1: {enabled: true, cob_id: auto, transmission: 1, event_timer: 0,
                    mapping: [{index: 0x6040, sub_index: 0}, {index: 0x6071, sub_index: 0}]}}
         tpdo: {1: {...}}
 
 ``tpdo`` and ``rpdo`` are seen from the node (its transmit and receive PDOs), as in those
 tools. ``cob_id: auto`` is the predefined connection set (TPDO n: 0x180 + 0x100 (n - 1) + id,
-RPDO n: 0x200 + 0x100 (n - 1) + id). The master applies the file at start-up (``master.py``);
-the simulated devices only ever learn it through the bus, as a real drive would.
+RPDO n: 0x200 + 0x100 (n - 1) + id). Keys of ros2_canopen's drivers (``period``,
+``polling``, ``position_mode``, ``scale_*`` ...) are kept in ``driver_params``, unused by the
+bench. The master applies the file at start-up (``master.py``); the simulated devices only
+ever learn it through the bus, as a real drive would.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import yaml
+
 from controller.params import rule
-from hil.config.loader import load_yaml
+from hil.config.loader import load_dataclass, load_yaml, parse_yaml
 from hil.errors import ConfigError
 from hil.paths import CONFIGS
 
 DEFAULT_NETWORK = "canopen/crane.yaml"
 ROLES = ("drive", "encoder")
+PROFILE_ROLES = {402: "drive", 406: "encoder"}  # CiA profile in 0x1000's low 16 bits
+BUS_CONFIG_PATH = "@BUS_CONFIG_PATH@"  # ros2_canopen's CMake placeholder: this directory
+# ros2_canopen's driver keys (canopen_402_driver, canopen_proxy_driver): for its drivers,
+# not for the CANopen configuration; kept, unused
+DRIVER_KEYS = ("period", "polling", "position_mode", "velocity_mode", "torque_mode",
+               "scale_pos_to_dev", "scale_pos_from_dev", "scale_vel_to_dev",
+               "scale_vel_from_dev", "scale_eff_to_dev", "scale_eff_from_dev",
+               "switching_state", "homing_timeout_seconds", "enable_lazy_load",
+               "diagnostics", "boot", "mandatory", "reset_communication")
+# the bench's former key names, still read (deprecated)
+ALIASES = {"boot_timeout_ms": "boot_time", "event_timer_ms": "event_timer"}
 
 
 @dataclass(frozen=True)
@@ -45,7 +72,10 @@ class MasterParams:
     sync_overflow: int = rule("in", (0, *range(2, 241)), default=240)
     heartbeat_consumer: bool = True
     heartbeat_multiplier: float = rule(">=", 1.0, default=3.0)
-    boot_timeout_ms: int = rule(">", 0, default=5000)
+    heartbeat_producer: int = rule(">=", 0, default=0)  # ms; 0: the master sends none
+    boot_time: int = rule(">", 0, default=5000)  # ms
+    driver: str = ""
+    package: str = ""
 
 
 @dataclass(frozen=True)
@@ -59,7 +89,7 @@ class PdoParams:
     enabled: bool = True
     cob_id: str | int = "auto"
     transmission: int = rule("in", (*range(0, 241), 254, 255), default=1)
-    event_timer_ms: int = rule(">=", 0, default=0)
+    event_timer: int = rule(">=", 0, default=0)  # ms (0x1800:5); alias event_timer_ms
     mapping: tuple[MappedObject, ...] = ()
 
 
@@ -74,8 +104,15 @@ class SdoWrite:
 class NodeParams:
     node_id: int = rule("in", range(1, 128), default=1)
     dcf: str = ""
-    role: str = rule("in", ROLES, default="drive")
+    role: str = rule("in", ("", *ROLES), default="")  # "": from the EDS's 0x1000
     heartbeat_producer: int = rule(">=", 0, default=100)
+    heartbeat_consumer: bool = False  # the node consumes the master's heartbeat (0x1016)
+    vendor_id: int | None = None  # 0x1018:1..4 as the network file expects them
+    product_code: int | None = None
+    revision_number: int | None = None
+    serial_number: int | None = None
+    driver: str = ""
+    package: str = ""
     sdo: tuple[SdoWrite, ...] = ()
     rpdo: dict[int, PdoParams] = field(default_factory=dict)
     tpdo: dict[int, PdoParams] = field(default_factory=dict)
@@ -99,7 +136,10 @@ class NodeParams:
 class Network:
     master: MasterParams = field(default_factory=MasterParams)
     nodes: dict[str, NodeParams] = field(default_factory=dict)
+    options: dict[str, str] = field(default_factory=dict)  # ros2_canopen: dcf_path
     source: str = field(default="", init=False)  # the file it was read from
+    # per node: the ros2_canopen driver keys of the file (``DRIVER_KEYS``), unused here
+    driver_params: dict[str, dict] = field(default_factory=dict, init=False)
 
     def check(self) -> list[str]:
         problems = []
@@ -107,6 +147,11 @@ class Network:
         if len(set(ids)) != len(ids) or self.master.node_id in ids:
             problems.append(f"node ids must be distinct (master {self.master.node_id}, "
                             f"nodes {ids})")
+        return problems
+
+    def role_problems(self) -> list[str]:
+        """Once every node has its role (given, or from its EDS)."""
+        problems = []
         for role in ROLES:
             count = sum(n.role == role for n in self.nodes.values())
             if count != 1:
@@ -120,7 +165,12 @@ class Network:
 
     def eds_path(self, node: NodeParams) -> Path:
         path = Path(node.dcf)
-        return path if path.is_absolute() else Path(self.source).parent / path
+        if path.is_absolute():
+            return path
+        here = Path(self.source).parent
+        dcf_path = self.options.get("dcf_path", "")
+        base = here if dcf_path in ("", BUS_CONFIG_PATH) else here / dcf_path
+        return base / path
 
 
 def pdo_cob_id(kind: str, number: int, node_id: int, cob_id: str | int) -> int:
@@ -143,13 +193,82 @@ def resolve_network_path(name: str) -> Path:
     return CONFIGS / path
 
 
+def _renamed(data: dict) -> dict:
+    return {ALIASES.get(k, k): v for k, v in data.items()}
+
+
+def _normalised(data) -> tuple[object, dict[str, dict]]:
+    """The bus file with ``defaults`` merged into each node (the node's keys win), the
+    deprecated key names renamed, and each node's ros2_canopen driver keys taken out."""
+    if not isinstance(data, dict):
+        return data, {}
+    data = dict(data)
+    defaults = data.pop("defaults", None) or {}
+    if isinstance(data.get("master"), dict):
+        data["master"] = _renamed(data["master"])
+    nodes, driver_params = {}, {}
+    for name, node in (data.get("nodes") or {}).items():
+        node = {**defaults, **node} if isinstance(node, dict) else node
+        if isinstance(node, dict):
+            driver_params[name] = {k: node.pop(k) for k in DRIVER_KEYS if k in node}
+            for kind in ("rpdo", "tpdo"):
+                if isinstance(node.get(kind), dict):
+                    node[kind] = {n: _renamed(p) if isinstance(p, dict) else p
+                                  for n, p in node[kind].items()}
+        nodes[name] = node
+    if nodes:
+        data["nodes"] = nodes
+    return data, driver_params
+
+
+def device_profile(path: Path) -> int | None:
+    """The CiA profile number of an EDS (0x1000's default, low 16 bits), None if unknown."""
+    import configparser
+
+    eds = configparser.ConfigParser(strict=False)
+    try:
+        eds.read(path, encoding="utf-8")
+        return int(eds.get("1000", "DefaultValue"), 0) & 0xFFFF
+    except (configparser.Error, ValueError, OSError):
+        return None
+
+
+def _with_roles(net: Network, path: Path) -> list[str]:
+    """Gives each node without ``role`` the one its device type says (402 drive, 406
+    encoder); the problems of those it cannot."""
+    problems, nodes = [], dict(net.nodes)
+    for name, node in net.nodes.items():
+        if node.role:
+            continue
+        profile = device_profile(net.eds_path(node))
+        if profile not in PROFILE_ROLES:
+            problems.append(f"nodes.{name}: no role, and its EDS's device type (profile "
+                            f"{profile}) is neither CiA 402 (drive) nor 406 (encoder)")
+            continue
+        nodes[name] = replace(node, role=PROFILE_ROLES[profile])
+    object.__setattr__(net, "nodes", nodes)
+    return problems
+
+
 def load_network(name: str = DEFAULT_NETWORK) -> Network:
     """Reads and checks a network file (``ConfigError`` listing every problem)."""
     path = resolve_network_path(name)
-    net = load_yaml(Network, path)
+    try:
+        data = parse_yaml(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        data = None  # load_yaml says what is wrong with it
+    if data is None:
+        net = load_yaml(Network, path)
+        driver_params = {}
+    else:
+        data, driver_params = _normalised(data)
+        net = load_dataclass(Network, data, str(path))
     object.__setattr__(net, "source", str(path))
+    object.__setattr__(net, "driver_params", driver_params)
     missing = [f"nodes.{name}.dcf: {net.eds_path(n)} does not exist"
                for name, n in net.nodes.items() if not net.eds_path(n).is_file()]
-    if missing:
-        raise ConfigError(str(path), missing)
+    problems = missing or _with_roles(net, path)
+    problems += [] if problems else net.role_problems()
+    if problems:
+        raise ConfigError(str(path), problems)
     return net

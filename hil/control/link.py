@@ -54,7 +54,7 @@ class PlantLink:
         self.m_per_inc = s.position_m_per_increment
         self.n_per_pm = s.force_n_per_permille
         self.nodes = {drive.params.node_id: drive, enc.params.node_id: enc}
-        self.rpdo_data = _rpdo_encoder(self.rpdo, self.n_per_pm)
+        self.rpdo_data = _rpdo_encoder(self.rpdo, self.n_per_pm, cfg.master_limit_permille)
         # The SYNC of tick i is syncs[i % slots]: (its data, the counter its TPDOs echo). The
         # counter (CiA 301: 1..overflow) advances with every tick, also the ones skipped, so
         # the drive counts a skipped tick as a lost SYNC slot; overflow 0: SYNC without data.
@@ -79,10 +79,12 @@ class PlantLink:
         return self.scaling.angle_rad(v[self._angle]), fresh
 
 
-def _rpdo_encoder(rpdo: Pdo, n_per_permille: float) -> Callable[[int, float], bytes]:
+def _rpdo_encoder(rpdo: Pdo, n_per_permille: float,
+                  limit_permille: int | None = None) -> Callable[[int, float], bytes]:
     """``rpdo_data(controlword, force_n)``: the RPDO's frame data, the other mapped objects 0.
     A closure over one list of the mapped values, rewritten in place every cycle: the 1 kHz
-    path builds no dict and no list for its RPDO."""
+    path builds no dict and no list for its RPDO. ``limit_permille``: a drive without max
+    torque 0x6072 gets its target torque clipped to that here."""
     order, encode = rpdo.indices, rpdo.codec.encode
     values = [0] * len(order)
     cw_at, torque_at = order.index(0x6040), order.index(0x6071)
@@ -90,7 +92,12 @@ def _rpdo_encoder(rpdo: Pdo, n_per_permille: float) -> Callable[[int, float], by
     def rpdo_data(controlword: int, force_n: float) -> bytes:
         values[cw_at], values[torque_at] = controlword, force_n / n_per_permille
         return encode(*values)
-    return rpdo_data
+
+    def clipped_rpdo_data(controlword: int, force_n: float) -> bytes:
+        permille = max(-limit_permille, min(limit_permille, round(force_n / n_per_permille)))
+        values[cw_at], values[torque_at] = controlword, permille
+        return encode(*values)
+    return rpdo_data if limit_permille is None else clipped_rpdo_data
 
 
 class Watch:

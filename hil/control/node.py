@@ -123,7 +123,8 @@ class ControllerNode(ControlCycles):
     def configure(self) -> PlantLink:
         raw = getattr(self.bus, "bus", self.bus)  # canopen reads the python-can bus itself
         with Master(raw, self.network, self.event) as master:
-            cfg = master.configure(self.sc.controller.period_s, self.sc.drive.force_limit_n)
+            cfg = master.configure(self.sc.controller.period_s, self.sc.drive.force_limit_n,
+                                   lockstep=not self.window.realtime)
         if cfg.mode_display != MODE_CST:
             raise NodeError(f"{cfg.drive.name} reports mode of operation {cfg.mode_display} "
                             f"(0x6061), not {MODE_CST} (cyclic synchronous torque): set it "
