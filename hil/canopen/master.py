@@ -218,19 +218,15 @@ class Master:
             self._sdo(link, 0x1006, 0, round(period_s * 1e6))
 
     def _heartbeats(self, link: NodeLink) -> None:
-        """The node's heartbeat producer 0x1017, and its consumer 0x1016:1 of the master's
-        heartbeat when the network file asks for it (Lely: ``heartbeat_consumer`` of a slave,
-        time = the master's ``heartbeat_producer`` x ``heartbeat_multiplier``)."""
-        p, m = link.params, self.network.master
+        """The node's heartbeat producer 0x1017 (the master's own heartbeat, and so a node's
+        consumer 0x1016 of it, are refused by the network file's check: not sent yet)."""
+        p = link.params
         if self._has(link, 0x1017):
             self._sdo(link, 0x1017, 0, p.heartbeat_producer)
         elif p.heartbeat_producer:
             raise NodeError(f"{link.name} (node {p.node_id}) has no 0x1017 in its EDS: it "
                             f"cannot produce the heartbeat_producer {p.heartbeat_producer} ms "
                             "the network file asks for")
-        if p.heartbeat_consumer and m.heartbeat_producer:
-            consumer_ms = round(m.heartbeat_producer * m.heartbeat_multiplier)
-            self._sdo(link, 0x1016, 1, (m.node_id << 16) | consumer_ms)
 
     def configure(self, period_s: float, force_limit_n: float,
                   lockstep: bool = False) -> Configured:

@@ -13,7 +13,7 @@ Lely's ``dcfgen`` write it (``docs/canopen.md``, Network file):
       heartbeat_multiplier: 3     # Lely: a node's consumer time of the master's heartbeat
                                   # = heartbeat_producer x this; the bench also takes it as
                                   # the default of each node's (the master's consumer time)
-      heartbeat_producer: 0       # ms, the master's own heartbeat (0: none)
+      heartbeat_producer: 0       # ms, the master's own heartbeat: only 0 (none) yet
       boot_time: 5000             # ms to wait for every boot-up (alias: boot_timeout_ms)
     defaults: {...}               # keys every node has unless it gives its own
     nodes:
@@ -22,7 +22,8 @@ Lely's ``dcfgen`` write it (``docs/canopen.md``, Network file):
         dcf: crane_drive.eds      # relative to options.dcf_path
         role: drive               # bench extension; absent: from 0x1000 in the EDS
         heartbeat_producer: 100   # ms, written to 0x1017
-        heartbeat_consumer: false # Lely: the node watches the master's heartbeat (0x1016)
+        heartbeat_consumer: false # Lely: the node watches the master's heartbeat (0x1016);
+                                  # only false yet (the master sends no heartbeat)
         vendor_id: 0              # identity checked against 0x1018 where given
         sdo: [{index: 0x6060, sub_index: 0, value: 10}]
         rpdo: {1: {enabled: true, cob_id: auto, transmission: 1, event_timer: 0,
@@ -147,6 +148,11 @@ class Network:
         if len(set(ids)) != len(ids) or self.master.node_id in ids:
             problems.append(f"node ids must be distinct (master {self.master.node_id}, "
                             f"nodes {ids})")
+        if self.master.heartbeat_producer or any(n.heartbeat_consumer
+                                                 for n in self.nodes.values()):
+            problems.append("master.heartbeat_producer and a node's heartbeat_consumer: the "
+                            "bench's master sends no heartbeat of its own yet; leave them 0 "
+                            "and false")
         return problems
 
     def role_problems(self) -> list[str]:
