@@ -19,7 +19,9 @@ tracking of a real-time run is compared with the MIL run's, whose time is exact.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import struct
 import sys
 import threading
@@ -117,6 +119,11 @@ class PdoEngine:
         self.node = node
         self.pending: dict[int, bytes] = {}
         self.sync_count = 0
+        self.tpdos: list = []
+        self.rpdo_plan: dict = {}
+        od = node.object_dictionary
+        self.tpdo_comms = [i for i in sorted(od.indices) if 0x1800 <= i < 0x1A00]
+        self.rpdo_comms = [i for i in sorted(od.indices) if 0x1400 <= i < 0x1600]
 
     def get(self, index, sub=0):
         obj = self.node.object_dictionary[index]
@@ -128,36 +135,40 @@ class PdoEngine:
                 (self.get(index, s) for s in range(1, self.get(index, 0) + 1))]
 
     def rpdo_ids(self) -> dict[int, int]:
-        return {self.get(c, 1) & 0x7FF: c for c in range(0x1400, 0x1600)
-                if c in self.node.object_dictionary and not self.get(c, 1) >> 31}
+        return {self.get(c, 1) & 0x7FF: c for c in self.rpdo_comms if not self.get(c, 1) >> 31}
 
     def on_rpdo(self, comm: int, data: bytes) -> None:
-        if self.get(comm, 2) <= 240:
+        if self.rpdo_plan[comm][0] <= 240:
             self.pending[comm] = data  # synchronous: acts at the next SYNC
         else:
             self.apply(comm, data)
 
     def apply(self, comm: int, data: bytes) -> None:
         pos = 0
-        for index, sub, bits in self._mapping(comm + 0x200):
-            self.node.set_data(index, sub, data[pos:pos + bits // 8])
-            pos += bits // 8
+        for index, sub, n in self.rpdo_plan[comm][1]:
+            self.node.set_data(index, sub, data[pos:pos + n])
+            pos += n
 
     def apply_pending(self) -> None:
         for comm, data in self.pending.items():
             self.apply(comm, data)
         self.pending.clear()
 
+    def plan(self) -> None:
+        """The valid TPDOs as the master left them, fixed at NMT start (a mapping changes in
+        PRE-OPERATIONAL only): (COB-ID, transmission type, mapped (index, sub, bytes))."""
+        self.tpdos = [(self.get(c, 1) & 0x7FF, self.get(c, 2),
+                       [(i, s, b // 8) for i, s, b in self._mapping(c + 0x200)])
+                      for c in self.tpdo_comms if not self.get(c, 1) >> 31]
+        self.rpdo_plan = {c: (self.get(c, 2), [(i, s, b // 8) for i, s, b in
+                                               self._mapping(c + 0x200)])
+                          for c in self.rpdo_comms if not self.get(c, 1) >> 31}
+
     def tpdos_on_sync(self, send) -> None:
         self.sync_count += 1
-        for comm in range(0x1800, 0x1A00):
-            if comm not in self.node.object_dictionary or self.get(comm, 1) >> 31:
-                continue
-            trans = self.get(comm, 2)
+        for cob_id, trans, entries in self.tpdos:
             if 1 <= trans <= 240 and self.sync_count % trans == 0:
-                data = b"".join(self.node.get_data(i, s)[: b // 8]
-                                for i, s, b in self._mapping(comm + 0x200))
-                send(self.get(comm, 1) & 0x7FF, data)
+                send(cob_id, b"".join(self.node.get_data(i, s)[:n] for i, s, n in entries))
 
 
 class ForeignDevices:
@@ -213,6 +224,8 @@ class ForeignDevices:
                 self._boot()
             elif command == 0x01 and target in ids:
                 self.operational = True
+                for engine in self.pdo.values():
+                    engine.plan()
                 for cob, comm in self.pdo[self.drive.id].rpdo_ids().items():
                     self.net.subscribe(cob, lambda i, d, t, c=comm: self._on_rpdo(c, d))
             elif command in (0x02, 0x80) and target in ids:
@@ -285,6 +298,11 @@ def main(argv: list[str]) -> None:
     raw = can.Bus(interface="udp_multicast", channel=channel, port=int(port), hop_limit=1,
                   fd=False)
     plant = open_plant(sc, fmu)
+    # a drive's firmware runs at real-time priority: SCHED_FIFO 60 (the bench drive's), here
+    # inherited by canopen's notifier thread, which runs the PDO engine (at a load of 7 on 2
+    # cores, as SCHED_OTHER it answered 2,970 of 4,061 SYNCs, in bursts up to 67 ms late)
+    with contextlib.suppress(PermissionError, OSError, AttributeError):
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(60))
     devices = ForeignDevices(EchoFreeBus(raw), int(drive_id), int(enc_id), plant, sc)
     print("ready", flush=True)
     try:

@@ -3,8 +3,9 @@
 their own EDS files (``tests/data/foreign_*.eds``), node ids 3 and 4, brought up from a bus
 file in ros2_canopen's form (``tests/data/ros2_bus.yml``, loaded unmodified), in real time on
 the UDP bus in a private namespace: bring-up in Lely's order, only the objects the devices
-have written, the run to ``completed``. (Its tracking is not judged here: these Python devices
-answered 811 of 6,167 SYNCs in time on the shared machine, see the branch's report.)"""
+have written, the run to ``completed``. The tracking is compared with the MIL run of the same
+scenario: the foreign drive integrates the wall time between SYNCs as a physical one does,
+MIL's time is exact, so a real-time run tracks close to MIL, not bit for bit."""
 
 from __future__ import annotations
 
@@ -16,12 +17,15 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hil.bus.canlog import read_log
 from hil.bus.transport import BusConfig
 from hil.config.loader import dump_yaml
 from hil.config.scenario import load_scenario
+from hil.rundir.files import read_node
+from hil.runs.mil import run_mil
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -32,11 +36,8 @@ needs_root = pytest.mark.skipif(os.geteuid() != 0 or shutil.which("ip") is None,
 
 def _scenario(tmp_path: Path, duration_s: float):
     sc = load_scenario(ROOT / "configs" / "paper_fig3.yaml")
-    # the devices are Python threads behind canopen's notifier on a shared machine: they
-    # answer a SYNC late by 10-15 ms at times (seen at 7 ms into a run), so the master's
-    # watchdog waits 50 cycles, not 10, before it calls the drive lost
     sc = replace(sc, run=replace(sc.run, duration_s=duration_s, settle_time_s=1.0),
-                 network=str(BUS_FILE), master=replace(sc.master, watchdog_cycles=50))
+                 network=str(BUS_FILE))
     dump_yaml(sc, tmp_path / "scenario.yaml")
     return sc
 
@@ -96,9 +97,16 @@ def _sdo_sequence(blf: Path, node_id: int) -> list[tuple[str, int, int, int | No
 
 @needs_root
 def test_the_master_brings_up_and_runs_a_foreign_drive_and_encoder_in_real_time(crane_fmu, tmp_path):
-    _, ctrl = _run(tmp_path, crane_fmu, "realtime", 4.0, 43131)
+    sc, ctrl = _run(tmp_path, crane_fmu, "realtime", 4.0, 43131)
     assert ctrl.returncode == 0, ctrl.stderr[-2000:]
     assert json.loads(ctrl.stdout.strip().splitlines()[-1])["outcome"] == "completed"
+    table = read_node(tmp_path, "controller").table
+    mil = run_mil(sc, crane_fmu)
+    rms_hil = float(np.sqrt(np.mean((table["x_meas"] - table["x_ref"]) ** 2)))
+    rms_mil = float(np.sqrt(np.mean((mil.signals["x"] - mil.signals["x_ref"]) ** 2)))
+    print(f"tracking RMS {rms_hil * 1e3:.3f} mm, MIL {rms_mil * 1e3:.3f} mm: "
+          f"{rms_hil / rms_mil:.3f} x MIL; missing TPDOs {int(np.sum(table['missing']))}")
+    assert rms_hil / rms_mil < 1.5  # the same law on the same crane, wall time per SYNC
     drive, encoder = (_sdo_sequence(tmp_path / "frames.blf", n) for n in (3, 4))
     print("drive SDO:", [(rw, hex(i), s, v) for rw, i, s, v in drive])
     print("encoder SDO:", [(rw, hex(i), s, v) for rw, i, s, v in encoder])
