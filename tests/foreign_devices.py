@@ -108,7 +108,7 @@ def write_eds(path: Path, kind: str) -> None:
             f"[OptionalObjects]\nSupportedObjects={len(indices) - 3}\n"
             + "".join(f"{n}=0x{i:04X}\n" for n, i in
                       enumerate((i for i in indices if i not in (0x1000, 0x1001, 0x1018)), 1))
-            + "\n")
+            + "\n[ManufacturerObjects]\nSupportedObjects=0\n\n")
     path.write_text(head + "\n".join(objs))
 
 

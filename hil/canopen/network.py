@@ -10,9 +10,8 @@ Lely's ``dcfgen`` write it (``docs/canopen.md``, Network file):
       sync_period: 1000           # us; absent: the scenario's controller.period_s
       sync_overflow: 240          # SYNC counter 1..240 (0: SYNC without counter)
       heartbeat_consumer: true    # the master watches the nodes' heartbeats
-      heartbeat_multiplier: 3     # Lely: a node's consumer time of the master's heartbeat
-                                  # = heartbeat_producer x this; the bench also takes it as
-                                  # the default of each node's (the master's consumer time)
+      heartbeat_multiplier: 3     # the bench's: the default of each node's (below); in Lely
+                                  # the slaves' consumer time of the master's heartbeat
       heartbeat_producer: 0       # ms, the master's own heartbeat: only 0 (none) yet
       boot_time: 5000             # ms to wait for every boot-up (alias: boot_timeout_ms)
     defaults: {...}               # keys every node has unless it gives its own
@@ -22,6 +21,7 @@ Lely's ``dcfgen`` write it (``docs/canopen.md``, Network file):
         dcf: crane_drive.eds      # relative to options.dcf_path
         role: drive               # bench extension; absent: from 0x1000 in the EDS
         heartbeat_producer: 100   # ms, written to 0x1017
+        heartbeat_multiplier: 3   # Lely: the master's consumer time = producer x this
         heartbeat_consumer: false # Lely: the node watches the master's heartbeat (0x1016);
                                   # only false yet (the master sends no heartbeat)
         vendor_id: 0              # identity checked against 0x1018 where given
@@ -108,6 +108,9 @@ class NodeParams:
     role: str = rule("in", ("", *ROLES), default="")  # "": from the EDS's 0x1000
     heartbeat_producer: int = rule(">=", 0, default=100)
     heartbeat_consumer: bool = False  # the node consumes the master's heartbeat (0x1016)
+    # Lely: the master's consumer time of this node = heartbeat_producer x this; None: the
+    # master's heartbeat_multiplier (the bench's default for every node)
+    heartbeat_multiplier: float | None = rule(">=", 1.0, default=None)
     vendor_id: int | None = None  # 0x1018:1..4 as the network file expects them
     product_code: int | None = None
     revision_number: int | None = None

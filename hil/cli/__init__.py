@@ -15,12 +15,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from hil.cli import (babble, bench, controller, dbc, drive, fmu, log, mil, plant, probe, report,
-                     run, soak, sweep, view)
+from hil.cli import (babble, bench, controller, dbc, drive, fmu, log, mil, network, plant,
+                     probe, report, run, soak, sweep, view)
 from hil.errors import ConfigError, CraneHilError
 
-COMMANDS = (fmu, plant, mil, run, drive, controller, probe, dbc, babble, log, report, view, soak,
-            sweep, bench)
+COMMANDS = (fmu, plant, mil, run, drive, controller, probe, dbc, network, babble, log, report,
+            view, soak, sweep, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -107,7 +107,8 @@ class Watch:
         self._event = event
         master = network.master
         self.names = {nid: n.name for nid, n in link.nodes.items()}
-        self.limits = {nid: n.params.heartbeat_producer * master.heartbeat_multiplier / 1000
+        self.limits = {nid: n.params.heartbeat_producer
+                       * (n.params.heartbeat_multiplier or master.heartbeat_multiplier) / 1000
                        for nid, n in link.nodes.items()
                        if master.heartbeat_consumer and n.params.heartbeat_producer}
         self.last_seen = dict.fromkeys(self.limits, now)
