@@ -58,3 +58,15 @@ def test_recover_brings_the_drive_back_and_counts_it():
     assert sup.cycle(20, True, FAULT) is not None  # a fault reset on the way back
     assert sup.cycle(21, True, ENABLED) is None and sup.resumed and sup.recoveries == 1
     assert sup.outcome(True)[0] == "drive_fault" and "1 recovered" in sup.outcome(True)[1]
+
+
+def test_the_watchdogs_reason_gives_how_late_the_masters_own_syncs_were():
+    """A master that stalled is told apart from a drive that did: the largest lateness of
+    the master's timer during the silence is in the reason."""
+    late = iter([0.0] * 5 + [0.0012, 0.0153, 0.0004] + [0.0] * 10)
+    sup = Supervisor("stop", 10, T, lambda kind, text: None, lateness_s=lambda: next(late))
+    run(sup, 5, True, ENABLED)
+    with pytest.raises(StopRun) as stop:
+        run(sup, 10, False, ENABLED, k0=5)
+    assert stop.value.reason.endswith("(master.watchdog_cycles; the master's SYNCs meanwhile "
+                                      "up to 15.3 ms late)")

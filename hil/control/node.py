@@ -98,7 +98,8 @@ class ControllerNode(ControlCycles):
         self.window = Window(mode == "realtime", period_s, m.rx_deadline_fraction * period_s,
                              m.lockstep_rx_timeout_s if lossy else LOCKSTEP_LOST_S, drains)
         self.supervisor = Supervisor(m.on_fault, m.watchdog_cycles, period_s, self.event,
-                                     lambda: self.watch.last_emcy() if self.watch else "")
+                                     lambda: self.watch.last_emcy() if self.watch else "",
+                                     lateness_s=lambda: self.x.lateness_s)
         self.link: PlantLink | None = None
         self.watch: Watch | None = None
 

@@ -37,13 +37,18 @@ class Supervisor:
 
     def __init__(self, on_fault: str, watchdog_cycles: int, period_s: float,
                  event: Callable[[str, str], None], last_emcy: Callable[[], str] = lambda: "",
-                 verdict_cycles: int = 0):
+                 verdict_cycles: int = 0, lateness_s: Callable[[], float] = lambda: 0.0):
         self.on_fault = on_fault
         self.watchdog_cycles = watchdog_cycles
         self.verdict_cycles = verdict_cycles  # stop: how long a silent drive may answer again
         self.period_s = period_s
         self._event = event
         self._last_emcy = last_emcy
+        # how late the master's own timer woke for this cycle's SYNC [s]; its maximum over a
+        # silence (read in silent cycles only, off the usual cycle's path) goes into the
+        # reason: a master that stalled is told apart from a drive that did
+        self._lateness_s = lateness_s
+        self.silent_late_s = 0.0
         self.silent = 0           # cycles in a row without a valid drive TPDO
         self.down = False         # the drive is not enabled: the law is not applied
         self.drive_faults = 0
@@ -67,10 +72,15 @@ class Supervisor:
         self.resumed = False
         was_silent = self.silent >= self.watchdog_cycles
         self.silent = 0 if got_drive else self.silent + 1
+        if not got_drive:
+            late_s = self._lateness_s()
+            self.silent_late_s = late_s if self.silent == 1 else max(self.silent_late_s, late_s)
         stop = self.on_fault == "stop"
         if self.silent == self.watchdog_cycles:
             reason = (f"the drive sent no valid TPDO for {self.silent} cycles from t = "
-                      f"{(k - self.silent + 1) * self.period_s:.3f} s (master.watchdog_cycles)")
+                      f"{(k - self.silent + 1) * self.period_s:.3f} s (master.watchdog_cycles; "
+                      f"the master's SYNCs meanwhile up to {self.silent_late_s * 1e3:.1f} ms "
+                      "late)")
             self._event("master_watchdog", reason)
             if stop and not self.verdict_cycles:
                 raise StopRun("node_lost", reason)
