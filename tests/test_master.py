@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from hil.canopen.master import Master
-from hil.canopen.network import load_network
+from hil.canopen.network import SdoWrite, load_network
 from hil.canopen.pdo import (MappedVariable, compile_pdo, entry, mapped_variables, signal_name,
                              split_entry)
 from hil.cycle import FakeClock
@@ -28,10 +28,10 @@ def plant():
     bus.shutdown()
 
 
-def configure(plant, network=None, period_s=1e-3, limit_n=100.0):
+def configure(plant, network=None, period_s=1e-3, limit_n=100.0, lockstep_=False):
     events = []
     with Master(plant.bus, network or load_network(), lambda k, t: events.append((k, t))) as m:
-        return m.configure(period_s, limit_n), events
+        return m.configure(period_s, limit_n, lockstep=lockstep_), events
 
 
 def writes(plant, node_id):
@@ -102,6 +102,38 @@ def test_a_sync_period_that_differs_from_the_scenario_is_refused(plant):
     with pytest.raises(NodeError, match="sync_period 500 us differs"):
         configure(plant, net)
     assert plant.nmt_log == []  # refused before anything was sent
+
+
+def _network_with(**node_changes):
+    net = load_network()
+    name, drive = net.node("drive")
+    net = replace(net, nodes={**net.nodes, name: replace(drive, **node_changes)})
+    object.__setattr__(net, "source", load_network().source)
+    return net
+
+
+def test_an_identity_other_than_the_network_files_is_refused_before_any_write(plant):
+    with pytest.raises(NodeError, match=r"drive \(node 1\) 0x1018:2 product is 0x00000402, "
+                                        r"the network file's product_code 0x00000403"):
+        configure(plant, _network_with(product_code=0x403))
+    assert writes(plant, 1) == [] and (0x01, 1) not in plant.nmt_log
+
+
+def test_a_write_the_network_file_asks_for_of_an_object_the_eds_lacks_is_sent(plant):
+    """Sent anyway (the user asked): the device's abort is the one line that says why."""
+    net = _network_with(sdo=(SdoWrite(0x5FFF, 0, 7),))
+    with pytest.raises(NodeError) as err:
+        configure(plant, net)
+    assert str(err.value).startswith("drive (node 1) 0x5FFF:0: SDO write aborted: "
+                                     "Code 0x06020000")
+
+
+def test_lockstep_needs_a_drive_that_says_it_steps_per_sync(plant):
+    cfg, _ = configure(plant, lockstep_=True)
+    assert cfg.mode_display == 10  # 0x2001 = 1: configured
+    plant.drive.values[(0x2001, 0)] = 0
+    with pytest.raises(NodeError, match=r"lockstep refused: drive \(node 1\) has 0x2001 = 0"):
+        configure(plant, lockstep_=True)
 
 
 # -- hil.canopen.pdo ------------------------------------------------------------------------
