@@ -1,18 +1,25 @@
 """The master's CiA 301 services, on canopen's ``Network``: bringing a network up from its
 network file, and scanning a bus (``crane-hil probe``).
 
-``configure`` runs before the cyclic phase, with canopen's notifier reading the bus:
+``configure`` runs before the cyclic phase, with canopen's notifier reading the bus, in the
+order of a Lely (ros2_canopen) master:
 
 1. NMT reset communication to all nodes, waiting for every node's boot-up (listening starts
-   before the reset is sent);
-2. per node: device type 0x1000 (the profile must fit the node's role) and identity 0x1018;
-   0x1006 = 0, 0x1019 = the SYNC counter overflow, 0x1006 = the SYNC period; each PDO of the
-   network file remapped in the order CiA 301 prescribes (invalidate the COB-ID, transmission
-   type, event timer, count 0, entries, count, validate); the heartbeat producer 0x1017; the
-   file's own SDO writes; for the drive the max torque 0x6072 from the force limit;
-3. read back: the mode in effect 0x6061, the units (0x6076, 0x608F, 0x6092, 0x6001, 0x6002)
-   and every PDO as the device now holds it, compiled into codecs;
-4. NMT start.
+   before the reset is sent; ``master.boot_time``);
+2. identity, every node before any is configured: device type 0x1000 (the profile must fit
+   the node's role) and 0x1018, compared with the network file's ``vendor_id``,
+   ``product_code``, ``revision_number``, ``serial_number`` where it gives them; in lockstep
+   the drive's 0x2001 must be 1 (it steps once per SYNC);
+3. configuration, per node, of what its EDS has: 0x1006 = 0, 0x1019 = the SYNC counter
+   overflow, 0x1006 = the SYNC period (each only where present: CiA 301 makes them optional
+   for a SYNC consumer); each PDO of the network file remapped in the order CiA 301
+   prescribes (invalidate the COB-ID, transmission type, event timer, count 0, entries,
+   count, validate); the heartbeat producer 0x1017; the file's own SDO writes (sent even for
+   an object the EDS lacks: the device's abort is the error);
+4. read back: the units (0x6076, 0x608F, 0x6092, 0x6001, 0x6002), the max torque 0x6072 from
+   the force limit (a drive without it: the master clips), the mode in effect 0x6061 and
+   every PDO as the device now holds it, compiled into codecs;
+5. NMT start; the heartbeats are consumed from then on (``hil.control.link.Watch``).
 
 Then the notifier stops and the controller's loop reads the bus itself (``hil.control``).
 """
