@@ -119,6 +119,13 @@ def test_an_identity_other_than_the_network_files_is_refused_before_any_write(pl
     assert writes(plant, 1) == [] and (0x01, 1) not in plant.nmt_log
 
 
+def test_a_device_type_other_than_its_eds_says_is_refused(plant):
+    plant.encoder.values[(0x1000, 0)] = 0x00020196  # CiA 406, multi-turn: not this EDS's
+    with pytest.raises(NodeError, match=r"encoder \(node 2\) has device type 0x00020196, its "
+                                        r"EDS 0x00010196"):
+        configure(plant)
+
+
 def test_a_write_the_network_file_asks_for_of_an_object_the_eds_lacks_is_sent(plant):
     """Sent anyway (the user asked): the device's abort is the one line that says why."""
     net = _network_with(sdo=(SdoWrite(0x5FFF, 0, 7),))

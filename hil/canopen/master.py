@@ -189,8 +189,8 @@ class Master:
         return "w" in obj.access_type
 
     def _check_identity(self, link: NodeLink) -> None:
-        """Device type 0x1000 against the role, 0x1018 against the network file where it gives
-        ``vendor_id``, ``product_code``, ``revision_number``, ``serial_number`` (as Lely's
+        """Device type 0x1000 against the role and the EDS's, 0x1018 against the network file
+        where it gives ``vendor_id``, ``product_code``, ``revision_number``, ``serial_number`` (as Lely's
         master checks a slave before it configures it)."""
         role, nid = link.params.role, link.params.node_id
         device_type = self._sdo(link, 0x1000, 0)
@@ -198,6 +198,10 @@ class Master:
             raise NodeError(f"{link.name} (node {nid}) has device type 0x{device_type:08X}: "
                             f"profile {device_type & 0xFFFF}, not CiA {PROFILES[role]} as its "
                             f"role {role} needs")
+        eds_type = link.remote.object_dictionary[0x1000].default
+        if isinstance(eds_type, int) and device_type != eds_type:  # Lely: 0x1F84 from the DCF
+            raise NodeError(f"{link.name} (node {nid}) has device type 0x{device_type:08X}, "
+                            f"its EDS 0x{eds_type:08X}: another device than the EDS describes")
         link.identity = {n: self._sdo(link, 0x1018, s) for s, n in IDENTITY if
                          s <= 1 or self._readable(link, 0x1018, s)}
         self._event("identity", f"{link.name}: device type 0x{device_type:08X}, "
