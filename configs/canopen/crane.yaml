@@ -1,4 +1,5 @@
-# The CAN network of the crane bench (shape of ros2_canopen / Lely dcfgen bus files).
+# The CAN network of the crane bench: a ros2_canopen / Lely dcfgen bus file (docs/canopen.md,
+# "The network file's dialect"; crane-hil network export writes the flat form dcfgen reads).
 # The controller (the CANopen master) applies this at start-up: NMT reset communication,
 # boot-ups, the SDO writes and PDO mappings below, heartbeat times, NMT start, CiA 402 enable.
 # COB-IDs are the predefined connection set: drive node 1 (TPDO1 0x181, RPDO1 0x201,
@@ -7,8 +8,8 @@ master:
   node_id: 127
   sync_overflow: 240        # SYNC carries a counter 1..240 (0x1019); 0: SYNC without data
   heartbeat_consumer: true  # a node silent for heartbeat_multiplier x its period ends the run
-  heartbeat_multiplier: 3
-  boot_time: 5000          # ms for every boot-up (Lely: boot_time)
+  heartbeat_multiplier: 3   # bench: the default of each node's (Lely's per-node meaning)
+  boot_time: 5000           # ms for every boot-up (Lely: boot_time)
 
 nodes:
   drive:
