@@ -269,7 +269,7 @@ def device_profile(path: Path) -> int | None:
         return None
 
 
-def _with_roles(net: Network, path: Path) -> list[str]:
+def _with_roles(net: Network) -> list[str]:
     """Gives each node without ``role`` the one its device type says (402 drive, 406
     encoder); the problems of those it cannot."""
     problems, nodes = [], dict(net.nodes)
