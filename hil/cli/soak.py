@@ -1,6 +1,7 @@
 """``crane-hil soak``: a long real-time run, the memory and CPU steal of every process;
-exit 1 when the verdict fails or the run did not complete (a run that recovered every fault,
-outcome ``recovered``, completed: the soak recovers machine stalls on purpose)."""
+exit 1 when a verdict (growth, peak RSS, disk per hour) fails or the run did not complete (a
+run that recovered every fault, outcome ``recovered``, completed: the soak recovers machine
+stalls on purpose)."""
 
 from __future__ import annotations
 
@@ -26,4 +27,6 @@ def run(args: argparse.Namespace) -> int:
 
     result = run_soak(args.minutes, args.bus, args.out)
     whole = result["soak"]["run_exit_code"] in (EXIT_CODES["completed"], EXIT_CODES["recovered"])
-    return 1 if result["verdict"] == "fail" or not whole else 0
+    failed = (result["verdict"] == "fail" or result.get("peak_verdict") == "fail"
+              or not result.get("disk", {}).get("ok", True))
+    return 1 if failed or not whole else 0

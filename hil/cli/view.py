@@ -7,7 +7,7 @@ from pathlib import Path
 
 
 def add_parser(subparsers) -> None:
-    view = subparsers.add_parser("view", help="open DIR/recording.rrd in the Rerun viewer")
+    view = subparsers.add_parser("view", help="open a run's recording in the Rerun viewer")
     view.add_argument("dir", type=Path, help="run directory")
     view.add_argument("--web", action="store_true",
                       help="serve the web viewer on 127.0.0.1 and print its address "
