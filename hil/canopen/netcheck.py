@@ -4,9 +4,11 @@ What the master will do at start-up (``master.py``) is checked here on the objec
 of the EDS files, so that a wrong file is one ``ConfigError`` listing every problem, each with
 its file (exit 2), and not a ``KeyError`` after every process started:
 
-- every EDS loads, and holds the objects the bench reads and writes (CiA 301: device type
-  0x1000, identity 0x1018, SYNC period 0x1006, SYNC overflow 0x1019, heartbeat 0x1017; the
-  drive's units, max torque 0x6072 and mode display 0x6061; the encoder's units);
+- every EDS loads, and holds the objects the bench reads (CiA 301: device type 0x1000,
+  vendor 0x1018:1; the drive's units and mode display 0x6061; the encoder's units), and
+  where it has them, the optional ones the master writes are writable (SYNC period 0x1006,
+  SYNC overflow 0x1019, heartbeat 0x1017, the drive's max torque 0x6072); a heartbeat
+  producer time needs 0x1017;
 - each PDO of the file has its communication and mapping objects (RPDO n: 0x1400 + n - 1 and
   0x1600 + n - 1, TPDO n: 0x1800 + n - 1 and 0x1A00 + n - 1), its mapped objects exist, an
   RPDO's are writable and a TPDO's readable, and they fit a classic CAN frame (<= 64 bits);
@@ -23,13 +25,15 @@ from hil.errors import ConfigError
 
 CAN_PAYLOAD_BITS = 64  # a classic CAN frame's 8 data bytes
 # (index, sub, what the master does with it) of every node, and by role
-COMMON_OBJECTS = ((0x1000, 0, "r"), (0x1018, 1, "r"), (0x1018, 2, "r"), (0x1018, 3, "r"),
-                  (0x1018, 4, "r"), (0x1006, 0, "w"), (0x1019, 0, "w"), (0x1017, 0, "w"))
+# (CiA 301 makes every other communication object optional: the master writes 0x1006, 0x1019,
+# 0x1017 and the drive's 0x6072 only where the EDS has them, so those are judged only there)
+COMMON_OBJECTS = ((0x1000, 0, "r"), (0x1018, 1, "r"))
 ROLE_OBJECTS = {
-    "drive": (*((i, s, "r") for i, s in DRIVE_UNITS.values()), (0x6072, 0, "w"),
-              (0x6061, 0, "r")),
+    "drive": (*((i, s, "r") for i, s in DRIVE_UNITS.values()), (0x6061, 0, "r")),
     "encoder": tuple((i, s, "r") for i, s in ENCODER_UNITS.values()),
 }
+OPTIONAL_OBJECTS = {"": ((0x1006, 0, "w"), (0x1019, 0, "w"), (0x1017, 0, "w")),
+                    "drive": ((0x6072, 0, "w"),)}
 PDO_OBJECTS = {"rpdo": (0x1400, 0x1600, "w"), "tpdo": (0x1800, 0x1A00, "r")}
 
 
@@ -91,7 +95,13 @@ def node_problems(network: Network, name: str, node: NodeParams) -> list[str]:
     except ConfigError as exc:
         return [f"{exc.source}: {p}" for p in exc.problems]
     needed = COMMON_OBJECTS + ROLE_OBJECTS.get(node.role, ())
-    problems = [p for i, s, access in needed if (p := _access_problem(od, i, s, access))]
+    present = [o for o in OPTIONAL_OBJECTS[""] + OPTIONAL_OBJECTS.get(node.role, ())
+               if _variable(od, o[0], o[1]) is not None]
+    problems = [p for i, s, access in needed + tuple(present)
+                if (p := _access_problem(od, i, s, access))]
+    if node.heartbeat_producer and _variable(od, 0x1017, 0) is None:
+        problems.append(f"heartbeat_producer {node.heartbeat_producer} ms, but 0x1017 is not "
+                        "in its object dictionary: give 0")
     for kind in PDO_OBJECTS:
         for number, pdo in sorted(getattr(node, kind).items()):
             problems += _pdo_problems(od, kind, number, pdo)

@@ -23,6 +23,7 @@ import re
 import types
 import typing
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -267,11 +268,13 @@ def load_dataclass(cls: type, data: Any, source: str = "<config>") -> Any:
     return obj
 
 
-def read_yaml(cls: type, path: str | Path) -> tuple[Any, list[str]]:
+def read_yaml(cls: type, path: str | Path,
+              prepare: Callable[[Any], Any] | None = None) -> tuple[Any, list[str]]:
     """A YAML file (``read_config_text``, ``parse_yaml``) as ``cls`` and its problems: with
     problems, the object has the wrong values at their defaults (None if it has none), for a
     caller that checks more (another file it names) before it reports them all at once.
-    Duplicate keys are problems too; an empty file warns (``ConfigWarning``)."""
+    Duplicate keys are problems too; an empty file warns (``ConfigWarning``). ``prepare``:
+    the parsed data rewritten before it is built (a dialect's defaults and aliases)."""
     path = Path(path)
     text = read_config_text(path)
     duplicates: list[str] = []
@@ -283,7 +286,7 @@ def read_yaml(cls: type, path: str | Path) -> tuple[Any, list[str]]:
         warnings.warn(ConfigWarning(f"{path} is empty: every key takes its default"),
                       stacklevel=3)
     problems: list[str] = []
-    obj, _ = _build(cls, data, "", problems)
+    obj, _ = _build(cls, data if prepare is None else prepare(data), "", problems)
     return obj, duplicates + problems
 
 

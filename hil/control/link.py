@@ -60,7 +60,7 @@ class PlantLink:
         self.m_per_inc = s.position_m_per_increment
         self.n_per_pm = s.force_n_per_permille
         self.nodes = {drive.params.node_id: drive, enc.params.node_id: enc}
-        self.rpdo_data = _rpdo_encoder(self.rpdo, self.n_per_pm)
+        self.rpdo_data = _rpdo_encoder(self.rpdo, self.n_per_pm, cfg.master_limit_permille)
         # The SYNC of tick i is syncs[i % slots]: (its data, the counter its TPDOs echo). The
         # counter (CiA 301: 1..overflow) advances with every tick, also the ones skipped, so
         # the drive counts a skipped tick as a lost SYNC slot; overflow 0: SYNC without data.
@@ -98,10 +98,12 @@ def _drive_reader(tpdo: Pdo, s, echo: int | None) -> Callable[[bytes, int], tupl
     return drive_values
 
 
-def _rpdo_encoder(rpdo: Pdo, n_per_permille: float) -> Callable[[int, float], bytes]:
+def _rpdo_encoder(rpdo: Pdo, n_per_permille: float,
+                  limit_permille: int | None = None) -> Callable[[int, float], bytes]:
     """``rpdo_data(controlword, force_n)``: the RPDO's frame data, the other mapped objects 0.
     A closure over one list of the mapped values, rewritten in place every cycle: the 1 kHz
-    path builds no dict and no list for its RPDO."""
+    path builds no dict and no list for its RPDO. ``limit_permille``: a drive without max
+    torque 0x6072 gets its target torque clipped to that here."""
     order, encode = rpdo.indices, rpdo.codec.encode
     values = [0] * len(order)
     cw_at, torque_at = order.index(0x6040), order.index(0x6071)
@@ -109,7 +111,12 @@ def _rpdo_encoder(rpdo: Pdo, n_per_permille: float) -> Callable[[int, float], by
     def rpdo_data(controlword: int, force_n: float) -> bytes:
         values[cw_at], values[torque_at] = controlword, force_n / n_per_permille
         return encode(*values)
-    return rpdo_data
+
+    def clipped_rpdo_data(controlword: int, force_n: float) -> bytes:
+        permille = max(-limit_permille, min(limit_permille, round(force_n / n_per_permille)))
+        values[cw_at], values[torque_at] = controlword, permille
+        return encode(*values)
+    return rpdo_data if limit_permille is None else clipped_rpdo_data
 
 
 class Watch:
@@ -122,7 +129,8 @@ class Watch:
         self.changes: list[tuple[float, int, int]] = []  # (t [s], node id, NMT state)
         master = network.master
         self.names = {nid: n.name for nid, n in link.nodes.items()}
-        self.limits = {nid: n.params.heartbeat_producer * master.heartbeat_multiplier / 1000
+        self.limits = {nid: n.params.heartbeat_producer
+                       * (n.params.heartbeat_multiplier or master.heartbeat_multiplier) / 1000
                        for nid, n in link.nodes.items()
                        if master.heartbeat_consumer and n.params.heartbeat_producer}
         self.last_seen = dict.fromkeys(self.limits, now)

@@ -99,7 +99,8 @@ class ControllerNode(ControlCycles):
         self.window = Window(mode == "realtime", period_s, m.rx_deadline_fraction * period_s,
                              m.lockstep_rx_timeout_s if lossy else LOCKSTEP_LOST_S, drains)
         self.supervisor = Supervisor(m.on_fault, m.watchdog_cycles, period_s, self.event,
-                                     lambda: self.watch.last_emcy() if self.watch else "")
+                                     lambda: self.watch.last_emcy() if self.watch else "",
+                                     lateness_s=lambda: self.x.lateness_s)
         self.link: PlantLink | None = None
         self.watch: Watch | None = None
 
@@ -127,7 +128,8 @@ class ControllerNode(ControlCycles):
     def configure(self) -> PlantLink:
         raw = getattr(self.bus, "python_can", None) or self.bus  # canopen reads python-can
         with Master(raw, self.network, self.event) as master:
-            cfg = master.configure(self.sc.controller.period_s, self.sc.drive.force_limit_n)
+            cfg = master.configure(self.sc.controller.period_s, self.sc.drive.force_limit_n,
+                                   lockstep=not self.window.realtime)
         if cfg.mode_display != MODE_CST:
             raise NodeError(f"{cfg.drive.name} reports mode of operation {cfg.mode_display} "
                             f"(0x6061), not {MODE_CST} (cyclic synchronous torque): set it "
