@@ -94,7 +94,8 @@ def test_a_pdo_number_the_device_lacks_and_auto_beyond_the_predefined_set(tmp_pa
 def test_a_truncated_eds_names_its_file_and_every_object_it_lacks(tmp_path):
     path = _network(tmp_path)
     eds = tmp_path / "crane_drive.eds"
-    eds.write_text(eds.read_text()[:3000])  # cut inside the CiA 301 objects
+    text = eds.read_text()  # cut where the CiA 402 objects begin: every CiA 301 one is there
+    eds.write_text(text[:text.index("\n[6")])
     problems = _problems(path)
     assert problems and all(p.startswith(f"{eds}: nodes.drive: ") for p in problems)
     assert f"{eds}: nodes.drive: 0x6076:0 is not in its object dictionary" in problems
