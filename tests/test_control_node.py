@@ -148,6 +148,18 @@ def test_a_missing_tpdo_is_counted_and_the_law_holds_its_last_command(bench, mod
         [f"SYNC {K}: 1 TPDO(s) not received in time"]
 
 
+def test_a_stall_in_the_last_cycle_skips_only_the_ticks_of_the_scenario(bench):
+    """The machine stalls the controller 3.5 periods in its next-to-last cycle: the last
+    cycle's tick is skipped (counted), the ticks past the scenario's end are no cycles."""
+    def stall(node, n):
+        if n == 19:  # the law's step of cycle 18 of 20
+            node.clock.advance(3.5e-3)
+
+    node, rep, plant, bus, rows = bench("realtime", on_step=stall)
+    assert rep.cycles == 19 and rep.skipped_ticks == 1
+    assert rep.cycles + rep.skipped_ticks == node.sc.n_cycles
+
+
 def test_a_late_tpdo_is_stale_and_never_taken_for_the_next_cycles(bench):
     """Real time: the drive's TPDO of cycle K comes in cycle K + 1, received before that
     cycle's SYNC was sent: missing in K, stale and late in K + 1, where the law steps on the

@@ -71,7 +71,9 @@ class ControlCycles:
         else:  # (no call per cycle for it)
             x.tick += 1
         k_now = x.tick - w.k0
-        self.report.skipped_ticks = timer.skipped - skipped0  # ticks with no SYNC
+        # ticks with no SYNC, of the scenario's: a stall in the last cycle skips ticks past
+        # its end too, and they are no cycles (cycles + skipped read 5002 of 5000)
+        self.report.skipped_ticks = timer.skipped - skipped0 - max(0, k_now - n_cycles)
         if k_now >= n_cycles:
             return k_now
         if k_now > k:  # no sample at the ticks skipped either
