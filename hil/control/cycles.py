@@ -71,7 +71,9 @@ class ControlCycles:
         else:  # (no call per cycle for it)
             x.tick += 1
         k_now = x.tick - w.k0
-        self.report.skipped_ticks = timer.skipped - skipped0  # ticks with no SYNC
+        # ticks with no SYNC, of the scenario's: a stall in the last cycle skips ticks past
+        # its end too, and they are no cycles (cycles + skipped read 5002 of 5000)
+        self.report.skipped_ticks = timer.skipped - skipped0 - max(0, k_now - n_cycles)
         if k_now >= n_cycles:
             return k_now
         if k_now > k:  # no sample at the ticks skipped either
@@ -198,13 +200,18 @@ class ControlCycles:
         x.got_pos, x.got_ang, x.stale, x.late = got_pos, got_ang, stale, late
 
     def _other(self, msg) -> None:
-        """A frame that is no TPDO of the plant's: a heartbeat or an EMCY, else rejected."""
+        """A frame that is no TPDO of the plant's: a heartbeat or an EMCY, else rejected (a
+        malformed one too: ``_drain`` hands frames here outside ``_receive``'s guard)."""
         mid = msg.arbitration_id
         if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
             self._reject("extended" if msg.is_extended_id else "remote"
                          if msg.is_remote_frame else "error", f"0x{mid:X}")
-        elif not self.watch.on_frame(mid, bytes(msg.data), self.clock.now()):
-            self._reject("unknown_id", f"0x{mid:03X}")
+            return
+        try:
+            if not self.watch.on_frame(mid, bytes(msg.data), self.clock.now()):
+                self._reject("unknown_id", f"0x{mid:03X}")
+        except FrameError as exc:
+            self._reject("malformed", str(exc))
 
     def _drain(self) -> int:
         """Lockstep with frame faults, before a SYNC: what came after the last receive gave

@@ -9,7 +9,8 @@ its NMT state or the master writes an object (a PDO mapping or a unit may have c
 It receives the servo's RPDOs (CiA 301): an event-driven RPDO's entries are written at
 once, a synchronous one's are kept until the next SYNC (``take_rpdo``), the one buffer a
 received command waits in. Each entry is written through the servo's writer of its object,
-the function an SDO download of that object goes through (``ServoDrive.writer``).
+the function an SDO download of that object goes through (``ServoDrive.writer``). A
+heartbeat a device consumes (its 0x1016) goes to that device.
 """
 
 from __future__ import annotations
@@ -19,17 +20,24 @@ from collections.abc import Callable
 from hil.canopen.network import Network
 from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling, import_od
 from hil.canopen.pdo import Pdo
-from hil.canopen.cia301 import OPERATIONAL
+from hil.canopen.cia301 import (NMT_PRE_OPERATIONAL, NMT_RESET_COMMUNICATION, NMT_RESET_NODE,
+                                NMT_START, NMT_STOP, OPERATIONAL)
 from hil.drive.encoder import RotaryEncoder
 from hil.drive.servo import LIVE, ServoDrive
+from hil.errors import FrameError
+
+NMT_COMMANDS = frozenset({NMT_START, NMT_STOP, NMT_PRE_OPERATIONAL, NMT_RESET_NODE,
+                          NMT_RESET_COMMUNICATION})
 
 
 class Devices:
     """``on_frame(cob_id, data, now)`` takes every frame that is not the node's own;
     ``on_sync(data, now)`` goes to the drive node, ``reject(kind, text)`` counts an RPDO
     entry the servo refused; ``servo_hooks`` go to ``ServoDrive`` (``transitions``,
-    ``switched_off``, ``sync_period``, ``delay_cycles``). ``rpdo_fresh``: an RPDO came
-    since the last ``take_rpdo``."""
+    ``switched_off``, ``timing``, ``delay_cycles``, ``watchdog_cycles``). ``rpdo_fresh``:
+    an RPDO came since the last ``take_rpdo``; ``rpdo_synchronous``: the servo has a valid
+    synchronous RPDO (one is then expected at every SYNC; an event-driven one comes when
+    its data change)."""
 
     def __init__(self, network: Network, bus, send: Callable[[int, bytes], None],
                  event: Callable[[str, str], None], on_sync: Callable,
@@ -52,7 +60,10 @@ class Devices:
         self.sync_id = 0x080
         self.dirty = True
         self.rpdo_fresh = False
+        self.rpdo_synchronous = False
         self._received: tuple | None = None  # (writes, values) of a synchronous RPDO
+        self._window: list[tuple[int, str]] = []  # (COB-ID, name) of each synchronous
+        #   RPDO received since the last SYNC
 
     def power_on(self) -> None:
         for s in self.slaves:
@@ -69,6 +80,11 @@ class Devices:
         return True
 
     def _nmt(self, data: bytes, now: float) -> None:
+        """An NMT command (CiA 301: 2 bytes, a command specifier it defines): any other frame
+        on 0x000 is refused (``FrameError``, counted), not handed to the slaves."""
+        if len(data) != 2 or data[0] not in NMT_COMMANDS:
+            raise FrameError(f"NMT frame {data.hex() or 'without data'}: not 2 bytes with a "
+                             "CiA 301 command")
         if any([s.on_nmt(data) for s in self.slaves]):
             self.rebuild()
 
@@ -78,14 +94,23 @@ class Devices:
             self.dirty = True  # the next SYNC rebuilds: an object may have changed
         return handle
 
+    def _heartbeat(self, node_id: int) -> Callable[[bytes, float], None]:
+        def handle(data: bytes, now: float) -> None:
+            for s in self.slaves:
+                s.on_heartbeat(node_id, now)
+        return handle
+
     def _rpdo(self, pdo: Pdo) -> Callable[[bytes, float], None]:
         decode, servo = pdo.codec.decode, self.servo
         # each entry's writer looked up once per mapping, not once per frame
         writes = tuple((servo.writer(v.index), v.index, v.sub, v.index not in LIVE)
                        for v in pdo.variables)
         if pdo.synchronous:
+            key = (pdo.cob_id, pdo.codec.name)
+
             def handle(data: bytes, now: float) -> None:  # acts at the next SYNC
                 self._received = (writes, decode(data))  # a wrong length: FrameError, counted
+                self._window.append(key)
                 self.rpdo_fresh = True
         else:
             def handle(data: bytes, now: float) -> None:
@@ -94,12 +119,31 @@ class Devices:
                 self._write(writes, values)
         return handle
 
-    def take_rpdo(self) -> None:
-        """At a SYNC: the synchronous RPDO received since the last one acts now."""
+    def take_rpdo(self, slots: int = 1, judged: bool = True) -> None:
+        """At a SYNC taken for ``slots`` SYNC slots (the lost ones included): the synchronous
+        RPDO received since the last one acts now. A master sends one per slot: more of one
+        RPDO in a ``judged`` window are counted ``rpdo_forged`` (``_forged``). The drive node
+        judges every window but the one that ends the scenario: the master's stop sequence puts
+        Quick stop over its last cycle's command before that SYNC."""
+        if judged and len(self._window) > slots:
+            self._forged(slots)
+        self._window.clear()
         if self._received is not None:
             self._write(*self._received)
             self._received = None
         self.rpdo_fresh = False
+
+    def _forged(self, slots: int) -> None:
+        """More synchronous RPDOs of one COB-ID in a SYNC window than it has slots: a second
+        source's or a duplicate (a CAN frame names no sender: the window tells). As a CiA 301
+        device's buffer of a synchronous RPDO, the last one received before the SYNC acts;
+        each one beyond the slots is counted and, the first ten, reported."""
+        for key in sorted(set(self._window)):
+            (cob_id, name), n = key, self._window.count(key)
+            for _ in range(n - slots):
+                self._reject("rpdo_forged", f"{name} (0x{cob_id:03X}): {n} in one SYNC window "
+                             f"of {slots} slot(s), a second source's or a duplicate: the last "
+                             "one acts")
 
     def _write(self, writes, values) -> None:
         """An RPDO's entries, each as an SDO download of its object would be written."""
@@ -127,6 +171,9 @@ class Devices:
             dispatch[s.sdo_cob_id] = self._sdo(s)
         for cob_id, pdo in servo.rpdos.items():
             dispatch[cob_id] = self._rpdo(pdo)
+        self.rpdo_synchronous = any(pdo.synchronous for pdo in servo.rpdos.values())
+        for node_id in {n for s in self.slaves for n in s.consumed_heartbeats()}:
+            dispatch.setdefault(0x700 + node_id, self._heartbeat(node_id))
         self._dispatch = dispatch
         self.scaling = Scaling.from_objects(
             {n: servo.value(i, s) for n, (i, s) in DRIVE_UNITS.items()},
@@ -152,7 +199,8 @@ class Devices:
 
     def _servo_getters(self) -> dict[int, Callable[[], float]]:
         s = self.servo
-        return {0x6041: lambda: s.sm.statusword, 0x6064: lambda: s.position_increments,
+        return {0x6041: lambda: s.statusword, 0x6064: lambda: s.position_increments,
+                0x606C: lambda: s.velocity_increments_s,
                 0x6077: lambda: s.torque_permille, 0x6061: lambda: s.mode,
                 0x603F: lambda: s.error_code, 0x6071: lambda: s.target_permille,
                 0x2000: lambda: s.sync_counter}

@@ -15,9 +15,9 @@ If the node dies, even by SIGKILL, the recorder notices (its parent changes), se
 in the ring and closes the file properly: the recording holds everything up to the end.
 
 Node data goes first: every ``DISK_CHECK_S`` the recorder checks the free space where it
-writes, and when it falls below ``DISK_RESERVE_BYTES`` plus the size of its file so far
-(room for the merge into ``recording.rrd``), it stops recording: an event in the recording
-and in ``NODE_events.jsonl`` (kind ``recording_stopped``), a line on stderr, the file closed.
+writes, and when it falls below ``DISK_RESERVE_BYTES``, it stops recording: an event in the
+recording and in ``NODE_events.jsonl`` (kind ``recording_stopped``), a line on stderr, the
+file closed. (The nodes' files are not merged after the run, so no room is kept for a copy.)
 """
 
 from __future__ import annotations
@@ -53,15 +53,18 @@ class Recorder:
 
     def __init__(self, ring: Ring, path: str | Path, recording_id: str, node: str,
                  events: str | Path, *, blueprint: bool = False,
-                 disk_reserve_bytes: int = DISK_RESERVE_BYTES):
+                 disk_reserve_bytes: int = DISK_RESERVE_BYTES,
+                 labels: dict[str, str] | None = None):
         """``node`` names the layout (``layout.LAYOUTS``); ``events``: the node's
         ``NODE_events.jsonl``; ``blueprint``: store the default blueprint in this file (one
-        file of a run does); ``disk_reserve_bytes``: the free space recording never takes."""
+        file of a run does); ``disk_reserve_bytes``: the free space recording never takes;
+        ``labels``: entity -> the name its series shows (a plant FMU's own variable names
+        beside the bench's roles)."""
         self.node = node
         config = {"path": str(path), "recording_id": recording_id,
                   "columns": list(ring.columns), "node": node, "blueprint": blueprint,
                   "ring_fd": ring.fd, "events": str(events), "parent": os.getpid(),
-                  "disk_reserve_bytes": disk_reserve_bytes}
+                  "disk_reserve_bytes": disk_reserve_bytes, "labels": labels or {}}
         self._proc = subprocess.Popen([sys.executable, "-m", "hil.recording.recorder",
                                        json.dumps(config)], pass_fds=(ring.fd,),
                                       stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -101,17 +104,14 @@ class _EventTail:
 
 def _low_disk(cfg: dict) -> str | None:
     """Why recording must stop now, or None."""
-    path = Path(cfg["path"])
     try:
-        free = shutil.disk_usage(path.parent).free
-        size = path.stat().st_size if path.exists() else 0
+        free = shutil.disk_usage(Path(cfg["path"]).parent).free
     except OSError:
         return None
-    if free >= cfg["disk_reserve_bytes"] + size:
+    if free >= cfg["disk_reserve_bytes"]:
         return None
     return (f"recording stopped: {free / 1e6:.0f} MB free on the disk, below the reserve of "
-            f"{cfg['disk_reserve_bytes'] / 1e6:.0f} MB plus the recording's "
-            f"{size / 1e6:.0f} MB (the node's data goes on)")
+            f"{cfg['disk_reserve_bytes'] / 1e6:.0f} MB (the node's data goes on)")
 
 
 class _Blocks:
@@ -219,6 +219,8 @@ def _serve(cfg: dict) -> None:
     node = cfg["node"]
     rec = rr.RecordingStream(APP_ID, recording_id=cfg["recording_id"])
     rec.save(cfg["path"], default_blueprint=default_blueprint() if cfg["blueprint"] else None)
+    for entity, label in cfg.get("labels", {}).items():  # static: once, before any row
+        rec.log(entity, rr.SeriesLines(names=[label]), static=True)
     blocks = _Blocks(rec, resolve(LAYOUTS[node], columns), columns)
     stopped = _follow(cfg, ring, events, rec, blocks)
     if stopped:

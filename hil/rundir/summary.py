@@ -23,6 +23,13 @@ from hil.rundir.schema import SIGNALS, Table
 _FROM_DRIVE = ("t", "x", "phi", "x_dot", "phi_dot", "force_applied", "eta_x", "eta_phi",
                "payload_mass")
 _FROM_CONTROLLER = ("x_ref", "force_cmd", "sigma")
+# What the summary reads of each table (of the controller's 46 columns, 9): the end of a long
+# run holds no more than that (tests/test_long_runs.py).
+_TIMING_COLUMNS = ("sync_lateness_us", "rtt_us", "compute_us", "slack_us")
+SUMMARY_COLUMNS = {
+    "drive": ("seq", "wall", *_FROM_DRIVE, "dt", "own_timer"),
+    "controller": ("seq", *_FROM_CONTROLLER, *_TIMING_COLUMNS, "missing"),
+}
 
 
 def join_signals(drive: Table | None, controller: Table | None) -> Table:
@@ -92,18 +99,25 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
                 failures: list[str], interrupted: str = "") -> tuple[Table, dict]:
     """Reads the nodes' files in ``out``; returns (signals, summary). ``interrupted``: the
     signal that stopped the run, if one did."""
-    drive, ctrl = read_node(out, "drive"), read_node(out, "controller")
-    signals = join_signals(drive.table, ctrl.table)
-    both = np.isfinite(signals["x"]) & np.isfinite(signals["force_cmd"])
+    drive, ctrl = (read_node(out, node, SUMMARY_COLUMNS[node]) for node in ("drive",
+                                                                            "controller"))
+    d, c = drive.table, ctrl.table
     period = scenario.controller.period_s
     expected = scenario.n_cycles
-    finite = (_finite(drive.table, ("x", "phi", "x_dot", "phi_dot", "force_applied"))
-              and _finite(ctrl.table, ("force_cmd",)))
-    control = summary_metrics(scenario, signals.where(both), finite)
-    d, c = drive.table, ctrl.table
+    finite = (_finite(d, ("x", "phi", "x_dot", "phi_dot", "force_applied"))
+              and _finite(c, ("force_cmd",)))
     timing = _timing(drive, ctrl)
     cycles = len(c) if c is not None else 0
     faults = _faults(drive, ctrl, period)
+    rows = {"drive_rows": len(d) if d is not None else 0, "loop_cycles_per_s": _loop_rate(d)}
+    quality = cycle_quality(c, timing) if mode == "realtime" else None
+    signals = join_signals(d, c)
+    del d, c  # what follows reads the joined rows: the nodes' tables go first (a long run)
+    drive.table = ctrl.table = None
+    both = np.isfinite(signals["x"]) & np.isfinite(signals["force_cmd"])
+    on_both = signals if both.all() else signals.where(both)  # no copy of a whole run
+    control = summary_metrics(scenario, on_both, finite)
+    del on_both
     outcome, reason = run_outcome(ctrl.counters, faults, failures, interrupted, cycles,
                                   expected, control, period)
     summary = {
@@ -120,15 +134,14 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
             "expected_cycles": expected,
             # the share of the scenario both sides recorded: what the control metrics cover
             "coverage": float(both.sum() / expected) if expected else 0.0,
-            "drive_rows": len(d) if d is not None else 0,
-            "loop_cycles_per_s": _loop_rate(d),
+            **rows,
             "realtime": {"controller": ctrl.counters.get("realtime", ""),
                          "drive": drive.counters.get("realtime", "")},
             "failures": failures,
         },
     }
-    if mode == "realtime":
-        summary["realtime"] = cycle_quality(c, timing)
+    if quality is not None:
+        summary["realtime"] = quality
     return signals, summary
 
 
@@ -138,16 +151,18 @@ def _column(table: Table | None, name: str) -> np.ndarray:
 
 def _timing(drive, ctrl) -> dict:
     """The ``timing`` section: the controller's lateness, RTT, compute and slack, the SYNC
-    period the drive saw (while it followed SYNC), and the counters of late or missing
+    period and jitter the drive saw (while it followed SYNC), and the counters of late or missing
     frames and of missed deadlines and ticks."""
     d, c = drive.table, ctrl.table
     dt, own = _column(d, "dt"), _column(d, "own_timer")
     sync_period = dt[1:] * 1e6 if len(dt) > 1 else np.array([])
     return {
-        **{key: percentiles(_column(c, key))
-           for key in ("sync_lateness_us", "rtt_us", "compute_us", "slack_us")},
+        **{key: percentiles(_column(c, key)) for key in _TIMING_COLUMNS},
         "sync_period_at_drive_us": percentiles(sync_period[own[1:] == 0] if len(own) > 1
                                                else sync_period),
+        # how far each SYNC came from its slot at the drive (real time; hil.drive.sync)
+        "sync_jitter_at_drive_us": {k: int(drive.counters.get(f"sync_jitter_{k}_us", 0))
+                                    for k in ("max", "rms")},
         "deadline_misses": int(drive.counters.get("deadline_misses", 0)),
         "stale_frames": int(ctrl.counters.get("stale_frames", 0)),
         "late_tpdos": int(ctrl.counters.get("late_tpdos", 0)),
@@ -344,8 +359,8 @@ def summary_table(summary: dict) -> str:
             continue
         if key == "final_error_m" and last_s < end_s - 1.5 * run["period_s"]:
             label = f"error at t = {last_s:.3f} s"  # where the data end, not the scenario
-        v = summary[section][key]
-        text = f"{v:d}" if isinstance(v, int) else f"{v * scale:.4g}"
+        v = summary[section][key]  # NaN (never settled, no data after settle) is null in JSON
+        text = f"{v:d}" if isinstance(v, int) else _num(None if v is None else v * scale, ".4g")
         lines.append(f"  {label:<26} {text:>12} {unit}")
     timing = summary.get("timing")
     if timing:

@@ -41,14 +41,13 @@ from hil.canopen.dbc import cycle_frames
 from hil.canopen.network import load_network
 from hil.config.faults import PROCESS_FAULTS, kind_name
 from hil.config.loader import dump_yaml
-from hil.config.scenario import Scenario, hil_problems, memory_problems
-from hil.errors import ConfigError, CraneHilError, RecordingError, RunError, StartInterrupted
+from hil.config.scenario import MIL_BYTES_PER_CYCLE, Scenario, hil_problems, memory_problems
+from hil.errors import ConfigError, CraneHilError, RunError, StartInterrupted
 from hil.plant.build import fmu_path
 from hil.plant.fmu import check_scenario_plant
-from hil.recording.rrd import merge_recordings
 from hil.rundir.files import write_json, write_run
 from hil.rundir.machine import node_timing
-from hil.rundir.schema import NODES, SIGNALS, RunDir, Table
+from hil.rundir.schema import SIGNALS, RunDir, Table
 from hil.rundir.space import Reservation
 from hil.rundir.summary import control_effect, hil_summary
 from hil.runs.assembly import new_recording_id
@@ -60,6 +59,8 @@ from hil.runs.mil import run_mil
 MODES = ("lockstep", "realtime")
 CSV_BYTES_PER_VALUE = 25  # "%.17g" and its comma: at most 24 characters and 1
 SUMMARY_BYTES = 1 << 20   # about 20 kB today
+# What the end of a run may hold for its lockstep reference: about 53 s at 1 kHz.
+REFERENCE_LIMIT_BYTES = 160 * 10**6
 
 
 @dataclass
@@ -124,9 +125,16 @@ def check_run(scenario: Scenario, bus: BusConfig) -> tuple[float, str] | None:
 def lockstep_reference(scenario: Scenario, control: dict) -> dict:
     """The control effect of real time: the run's control metrics next to the lockstep run's
     of the same scenario. A lockstep run equals the MIL run bit for bit, so the in-process MIL
-    run (about 20 us a cycle) stands in for it; one that would not fit in memory is left out
-    and says so."""
+    run (about 20 us a cycle) stands in for it. It holds every cycle in memory
+    (``MIL_BYTES_PER_CYCLE``), in this process: one over ``REFERENCE_LIMIT_BYTES`` is left out
+    and says so, so that the end of a long run stays within the orchestrator's bound (a
+    10-minute run's reference would take 1.8 GB; a 1-minute one took 120 MB here)."""
     problems = memory_problems(scenario, mil=True)
+    need = scenario.n_cycles * MIL_BYTES_PER_CYCLE
+    if not problems and need > REFERENCE_LIMIT_BYTES:
+        problems = [f"a MIL run of {scenario.n_cycles} cycles would take {need / 1e6:.0f} MB "
+                    f"in the orchestrator, over the {REFERENCE_LIMIT_BYTES / 1e6:.0f} MB it "
+                    "keeps for a reference (run `crane-hil mil` on the scenario instead)"]
     if problems:
         return {"lockstep_reference": {"source": "none", "reason": problems[0]}}
     t0 = time.perf_counter()
@@ -169,13 +177,6 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                 injected) as lineup:
             failures = _choreograph(lineup, scenario, interrupts, results_room)
         wall = time.monotonic() - wall0
-        parts = [rd.node_recording(n) for n in NODES]
-        recorded = any(p.exists() and p.stat().st_size for p in parts)
-        if record and (recorded or not interrupts.signal_name):  # else stopped before any
-            try:  # one recording of both sides; also repairs a file cut short by SIGKILL
-                merge_recordings(parts, rd.recording)
-            except RecordingError as exc:
-                failures.append(f"recording: cannot merge the nodes' recordings: {exc}")
         signals, summary = hil_summary(out, scenario, mode=mode, bus=bus.name, wall_s=wall,
                                        failures=failures,
                                        interrupted=interrupts.signal_name)
