@@ -25,7 +25,6 @@ from pathlib import Path
 from hil.errors import CraneHilError
 from hil.rundir.ring import DEFAULT_CAPACITY, Ring
 from hil.rundir.schema import RunDir
-from hil.rundir.space import hold_appends
 from hil.rundir.writer import DataWriter
 
 
@@ -72,24 +71,17 @@ class EventChannel:
     the file. Should the pipe be full (the writer stopped, or slow), lines wait here, up to
     ``MAX_PENDING`` (then they are counted in ``dropped``), and go on with the next event or
     at ``close``; should the writer be gone (a broken pipe), they go into the file directly.
-    ``ROOM_BYTES`` are held past the file's end (``space.hold_appends``) until the writer
+    The data writer holds room past the file's end (``writer.EVENTS_BYTES``) until it
     finishes, so that a disk the run fills loses no event up to then.
     """
 
     PIPE_BYTES = 1 << 20   # about 10,000 events
-    ROOM_BYTES = 1 << 18   # held past the file's end, about 2,500 events (a run: about 50)
     MAX_PENDING = 100_000
 
     def __init__(self, path: Path):
         self.path = Path(path)
         self.file_fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | os.O_TRUNC
                                | os.O_CLOEXEC, 0o644)
-        try:  # the events of a run that fills its disk still find room
-            hold_appends(self.file_fd, self.ROOM_BYTES)
-        except BaseException:
-            os.close(self.file_fd)
-            self.path.unlink(missing_ok=True)
-            raise
         self.pipe_fd, self._pipe = os.pipe2(os.O_CLOEXEC | os.O_NONBLOCK)
         try:
             fcntl.fcntl(self._pipe, fcntl.F_SETPIPE_SZ, self.PIPE_BYTES)

@@ -32,7 +32,7 @@ import numpy as np
 
 from hil.errors import DiskSpaceError, RunDirError
 from hil.rundir.ring import Ring, RingReader, consumer_priority
-from hil.rundir.space import Reservation, is_full, reserve, write_atomic
+from hil.rundir.space import Reservation, hold_appends, is_full, reserve, write_atomic
 from hil.rundir.stream import StreamFile, reserve_bytes
 
 POLL_S = 0.05
@@ -40,6 +40,7 @@ BLOCK_ROWS = 1000
 BLOCK_S = 0.5
 COUNTERS_S = 2.0
 COUNTERS_BYTES = 1 << 16  # the room held for the final NODE.json (about 2 kB today)
+EVENTS_BYTES = 1 << 18    # held past the events file's end: 2,500 events (a run: about 50)
 
 
 class DataWriter:
@@ -60,6 +61,8 @@ class DataWriter:
         try:
             reserve(fd, self.reserved, f"{node}'s data", self.table_path)
             self.counters_room.hold()  # the final counters find room on a disk the run filled
+            if events:  # so do the events, up to EVENTS_BYTES
+                hold_appends(events[1], EVENTS_BYTES)
             config = {"node": node, "columns": list(ring.columns), "ring_fd": ring.fd,
                       "table_fd": fd, "counters": str(counters_path), "realtime": realtime,
                       "parent": os.getpid(), "events": events}
