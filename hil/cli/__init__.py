@@ -13,6 +13,8 @@ processes no plotting).
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 import warnings
 
@@ -46,6 +48,15 @@ def main(argv: list[str] | None = None) -> int:
         return _run(args)
 
 
+def _tell_parent(error: str) -> None:
+    """A process of a run also says its error on stdout, which its orchestrator reads: its
+    stderr file may be on the disk the run filled."""
+    from hil.runs.processes import PARENT_ENV
+
+    if os.environ.get(PARENT_ENV):
+        print(json.dumps({"error": error}), flush=True)
+
+
 def _run(args: argparse.Namespace) -> int:
     """The command's ``run``; an error the project raises on purpose as one line."""
     try:
@@ -58,6 +69,7 @@ def _run(args: argparse.Namespace) -> int:
     except CraneHilError as exc:
         if args.debug:
             raise
+        _tell_parent(str(exc))  # first: a write to a full disk's stderr file fails
         print(f"error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

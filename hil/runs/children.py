@@ -26,13 +26,9 @@ from pathlib import Path
 
 from hil.errors import RunError, StartInterrupted
 from hil.rundir.schema import RunDir
-from hil.rundir.space import hold_appends
 from hil.runs.processes import PARENT_ENV
 
 
-# A child's error lines on a disk the run filled (held past the end of its file until the
-# child is waited for).
-STDERR_ROOM_BYTES = 1 << 14
 # The cause is near the top of a failing child's stderr: no more of it is read than this.
 STDERR_HEAD_BYTES = 1 << 20
 TRACEBACK = "Traceback (most recent call last):"
@@ -68,17 +64,13 @@ class Child:
         self.lines: queue.Queue = queue.Queue()
         self.stderr_path = RunDir(out).stderr(name)
         self._stderr = open(self.stderr_path, "w")
-        try:
-            hold_appends(self._stderr.fileno(), STDERR_ROOM_BYTES)  # its cause fits a full disk
-        except BaseException:
-            self._stderr.close()
-            raise
         env = dict(os.environ, **{PARENT_ENV: str(os.getpid())})
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._stderr,
                                      stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
                                      text=True, bufsize=1, env=env,
                                      start_new_session=True)
         self.done: dict = {}
+        self.said_error = ""
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
 
@@ -90,6 +82,8 @@ class Child:
                 item = {"text": line.rstrip()}
             if "done" in item:
                 self.done = item
+            if "error" in item:  # its error line, also on stdout: its stderr may be on a full disk
+                self.said_error = str(item["error"])
             self.lines.put(item)
         self.lines.put(None)
 
@@ -121,12 +115,14 @@ class Child:
             pass
 
     def first_error(self) -> str:
-        """The cause of the process's failure, from its stderr file (``first_error``)."""
+        """The cause of the process's failure, from its stderr file (``first_error``), else
+        the error it said on stdout (a full disk took its stderr's lines)."""
         if not self._stderr.closed:
             self._stderr.flush()
         with open(self.stderr_path, "rb") as f:
             head = f.read(STDERR_HEAD_BYTES).decode("utf-8", errors="replace")
-        return first_error(head.splitlines())
+        lines = head.splitlines()
+        return first_error(lines) if lines or not self.said_error else self.said_error
 
     def signal(self, signum: int) -> None:
         if self.proc.poll() is None:
@@ -143,8 +139,7 @@ class Child:
             self.proc.kill()
             code = self.proc.wait()
         self._reader.join(1.0)
-        os.ftruncate(self._stderr.fileno(), os.fstat(self._stderr.fileno()).st_size)
-        self._stderr.close()  # the room held past its end went back just before
+        self._stderr.close()
         return code
 
 
