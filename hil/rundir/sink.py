@@ -71,6 +71,8 @@ class EventChannel:
     the file. Should the pipe be full (the writer stopped, or slow), lines wait here, up to
     ``MAX_PENDING`` (then they are counted in ``dropped``), and go on with the next event or
     at ``close``; should the writer be gone (a broken pipe), they go into the file directly.
+    The data writer holds room past the file's end (``writer.EVENTS_BYTES``) until it
+    finishes, so that a disk the run fills loses no event up to then.
     """
 
     PIPE_BYTES = 1 << 20   # about 10,000 events
@@ -198,8 +200,9 @@ class NodeSink:
 
     def close(self, timeout_s: float = 60.0) -> dict:
         """Closes the ring and waits for every consumer to finish; raises the first failure
-        (the data writer's before the recorder's) once all are closed. Returns the data
-        writer's ``{"rows", "lost"}``."""
+        (the data writer's before the recorder's) once all are closed. The room the data
+        writer held for the final counters is free then: the caller writes them next.
+        Returns the data writer's ``{"rows", "lost", ...}``."""
         if self._closed:
             return self.writer.result
         self._closed = True

@@ -70,6 +70,7 @@ class Child:
                                      text=True, bufsize=1, env=env,
                                      start_new_session=True)
         self.done: dict = {}
+        self.said_error = ""
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
 
@@ -81,6 +82,8 @@ class Child:
                 item = {"text": line.rstrip()}
             if "done" in item:
                 self.done = item
+            if "error" in item:  # its error line, also on stdout: its stderr may be on a full disk
+                self.said_error = str(item["error"])
             self.lines.put(item)
         self.lines.put(None)
 
@@ -112,12 +115,14 @@ class Child:
             pass
 
     def first_error(self) -> str:
-        """The cause of the process's failure, from its stderr file (``first_error``)."""
+        """The cause of the process's failure, from its stderr file (``first_error``), else
+        the error it said on stdout (a full disk took its stderr's lines)."""
         if not self._stderr.closed:
             self._stderr.flush()
         with open(self.stderr_path, "rb") as f:
             head = f.read(STDERR_HEAD_BYTES).decode("utf-8", errors="replace")
-        return first_error(head.splitlines())
+        lines = head.splitlines()
+        return first_error(lines) if lines or not self.said_error else self.said_error
 
     def signal(self, signum: int) -> None:
         if self.proc.poll() is None:
