@@ -111,6 +111,7 @@ while [ $# -gt 0 ]; do
                --cache) cache=$2; shift;; esac
   shift
 done
+ulimit -n 1048576 2>/dev/null  # one fd per inode the guest holds: room for a large tree
 {C_VIRTIOFSD} --socket-path="$sock" -o source="$dir",cache="$cache",sandbox=chroot,log_level=err &
 pid=$!
 while [ ! -S "$sock" ] && kill -0 $pid 2>/dev/null; do sleep 0.05; done
@@ -200,9 +201,11 @@ modprobe vcan && ip link add dev vcan0 type vcan && ip link set up vcan0 \\
   || {{ echo "guest: could not create vcan0" >&2; exit 92; }}
 echo up > {out}/vcan
 # bytecode goes to the repo's overlay (never the host), so each of the bench's child
-# processes does not compile the repo's modules again under emulation
+# processes does not compile the repo's modules again under emulation; only the repo's
+# packages: compileall walks (and stats) a whole tree, and the venv inside a clone holds
+# more files than the host's virtiofsd may keep open (20,000 here, with Ray installed)
 unset PYTHONDONTWRITEBYTECODE
-{python} -m compileall -q -x '/[.]' {repo} >/dev/null
+{python} -m compileall -q hil controller tests >/dev/null
 export {env} HOME=/root
 exec {python} -m pytest {args} --junitxml={out}/junit.xml
 """
