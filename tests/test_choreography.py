@@ -56,6 +56,9 @@ class Recorded:
     def stop(self):
         self._do("stop")
 
+    def hold(self):  # the results' room (hil.rundir.space.Reservation), held in the run
+        self._do("hold results' room")
+
 
 @pytest.fixture
 def scenario():
@@ -66,8 +69,9 @@ def scenario():
 
 def test_every_step_in_order(scenario):
     lineup = Recorded()
-    failures = _choreograph(lineup, scenario, Interrupts())
-    assert lineup.calls == ["start logger", "start drive", "start babbler 0x123",
+    failures = _choreograph(lineup, scenario, Interrupts(), lineup)
+    assert lineup.calls == ["start logger", "start drive", "hold results' room",
+                            "start babbler 0x123",
                             "start babbler 0x124", "start controller", "follow controller",
                             "stop babblers", "wait drive 13", "stop"]
     assert failures == ["a failure the lineup found"]
@@ -75,14 +79,14 @@ def test_every_step_in_order(scenario):
 
 def test_a_stop_during_the_start_up_starts_nothing_more(scenario):
     lineup = Recorded(fail=("start drive", StartInterrupted("interrupted")))
-    _choreograph(lineup, scenario, Interrupts())
+    _choreograph(lineup, scenario, Interrupts(), lineup)
     assert lineup.calls == ["start logger", "start drive", "stop"]
 
 
 def test_a_failed_start_stops_what_started_and_is_raised(scenario):
     lineup = Recorded(fail=("start controller", RunError("the controller did not start")))
     with pytest.raises(RunError, match="did not start"):
-        _choreograph(lineup, scenario, Interrupts())
+        _choreograph(lineup, scenario, Interrupts(), lineup)
     assert lineup.calls[-2:] == ["start controller", "stop"]
 
 
@@ -90,5 +94,5 @@ def test_a_stop_asked_before_the_controller_was_up_reaches_it_once_it_is(scenari
     interrupts = Interrupts()
     interrupts.requested.set()  # as the signal handler does; no stop asked of the nodes yet
     lineup = Recorded()
-    _choreograph(lineup, scenario, interrupts)
+    _choreograph(lineup, scenario, interrupts, lineup)
     assert lineup.calls.index("stop controller") == lineup.calls.index("start controller") + 1
