@@ -52,9 +52,15 @@ def test_mil_warns_once_per_violated_assumption_on_stderr(tmp_path, capsys, cran
 
 
 def test_run_warns_at_start_too(tmp_path, capsys, crane_fmu):
+    import signal
+
+    before = signal.getsignal(signal.SIGINT)
     code = main(["run", str(_config(tmp_path, duration_s=0.1)), "--out", str(tmp_path / "r"),
                  "--bus", "virtual", "--mode", "lockstep", "--no-recording"])
     assert code == 0
+    # the run gives its caller's handlers back: a SIGINT left ignored is inherited by every
+    # process started afterwards (a web viewer then ignored Ctrl-C, tests/test_recording.py)
+    assert signal.getsignal(signal.SIGINT) is before
     err = capsys.readouterr().err
     (line,) = _warnings(err)
     assert "not a lower bound of g" in line

@@ -157,7 +157,11 @@ class WireTimedBus(NodeBus):
         self.bus.send(msg, timeout)
 
     def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
-        self.bus.send_frame(cob_id, data, more)
+        """Each frame at once (``more`` is not passed on): a frame held to go with the next
+        reaches every timeline with the same stamp as it, and the lower identifier wins the
+        arbitration: the next SYNC (0x080) would go on the wire before the RPDO (0x201) sent
+        before it, and the drive would apply that RPDO a cycle late (lockstep left MIL)."""
+        self.bus.send_frame(cob_id, data)
 
     def _add(self, msg, now: float) -> None:
         arrival = msg.timestamp or now

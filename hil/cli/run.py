@@ -37,8 +37,19 @@ def _stop_signals(handler) -> None:
 
 def run(args: argparse.Namespace) -> int:
     # SIGTERM stops a run as Ctrl-C does (exit 130), also before the run handles both
-    # itself (hil.runs.children.Interrupts: the summary then says interrupted)
+    # itself (hil.runs.children.Interrupts: the summary then says interrupted); the handlers
+    # are given back at the end: a caller in the same process (a test) must not be left
+    # ignoring SIGINT, which every process it starts afterwards would inherit
+    before = [signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)]
     _stop_signals(signal.default_int_handler)
+    try:
+        return _run(args)
+    finally:
+        for signum, handler in zip((signal.SIGINT, signal.SIGTERM), before):
+            signal.signal(signum, handler)
+
+
+def _run(args: argparse.Namespace) -> int:
     from hil.bus.transport import resolve_bus
     from hil.rundir.prepare import prepare_run_dir
     from hil.rundir.schema import RunDir
