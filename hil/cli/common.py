@@ -105,3 +105,12 @@ def add_node_parser(subparsers, name: str, what: str) -> argparse.ArgumentParser
                       help="inject a fault on this node's bus (repeatable)")
     node.add_argument("--network", help=NETWORK_HELP)
     return node
+
+
+def write_output(text: str, out: Path | None) -> None:
+    """A command's text output: into ``out`` (and a line saying so), else on stdout."""
+    if out:
+        Path(out).write_text(text)
+        print(f"wrote {out}")
+    else:
+        sys.stdout.write(text)

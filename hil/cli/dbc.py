@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+
+from hil.cli.common import write_output
 
 
 def add_parser(subparsers) -> None:
@@ -21,9 +22,5 @@ def run(args: argparse.Namespace) -> int:
     from hil.canopen.network import load_network
 
     text = dbc_text(load_network(args.network))
-    if args.out:
-        Path(args.out).write_text(text)
-        print(f"wrote {args.out}")
-    else:
-        sys.stdout.write(text)
+    write_output(text, args.out)
     return 0

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+
+from hil.cli.common import write_output
 
 
 def add_parser(subparsers) -> None:
@@ -25,9 +26,10 @@ def run(args: argparse.Namespace) -> int:
     from hil.canopen.export import flattened
     from hil.canopen.network import load_network
     from hil.config.loader import parse_yaml
+    from hil.config.yaml12 import read_config_text
     from hil.config.scenario import load_scenario
 
-    data = parse_yaml(Path(args.source).read_text(encoding="utf-8")) \
+    data = parse_yaml(read_config_text(Path(args.source))) \
         if Path(args.source).is_file() else None
     if isinstance(data, dict) and "nodes" not in data and "master" not in data or \
             isinstance(data, dict) and "controller" in data:
@@ -36,9 +38,5 @@ def run(args: argparse.Namespace) -> int:
     else:
         flat = flattened(load_network(args.source))
     text = yaml.safe_dump(flat, sort_keys=False)
-    if args.out:
-        Path(args.out).write_text(text)
-        print(f"wrote {args.out}")
-    else:
-        sys.stdout.write(text)
+    write_output(text, args.out)
     return 0
