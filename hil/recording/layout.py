@@ -1,18 +1,31 @@
-"""What a recording holds: which columns of a node's table go to which Rerun entity, the
-timelines, and the default blueprint the viewer opens on.
+"""What a recording holds: which columns of a node's table go to which series of the node's
+Rerun entity, the timelines, and the default blueprint the viewer opens on.
 
-A layout is a tuple of (entity path, column names): one ``Scalars`` entity each; several
-columns make one multi-scalar entity; a name ending in ``*`` stands for every column with
-that prefix, in table order (the law's adaptive parameters ``theta_f_0``, ``theta_f_1``, ...);
-``name*1e6`` scales a column (seconds to microseconds). An entity whose columns a table does
-not have is left out (an SMC run has no adaptive parameters).
+A layout is a tuple of (signal path, column names); several columns make one multi-series
+signal; a name ending in ``*`` stands for every column with that prefix, in table order (the
+law's adaptive parameters ``theta_f_0``, ``theta_f_1``, ...); ``name*1e6`` scales a column
+(seconds to microseconds). A signal whose columns a table does not have is left out (an SMC
+run has no adaptive parameters).
+
+Each node's signals are the series of *one* ``Scalars`` entity, the node's name (``/drive``,
+``/controller``), not one entity each: every entity's rows carry their own row id and
+timelines (40 bytes a row before compression against 8 for a value), so 33 entities made
+59 MB a minute at 1 kHz and one per node 15 (``NodeSeries``). Each series is named by its
+signal path (``plant/x``, ``controller/theta_f[3]``), a static ``SERIES_SIGNALS`` component
+beside the names says which signal each series belongs to (``rrd.read_recording`` splits a
+node's entity back into its signals by it), and the blueprint shows in each view only the
+series of its signals (a ``visible_series`` override per node entity).
 
 Timelines: ``sim_time`` (s), ``cycle`` (SYNC slot), ``wall_time`` (s since the node started).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+
+from hil.rundir.schema import CONTROLLER, DRIVE
 
 APP_ID = "crane-hil"
 
@@ -51,6 +64,10 @@ def plant_labels(fmu_names: dict[str, str]) -> dict[str, str]:
         labels["drive/force_applied"] = f"force_applied (FMU: {fmu_names['force']})"
     return labels
 LATENESS_COLUMN = "sync_lateness_us"  # of the controller: a histogram at the end
+SERIES_SIGNALS = "series_signals"  # static on a node's entity: the signal of each series
+# The columns a node's table has when the blueprint is made by another node's recorder (the
+# controller's file holds the blueprint; the drive's table is always DRIVE's).
+SCHEMA_COLUMNS = {"drive": DRIVE.columns, "controller": CONTROLLER.columns}
 
 
 def resolve(layout, columns: tuple[str, ...]) -> list[tuple[str, list[int], float]]:
@@ -74,28 +91,83 @@ def resolve(layout, columns: tuple[str, ...]) -> list[tuple[str, list[int], floa
     return out
 
 
-def default_blueprint():
-    """The viewer opens on: position with reference, sway, force, sigma, adaptive
-    parameters, timing over time, a histogram of SYNC lateness, and the event log."""
+@dataclass(frozen=True)
+class NodeSeries:
+    """A node's entity in a recording: per series, the table column it takes (``columns``),
+    its scale, the signal it belongs to and its name (layout order)."""
+
+    path: str
+    columns: tuple[int, ...]
+    scales: np.ndarray
+    signals: tuple[str, ...]
+    names: tuple[str, ...]
+
+    def values(self, block: np.ndarray) -> np.ndarray:
+        """The rows of ``block`` (rows x table columns) as this entity's series."""
+        return block[:, self.columns] * self.scales
+
+    def visible(self, shown: set[str]) -> list[bool]:
+        return [s in shown for s in self.signals]
+
+
+def node_series(node: str, columns: tuple[str, ...],
+                labels: dict[str, str] | None = None) -> NodeSeries:
+    """The series of ``node``'s entity for a table of ``columns``; ``labels``: signal -> the
+    name its series shows (a plant FMU's own variable beside the bench's role)."""
+    cols, scales, signals, names = [], [], [], []
+    for signal, idx, scale in resolve(LAYOUTS[node], columns):
+        for k, i in enumerate(idx):
+            cols.append(i)
+            scales.append(scale)
+            signals.append(signal)
+            names.append((labels or {}).get(signal, signal) if len(idx) == 1
+                         else f"{signal}[{k}]")
+    return NodeSeries(node, tuple(cols), np.array(scales), tuple(signals), tuple(names))
+
+
+def blueprint_series(node: str, columns: tuple[str, ...]) -> dict[str, NodeSeries]:
+    """Every node's series as the blueprint needs them, from the recorder of ``node``: its own
+    from its table's ``columns``, the others' from their schema."""
+    return {n: node_series(n, columns if n == node else SCHEMA_COLUMNS[n]) for n in LAYOUTS}
+
+
+def _view(name: str, shown: set[str], series: dict[str, NodeSeries]):
+    """A time-series view of the ``shown`` signals: the node entities holding them, each with
+    only those series visible."""
+    import rerun as rr
     import rerun.blueprint as rrb
 
-    ts = rrb.TimeSeriesView
+    nodes = [s for s in series.values() if any(sig in shown for sig in s.signals)]
+    if not nodes:  # a run without them (an SMC run has no adaptive parameters): empty
+        return rrb.TimeSeriesView(name=name, origin="/", contents=sorted(shown))
+    return rrb.TimeSeriesView(
+        name=name, origin="/", contents=[f"/{s.path}" for s in nodes],
+        overrides={f"/{s.path}": rr.SeriesLines.from_fields(visible_series=s.visible(shown))
+                   for s in nodes})
+
+
+def default_blueprint(series: dict[str, NodeSeries]):
+    """The viewer opens on: position with reference, sway, force, sigma, adaptive
+    parameters, timing over time, a histogram of SYNC lateness, and the event log.
+    ``series``: each node's entity (``blueprint_series``)."""
+    import rerun.blueprint as rrb
+
+    def ts(name, contents):
+        return _view(name, set(contents), series)
+
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
-                ts(name="Trolley position x and reference [m]", origin="/",
-                   contents=["/plant/x", "/reference/x_ref"]),
-                ts(name="Sway angle phi [rad]", origin="/", contents=["/plant/phi"]),
-                ts(name="Force [N]", origin="/",
-                   contents=["/drive/force_applied", "/controller/force_cmd"]),
+                ts("Trolley position x and reference [m]", ["plant/x", "reference/x_ref"]),
+                ts("Sway angle phi [rad]", ["plant/phi"]),
+                ts("Force [N]", ["drive/force_applied", "controller/force_cmd"]),
             ),
             rrb.Horizontal(
-                ts(name="Sliding variable sigma", origin="/", contents=["/controller/sigma"]),
-                ts(name="Adaptive parameters theta_f, theta_g", origin="/",
-                   contents=["/controller/theta_f", "/controller/theta_g"]),
-                ts(name="Timing [us]", origin="/",
-                   contents=["/timing/controller/sync_lateness_us", "/timing/controller/rtt_us",
-                             "/timing/controller/compute_us"]),
+                ts("Sliding variable sigma", ["controller/sigma"]),
+                ts("Adaptive parameters theta_f, theta_g",
+                   ["controller/theta_f", "controller/theta_g"]),
+                ts("Timing [us]", ["timing/controller/sync_lateness_us",
+                                   "timing/controller/rtt_us", "timing/controller/compute_us"]),
                 rrb.BarChartView(name="SYNC lateness histogram (1 us bins)",
                                  origin="/timing/controller/sync_lateness_histogram"),
             ),

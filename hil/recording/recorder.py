@@ -58,7 +58,7 @@ class Recorder:
         """``node`` names the layout (``layout.LAYOUTS``); ``events``: the node's
         ``NODE_events.jsonl``; ``blueprint``: store the default blueprint in this file (one
         file of a run does); ``disk_reserve_bytes``: the free space recording never takes;
-        ``labels``: entity -> the name its series shows (a plant FMU's own variable names
+        ``labels``: signal -> the name its series shows (a plant FMU's own variable names
         beside the bench's roles)."""
         self.node = node
         config = {"path": str(path), "recording_id": recording_id,
@@ -119,10 +119,10 @@ class _Blocks:
     ``SEND_ROWS`` rows, or after ``SEND_S``. Also keeps the SYNC lateness column for the
     histogram at the end, and the time and cycle of the last row."""
 
-    def __init__(self, rec, resolved, columns: tuple[str, ...]):
+    def __init__(self, rec, series, columns: tuple[str, ...]):
         from hil.recording.layout import LATENESS_COLUMN
 
-        self.rec, self.resolved = rec, resolved
+        self.rec, self.series = rec, series
         self.t_col, self.seq_col = columns.index("t"), columns.index("seq")
         self.wall_col = columns.index("wall") if "wall" in columns else None
         self.hist_col = columns.index(LATENESS_COLUMN) if LATENESS_COLUMN in columns else None
@@ -152,7 +152,7 @@ class _Blocks:
         block = np.concatenate(self.pending)
         if self.wall0 is None and self.wall_col is not None:
             self.wall0 = block[0, self.wall_col]
-        send_block(self.rec, self.resolved, block, self.t_col, self.seq_col, self.wall_col,
+        send_block(self.rec, self.series, block, self.t_col, self.seq_col, self.wall_col,
                    self.wall0 or 0.0)
         self.pending, self.pending_rows = [], 0
 
@@ -210,18 +210,19 @@ def _serve(cfg: dict) -> None:
     events = _EventTail(Path(cfg["events"]))
     import rerun as rr
 
-    from hil.recording.layout import (APP_ID, LAYOUTS, default_blueprint,
-                                      log_lateness_histogram, resolve)
-    from hil.recording.rrd import warm_up
+    from hil.recording.layout import (APP_ID, blueprint_series, default_blueprint,
+                                      log_lateness_histogram, node_series)
+    from hil.recording.rrd import log_series, warm_up
 
     warm_up()
     columns = tuple(cfg["columns"])
     node = cfg["node"]
     rec = rr.RecordingStream(APP_ID, recording_id=cfg["recording_id"])
-    rec.save(cfg["path"], default_blueprint=default_blueprint() if cfg["blueprint"] else None)
-    for entity, label in cfg.get("labels", {}).items():  # static: once, before any row
-        rec.log(entity, rr.SeriesLines(names=[label]), static=True)
-    blocks = _Blocks(rec, resolve(LAYOUTS[node], columns), columns)
+    blueprint = default_blueprint(blueprint_series(node, columns)) if cfg["blueprint"] else None
+    rec.save(cfg["path"], default_blueprint=blueprint)
+    series = node_series(node, columns, cfg.get("labels", {}))
+    log_series(rec, series)
+    blocks = _Blocks(rec, series, columns)
     stopped = _follow(cfg, ring, events, rec, blocks)
     if stopped:
         _log_stopped(cfg, rec, blocks.last, stopped)

@@ -9,6 +9,10 @@ not merged: the viewer opens both files as one recording (Rerun joins the files 
 recording id), and ``read_recording`` reads them together. A merge (``rerun rrd merge``)
 grew with the recording (its process: 170 MB after a 1-minute run at 1 kHz) and kept a
 second copy on disk.
+
+Each node's signals are the series of one entity (``layout.NodeSeries``: 15 MB a minute
+at 1 kHz against 59 with an entity per signal); ``read_recording`` gives them back by
+signal, as recordings with an entity per signal are read too.
 """
 
 from __future__ import annotations
@@ -23,8 +27,8 @@ import numpy as np
 
 from hil.errors import RecordingError
 from hil.paths import CACHE
-from hil.recording.layout import APP_ID, LATENESS_COLUMN, LAYOUTS, default_blueprint, \
-    log_lateness_histogram, resolve
+from hil.recording.layout import APP_ID, LATENESS_COLUMN, SERIES_SIGNALS, NodeSeries, \
+    default_blueprint, log_lateness_histogram, node_series
 from hil.rundir.schema import Table
 
 
@@ -40,40 +44,52 @@ def warm_up() -> None:
     del rec
 
 
-def send_block(rec, resolved, block: np.ndarray, t_col: int, seq_col: int,
+def log_series(rec, series: NodeSeries) -> None:
+    """The names of a node entity's series and the signal of each (static: once, before any
+    row)."""
+    import rerun as rr
+
+    rec.log(series.path, rr.SeriesLines(names=list(series.names)),
+            rr.AnyValues(**{SERIES_SIGNALS: list(series.signals)}), static=True)
+
+
+def send_block(rec, series: NodeSeries, block: np.ndarray, t_col: int, seq_col: int,
                wall_col: int | None, wall0: float) -> None:
-    """One ``send_columns`` per entity for the rows of ``block``."""
+    """One ``send_columns`` of the node's entity for the rows of ``block``."""
     import rerun as rr
 
     indexes = [rr.TimeColumn("sim_time", duration=block[:, t_col]),
                rr.TimeColumn("cycle", sequence=block[:, seq_col].astype(np.int64))]
     if wall_col is not None:
         indexes.append(rr.TimeColumn("wall_time", duration=block[:, wall_col] - wall0))
-    for entity, idx, scale in resolved:
-        values = block[:, idx] if len(idx) > 1 else block[:, idx[0]]
-        if scale != 1.0:
-            values = values * scale
-        rec.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=values))
+    rec.send_columns(series.path, indexes=indexes,
+                     columns=rr.Scalars.columns(scalars=series.values(block)))
 
 
 def write_recording(path: Path, recording_id: str, tables: dict[str, Table]) -> Path:
     """The recording of a finished run from its tables ({node: table}, e.g. a MIL run's):
-    every entity of the node's layout whose columns the table has and that holds data."""
+    every signal of the node's layout whose columns the table has and that holds data."""
     import rerun as rr
 
     warm_up()
-    rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
-    rec.save(str(path), default_blueprint=default_blueprint())
+    series = {}
     for node, table in tables.items():
-        columns = tuple(c for c in table.columns if np.isfinite(table[c]).any())
+        present = node_series(node, tuple(c if np.isfinite(table[c]).any() else ""
+                                          for c in table.columns))
+        if present.columns:
+            series[node] = present
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
+    rec.save(str(path), default_blueprint=default_blueprint(series))
+    for node, table in tables.items():
         block = table.array
-        resolved = resolve(LAYOUTS[node], columns)
-        resolved = [(e, [table.columns.index(columns[i]) for i in idx], s)
-                    for e, idx, s in resolved]
-        wall = table.columns.index("wall") if "wall" in columns else None
-        send_block(rec, resolved, block, table.columns.index("t"), table.columns.index("seq"),
-                   wall, block[0, wall] if wall is not None and len(block) else 0.0)
-        if LATENESS_COLUMN in columns:
+        wall = (table.columns.index("wall") if "wall" in table.columns
+                and np.isfinite(table["wall"]).any() else None)
+        if node in series:
+            log_series(rec, series[node])
+            send_block(rec, series[node], block, table.columns.index("t"),
+                       table.columns.index("seq"), wall,
+                       block[0, wall] if wall is not None and len(block) else 0.0)
+        if LATENESS_COLUMN in table.columns and np.isfinite(table[LATENESS_COLUMN]).any():
             log_lateness_histogram(rec, table[LATENESS_COLUMN])
     rec.flush()
     rec.disconnect()
@@ -104,59 +120,71 @@ def rerun_cli() -> str:
     return exe
 
 
-def recording_labels(paths: str | Path | list[Path]) -> dict[str, str]:
-    """Entity -> the series name a recording gives it (static ``SeriesLines``): the plant's
-    entities carry the bench's role and the FMU's own variable, ``x (FMU: pos)``."""
-    import rerun.chunk as rrc
-
-    files = [paths] if isinstance(paths, str | Path) else list(paths)
-    out = {}
-    for chunk in (c for f in files for c in rrc.RrdReader(str(f)).store().stream()):
-        batch = chunk.to_record_batch()
-        if chunk.is_static and "SeriesLines:names" in batch.schema.names:
-            names = batch.column("SeriesLines:names").to_pylist()[-1]
-            out[str(chunk.entity_path).lstrip("/")] = names[0] if names else ""
-    return out
-
-
-def read_recording(paths: str | Path | list[Path]) -> dict[str, dict[str, np.ndarray]]:
-    """A recording read back with rerun-sdk's own reader, from one file or from all the files
-    of a run (``RunDir.recordings()``; ``RrdReader`` reads one file each): {entity: {"cycle",
-    "sim_time", "values"}} for the scalar entities (values: n x k, in cycle order),
-    {"text": [...]} for the text logs."""
+def _chunks(paths: str | Path | list[Path]):
     import rerun.chunk as rrc
 
     files = [paths] if isinstance(paths, str | Path) else list(paths)
     if not files:
         raise RecordingError("no recording file to read")
-    parts: dict[str, list] = {}
-    for chunk in (c for f in files for c in rrc.RrdReader(str(f)).store().stream()):
-        if chunk.is_static:
-            continue
+    return (c for f in files for c in rrc.RrdReader(str(f)).store().stream())
+
+
+def recording_labels(paths: str | Path | list[Path]) -> dict[str, str]:
+    """Signal -> the series name a recording gives it (static ``SeriesLines``): the plant's
+    signals carry the bench's role and the FMU's own variable, ``x (FMU: pos)``."""
+    out = {}
+    for chunk in _chunks(paths):
         batch = chunk.to_record_batch()
-        names = batch.schema.names
-        entity = str(chunk.entity_path)
-        if "Scalars:scalars" in names:
-            values = [np.asarray(v, dtype=float) for v in
-                      batch.column("Scalars:scalars").to_pylist()]
-            cycle = np.asarray(batch.column("cycle").to_pylist()) if "cycle" in names else None
-            sim = (batch.column("sim_time").cast("int64").to_numpy() * 1e-9
-                   if "sim_time" in names else None)
-            parts.setdefault(entity, []).append((cycle, sim, values))
-        elif "TextLog:text" in names:
-            texts = [t[0] if isinstance(t, list) else t
-                     for t in batch.column("TextLog:text").to_pylist()]
-            parts.setdefault(entity, []).append((None, None, texts))
-    out: dict[str, dict[str, np.ndarray]] = {}
-    for entity, chunks in parts.items():
-        if chunks[0][0] is None and chunks[0][1] is None and isinstance(chunks[0][2][0], str):
-            out[entity] = {"text": [t for _, _, texts in chunks for t in texts]}
+        if not chunk.is_static or "SeriesLines:names" not in batch.schema.names:
             continue
-        cycle = np.concatenate([c for c, _, _ in chunks])
-        order = np.argsort(cycle, kind="stable")
-        values = np.array([v for _, _, vs in chunks for v in vs])[order]
-        sim = np.concatenate([s for _, s, _ in chunks])[order]
-        out[entity] = {"cycle": cycle[order], "sim_time": sim, "values": values}
+        names = batch.column("SeriesLines:names").to_pylist()[-1] or []
+        if SERIES_SIGNALS in batch.schema.names:  # a node's entity: one name per series
+            for signal, name in zip(batch.column(SERIES_SIGNALS).to_pylist()[-1], names):
+                out.setdefault(signal, name)
+        else:  # an entity per signal (recordings made before the node entities)
+            out[str(chunk.entity_path).lstrip("/")] = names[0] if names else ""
     return out
 
 
+def _matrix(column) -> np.ndarray:
+    """A ``Scalars`` column (a list of k values a row) as rows x k."""
+    flat = np.asarray(column.flatten(), dtype=float)
+    return flat.reshape(len(column), -1) if len(column) else flat.reshape(0, 1)
+
+
+def read_recording(paths: str | Path | list[Path]) -> dict[str, dict[str, np.ndarray]]:
+    """A recording read back with rerun-sdk's own reader, from one file or from all the files
+    of a run (``RunDir.recordings()``; ``RrdReader`` reads one file each): {signal: {"cycle",
+    "sim_time", "values"}} for the scalar signals (values: n x k, in cycle order; a node's
+    entity split into its signals), {"text": [...]} for the text logs."""
+    parts: dict[str, list] = {}
+    texts: dict[str, list[str]] = {}
+    signals: dict[str, list[str]] = {}
+    for chunk in _chunks(paths):
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        entity = str(chunk.entity_path)
+        if chunk.is_static:
+            if SERIES_SIGNALS in names:
+                signals[entity] = batch.column(SERIES_SIGNALS).to_pylist()[-1]
+        elif "Scalars:scalars" in names:
+            cycle = np.asarray(batch.column("cycle").to_numpy(), dtype=np.int64)
+            sim = (batch.column("sim_time").cast("int64").to_numpy() * 1e-9
+                   if "sim_time" in names else np.full(len(cycle), np.nan))
+            parts.setdefault(entity, []).append((cycle, sim, _matrix(
+                batch.column("Scalars:scalars"))))
+        elif "TextLog:text" in names:
+            texts.setdefault(entity, []).extend(
+                t[0] if isinstance(t, list) else t
+                for t in batch.column("TextLog:text").to_pylist())
+    out: dict[str, dict] = {entity: {"text": t} for entity, t in texts.items()}
+    for entity, chunks in parts.items():
+        cycle = np.concatenate([c for c, _, _ in chunks])
+        order = np.argsort(cycle, kind="stable")
+        values = np.concatenate([v for _, _, v in chunks])[order]
+        sim = np.concatenate([s for _, s, _ in chunks])[order]
+        of = np.array(signals.get(entity, [entity.lstrip("/")] * values.shape[1]))
+        for signal in dict.fromkeys(of):
+            out["/" + signal] = {"cycle": cycle[order], "sim_time": sim,
+                                 "values": values[:, of == signal]}
+    return out
