@@ -248,8 +248,10 @@ def test_a_crash_inside_a_reserved_file_never_reads_a_half_written_block(tmp_pat
 
 
 def test_reservation_covers_what_a_table_needs(tmp_path):
+    """Random values: what compression cannot shrink, the most a table can need."""
+    rng = np.random.default_rng(7)
     for columns, rows in ((DRIVE.columns, 3000), (CONTROLLER.columns + ("a",) * 24, 3000)):
-        blocks = [np.zeros((100, len(columns)))] * (rows // 100)
+        blocks = [rng.standard_normal((100, len(columns))) for _ in range(rows // 100)]
         ends = _write(tmp_path / "t.arrow", blocks, columns=tuple(f"c{i}" for i in
                                                                   range(len(columns))))
         assert ends[-1] + len(EOS) <= reserve_bytes(len(columns), rows)

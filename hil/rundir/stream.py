@@ -3,7 +3,10 @@
 A file is the Arrow IPC *stream* format (``pyarrow.ipc.open_stream`` reads it): the schema,
 then one record batch per block (the data writer makes one every 1000 rows or 0.5 s,
 whichever comes first), then the end-of-stream marker. Every column is float64, as the rows
-are. The schema's metadata holds ``format``, ``node`` and ``columns`` (JSON); each field's
+are; the blocks' buffers are zstd-compressed (level ``ZSTD_LEVEL``, Arrow's own buffer
+compression, which every Arrow reader undoes): on a 1-minute run's tables 2.6 x smaller for
+the controller and 2.1 x for the drive (zstd 1: 2.6 x, 2.0 x; lz4: 2.2 x, 1.7 x), at
+0.6-2.7 us a row in the data writer, a process of its own away from the loop. The schema's metadata holds ``format``, ``node`` and ``columns`` (JSON); each field's
 metadata its ``unit`` where ``schema.UNITS`` knows it.
 
 Cut short, a file still reads up to its last complete block (``read_stream``):
@@ -34,9 +37,11 @@ from hil.rundir.schema import UNITS, Schema, Table
 FORMAT = "crane-hil node table 1"
 EOS = b"\xff\xff\xff\xff\x00\x00\x00\x00"
 # Bytes beyond the values, measured with pyarrow 26 (46 columns: schema 4.2 kB, 2.3 kB a
-# batch), rounded up; the reservation assumes at least 100 rows a block on average.
+# batch; compressed, 3.4 kB a batch of 10 rows of random values, which zstd cannot shrink),
+# rounded up; the reservation assumes at least 100 rows a block on average.
 SCHEMA_BYTES_PER_COLUMN, BATCH_BYTES_PER_COLUMN, FIXED_BYTES = 128, 64, 4096
 MIN_ROWS_PER_BLOCK = 100
+ZSTD_LEVEL = 3
 
 
 def reserve_bytes(ncols: int, rows: int) -> int:
@@ -59,7 +64,10 @@ class StreamFile:
     """Writes one node's table into an open file descriptor, block by block."""
 
     def __init__(self, fd: int, node: str, columns: tuple[str, ...]):
+        import io
+
         import pyarrow as pa
+        import pyarrow.ipc as ipc
 
         self._pa = pa
         self.fd = fd
@@ -68,6 +76,24 @@ class StreamFile:
         self.offset = 0
         self.rows = 0
         self._message(self.schema.serialize().to_pybytes())
+        # Arrow serialises a compressed batch only through a stream writer: one into memory,
+        # whose messages are taken out one by one (its own schema, at its first batch, left
+        # out: the file has its schema already).
+        self._buffer = io.BytesIO()
+        self._encoder = ipc.new_stream(self._buffer, self.schema, options=ipc.IpcWriteOptions(
+            compression=pa.Codec("zstd", ZSTD_LEVEL)))
+        self._schema_pending = True
+
+    def _encoded(self, batch) -> bytes:
+        """``batch`` as one compressed IPC message."""
+        self._encoder.write_batch(batch)
+        data = self._buffer.getvalue()
+        self._buffer.seek(0)
+        self._buffer.truncate()
+        if self._schema_pending:  # continuation marker, metadata length, metadata: no body
+            data = data[8 + int.from_bytes(data[4:8], "little"):]
+            self._schema_pending = False
+        return data
 
     def _message(self, data: bytes) -> None:
         """Body first, the 8-byte prefix last: until then a reader sees the end here."""
@@ -89,7 +115,7 @@ class StreamFile:
         pa = self._pa
         arrays = [pa.array(np.ascontiguousarray(block[:, i])) for i in range(len(self.columns))]
         batch = pa.RecordBatch.from_arrays(arrays, schema=self.schema)
-        self._message(batch.serialize().to_pybytes())
+        self._message(self._encoded(batch))
         self.rows += len(block)
 
     def close(self) -> int:
