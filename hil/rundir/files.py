@@ -1,6 +1,7 @@
 """Writing and reading the files of a run directory (names in ``schema.RunDir``).
 
-- ``signals.csv``: one row per cycle, full float precision, header = the column names;
+- ``signals.csv``: one row per cycle, full float precision (each number the shortest text
+  that reads back as the same float64, ``1`` for 1.0), header = the column names;
 - ``summary.json``: the summary; NaN and infinities are written as null (not measured);
 - per node: ``NODE.arrow`` (its table, an Arrow IPC stream: ``stream.py``; the nodes of a
   HIL run stream it block by block, ``sink.py``), ``NODE_events.jsonl`` (one JSON object per
@@ -10,9 +11,9 @@
 
 from __future__ import annotations
 
-import io
 import json
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,12 +35,21 @@ def write_run(out_dir: str | Path, signals: Table, summary: dict) -> Path:
     return rd.path
 
 
-def signals_csv(signals: Table) -> bytes:
-    """The text of ``signals.csv``: a header of the column names, one row per cycle."""
-    text = io.BytesIO()
-    np.savetxt(text, signals.array, delimiter=",", fmt="%.17g",
-               header=",".join(signals.columns), comments="")
-    return text.getvalue()
+CSV_BLOCK_ROWS = 10_000
+
+
+def signals_csv(signals: Table) -> Iterator[bytes]:
+    """The text of ``signals.csv`` in pieces of ``CSV_BLOCK_ROWS`` rows (the whole text of an
+    hour at 1 kHz is 0.7 GB): a header of the column names, one row per cycle. Each number is
+    Python's ``repr``, the shortest text that reads back as the same float64, with ``1.0``
+    written ``1``: 10 % smaller than ``%.17g`` (``0.2`` is ``0.20000000000000001`` there)."""
+    yield (",".join(signals.columns) + "\n").encode()
+    array = signals.array
+    for start in range(0, len(array), CSV_BLOCK_ROWS):
+        rows = array[start:start + CSV_BLOCK_ROWS].tolist()
+        text = "\n".join(",".join(map(repr, row)) for row in rows) + "\n"
+        # repr never writes ".0" but at the end of an integral number: ",1.0," is ",1,"
+        yield text.replace(".0,", ",").replace(".0\n", "\n").encode()
 
 
 def write_json(path: Path, value) -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import errno
 import os
 import shutil
+from collections.abc import Iterable
 from pathlib import Path
 
 from hil.errors import DiskSpaceError, RunDirError
@@ -108,17 +109,19 @@ class Reservation:
         self.path.unlink(missing_ok=True)
 
 
-def write_atomic(path: Path, data: bytes) -> None:
-    """``data`` into ``path`` by a rename: the file is complete or as it was. Raises
-    DiskSpaceError on a full disk, RunDirError on any other failure, one line each."""
+def write_atomic(path: Path, data: bytes | Iterable[bytes]) -> None:
+    """``data`` (bytes, or its pieces in order, so a large text is never whole in memory)
+    into ``path`` by a rename: the file is complete or as it was. Raises DiskSpaceError on a
+    full disk, RunDirError on any other failure, one line each."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o644)
         try:
-            view = memoryview(data)
-            while view:
-                view = view[os.write(fd, view):]
+            for piece in [data] if isinstance(data, bytes | bytearray) else data:
+                view = memoryview(piece)
+                while view:
+                    view = view[os.write(fd, view):]
         finally:
             os.close(fd)
         os.replace(tmp, path)
