@@ -10,7 +10,7 @@ run has no adaptive parameters).
 Each node's signals are the series of *one* ``Scalars`` entity, the node's name (``/drive``,
 ``/controller``), not one entity each: every entity's rows carry their own row id and
 timelines (40 bytes a row before compression against 8 for a value), so 33 entities made
-59 MB a minute at 1 kHz and one per node 15 (``NodeSeries``). Each series is named by its
+60 MB a minute at 1 kHz and one per node 16 (``NodeSeries``). Each series is named by its
 signal path (``plant/x``, ``controller/theta_f[3]``), a static ``SERIES_SIGNALS`` component
 beside the names says which signal each series belongs to (``rrd.read_recording`` splits a
 node's entity back into its signals by it), and the blueprint shows in each view only the

@@ -38,9 +38,10 @@ from hil.rundir.sink import EventLog
 
 POLL_S = 0.02
 # Rows go to Rerun in blocks of SEND_ROWS or every SEND_S, whichever comes first: each
-# send_columns is one chunk per entity, and a file sink keeps an index entry per chunk until
-# the end, about 0.8 kB each: in a 10-minute soak at 1 kHz, blocks of 1000 rows grew the
-# controller's recorder (46 columns) by 21.7 MB (of 20 rows, by ~240 MB). A recorder killed
+# send_columns is one chunk (of the node's one entity; with an entity per signal it was one
+# per entity), and a file sink keeps an index entry per chunk until the end, about 0.8 kB
+# each: in a 10-minute soak at 1 kHz, blocks of 1000 rows grew the controller's recorder
+# (then 21 entities) by 21.7 MB (of 20 rows, by ~240 MB). A recorder killed
 # with its node still sends what the ring holds; one killed alone loses its last block.
 SEND_ROWS = 5000
 SEND_S = 5.0

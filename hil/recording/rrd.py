@@ -10,8 +10,8 @@ recording id), and ``read_recording`` reads them together. A merge (``rerun rrd 
 grew with the recording (its process: 170 MB after a 1-minute run at 1 kHz) and kept a
 second copy on disk.
 
-Each node's signals are the series of one entity (``layout.NodeSeries``: 15 MB a minute
-at 1 kHz against 59 with an entity per signal); ``read_recording`` gives them back by
+Each node's signals are the series of one entity (``layout.NodeSeries``: 16 MB a minute
+at 1 kHz against 60 with an entity per signal); ``read_recording`` gives them back by
 signal, as recordings with an entity per signal are read too.
 """
 
