@@ -12,7 +12,7 @@ from fakebus import (NMT_PRE_OP, NMT_RESET_COMM, NMT_START, NMT_STOP, FakeBus, R
 from hil.canopen.network import load_network
 from hil.config.scenario import RunParams, Scenario
 from hil.cycle import FakeClock
-from hil.canopen.cia402 import (DISABLE_VOLTAGE, ENABLE_OPERATION, FAULT_RESET, QUICK_STOP,
+from hil.canopen.cia402 import (DISABLE_OPERATION, DISABLE_VOLTAGE, ENABLE_OPERATION, FAULT_RESET, QUICK_STOP,
                               SHUTDOWN, State, state_from_statusword)
 from hil.drive.node import DriveNode
 from hil.drive.phase import Phase
@@ -128,8 +128,15 @@ def test_no_mode_no_force_and_the_force_is_clipped_to_the_max_torque(make_drive)
         tick(node, bus, clock)
     assert state(bus) is State.OPERATION_ENABLED
     assert node.crane.applied_n == 0.0 and not node.started  # enabled, but in no mode of operation
+    # the mode and the limit are set while the drive is not enabled (enabled, an SDO write
+    # changing them is refused: tests/test_drive_guard.py)
+    put(node, bus, clock, rpdo(DISABLE_OPERATION, 10000))
+    tick(node, bus, clock)
+    assert state(bus) is State.SWITCHED_ON
     put(node, bus, clock, sdo_download(DRIVE_ID, 0x6060, 0, 10, 1))
+    assert sdo_reply(bus, DRIVE_ID) == ("ok", 0)
     put(node, bus, clock, sdo_download(DRIVE_ID, 0x6072, 0, 1500, 2))  # 150 N
+    assert sdo_reply(bus, DRIVE_ID) == ("ok", 0)
     put(node, bus, clock, rpdo(ENABLE_OPERATION, 10000))
     tick(node, bus, clock)
     assert node.started and node.crane.applied_n == 150.0

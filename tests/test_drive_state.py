@@ -9,7 +9,7 @@ import pytest
 from fakebus import (NMT_RESET_COMM, NMT_START, frame, nmt, rpdo, sdo_download, sdo_reply,
                      sdo_upload, sync)
 from hil.canopen.cia301 import ABORT_VALUE_RANGE
-from hil.canopen.cia402 import DISABLE_VOLTAGE, ENABLE_OPERATION, SHUTDOWN, State
+from hil.canopen.cia402 import DISABLE_VOLTAGE, ENABLE_OPERATION, SHUTDOWN, SWITCH_ON, State
 from hil.drive.phase import MOVES, Phase, check_move
 from hil.errors import NodeError
 from test_drive import (COL, DRIVE_ID, ENCODER_ID, T, configure, enable, make_drive,  # noqa: F401
@@ -211,16 +211,19 @@ def _drive_written_by(how, make_drive, steps):
 
 
 def test_an_object_written_by_rpdo_or_by_sdo_has_the_same_effect(make_drive):
-    steps = [(SHUTDOWN, 0, 2000, 10), (ENABLE_OPERATION, 300, 2000, 10),
-             (ENABLE_OPERATION, 300, 200, 10), (ENABLE_OPERATION, -300, 200, 10),
-             (DISABLE_VOLTAGE, 0, 200, 10)]
-    by_sdo, rows_sdo, _, _ = _drive_written_by("sdo", make_drive, steps)
+    # the max torque changes in SWITCHED ON: enabled, an SDO download may not change it (the
+    # master's RPDO may: tests/test_drive_guard.py); written again unchanged, it is taken
+    steps = [(SHUTDOWN, 0, 2000, 10), (SWITCH_ON, 0, 200, 10),
+             (ENABLE_OPERATION, 300, 200, 10), (ENABLE_OPERATION, 100, 200, 10),
+             (ENABLE_OPERATION, -300, 200, 10), (DISABLE_VOLTAGE, 0, 200, 10)]
+    by_sdo, rows_sdo, node, _ = _drive_written_by("sdo", make_drive, steps)
+    assert "sdo_refused" not in node.report.rejected_frames
     by_rpdo, rows_rpdo, _, _ = _drive_written_by("rpdo", make_drive, steps)
     assert by_rpdo == by_sdo
     # an SDO download acts at once, a synchronous RPDO at the SYNC after it: the RPDO's
     # Disable voltage comes after that SYNC's step (one row more), the SDO's before it
     assert rows_rpdo[:-1] == rows_sdo and len(rows_sdo) == 3
-    assert [s[4] for s in by_sdo] == [0.0, 30.0, 20.0, -20.0, 0.0]  # clipped to 0x6072
+    assert [s[4] for s in by_sdo] == [0.0, 0.0, 20.0, 10.0, -20.0, 0.0]  # clipped to 0x6072
     assert by_sdo[-1][5] is P.ENDED  # a Disable voltage after time zero ends the run
 
 

@@ -33,7 +33,8 @@ NMT_COMMANDS = frozenset({NMT_START, NMT_STOP, NMT_PRE_OPERATIONAL, NMT_RESET_NO
 class Devices:
     """``on_frame(cob_id, data, now)`` takes every frame that is not the node's own;
     ``on_sync(data, now)`` goes to the drive node, ``reject(kind, text)`` counts an RPDO
-    entry the servo refused; ``servo_hooks`` go to ``ServoDrive`` (``transitions``,
+    entry the servo refused (``rpdo_value``) and an SDO download it refused in its present
+    state (``sdo_refused``); ``servo_hooks`` go to ``ServoDrive`` (``transitions``,
     ``switched_off``, ``timing``, ``delay_cycles``, ``watchdog_cycles``). ``rpdo_fresh``:
     an RPDO came since the last ``take_rpdo``; ``rpdo_synchronous``: the servo has a valid
     synchronous RPDO (one is then expected at every SYNC; an event-driven one comes when
@@ -46,7 +47,8 @@ class Devices:
         self._on_sync, self._reject = on_sync, reject
         (drive_name, drive), (enc_name, enc) = network.node("drive"), network.node("encoder")
         self.servo = ServoDrive(drive_name, drive.node_id, import_od(network, drive), bus, send,
-                                event, **servo_hooks)
+                                event, refused=lambda text: reject("sdo_refused", text),
+                                **servo_hooks)
         self.encoder = RotaryEncoder(enc_name, enc.node_id, import_od(network, enc), bus, send,
                                      event)
         self.slaves = (self.servo, self.encoder)

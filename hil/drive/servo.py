@@ -34,14 +34,24 @@ from the SDO server) and an RPDO entry (``hil.drive.devices``) go through the on
 writers, ``writer(index)``. The objects the drive holds itself (``LIVE``: the
 controlword, the target) are answered live on SDO upload and not stored; the others are
 stored after their writer accepted them.
+
+One exception, the objects a master sets before it enables the drive (``MASTERS``: the mode,
+the max torque, the SYNC period, the units of force and position): while the power stage is
+on (``POWERED``: OPERATION ENABLED, and QUICK STOP ACTIVE, which Enable operation leaves for
+OPERATION ENABLED directly), an SDO download that would change one is refused with abort
+0x08000022 (CiA 301 table 22: "data cannot be transferred or stored because of the present
+device state"), reported by ``refused(text)``. The SDO server takes any client on the bus (a
+foreign tool's 0x6060 := 0 made the drive apply 0 N for 3,802 cycles while the run said
+``completed``); an RPDO is the channel the master mapped, and stays its own to use. In any
+other state the write is taken (a CiA 402 master sets the mode before enabling).
 """
 
 from __future__ import annotations
 
 from canopen.sdo import SdoAbortedError
 
-from hil.canopen.cia301 import (ABORT_VALUE_HIGH, ABORT_VALUE_LOW, ABORT_VALUE_RANGE,
-                                EMCY_COMMUNICATION, EMCY_HEARTBEAT,
+from hil.canopen.cia301 import (ABORT_DEVICE_STATE, ABORT_VALUE_HIGH, ABORT_VALUE_LOW,
+                                ABORT_VALUE_RANGE, EMCY_COMMUNICATION, EMCY_HEARTBEAT,
                                 ERROR_REGISTER_COMMUNICATION, OPERATIONAL)
 from hil.canopen.cia402 import (MODE_BITS, MODE_CST, SW_DRIVE_FOLLOWS, SWITCHED_ON_STATES, Cia402,
                                 Command, State, command_from_controlword)
@@ -50,6 +60,13 @@ from hil.plant.effects import CommandDelay
 
 LIVE = frozenset({0x6040, 0x6071})  # held by the drive: read live, never stored
 TIMING = (0x1006, 0x2002, 0x2003)  # the period expected, SYNC loss, RPDO timeout
+# What a master set before enabling the drive: no SDO download changes it while POWERED. A
+# new unit would change the force applied with 0x6077 still reporting the target (in the new
+# unit), which no master can see.
+MASTERS = {0x6060: "mode of operation", 0x6072: "max torque",
+           0x1006: "communication cycle period", 0x6076: "rated torque, the unit of force",
+           0x608F: "position encoder resolution", 0x6092: "feed constant"}
+POWERED = (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE)
 
 
 class ServoDrive(Slave):
@@ -60,15 +77,17 @@ class ServoDrive(Slave):
     ``target_in_effect()`` gives the one in effect at this SYNC, ``drive.delay_cycles - 1``
     SYNCs old. Hooks: ``transitions(list)`` for each CiA 402 move, ``switched_off()`` for a
     new Disable voltage to a switched-on drive, ``timing(period_us, sync_loss, rpdo_timeout)``
-    when 0x1006, 0x2002 or 0x2003 is written or reset. ``watchdog_cycles``: what 0x2002 and
+    when 0x1006, 0x2002 or 0x2003 is written or reset, ``refused(text)`` for an SDO download
+    refused in the present state (``MASTERS``). ``watchdog_cycles``: what 0x2002 and
     0x2003 hold after power-on and reset node (the scenario's)."""
 
-    def __init__(self, *args, transitions=None, switched_off=None, timing=None,
+    def __init__(self, *args, transitions=None, switched_off=None, timing=None, refused=None,
                  delay_cycles: int = 1, watchdog_cycles: int = 3, **kwargs):
         nothing = (lambda *a: None)
         self._transitions = transitions or nothing
         self._switched_off = switched_off or nothing
         self._timing = timing or nothing
+        self._refused = refused or nothing
         self._watchdog_cycles = watchdog_cycles
         self._writers = {0x6040: self._write_controlword, 0x6060: self._write_mode,
                          0x6071: self._write_target, 0x6072: self._write_max_torque,
@@ -160,7 +179,13 @@ class ServoDrive(Slave):
         return self._writers.get(index, _store_only)
 
     def write_object(self, index: int, sub: int, value) -> None:
-        """An SDO download, before the SDO server stores the value."""
+        """An SDO download, before the SDO server stores the value; one that would change an
+        object of ``MASTERS`` while ``POWERED`` is refused (abort 0x08000022)."""
+        if index in MASTERS and self.sm.state in POWERED and value != self.value(index, sub):
+            self._refused(f"{self.name}: SDO write 0x{index:04X}:{sub} := {value} "
+                          f"({MASTERS[index]}) in {self.sm.state.name}: refused, abort "
+                          f"0x{ABORT_DEVICE_STATE:08X}; it stays {self.value(index, sub)}")
+            raise SdoAbortedError(ABORT_DEVICE_STATE)
         self._writers.get(index, _store_only)(sub, value)
 
     def _write_controlword(self, sub: int, value: int) -> None:
