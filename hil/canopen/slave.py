@@ -12,7 +12,9 @@ applies RPDOs nor sends TPDOs):
   that node, it calls ``on_heartbeat_lost`` once when the next one is overdue;
 - SDO server gated by the NMT state (none in STOPPED), with CiA 301 abort codes: unknown
   object 0x06020000, unknown sub-index 0x06090011, read-only 0x06010002, wrong length
-  0x06070010 (LocalNode), value range 0x06090030/31/32 and PDO rules (here and in devices);
+  0x06070010 (LocalNode), value range 0x06090030/31/32 and PDO rules (here and in devices),
+  present device state 0x08000022 (a device's ``write_object``: the servo refuses, while
+  enabled, a change of what its master set);
 - PDO configuration rules: a mapping is changed only while its PDO is invalid (COB-ID bit
   31) and its count is 0, entries must exist, be mappable and fit 64 bits;
 - the PDOs as the object dictionary holds them, compiled into codecs (``pdo.py``) when the
