@@ -5,8 +5,9 @@ object for the plant side of a cycle."""
 
 from __future__ import annotations
 
+from hil.canopen.cia402 import State
 from hil.config.scenario import Scenario
-from hil.plant.effects import Actuator, SensorNoise
+from hil.plant.effects import Actuator, SensorNoise, clip
 from hil.plant.fmu import open_plant
 
 
@@ -14,7 +15,8 @@ class Crane:
     """``applied_n``: the force in effect until the next SYNC [N]; ``inputs``: (eta_x [N],
     eta_phi [N m], payload [kg]) in effect until the next SYNC, taken by ``take_inputs``;
     ``actuator``: the drive's force loop (the MIL run's, as in its loop); ``noise``: what
-    the sensors add to x and phi (``noise.measured``)."""
+    the sensors add to x and phi (``noise.measured``); ``reaction_n``: the force of a drive
+    that applies no target (``drive.fault_reaction``)."""
 
     def __init__(self, scenario: Scenario, fmu_path):
         # the project's crane (FMI 2.0 or 3.0) or the user's FMU, checked (hil.plant)
@@ -26,6 +28,7 @@ class Crane:
         period = scenario.period_s
         self.noise = SensorNoise.of(scenario.sensors.noise, period, scenario.n_cycles)
         self.actuator = Actuator.of(scenario.drive.actuator, period)
+        self._drive = scenario.drive
 
     def step(self, dt_s: float) -> None:
         ex, ep, m = self.inputs
@@ -35,3 +38,12 @@ class Crane:
         """The disturbances and the payload at plant time ``t_s``, until the next SYNC."""
         eta_x, eta_phi, payload = self._signals
         self.inputs = (eta_x(t_s), eta_phi(t_s), payload(t_s))
+
+    def reaction_n(self, state: State, x_dot: float) -> float:
+        """The force of a drive in ``state`` that applies no target [N]: ``brake`` (-gain
+        x_dot, clipped to the force limit) in a quick stop or a fault's reaction, else 0."""
+        d = self._drive
+        if d.fault_reaction == "brake" and state in (
+                State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE, State.FAULT):
+            return clip(-d.brake_gain_n_s_per_m * x_dot, d.force_limit_n)
+        return 0.0

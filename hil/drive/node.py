@@ -129,9 +129,10 @@ class DriveNode:
         for tr in transitions:
             source = tr.source.name if tr.source else "START"
             self.event("state", f"transition {tr.number}: {source} -> {tr.target.name}")
-            if tr.target is State.OPERATION_ENABLED and self.watchdog.tripped:
-                self.watchdog.rearm()  # enabled again after a fault reset
-                self.event("watchdog", "re-armed: the drive is enabled again")
+            if tr.target is State.OPERATION_ENABLED:  # armed from now (again: after a reset)
+                if self.watchdog.tripped:
+                    self.event("watchdog", "re-armed: the drive is enabled again")
+                self.watchdog.rearm(self.clock.now())
 
     def _switched_off(self) -> None:
         """A master's stop sequence ends with Disable voltage to a switched-on drive: after
@@ -207,7 +208,7 @@ class DriveNode:
                 if not on_time and self.servo.force_enabled:
                     rep.deadline_misses += 1
                     self.event("deadline_miss", f"no RPDO before SYNC slot {self.seq}")
-                if self.watchdog.on_sync(on_time or not self.servo.force_enabled):
+                if self.watchdog.on_sync(on_time or not self.servo.sm.force_enabled):
                     self._trip()
         devices.take_rpdo(slots, judged=not (phase is RUNNING and self.phase is OVER))
         x, phi, x_dot, phi_dot = self.crane.plant.outputs()
@@ -282,15 +283,8 @@ class DriveNode:
                 clip(servo.target_in_effect() * res, servo.max_permille * res))
         else:
             self.crane.actuator.reset()
-            self.crane.applied_n = self._reaction_force(x_dot)
+            self.crane.applied_n = self.crane.reaction_n(servo.sm.state, x_dot)
             servo.forget_targets()  # enabled again: no target from before
-
-    def _reaction_force(self, x_dot: float) -> float:
-        d = self.sc.drive
-        if d.fault_reaction == "brake" and self.servo.sm.state in (
-                State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE, State.FAULT):
-            return clip(-d.brake_gain_n_s_per_m * x_dot, d.force_limit_n)
-        return 0.0
 
     def _record(self, x, phi, x_dot, phi_dot, dt, on_time, now) -> None:
         crane = self.crane
@@ -307,7 +301,8 @@ class DriveNode:
         self.event("watchdog", f"watchdog tripped: {self.watchdog.reason}; fault reaction "
                                 f"{self.sc.drive.fault_reaction}")
         self.servo.fault(self.watchdog.code, self.watchdog.reason)
-        self.crane.applied_n = self._reaction_force(self.crane.plant.outputs()[2])
+        self.crane.applied_n = self.crane.reaction_n(self.servo.sm.state,
+                                                     self.crane.plant.outputs()[2])
 
     def _own_tick(self, now: float) -> None:
         """No SYNC any more: the drive steps the crane on its own timer (nominal period)."""
@@ -320,14 +315,16 @@ class DriveNode:
 
     # -- main loop --------------------------------------------------------------------------
     def _finished(self) -> bool:
-        return self.stop_event.is_set() or self.phase is ENDED
+        """Stopped, ended, or the master lost before time zero (``on_idle``)."""
+        return (self.stop_event.is_set() or self.phase is ENDED
+                or self.phase is WAITING and self.watchdog.tripped)
 
     def _timeout(self, now: float, heartbeat_due: float) -> float:
         """How long to wait for the next frame before there is work without one."""
         if self.phase is OWN_TIMER:
             due = self._next_own_tick
-        elif self.phase is RUNNING:
-            due = self.sync.last_wall + self.watchdog.sync_timeout_s
+        elif self.phase is RUNNING or self.servo.sm.force_enabled:  # watched: on_idle
+            due = self.watchdog.due(self.sync.last_wall)
         else:
             due = now + 0.1
         return max(0.0, min(due, heartbeat_due) - now)
@@ -342,12 +339,17 @@ class DriveNode:
             if self.t >= end:
                 self._move(ENDED)  # the own timer reached the scenario's end
             return
-        if self.phase is not RUNNING:
+        if self.phase not in (RUNNING, WAITING):
             return
-        # armed only while a force may be applied (as a CiA 402 drive's communication
-        # watchdog): the master's stop sequence disables the drive first
-        if self.servo.force_enabled and self.watchdog.on_idle(now, self.sync.last_wall):
+        # armed while enabled, in any mode (as a CiA 402 drive's communication watchdog): the
+        # master's stop sequence disables the drive first
+        if self.servo.sm.force_enabled and self.watchdog.on_idle(now, self.sync.last_wall):
             self._trip()
+            if self.phase is WAITING:  # no run to go on with: the loop ends (_finished)
+                self.event("timeout", f"enabled outside mode 10 (0x6060 = {self.servo.mode}),"
+                                      " no SYNC since: no time zero came, the drive ends")
+        if self.phase is WAITING:
+            return
         if self.watchdog.tripped or now - self.sync.last_wall >= self.watchdog.sync_timeout_s:
             self._move(OWN_TIMER, "own_timer", "SYNC lost: the drive runs the crane on its "
                                                "own timer")
@@ -379,7 +381,7 @@ class DriveNode:
                         self.bus.own_ids = own = self.devices.own_ids
                     if answer.since and now - answer.since >= 0.5 * self.period:
                         self._send_answer()  # behind for long: the last SYNC's TPDOs now
-                elif self.phase is not WAITING:
+                elif self.phase is not WAITING or self.servo.sm.force_enabled:
                     self.on_idle(now)
                 elif now - started_wall > startup_timeout_s:
                     self.event("timeout", f"no master started the drive in "

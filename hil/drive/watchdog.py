@@ -1,6 +1,9 @@
 """The drive's communication watchdog: no SYNC for N periods (SYNC loss), or N SYNCs in a
 row without the synchronous RPDO (RPDO timeout).
 
+It is armed while the drive is OPERATION ENABLED, in any mode (it watches the master, not
+the mode: a drive enabled outside mode 10 whose master went away never tripped), from the
+time it was enabled (``rearm(now)``: a master that enables before its first SYNC is not late).
 N is a master's to set, by SDO, as on a real drive: 0x2002 (SYNC loss, SYNCs missed) and
 0x2003 (RPDO timeout, SYNCs without an RPDO), manufacturer objects of the drive's EDS whose
 defaults are the scenario's ``drive.watchdog_cycles`` (3); 0 switches that watch off. The
@@ -26,6 +29,7 @@ class Watchdog:
         self.tripped = False
         self.reason = ""
         self.code = 0
+        self.armed_s = 0.0  # when the drive was last enabled [s, its clock]
 
     def set_timing(self, period_s: float, sync_loss_cycles: int, rpdo_cycles: int,
                    untimed_s: float) -> None:
@@ -50,15 +54,21 @@ class Watchdog:
 
     def on_idle(self, now: float, last_sync: float) -> bool:
         """Called when the drive wakes up without a SYNC; True when that trips it."""
-        silent = now - last_sync
+        silent = now - max(last_sync, self.armed_s)
         if not self.tripped and silent >= self.sync_timeout_s:
             return self._trip(EMCY_SYNC_LOST, f"no SYNC for {silent * 1e3:.1f} ms")
         return False
 
-    def rearm(self) -> None:
+    def due(self, last_sync: float) -> float:
+        """When no SYNC since ``last_sync`` trips it (inf: the SYNC loss watch is off)."""
+        return max(last_sync, self.armed_s) + self.sync_timeout_s
+
+    def rearm(self, now: float = 0.0) -> None:
+        """The drive enabled at ``now`` (again, after a fault reset: no longer tripped)."""
         self.tripped = False
         self.missed_in_a_row = 0
         self.reason = ""
+        self.armed_s = now
 
     def _trip(self, code: int, reason: str) -> bool:
         self.tripped = True
