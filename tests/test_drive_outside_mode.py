@@ -18,11 +18,12 @@ SYNCS = 50  # the master's cycles before it goes away
 STARTUP_TIMEOUT_S = 60.0
 
 
-def _master_then_silence(make_drive, mode: int):
+def _master_then_silence(make_drive, mode: int, keep_running: bool = False):
     """The drive's loop with a master that configures mode ``mode``, enables the drive and
     runs ``SYNCS`` cycles (SYNC and RPDO every period), then sends nothing; returns the node,
     the bus, and when the master's last SYNC came and the loop ended [s after start]."""
     node, bus, clock = make_drive(mode="realtime", duration_s=1.0)
+    node.exit_on_disable = not keep_running  # crane-hil drive --keep-running
     t0 = clock.now()
     frames = [sdo_download(node_id, index, sub, value, size)
               for node_id, index, sub, value, size in ((DRIVE_ID, 0x6060, 0, mode, 1),
@@ -69,6 +70,15 @@ def test_enabled_in_mode_0_the_drive_trips_on_sync_loss_and_ends(make_drive):
     assert texts[-1] == ("enabled outside mode 10 (0x6060 = 0), no SYNC since: no time zero "
                          "came, the drive ends")
     assert node.recorder.rows == []  # nothing ran: the crane at rest, no row
+
+
+def test_kept_running_it_trips_and_stays_in_fault_until_its_start_up_timeout(make_drive):
+    """``crane-hil drive --keep-running`` serves the bus until stopped: the drive faults, a
+    master may reset it; nothing comes, so it ends at the start-up timeout, as before."""
+    node, bus, last_sync_s, ended_s = _master_then_silence(make_drive, 0, keep_running=True)
+    assert node.report.watchdog_trips == 1 and node.servo.sm.state is State.FAULT
+    assert STARTUP_TIMEOUT_S <= ended_s < STARTUP_TIMEOUT_S + 0.2
+    assert [e[2] for e in node.report.events][-1] == "timeout"
 
 
 def test_enabled_in_mode_10_it_trips_as_before_and_runs_on_its_own_timer(make_drive):

@@ -317,7 +317,7 @@ class DriveNode:
     def _finished(self) -> bool:
         """Stopped, ended, or the master lost before time zero (``on_idle``)."""
         return (self.stop_event.is_set() or self.phase is ENDED
-                or self.phase is WAITING and self.watchdog.tripped)
+                or self.phase is WAITING and self.watchdog.tripped and self.exit_on_disable)
 
     def _timeout(self, now: float, heartbeat_due: float) -> float:
         """How long to wait for the next frame before there is work without one."""
@@ -345,7 +345,7 @@ class DriveNode:
         # master's stop sequence disables the drive first
         if self.servo.sm.force_enabled and self.watchdog.on_idle(now, self.sync.last_wall):
             self._trip()
-            if self.phase is WAITING:  # no run to go on with: the loop ends (_finished)
+            if self.phase is WAITING and self.exit_on_disable:  # no run: ends (_finished)
                 self.event("timeout", f"enabled outside mode 10 (0x6060 = {self.servo.mode}),"
                                       " no SYNC since: no time zero came, the drive ends")
         if self.phase is WAITING:

@@ -12,7 +12,9 @@ wake-up and the end of its loop follows from the phase alone.
    RUNNING, OVER, OWN_TIMER -> ENDED   the master's stop sequence switched the drive off,
                              or the own timer reached the scenario's end
 
-A stop from outside (``DriveNode.stop_event``) ends the loop in any phase.
+A stop from outside (``DriveNode.stop_event``) ends the loop in any phase; in WAITING, so
+does a SYNC loss while the drive is enabled outside mode 10 (its master is gone, and no
+run started: ``DriveNode.on_idle``).
 """
 
 from __future__ import annotations
