@@ -210,11 +210,15 @@ def test_a_second_masters_syncs_with_a_counter_of_their_own_never_step_the_plant
                                                                                  clean):
     """A second master's SYNCs carry a counter that is now behind the master's (an old SYNC:
     counter - 1, - 2, ...), now ahead: behind ones are refused, and one ahead used to be
-    taken for lost slots (the plant jumped) and then to lock the master's SYNCs out."""
+    taken for lost slots (the plant jumped) and then to lock the master's SYNCs out. One with
+    the master's next counter before its RPDO takes the slot: the master's SYNC after its
+    RPDO tells it (sync_slot_taken), and the run is failed, no longer completed."""
     run = crane_hil_run(tmp_path, "second", "babble:id=0x080,dlc=1,data=0x05,rate_hz=200,"
                                             "end_s=1.0")
-    assert run.code == 0 and run.summary["run"]["outcome"] == "completed", run.stderr[-2000:]
     faults = run.faults
+    slots_taken = faults["sync_slots_taken"]
+    assert (run.code, run.summary["run"]["outcome"]) == (
+        (1, "failed") if slots_taken else (0, "completed")), run.stderr[-2000:]
     sent, heard = (run.frames(0x080, data=b"\x05", heard=h) for h in (False, True))
     assert faults["injected"]["babbler"]["babble"] >= sent - 2 * 9  # (the master's 5s: 8-9)
     assert faults["lost_syncs"] == 0
@@ -238,7 +242,10 @@ def test_a_second_masters_syncs_with_a_counter_of_their_own_never_step_the_plant
     misses = run.summary["timing"]["deadline_misses"]
     print(f"rms error clean {f['rms_error_m'] * 1e3:.6f} mm, second master "
           f"{c['rms_error_m'] * 1e3:.6f} mm; deadline misses {misses}, slots taken by the "
-          f"second master {taken}, jumps refused {jumps}")
+          f"second master {len(slots_taken)} (of {taken} repeats of 5), jumps refused {jumps}; "
+          f"{run.summary['run']['outcome']}: {run.summary['run']['reason']}")
+    # each slot taken is a deadline miss of the drive, and each miss a slot taken
+    assert len(slots_taken) == misses
     # a SYNC of the second master that comes with the master's next counter before the RPDO
     # of the slot takes the slot (as on a real bus): that slot keeps the force before (a
     # deadline miss); nothing else changes: up to the first miss the plant is the clean

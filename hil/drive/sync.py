@@ -19,7 +19,11 @@ A counter ahead by n > 1 means n - 1 lost slots. In real time it is taken whenev
 the lost slots counted. In lockstep a master sends each slot's RPDO before the next SYNC: a
 jump before the RPDO of the last slot is a second source's, and one after it is held until
 the next SYNC, which either follows it (it was the master's: taken with its lost slots) or
-follows the last SYNC taken (it was a second source's). The held SYNC is not answered.
+follows the last SYNC taken (it was a second source's). The held SYNC is not answered. A
+second source's SYNC with the master's next counter before that slot's RPDO takes the slot
+(nothing tells it from the master's SYNC after a lost RPDO); the master's SYNC that follows
+the RPDO repeats its counter: in lockstep that tells the slot was taken, which is reported
+(``sync_slot_taken``: the run that had it is no lockstep reproduction, ``hil.rundir.summary``).
 
 Without a counter nothing tells a second source's SYNC from the master's: each is taken, as a
 real drive does, the slots counted from the wall time since the last one (at least one). In
@@ -190,6 +194,11 @@ class SyncGate:
             verdict.rejected.append(("sync_unconfirmed", f"SYNC counter {held} after "
                                      f"{self.last_counter} not followed by {held % wrap + 1} "
                                      f"but by {counter}: a second source's"))
+        if ahead == 0 and self.lockstep and rpdo_fresh and not self._paired:
+            return self._reject("sync_slot_taken", f"SYNC counter {counter} after {counter}: "
+                                "again after the RPDO of its slot, so the one taken before that "
+                                "RPDO was a second source's; the slot stepped on the force "
+                                "before", verdict)
         if ahead == 0 or ahead > wrap // 2:
             kind = "sync_repeated" if ahead == 0 else "sync_out_of_order"
             return self._reject(kind, f"SYNC counter {counter} after {self.last_counter}: "

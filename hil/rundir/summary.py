@@ -183,6 +183,8 @@ def _faults(drive, ctrl, period_s: float) -> dict:
         "downtime_s": int(ctrl.counters.get("downtime_cycles", 0)) * period_s,
         "lost_syncs": int(drive.counters.get("lost_syncs", 0)),
         "rejected_syncs": int(drive.counters.get("rejected_syncs", 0)),
+        # lockstep slots a second source's SYNC took before the master's (hil.drive.sync)
+        "sync_slots_taken": [e["t"] for e in drive.events if e["kind"] == "sync_slot_taken"],
         "rejected_frames": {n: dict(o.counters.get("rejected_frames", {}))
                             for n, o in (("drive", drive), ("controller", ctrl))},
         "injected": {n: dict(o.counters.get("injected_faults", {}))
@@ -272,6 +274,10 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
         return "drive_fault", f"the drive's watchdog tripped at t = " \
             f"{faults['drive_events'][0]['t']:.3f} s: {first}" if faults["drive_events"] \
             else "the drive's watchdog tripped"
+    if taken := faults.get("sync_slots_taken"):
+        return "failed", (f"a second source's SYNC took {len(taken)} lockstep slot(s) of the "
+                          f"master's, the first at t = {taken[0]:.3f} s: the plant stepped "
+                          "them on the force before, no reproduction of the scenario")
     # a tick the controller skipped (it was more than a period late) is counted, not run
     if cycles + int(ctrl.get("skipped_ticks", 0)) < expected:
         return "failed", f"the run stopped early: {cycles} of {expected} cycles"
