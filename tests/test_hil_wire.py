@@ -12,6 +12,7 @@ from hil.bus.canlog import read_log
 from hil.bus.load import split_cycles
 from hil.bus.transport import resolve_bus
 from hil.bus.wire import message_bits
+from hil.config.faults import parse_fault
 from hil.config.scenario import load_scenario
 from hil.rundir.schema import SIGNALS
 from hil.runs.orchestrator import run_hil
@@ -89,8 +90,11 @@ def test_wire_timed_lockstep_adds_the_wire_time_and_keeps_the_loop(tmp_path):
 @pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2 for the private "
                     "network namespace")
 def test_wire_timed_udp_bus_keeps_the_loop_and_lays_frames_one_at_a_time(tmp_path):
-    # three processes in a private namespace, kernel receive timestamps: the same timeline
-    sc = scenario(0.5)
+    # three processes in a private namespace, kernel receive timestamps: the same timeline.
+    # A babbler of the lowest priority holds the bus most of the time, so that in most cycles
+    # the lockstep master's RPDO and the next SYNC, sent back to back, find it busy: the SYNC
+    # must not overtake the RPDO (a node's frames go in the order it sends them: timeline.py)
+    sc = replace(scenario(0.5), faults=(parse_fault("babble:id=0x7ff,rate_hz=1500"),))
     run = run_hil(sc, resolve_bus("udp_multicast_1mbit"), "lockstep", tmp_path, record=False)
     plain = run_hil(sc, resolve_bus("virtual"), "lockstep", tmp_path / "plain", record=False)
     for name in SIGNALS.columns:

@@ -102,6 +102,58 @@ def test_own_frames_take_their_slot_and_are_dropped():
     assert bus.recv(0.01) is None
 
 
+class EchoBus(ScriptedBus):
+    """A ScriptedBus that carries what the node sends: each frame comes back (to the node and
+    in ``carried``, what every other node sees) stamped 1 us after it was sent (a transport's
+    latency: a kernel stamp comes after the clock reading that decided to send)."""
+
+    def __init__(self, clock, frames):
+        super().__init__(clock, frames)
+        self.carried = list(frames)
+
+    def send_frame(self, cob_id, data):
+        f = frame(cob_id, data, t=self.clock.now() + 1 * US - T0)
+        self.carried.append(f)
+        self.pending = sorted(self.pending + [f], key=lambda g: g.timestamp)
+
+
+def test_a_node_s_frames_go_on_the_wire_in_the_order_it_sends_them():
+    # A lockstep master sends its RPDO and at once the next SYNC while a heartbeat holds the
+    # bus. On a CAN controller's first-in-first-out transmit queue the RPDO goes first; had
+    # both been handed over at once, both would wait for the heartbeat and the SYNC (0x080)
+    # would win over the RPDO (0x201): the drive would apply the force a cycle late.
+    heartbeat = frame(0x701, b"\x05", t=0.0)
+    clock = FakeClock(T0 + 10 * US)
+    echo = EchoBus(clock, [heartbeat])
+    master = WireTimedBus(echo, BITRATE, frozenset({0x080, 0x201}), clock=clock)
+    master.send_frame(0x201, bytes(4))
+    master.send_frame(0x080, b"\x01")
+    assert master.unordered == 0
+    # every other node lays the same frames, from their stamps, in this order
+    seen = BusTimeline(BITRATE)
+    for f in echo.carried:
+        seen.add(f.timestamp, f.arbitration_id, bits(f), f.arbitration_id)
+    seen.advance(T0 + 1.0)
+    order = []
+    while (done := seen.pop_delivered(T0 + 1.0)) is not None:
+        order.append(done[1])
+    assert order == [0x701, 0x201, 0x080]
+    # the SYNC was handed over once the RPDO had won the bus, at the heartbeat's end
+    assert echo.carried[-1].timestamp >= T0 + bits(heartbeat) / BITRATE - 1e-12
+    assert master.recv(0.01) is heartbeat  # what the node drained while it waited is kept
+
+
+def test_a_frame_whose_predecessor_never_echoes_waits_a_bounded_time_and_is_counted():
+    clock = FakeClock(T0)
+    silent = ScriptedBus(clock, [])
+    silent.send_frame = lambda cob_id, data: None  # a transport that returns no echo
+    node = WireTimedBus(silent, BITRATE, frozenset({0x181, 0x182}), clock=clock)
+    node.send_frame(0x181, bytes(8))
+    node.send_frame(0x182, bytes(4))
+    assert node.unordered == 1
+    assert clock.now() == pytest.approx(T0 + WireTimedBus.ECHO_TIMEOUT_S, abs=1e-9)
+
+
 def test_a_timeout_before_the_end_of_frame_returns_none_and_keeps_the_frame():
     f = frame(0x181, bytes(8), t=0.0)
     bus, clock = wired([f])

@@ -26,8 +26,14 @@ Limits of the model:
   before a node's decision, reached its socket after it (microseconds of kernel or thread
   latency between stamping and queueing): two nodes may then order two nearly simultaneous
   frames differently (a real bus has one order);
-- no error frames, no retransmissions, no bit timing inside a frame; a sender's ``send``
-  returns at once (the frame waits for the bus in the model, not in the sender);
+- no error frames, no retransmissions, no bit timing inside a frame;
+- a node's frames go on the wire in the order it sends them, as from a CAN controller's
+  transmit queue (SocketCAN's is first in, first out): a node's next frame is handed to
+  the transport only once its previous one has won arbitration on the node's own timeline
+  (``WireTimedBus.send_frame`` waits for that, at most ``ECHO_TIMEOUT_S``). Without it, a
+  lockstep master's RPDO and the next SYNC, sent back to back while a heartbeat held the
+  bus, both waited for it, and the SYNC (0x080) won over the RPDO (0x201): the drive
+  applied the force a cycle late;
 - classical frames only: anything else (a CAN FD frame on the virtual bus) takes the slot of
   the longest classical frame.
 
@@ -43,6 +49,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+import sys
 from collections import deque
 
 from hil.bus.base import NodeBus
@@ -70,6 +77,7 @@ class BusTimeline:
         self._waiting = 0  # frames to deliver among _arrived and _ready
         self._seq = itertools.count()
         self.frames = 0  # frames laid on the bus so far
+        self.laid_silent: deque = deque(maxlen=64)  # items of deliver=False frames laid
 
     def add(self, arrival_s: float, arbitration_id: int, bits: int, item, *,
             deliver: bool = True) -> None:
@@ -79,7 +87,7 @@ class BusTimeline:
                                        deliver))
         self._waiting += deliver
 
-    def _decision_time(self) -> float | None:
+    def next_decision(self) -> float | None:
         """When the next arbitration takes place (None: no frame is waiting)."""
         if self._ready:
             return self.busy_until
@@ -90,7 +98,7 @@ class BusTimeline:
     def advance(self, now: float) -> None:
         """Decides every arbitration due at or before ``now``, in bus order."""
         arrived, ready, bit_s = self._arrived, self._ready, self.bit_s
-        while (t := self._decision_time()) is not None and t <= now:
+        while (t := self.next_decision()) is not None and t <= now:
             while arrived and arrived[0][0] <= t:
                 arrival, seq, ident, bits, item, deliver = heapq.heappop(arrived)
                 heapq.heappush(ready, (ident, arrival, seq, bits, item, deliver))
@@ -101,6 +109,8 @@ class BusTimeline:
             if deliver:
                 self._waiting -= 1
                 self._delivered.append((end - INTERMISSION_BITS * bit_s, item))
+            else:
+                self.laid_silent.append(item)
 
     def pop_delivered(self, now: float):
         """(end of frame, item) of the next frame whose end of frame is at or before ``now``,
@@ -116,7 +126,7 @@ class BusTimeline:
         if self._delivered:
             return self._delivered[0][0]
         if self._waiting:
-            return self._decision_time()
+            return self.next_decision()
         return None
 
     @property
@@ -141,6 +151,9 @@ class WireTimedBus(NodeBus):
     more than that, once laid a SYNC ahead of the RPDO sent before it)."""
 
     POLL_S = 10e-6  # how often the last ``spin_s`` before a timeout polls the bus
+    # how long a node's next frame waits for its previous one's echo (a loaded VM stalls a
+    # process for milliseconds; a bus that returns no echo at all costs this once per frame)
+    ECHO_TIMEOUT_S = 0.02
 
     def __init__(self, bus, bitrate: float, own_ids: frozenset[int] = frozenset(), *,
                  spin_s: float = 200e-6, clock=None):
@@ -152,16 +165,53 @@ class WireTimedBus(NodeBus):
         self.timeline = BusTimeline(bitrate)
         self.clock = clock if clock is not None else FrameClock(spin_s)
         self.spin_s = spin_s
+        self._in_flight: tuple[int, bytes] | None = None  # own frame not yet on the wire
+        self.unordered = 0  # own frames sent without their predecessor's echo in time
 
     def send(self, msg, timeout: float | None = None) -> None:
+        self._queue_behind(msg.arbitration_id, msg.data)
         self.bus.send(msg, timeout)
 
     def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
-        """Each frame at once (``more`` is not passed on): a frame held to go with the next
-        reaches every timeline with the same stamp as it, and the lower identifier wins the
-        arbitration: the next SYNC (0x080) would go on the wire before the RPDO (0x201) sent
-        before it, and the drive would apply that RPDO a cycle late (lockstep left MIL)."""
+        """Each frame at once, behind the node's previous one (``_queue_behind``); ``more`` is
+        not passed on: a frame held to go with the next would reach every timeline with the
+        same stamp as it, and lose the arbitration to a lower identifier sent after it."""
+        self._queue_behind(cob_id, data)
         self.bus.send_frame(cob_id, data)
+
+    def _queue_behind(self, cob_id: int, data) -> None:
+        """A CAN controller's transmit queue, first in, first out: an own frame waits until
+        the node's previous own frame has won arbitration on this node's timeline (its echo
+        added and its slot decided). The next frame's arrival is then after that slot's start
+        on every timeline (they share the stamps), so it can never overtake it. A previous
+        frame whose echo does not come within ``ECHO_TIMEOUT_S`` is given up (counted in
+        ``unordered``): the order of the two is then the arbitration's."""
+        if cob_id not in self._own_ids:
+            return
+        if self._in_flight is not None:
+            self._wait_in_flight()
+        self._in_flight = (cob_id, bytes(data))
+
+    def _wait_in_flight(self) -> None:
+        clock, timeline = self.clock, self.timeline
+        deadline = clock.now() + self.ECHO_TIMEOUT_S
+        while True:
+            now = self._drain()
+            timeline.advance(now)
+            laid = timeline.laid_silent
+            while laid and self._in_flight is not None:
+                msg = laid.popleft()
+                if (msg.arbitration_id, bytes(msg.data)) == self._in_flight:
+                    self._in_flight = None
+            if self._in_flight is None:
+                return
+            if now >= deadline:
+                self.unordered += 1
+                self._in_flight = None
+                return
+            due = timeline.next_decision()
+            clock.sleep_until(min(deadline, due if due is not None and due > now
+                                  else now + self.POLL_S))
 
     def _add(self, msg, now: float) -> None:
         arrival = msg.timestamp or now
@@ -223,4 +273,8 @@ class WireTimedBus(NodeBus):
             clock.sleep_until(wake if deadline is None else min(wake, deadline))
 
     def shutdown(self) -> None:
+        if self.unordered:
+            print(f"wire-timed bus: {self.unordered} frame(s) sent before the echo of the "
+                  f"node's previous frame came ({self.ECHO_TIMEOUT_S * 1e3:g} ms): their "
+                  f"order on the wire was the arbitration's", file=sys.stderr)
         self.bus.shutdown()
