@@ -5,21 +5,26 @@ Sections (``SECTIONS``), each with its baseline from the same run:
 - ``machine``: CPU, cores, kernel, Python, the scheduling each loop got, and what the
   machine stole meanwhile (``hil.runs.machine``, sampled over the whole suite);
 - ``floor``: the empty loop of each node at its period, priority and CPU (``floor.py``), run
-  right before each real-time run (its lateness p50/p99/p99.9/max);
+  before each segment of a real-time row (its lateness p50/p99/p99.9/max);
 - ``mil``: MIL us per cycle / ``fmpy.simulate_fmu`` of the plant alone (``mil.py``);
 - ``lockstep``: cycles/s per transport / the MIL run, with / without recording, and equal
   to MIL bit for bit (``runs.py``); over UDP / the hop floor, the same datagrams between two
   processes doing nothing else (``hops.py``);
-- ``realtime``: 1 kHz and 2 kHz over UDP at SCHED_FIFO: lateness / floor, ticks on fresh,
-  stale or missing data and skipped, TPDOs late or missing, control effect / lockstep;
+- ``realtime``: 1 kHz and 2 kHz over UDP at SCHED_FIFO (``realtime.py``): lateness / floor
+  (at 1 kHz the median of the ratios of 6 pairs floor, loop: ``pairs.py``), ticks on fresh,
+  stale or missing data and skipped, TPDOs late or missing, control effect / lockstep; and
+  1 kHz beside two CPU hogs at nice 19 (``hogs.py``): stale or missing, watchdog trips;
 - ``recording``: the cost of a row on the loop / an empty call (``recording.py``);
 - ``codec``: ours / cantools per message (``codec.py``);
 - ``faults``: the fault wrapper per frame / bare (``faults.py``);
 - ``bus_load``: bits per cycle from the lockstep run's CAN log and the worst case of the
-  network file, load per bitrate; the wire-timed round trip at 1 Mbit/s / its model.
+  network file, load per bitrate; the wire-timed round trip at 1 Mbit/s / its model
+  (``wire.py``: each host part that overlaps a frame on the wire counted once).
 
-``--quick`` runs every section with short durations and few repeats (a smoke test: the
-figures are noisy, only their presence is checked). ``targets`` lists each target of the
+``--only mil,realtime,...`` runs the parts of ``RUNNABLE`` named (the real-time rows apart:
+``realtime``, ``hogs``, ``wire``) and judges their targets only. ``--quick`` runs every
+section with short durations and few repeats (a smoke test: the figures are noisy, only
+their presence is checked). ``targets`` lists each target of the
 bench with the figure it is judged on and whether it holds; the table ends the output.
 """
 
@@ -39,15 +44,22 @@ from hil.bench.codec import bench_codec
 from hil.bench.faults import bench_faults
 from hil.bench.mil import bench_mil
 from hil.bench.recording import bench_recording
-from hil.bench.runs import (SCENARIO, lockstep_section, realtime_section, udp_usable,
-                            wire_section)
+from hil.bench.realtime import realtime_section
+from hil.bench.runs import SCENARIO, lockstep_section, udp_usable
 from hil.bench.tables import (heading, print_budget, print_lockstep, print_realtime,
                               print_targets, print_wire)
+from hil.bench.targets import row_name, targets
+from hil.bench.wire import wire_section
 from hil.bus.load import BITRATES, dbc_cycle_frames, log_load, bus_load
+from hil.errors import CraneHilError
 from hil.runs.machine import MachineSampler, machine_summary
 
 SECTIONS = ("machine", "floor", "mil", "lockstep", "realtime", "recording", "codec", "faults",
             "bus_load")
+# what ``--only`` can select: the sections that run something, and the real-time rows apart
+# (realtime: the 1 kHz row in pairs and the 2 kHz row; hogs: 1 kHz beside two CPU hogs;
+# wire: the 1 Mbit/s round trip, which runs the 1 kHz row too, its unemulated baseline)
+RUNNABLE = ("mil", "codec", "faults", "recording", "lockstep", "realtime", "hogs", "wire")
 
 
 @dataclass(frozen=True)
@@ -56,7 +68,9 @@ class Plan:
 
     lockstep_s: float
     realtime_1k_s: float
+    realtime_1k_pairs: int  # floor, loop, floor, loop, ...: realtime_1k_s in this many runs
     realtime_2k_s: float
+    hogs_s: float
     wire_s: float
     mil_repeats: int
     mil_s: float | None  # None: the scenarios' own 10 s
@@ -68,10 +82,12 @@ class Plan:
     fault_repeats: int
 
 
-FULL = Plan(lockstep_s=10.0, realtime_1k_s=30.0, realtime_2k_s=15.0, wire_s=10.0,
+FULL = Plan(lockstep_s=10.0, realtime_1k_s=30.0, realtime_1k_pairs=6, realtime_2k_s=15.0,
+            hogs_s=15.0, wire_s=10.0,
             mil_repeats=5, mil_s=None, codec_loops=100_000, codec_repeats=5, recording_cycles=5000,
             recording_settle_s=1.0, fault_frames=20_000, fault_repeats=5)
-QUICK = Plan(lockstep_s=0.5, realtime_1k_s=1.0, realtime_2k_s=0.5, wire_s=0.5,
+QUICK = Plan(lockstep_s=0.5, realtime_1k_s=1.0, realtime_1k_pairs=2, realtime_2k_s=0.5,
+             hogs_s=0.5, wire_s=0.5,
              mil_repeats=1, mil_s=2.0, codec_loops=2000, codec_repeats=2, recording_cycles=300,
              recording_settle_s=0.2, fault_frames=1000, fault_repeats=1)
 
@@ -92,73 +108,6 @@ class _Clock:
         if self._name:
             self.times[self._name] = time.monotonic() - self._t
             self._name = ""
-
-
-def _target(name: str, figure: str, value, limit: str, holds: bool | None,
-            info: bool = False) -> dict:
-    """A row of the targets table; ``info``: a figure quoted for reading, with no limit."""
-    row = {"target": name, "figure": figure, "value": value, "limit": limit, "holds": holds}
-    return {**row, "info": True} if info else row
-
-
-def not_fresh_pct(row: dict) -> float | None:
-    """% of a real-time run's ticks not run on fresh data: on stale or missing data, or with
-    the drive down after a fault (the law not applied) until it was recovered. None for a
-    run that did not cover its scenario (it ended early: its ticks are not the run's)."""
-    q = row["quality"]
-    if row.get("coverage", 0.0) < 0.999 or not q.get("ticks"):
-        return None
-    return 100.0 * (q["cycles_stale_or_missing"] + row.get("downtime_cycles", 0)) / q["ticks"]
-
-
-def targets(r: dict) -> list[dict]:
-    """Each target of the bench, judged on the figures of this run (None: not measured)."""
-    out = []
-    mil = r["mil"]
-    out.append(_target("MIL cost", "MIL us/cycle / fmpy.simulate_fmu us/step (worst of 3)",
-                       mil["mil_max_ratio_to_simulate_fmu"], "<= 1.5",
-                       mil["mil_max_ratio_to_simulate_fmu"] <= 1.5))
-    rate = r["lockstep"].get("udp_cycles_per_s")
-    out.append(_target("lockstep over UDP", "cycles/s (private namespace, no recording)",
-                       rate, ">= 5000", None if rate is None else rate >= 5000))
-    floor = r["lockstep"].get("udp_hop_floor")
-    out.append(_target("lockstep / hop floor", "UDP us/cycle / the same 4 hops alone (same run)",
-                       r["lockstep"].get("udp_ratio_to_hop_floor"),
-                       f"floor {floor['cycles_per_s']:.0f} cycles/s" if floor else "-",
-                       None, info=True))
-    equal = all(row["equals_mil"] for row in r["lockstep"]["rows"])
-    out.append(_target("lockstep equals MIL", "every transport, every column, ==", equal,
-                       "bit for bit", equal))
-    for row in r["realtime"]["rows"]:
-        hz = row["rate_hz"]
-        old = not_fresh_pct(row)
-        if hz == 1000:
-            ratio = row["lateness_ratio_to_floor"]["p99"]
-            out.append(_target("1 kHz SYNC lateness", "p99 / floor p99 (same run)", ratio,
-                               "<= 2", ratio <= 2.0))
-            out.append(_target("1 kHz stale or missing", "% of ticks, downtime too", old,
-                               "<= 0.1 %", old is not None and old <= 0.1))
-            skipped, floor_skipped = row["skipped_ticks"], row["floor_skipped_ticks"]
-            out.append(_target("1 kHz skipped ticks", "skipped (floor skipped)",
-                               f"{skipped} ({floor_skipped})", "0 unless the floor skips",
-                               skipped == 0 or floor_skipped > 0))
-        else:
-            out.append(_target(f"{hz / 1000:g} kHz stale or missing", "% of ticks, downtime "
-                               "too", old, "<= 1 %", old is not None and old <= 1.0))
-    rec = r["recording"]
-    out.append(_target("recording cost", "p99 us per row on the loop (worst row)",
-                       rec["worst_p99_us"], "<= 10 us", rec["worst_p99_us"] <= 10.0))
-    wire = r["bus_load"].get("wire_rtt")
-    if wire:
-        ratio = wire["ratio_to_model"]
-        out.append(_target("RTT at 1 Mbit/s", "measured / (wire time + unemulated RTT)",
-                           ratio, "0.9 .. 1.1", 0.9 <= ratio <= 1.1))
-    codec = r["codec"]
-    out.append(_target("codec", f"{codec['target_message']} us per encode+decode",
-                       next(x["ours_us"] for x in codec["rows"]
-                            if x["message"] == codec["target_message"]),
-                       f"<= {codec['target_us']:g} us", codec["target_met"]))
-    return out
 
 
 def _recording(out: Path, plan: Plan) -> dict:
@@ -186,11 +135,12 @@ def _faults(out: Path, plan: Plan) -> dict:
     return r
 
 
-def _bus_load(tmp: Path, lockstep: dict, period_s: float) -> dict:
+def _bus_load(tmp: Path, lockstep: dict | None, period_s: float) -> dict:
     worst = bus_load([dbc_cycle_frames()], period_s)
     section = {"period_s": period_s, "dbc_worst_case": {"bits": worst.bits_max,
                                                         "rows": worst.rows(BITRATES)}}
-    blf = next((tmp / f"lockstep-{row['bus']}" / "frames.blf" for row in lockstep["rows"]
+    blf = next((tmp / f"lockstep-{row['bus']}" / "frames.blf" for row in
+                (lockstep or {}).get("rows", [])
                 if row["bus"] == "udp_multicast" and row["recording"]), None)
     if blf is not None and blf.exists():
         load = log_load(blf, period_s)
@@ -214,8 +164,8 @@ def cycle_budget(r: dict) -> dict:
     plant = next(row["us_per_step"] for row in r["mil"]["rows"]
                  if row["case"].startswith("plant alone, CranePlant"))
     codec = {row["message"]: row["ours_us"] for row in r["codec"]["rows"]}
-    law = next((row["compute_us"]["p50"] for row in r["realtime"]["rows"]
-                if row["rate_hz"] == 1000), None)
+    law = next((row["compute_us"]["p50"] for row in r.get("realtime", {}).get("rows", [])
+                if row_name(row) == "1 kHz"), None)
     rec = sum(row["p50_us"] for row in r["recording"]["rows"]
               if row["consumers"] == "writer+recorder")
     parts = {"fmu": plant, "codec": sum(codec.get(m, 0.0) for m in CYCLE_MESSAGES),
@@ -235,57 +185,92 @@ def _machine(sampler: MachineSampler, r: dict) -> dict:
     schedulers = {}
     for row in r.get("realtime", {}).get("rows", []):
         for node, text in row["scheduling"].items():
-            schedulers[f"{node} ({row['rate_hz']} Hz)"] = text
+            schedulers[f"{node} ({row_name(row)})"] = text
         for node, f in row.get("floor", {}).items():
-            schedulers[f"floor {node} ({row['rate_hz']} Hz)"] = f["scheduling"]
+            schedulers[f"floor {node} ({row_name(row)})"] = f["scheduling"]
     m = machine_summary(sampler.result(schedulers))
     return {"python": platform.python_version(), "implementation": platform.python_implementation(),
             "platform": platform.platform(), "cores": os.cpu_count(),
             "affinity": sorted(os.sched_getaffinity(0)), **m}
 
 
-def run_suite(out: Path, quick: bool = False) -> dict:
-    """Runs every section (``SECTIONS``), prints each table and the targets, writes ``out``."""
+def _only(only: tuple[str, ...] | None) -> set[str]:
+    """The selection of ``--only`` (None: everything), checked."""
+    if only is None:
+        return set(RUNNABLE)
+    unknown = sorted(set(only) - set(RUNNABLE))
+    if unknown or not only:
+        raise CraneHilError(f"--only takes a comma-separated list of {', '.join(RUNNABLE)}"
+                            + (f" (not {', '.join(unknown)})" if unknown else ""))
+    return set(only)
+
+
+def _small_sections(r: dict, tmp: Path, plan: Plan, chosen: set[str], clock: _Clock) -> None:
+    if "mil" in chosen:
+        clock.section("mil")
+        r["mil"] = bench_mil(tmp / "mil.json", repeats=plan.mil_repeats, duration_s=plan.mil_s)
+    if "codec" in chosen:
+        clock.section("codec")
+        r["codec"] = _codec(tmp / "codec.json", plan)
+    if "faults" in chosen:
+        clock.section("faults")
+        r["faults"] = _faults(tmp / "faults.json", plan)
+    if "recording" in chosen:
+        clock.section("recording")
+        r["recording"] = _recording(tmp / "recording.json", plan)
+    if "lockstep" in chosen:
+        clock.section("lockstep")
+        r["lockstep"] = lockstep_section(tmp, plan.lockstep_s)
+        print_lockstep(r["lockstep"])
+
+
+def _realtime_sections(r: dict, tmp: Path, plan: Plan, chosen: set[str],
+                       clock: _Clock) -> None:
+    if not chosen & {"realtime", "hogs", "wire"}:
+        return
+    if not udp_usable():
+        r["realtime"] = {"rows": [], "skipped": "needs root and iproute2"}
+        return
+    clock.section("realtime")
+    one_k = "realtime" in chosen or "wire" in chosen
+    r["realtime"] = realtime_section(
+        tmp, plan.realtime_1k_s if one_k else 0.0, plan.realtime_1k_pairs,
+        plan.realtime_2k_s if "realtime" in chosen else 0.0,
+        plan.hogs_s if "hogs" in chosen else None)
+    print_realtime(r["realtime"])
+
+
+def run_suite(out: Path, quick: bool = False, only: tuple[str, ...] | None = None) -> dict:
+    """Runs every section (``SECTIONS``; ``only``: those of ``RUNNABLE`` named), prints each
+    table and the targets, writes ``out``."""
     plan = QUICK if quick else FULL
+    chosen = _only(only)
     t0 = time.monotonic()
     r: dict = {"benchmark": "suite", "quick": quick, "scenario": SCENARIO,
-               "plan": plan.__dict__}
+               "plan": plan.__dict__, "only": sorted(chosen) if only else None}
     clock = _Clock()
     with tempfile.TemporaryDirectory(prefix="crane-hil-bench-") as tmp_name, \
             MachineSampler() as sampler:
         tmp = Path(tmp_name)
-        clock.section("mil")
-        r["mil"] = bench_mil(tmp / "mil.json", repeats=plan.mil_repeats,
-                             duration_s=plan.mil_s)
-        clock.section("codec")
-        r["codec"] = _codec(tmp / "codec.json", plan)
-        clock.section("faults")
-        r["faults"] = _faults(tmp / "faults.json", plan)
-        clock.section("recording")
-        r["recording"] = _recording(tmp / "recording.json", plan)
-        clock.section("lockstep")
-        r["lockstep"] = lockstep_section(tmp, plan.lockstep_s)
-        print_lockstep(r["lockstep"])
-        if udp_usable():
-            clock.section("realtime")
-            r["realtime"] = realtime_section(tmp, plan.realtime_1k_s, plan.realtime_2k_s)
-            print_realtime(r["realtime"])
-        else:
-            r["realtime"] = {"rows": [], "skipped": "needs root and iproute2"}
+        _small_sections(r, tmp, plan, chosen, clock)
+        _realtime_sections(r, tmp, plan, chosen, clock)
         clock.section("bus_load")
-        r["bus_load"] = _bus_load(tmp, r["lockstep"], 1e-3)
-        plain = next((row for row in r["realtime"]["rows"] if row["rate_hz"] == 1000), None)
-        if plain is not None:
+        r["bus_load"] = _bus_load(tmp, r.get("lockstep"), 1e-3)
+        plain = next((row for row in r.get("realtime", {}).get("rows", [])
+                      if row_name(row) == "1 kHz"), None)
+        if "wire" in chosen and plain is not None:
             r["bus_load"]["wire_rtt"] = wire_section(tmp, plan.wire_s, plain)
             print_wire(r["bus_load"]["wire_rtt"])
         clock.stop()
-    r["floor"] = {f"{row['rate_hz']} Hz": row["floor"] for row in r["realtime"]["rows"]}
+    r["floor"] = {row_name(row): row["floor"] for row in r.get("realtime", {}).get("rows", [])
+                  if "floor" in row}
     r["machine"] = _machine(sampler, r)
     r["wall_s"] = time.monotonic() - t0
     r["section_wall_s"] = clock.times
-    heading("cycle")
-    r["cycle"] = cycle_budget(r)
-    print_budget(r["cycle"])
+    if {"mil", "codec", "lockstep", "recording"} <= set(r):
+        heading("cycle")
+        r["cycle"] = cycle_budget(r)
+        print_budget(r["cycle"])
     r["targets"] = targets(r)
     print_targets(r["targets"])
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -306,6 +291,6 @@ def _json_nan_free(r: dict) -> str:
             return [clean(x) for x in v]
         return v
 
-    order = ("benchmark", "quick", "wall_s", "section_wall_s", "scenario", "plan", *SECTIONS,
-             "cycle", "targets")
-    return json.dumps(clean({k: r[k] for k in order}), indent=2, default=str) + "\n"
+    order = ("benchmark", "quick", "only", "wall_s", "section_wall_s", "scenario", "plan",
+             *SECTIONS, "cycle", "targets")
+    return json.dumps(clean({k: r[k] for k in order if k in r}), indent=2, default=str) + "\n"

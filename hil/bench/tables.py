@@ -16,11 +16,11 @@ def fmt(value) -> str:
 
 def print_targets(rows: list[dict]) -> None:
     heading("targets")
-    print(f"{'target':<26} {'figure':<52} {'value':>12} {'limit':>24}  holds")
+    print(f"{'target':<34} {'figure':<48} {'value':>12} {'limit':>24}  holds")
     for t in rows:
         verdict = ("(figure)" if t.get("info") and t["value"] is not None else
                    {True: "yes", False: "NO", None: "not measured"}[t["holds"]])
-        print(f"{t['target']:<26} {t['figure']:<52} {fmt(t['value']):>12} "
+        print(f"{t['target']:<34} {t['figure']:<48} {fmt(t['value']):>12} "
               f"{t['limit']:>24}  {verdict}")
 
 
@@ -53,44 +53,66 @@ def print_lockstep(s: dict) -> None:
               f"lockstep without recording / floor: {s['udp_ratio_to_hop_floor']:.2f}x")
 
 
+def _print_floor(floor: dict, indent: str = "  ") -> None:
+    for name, f in floor.items():
+        fl = f["lateness_us"]
+        print(f"{indent}floor {name:<10} lateness p50/p99/p99.9/max {fl['p50']:6.1f} "
+              f"{fl['p99']:6.1f} {fl['p99.9']:7.1f} {fl['max']:8.1f} us, skipped "
+              f"{f['skipped_ticks']}  ({f['scheduling']})")
+
+
+def print_pairs(row: dict) -> None:
+    """Each pair of a segmented row: its floor's p99, its loop's, their ratio; the median."""
+    print(f"  {row['pairs']} pairs of {row['segment_s']:g} s (floor, then loop): SYNC lateness "
+          f"p99 / the controller floor's p99 just before")
+    for k, s in enumerate(row["segments"]):
+        f = s["floor"]["controller"]["lateness_us"]["p99"]
+        loop = s["sync_lateness_us"]["p99"]
+        print(f"    pair {k + 1}: floor {f:6.1f} us, loop {loop:6.1f} us: "
+              f"{s['ratio_to_floor']['p99']:.2f}x  ({s['outcome']})")
+    print(f"    median of the pairs: {row['lateness_ratio_to_floor']['p99']:.2f}x")
+
+
 def print_realtime(s: dict) -> None:
     for row in s["rows"]:
         late, q = row["sync_lateness_us"], row["quality"]
-        print(f"{row['rate_hz']} Hz over {row['bus']}, {row['sim_s']:g} s, "
+        hogs = (f", {len(row['hogs'])} CPU hogs at nice "
+                f"{'/'.join(str(h['nice']) for h in row['hogs'])} (they got "
+                f"{sum(h['cpu_s'] for h in row['hogs']):.1f} CPU s)" if row.get("hogs") else "")
+        print(f"{row['rate_hz']} Hz over {row['bus']}, {row['sim_s']:g} s{hogs}, "
               f"{row['outcome']}: {row['scheduling'].get('controller', '')}")
         if row.get("reason"):
             print(f"  {row['reason']} (coverage {row.get('coverage', float('nan')):.3f}, "
                   f"{row.get('downtime_cycles', 0)} cycles down)")
-        for name, f in row.get("floor", {}).items():
-            fl = f["lateness_us"]
-            print(f"  floor {name:<10} lateness p50/p99/p99.9/max {fl['p50']:6.1f} "
-                  f"{fl['p99']:6.1f} {fl['p99.9']:7.1f} {fl['max']:8.1f} us, skipped "
-                  f"{f['skipped_ticks']}  ({f['scheduling']})")
+        if row.get("pairs", 0) > 1:
+            print_pairs(row)
+        elif "floor" in row:
+            _print_floor(row["floor"])
         ratio = row.get("lateness_ratio_to_floor", {})
         print(f"  SYNC lateness p50/p99/p99.9/max {late['p50']:6.1f} {late['p99']:6.1f} "
-              f"{late['p99.9']:7.1f} {late['max']:8.1f} us; / controller floor "
-              + " ".join(f"{ratio.get(k, float('nan')):.2f}x" for k in
-                         ("p50", "p99", "p99.9", "max")))
+              f"{late['p99.9']:7.1f} {late['max']:8.1f} us"
+              + ("; / controller floor " + " ".join(f"{ratio.get(k, float('nan')):.2f}x"
+                                                   for k in ("p50", "p99", "p99.9", "max"))
+                 + (" (medians of the pairs)" if row.get("pairs", 0) > 1 else "")
+                 if ratio else ""))
         print(f"  ticks {q['ticks']}: fresh {q['cycles_fresh_pct']:.3f} %, stale or missing "
               f"{q['cycles_stale_or_missing_pct']:.3f} %, skipped {q['cycles_skipped_pct']:.3f}"
               f" %; TPDOs missing {q['tpdos_missing']}, late {q['tpdos_late']} of "
-              f"{q['tpdos_expected']}; RTT p50 {row['rtt_us']['p50']:.0f} us; steal "
-              f"{row['steal_pct']:.2g} %")
+              f"{q['tpdos_expected']}; watchdog trips {row['watchdog_trips']}; RTT p50 "
+              f"{row['rtt_us']['p50']:.0f} us; steal {row['steal_pct']:.2g} %")
         for key, e in q.get("control_effect", {}).items():
             print(f"  {key:<32} {e['realtime']:10.4g} vs lockstep {e['lockstep']:10.4g}  "
                   f"{e['ratio']:6.3f}x")
 
 
 def print_wire(w: dict) -> None:
+    m, p = w["model"], w["model"]["parts_us"]
+    st = m["steps_us"]
     print(f"1 Mbit/s: RTT p50 {w['measured_rtt_p50_us']:.0f} us; model {w['model_rtt_us']:.0f}"
-          f" us = wire {w['wire_us']:.0f} + unemulated {w['unemulated_rtt_p50_us']:.0f}; "
-          f"measured / model {w['ratio_to_model']:.2f}; the wire added "
-          f"{w['added_by_the_wire_us']:.0f} us = {w['added_ratio_to_wire']:.2f} x its time")
-    h = w["host_split_us"]
-    u = h["unemulated"]
-    print(f"  unemulated RTT = drive response {u['drive_response']:.0f} + TPDO gap "
-          f"{u['tpdo_gap']:.0f} + controller side {u['controller_side']:.0f} us; wire-timed "
-          f"drive response {h['wire_timed']['drive_response']:.0f} us (its wake-up, "
-          f"{h['drive_wakeup_hidden']:.0f} us, is hidden under the SYNC's frame)")
-    print(f"  hidden under the wire time: {h['hidden_total']:.0f} us; model less it: "
-          f"{h['model_less_hidden_us']:.0f} us against {w['measured_rtt_p50_us']:.0f} measured")
+          f" us; measured / model {w['ratio_to_model']:.2f} (the sum wire {w['wire_us']:.0f}"
+          f" + unemulated {w['unemulated_rtt_p50_us']:.0f} = {w['sum_model_rtt_us']:.0f} us"
+          f" counts each overlap twice: {w['ratio_to_sum_model']:.2f})")
+    print(f"  model = max(SYNC {p['t_sync']:.0f}, drive wake-up {p['drive_wakeup']:.0f}) "
+          f"{st['sync']:.0f} + drive work {st['drive_work']:.0f} + max(TPDOs {p['t_tpdos']:.0f}"
+          f", TPDO gap {p['tpdo_gap']:.0f} + controller side {p['controller_side']:.0f}) "
+          f"{st['tpdos']:.0f} us")

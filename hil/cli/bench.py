@@ -24,6 +24,10 @@ def add_parser(subparsers) -> None:
     bench.add_argument("--quick", action="store_true",
                        help="the suite with short runs and few repeats (a smoke test, about "
                             "a minute)")
+    bench.add_argument("--only", metavar="PARTS",
+                       help="the suite's parts named, comma-separated (mil, codec, faults, "
+                            "recording, lockstep, realtime, hogs, wire), and their targets "
+                            "only; e.g. --only hogs for the 1 kHz row beside two CPU hogs")
     bench.add_argument("--out", type=Path, help="JSON file (default bench/suite.json, or "
                                                 "bench/WHICH.json)")
     bench.add_argument("--against", metavar="REV",
@@ -41,8 +45,12 @@ def run(args: argparse.Namespace) -> int:
     if args.which is None:
         from hil.bench.suite import run_suite
 
-        run_suite(args.out or Path("bench") / "suite.json", quick=args.quick)
+        only = tuple(p.strip() for p in args.only.split(",")) if args.only else None
+        run_suite(args.out or Path("bench") / "suite.json", quick=args.quick, only=only)
         return 0
+    if args.only:
+        raise CraneHilError("--only selects parts of the whole suite (crane-hil bench --only "
+                            "...)")
     if args.quick:
         raise CraneHilError("--quick is for the whole suite (crane-hil bench --quick)")
     if args.against is not None:
