@@ -4,6 +4,7 @@ is asserted (quick runs are short and the machine is shared)."""
 
 import json
 import math
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -12,6 +13,7 @@ import pytest
 from test_hil import no_leaks, udp_usable  # noqa: F401 - the leak check, as in test_hil
 
 from hil.bench.suite import SECTIONS
+from hil.bench.targets import row_name
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -90,19 +92,14 @@ def test_lockstep_per_transport_equals_mil(quick):
 
 @pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2")
 def test_realtime_rows_quote_their_floor_and_what_each_tick_ran_on(quick):
-    r, _ = quick
-    rows = {row["rate_hz"]: row for row in r["realtime"]["rows"]}
-    assert set(rows) == {1000, 2000}
-    assert set(r["floor"]) == {"1000 Hz", "2000 Hz"}
-    for hz, row in rows.items():
-        floor = row["floor"]
-        assert set(floor) == {"controller", "drive"}
-        assert r["floor"][f"{hz} Hz"] == floor
-        for f in floor.values():
-            assert {"p50", "p99", "p99.9", "max"} <= set(f["lateness_us"])
-        late, base = row["sync_lateness_us"], floor["controller"]["lateness_us"]
-        for k in ("p50", "p99", "p99.9", "max"):
-            assert close(row["lateness_ratio_to_floor"][k], late[k] / base[k])
+    r, printed = quick
+    rows = {row_name(row): row for row in r["realtime"]["rows"]}
+    assert set(rows) == {"1 kHz", "2 kHz", "1 kHz, 2 CPU hogs"}
+    assert set(r["floor"]) == {"1 kHz", "2 kHz"}
+    for name, row in rows.items():
+        segments = row["segments"]
+        assert len(segments) == max(row["pairs"], 1)
+        assert sum(s["cycles"] for s in segments) == row["cycles"]
         q = row["quality"]
         assert q["cycles_fresh"] + q["cycles_stale_or_missing"] + q["cycles_skipped"] \
             == q["ticks"]
@@ -113,10 +110,28 @@ def test_realtime_rows_quote_their_floor_and_what_each_tick_ran_on(quick):
         assert ref["source"].startswith("MIL") and "rms_error_m" in ref["control"]
         for key, e in q["control_effect"].items():
             assert e["lockstep"] == ref["control"][key]
+        if not row["pairs"]:
+            assert "floor" not in row and "lateness_ratio_to_floor" not in row
+            continue
+        assert r["floor"][name] == row["floor"] and set(row["floor"]) == {"controller", "drive"}
+        for s in segments:  # each loop over the floor measured right before it
+            assert set(s["floor"]) == {"controller", "drive"}
+            base = s["floor"]["controller"]["lateness_us"]
+            for k in ("p50", "p99", "p99.9", "max"):
+                assert close(s["ratio_to_floor"][k], s["sync_lateness_us"][k] / base[k])
+        for k in ("p50", "p99", "p99.9", "max"):
+            assert close(row["lateness_ratio_to_floor"][k],
+                         statistics.median(s["ratio_to_floor"][k] for s in segments))
+    assert rows["1 kHz"]["pairs"] == 2 and rows["2 kHz"]["pairs"] == 1
+    assert "median of the pairs" in printed
+    hogs = rows["1 kHz, 2 CPU hogs"]["hogs"]
+    assert [h["nice"] for h in hogs] == [19, 19] and all(h["cpu_s"] > 0 for h in hogs)
     w = r["bus_load"]["wire_rtt"]
-    assert close(w["model_rtt_us"], w["wire_us"] + w["unemulated_rtt_p50_us"])
+    assert close(w["model_rtt_us"], sum(w["model"]["steps_us"].values()))
+    assert close(w["sum_model_rtt_us"], w["wire_us"] + w["unemulated_rtt_p50_us"])
+    assert w["model_rtt_us"] <= w["sum_model_rtt_us"]  # an overlap is counted once
     assert close(w["ratio_to_model"], w["measured_rtt_p50_us"] / w["model_rtt_us"])
-    assert w["unemulated_rtt_p50_us"] == rows[1000]["rtt_us"]["p50"]
+    assert w["unemulated_rtt_p50_us"] == rows["1 kHz"]["rtt_us"]["p50"]
     assert 200 < w["wire_us"] < 300  # three frames at 1 Mbit/s
 
 
@@ -134,7 +149,8 @@ def test_bus_load_and_the_targets_table(quick):
                 "codec"]
     if udp_usable():
         expected += ["1 kHz SYNC lateness", "1 kHz stale or missing", "1 kHz skipped ticks",
-                     "2 kHz stale or missing", "RTT at 1 Mbit/s", "lockstep / hop floor"]
+                     "2 kHz stale or missing", "RTT at 1 Mbit/s", "lockstep / hop floor",
+                     "1 kHz, 2 CPU hogs stale or missing", "1 kHz, 2 CPU hogs watchdog"]
     assert set(expected) <= set(names)
     table = printed[printed.index("== targets"):]
     for t in r["targets"]:

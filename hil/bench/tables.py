@@ -16,11 +16,11 @@ def fmt(value) -> str:
 
 def print_targets(rows: list[dict]) -> None:
     heading("targets")
-    print(f"{'target':<34} {'figure':<48} {'value':>12} {'limit':>24}  holds")
+    print(f"{'target':<34} {'figure':<52} {'value':>12} {'limit':>24}  holds")
     for t in rows:
         verdict = ("(figure)" if t.get("info") and t["value"] is not None else
                    {True: "yes", False: "NO", None: "not measured"}[t["holds"]])
-        print(f"{t['target']:<34} {t['figure']:<48} {fmt(t['value']):>12} "
+        print(f"{t['target']:<34} {t['figure']:<52} {fmt(t['value']):>12} "
               f"{t['limit']:>24}  {verdict}")
 
 
