@@ -84,6 +84,10 @@ def test_a_row_completes_only_when_every_segment_did():
     assert bad["outcome"] == "node_lost" and bad["coverage"] == 0.4
     assert bad["reason"] == "segment 2 of 3: no TPDO for 1.0 s"
     assert bad["watchdog_trips"] == 1 and bad["downtime_cycles"] == 3
+    worst = merge_counts([segment("recovered", "1 fault, 1 recovered"),
+                          segment("drive_fault", "EMCY 0x8700"), segment("node_lost", "x")])
+    assert worst["outcome"] == "drive_fault" and worst["reason"].startswith("segment 2 of 3")
+    assert merge_counts([segment(), segment("recovered", "r")])["outcome"] == "recovered"
 
 
 def test_the_round_trip_model_counts_an_overlap_once():

@@ -119,6 +119,7 @@ def test_realtime_rows_quote_their_floor_and_what_each_tick_ran_on(quick):
             base = s["floor"]["controller"]["lateness_us"]
             for k in ("p50", "p99", "p99.9", "max"):
                 assert close(s["ratio_to_floor"][k], s["sync_lateness_us"][k] / base[k])
+        assert row["lateness_p99_ratio_pairs"] == [s["ratio_to_floor"]["p99"] for s in segments]
         for k in ("p50", "p99", "p99.9", "max"):
             assert close(row["lateness_ratio_to_floor"][k],
                          statistics.median(s["ratio_to_floor"][k] for s in segments))

@@ -22,6 +22,8 @@ KEYS = ("p50", "p99", "p99.9", "max")
 QUALITY_COUNTS = ("ticks", "cycles_fresh", "cycles_stale_or_missing", "cycles_skipped",
                   "tpdos_expected", "tpdos_missing", "tpdos_late", "tpdos_stale",
                   "deadline_misses_at_drive")
+# a row's outcome is its worst segment's: completed, then recovered, then any other
+RANK = {"completed": 0, "recovered": 1}
 SUMMED = ("cycles", "skipped_ticks", "watchdog_trips", "drive_faults", "recoveries",
           "downtime_cycles")
 
@@ -74,14 +76,15 @@ def merge_quality(qualities: list[dict]) -> dict:
 
 
 def merge_counts(segments: list[dict]) -> dict:
-    """The figures of a row that add up over its segments, its outcome (``completed`` when
-    every segment completed, else the first other one, with its reason) and its coverage
-    (the least of the segments': a segment that ended early leaves the row uncovered)."""
+    """The figures of a row that add up over its segments, its outcome (the worst segment's,
+    ``RANK``: the first of them, with its reason) and its coverage (the least of the
+    segments': a segment that ended early leaves the row uncovered)."""
     out = {k: sum(int(s.get(k, 0)) for s in segments) for k in SUMMED}
-    bad = next((s for s in segments if s["outcome"] != "completed"), None)
-    out["outcome"] = bad["outcome"] if bad else "completed"
-    out["reason"] = (f"segment {segments.index(bad) + 1} of {len(segments)}: {bad['reason']}"
-                     if bad and bad.get("reason") else "")
+    worst = max(segments, key=lambda s: RANK.get(s["outcome"], len(RANK)))
+    out["outcome"] = worst["outcome"]
+    out["reason"] = (f"segment {segments.index(worst) + 1} of {len(segments)}: "
+                     f"{worst['reason']}" if worst["outcome"] != "completed"
+                     and worst.get("reason") else "")
     out["coverage"] = min(s["coverage"] for s in segments)
     out["steal_pct"] = median_finite([s.get("steal_pct", math.nan) for s in segments])
     return out

@@ -87,6 +87,7 @@ def realtime_row(tmp: Path, seconds: float, period_s: float, pairs: int = 1,
         for s, r in zip(segments, p["pairs"]):
             s["ratio_to_floor"] = r
         row["lateness_ratio_to_floor"] = p["median"]
+        row["lateness_p99_ratio_pairs"] = [r["p99"] for r in p["pairs"]]
         row["floor"] = floor_list[0] if n == 1 else _floor_summary(floor_list)
         row["floor_skipped_ticks"] = sum(f["skipped_ticks"] for fl in floor_list
                                          for f in fl.values())
