@@ -8,7 +8,8 @@ recorder, logger: SCHED_OTHER at nice 0) share the CPUs with the hogs at 1024 : 
 
 A hog is a process of its own (``python -m hil.bench.hogs CPU``) that asks the kernel to
 kill it when its parent dies (``PR_SET_PDEATHSIG``), so a bench killed outright leaves no
-hog behind; ``cpu_hogs`` kills them when its block ends, whatever ended it.
+hog behind (the signal comes when the thread that started the hog ends: start them from the
+thread that runs the row); ``cpu_hogs`` kills them when its block ends, whatever ended it.
 """
 
 from __future__ import annotations

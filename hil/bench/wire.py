@@ -18,8 +18,11 @@ Each host part that overlaps a frame on the wire is counted once, as the longer 
 The parts come from the CAN logs (``host_split_us``): the unemulated 1 kHz row gives
 ``drive_response = drive_wakeup + drive_work``, ``tpdo_gap`` and, from its round trip,
 ``controller_side``; the wire-timed run gives ``drive_work`` (its drive, awake when the
-SYNC's end of frame comes, only works). The sum of wire time and unemulated round trip,
-which counts every overlap twice, is kept beside it as ``sum_model_rtt_us``.
+SYNC's end of frame comes, only works; its work includes the timeline's own bookkeeping, so
+on a loaded machine it can exceed the unemulated drive's whole response, and
+``drive_wakeup`` then reads negative: the SYNC's frame is the longer of step 1). The sum of
+wire time and unemulated round trip, which counts every overlap twice, is kept beside it as
+``sum_model_rtt_us``.
 """
 
 from __future__ import annotations
