@@ -17,6 +17,7 @@ from fakebus import rpdo
 from hil.bus.transport import BusConfig
 from hil.canopen.cia402 import ENABLE_OPERATION
 from hil.drive.sync import SyncGate
+from hil.rundir.files import read_node
 from hil.rundir.schema import SIGNALS
 from hil.rundir.summary import run_outcome
 from hil.runs.lineup import ThreadLineup
@@ -96,7 +97,8 @@ ATTEMPTS = (300, 600, 900, 1200)  # the master's SYNC counts at which the second
 def _second_master(channel: str, out: dict) -> threading.Thread:
     """A second master on the run's bus: after the drive's TPDO1 answering the master's SYNC
     of each count in ``ATTEMPTS``, it sends at once a SYNC with the master's next counter,
-    racing the master's RPDO (the master sends it once both TPDOs are in and its law ran)."""
+    racing the master's RPDO (the master sends it once both TPDOs are in and its law ran):
+    seen winning 4 of 4 and 1 of 4 races in two runs here."""
     bus = can.Bus(interface="virtual", channel=channel)
     stop = threading.Event()
 
@@ -148,10 +150,16 @@ def test_a_lockstep_run_whose_slot_a_second_master_took_is_not_completed(monkeyp
     assert out["sent"] == list(ATTEMPTS)
     assert len(taken) == misses  # each slot taken is a deadline miss, and each miss one
     mil = run_mil(sc, crane_fmu)
-    same = all(np.array_equal(run.signals[c], mil.signals[c]) for c in SIGNALS.columns)
-    if taken:  # the plant stepped a slot on the force before: no reproduction, not completed
-        assert not same and run.outcome == "failed"
-        assert s["run"]["reason"].startswith(f"a second source's SYNC took {len(taken)} "
-                                             "lockstep slot(s)")
-    else:      # each came after the master's RPDO and was refused: the run is MIL's
-        assert same and run.outcome == "completed"
+    drive = read_node(run.out, "drive").table
+    missed = np.flatnonzero(~drive["rpdo_on_time"].astype(bool))
+    first = missed[0] if len(missed) else len(mil.signals)
+    for column in SIGNALS.columns:  # MIL's bit for bit up to the first slot taken
+        assert np.array_equal(run.signals[column][:first], mil.signals[column][:first]), column
+    if taken:  # the plant stepped those slots on the force before: no reproduction
+        force = drive["force_applied"]
+        assert all(force[k] == force[k - 1] for k in missed)
+        assert run.outcome == "failed" and s["run"]["reason"].startswith(
+            f"a second source's SYNC took {len(taken)} lockstep slot(s)")
+    else:  # each came after the master's RPDO: it stepped its slot on the master's
+        # command, as the master's SYNC would have (that one is then a repeat): MIL's
+        assert run.outcome == "completed" and first == len(mil.signals)
