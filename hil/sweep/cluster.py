@@ -11,6 +11,7 @@ its path still runs the driver's code.
 
 from __future__ import annotations
 
+import functools
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -91,8 +92,11 @@ def _point_task(point: dict, fmu_bytes: bytes) -> dict:
     return run_point(point, fmu_bytes, ray.get_runtime_context().get_node_id())
 
 
+@functools.cache
 def point_task():
-    """The Ray remote function that runs one point on one CPU."""
+    """The Ray remote function that runs one point on one CPU: made once per process, so
+    that Ray exports it to the workers once per session (it exports it again for a new one),
+    not once per sweep."""
     import ray
 
     return ray.remote(num_cpus=1, max_retries=0)(_point_task)

@@ -3,8 +3,13 @@
 The driver writes ``sweep.json`` (what the report needs) and ``points/<key>.yaml`` (each
 point's resolved scenario: ``crane-hil mil DIR/points/<key>.yaml --out RUN`` reruns it alone),
 keeps rows already done by an earlier run of the sweep (same key, an outcome other than
-error), and runs the rest with at most ``workers`` in flight. Each finished row is kept; the
-table is rewritten at most once a second and at the end, also when Ctrl-C ends the sweep.
+error), and runs the rest with at most ``workers`` in flight. A worker whose point ends is
+given the next one before the driver reads the row and writes the table, so the table's write
+is not in the workers' path. Each finished row is kept; the table is rewritten at most once a
+second and at the end, also when Ctrl-C ends the sweep, and no more often than keeps its
+writes within ``FLUSH_SHARE`` of the driver's time (a write costs more as the table grows: a
+rewrite every second of a table of thousands of rows would take the driver a core's share a
+2-core machine's workers need).
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from hil.sweep.results import arrow_schema, read_results, write_results
 from hil.sweep.spec import Point, Sweep
 
 FLUSH_EVERY_S = 1.0
+FLUSH_SHARE = 0.02  # of the driver's wall time at most spent writing the table
 
 
 @dataclass
@@ -37,6 +43,7 @@ class SweepRun:
     nodes: int
     wall_s: float
     interrupted: bool = False
+    points_wall_s: float = 0.0  # the first point's submission to the table's last write
 
 
 class Progress:
@@ -104,30 +111,55 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int | None = None,
     fmu_bytes = (fmu or fmu_path()).read_bytes()
     t0 = time.perf_counter()
     with ray_session(address, workers) as session:
-        interrupted, errors, done = _run_points(
+        interrupted, errors, done, points_wall = _run_points(
             sweep, out, todo, rows, fmu_bytes, session, workers,
             Progress(f"sweep {sweep.name}", len(todo), progress))
     return SweepRun(out, done, len(sweep.points) - len(todo), errors, session.nodes,
-                    time.perf_counter() - t0, interrupted)
+                    time.perf_counter() - t0, interrupted, points_wall)
+
+
+class _Table:
+    """The results table's writes: at most one per ``FLUSH_EVERY_S``, and after a write that
+    took d seconds none for d / ``FLUSH_SHARE``."""
+
+    def __init__(self, path: Path, axes):
+        self.path, self.axes = path, axes
+        self.next_s = time.perf_counter() + FLUSH_EVERY_S
+
+    def write(self, rows: dict) -> None:
+        t0 = time.perf_counter()
+        write_results(self.path, list(rows.values()), self.axes)
+        t1 = time.perf_counter()
+        self.next_s = t1 + max(FLUSH_EVERY_S, (t1 - t0) / FLUSH_SHARE)
+
+    def flush(self, rows: dict) -> None:
+        if time.perf_counter() >= self.next_s:
+            self.write(rows)
 
 
 def _run_points(sweep: Sweep, out: Path, todo: list[Point], rows: dict, fmu_bytes: bytes,
                 session: Session, workers: int | None,
-                progress: Progress) -> tuple[bool, int, int]:
+                progress: Progress) -> tuple[bool, int, int, float]:
+    """(interrupted, errors, points run, their wall time [s]): the points of ``todo``, each
+    worker given its next one as soon as its row is there."""
     import ray
 
     task, fmu_ref = point_task(), ray.put(fmu_bytes)
     limit = min(workers, session.cpus) if workers else session.cpus
-    pending, queue, errors, flushed = {}, list(reversed(todo)), 0, time.perf_counter()
-    done = 0
-    interrupted = False
+    pending, queue, errors, done = {}, list(reversed(todo)), 0, 0
+    table, interrupted, t0 = _Table(out / SWEEP_RESULTS, sweep.axes), False, time.perf_counter()
+
+    def submit() -> None:
+        while queue and len(pending) < limit:
+            p = queue.pop()
+            pending[task.remote(asdict(p), fmu_ref)] = p
+
     try:
-        while queue or pending:
-            while queue and len(pending) < limit:
-                p = queue.pop()
-                pending[task.remote(asdict(p), fmu_ref)] = p
+        submit()
+        while pending:
             (ref,), _ = ray.wait(list(pending), num_returns=1)
             p = pending.pop(ref)
+            submit()  # before the bookkeeping: the freed worker does not wait on the driver
             try:
                 row = ray.get(ref)
             except ray.exceptions.RayError as exc:
@@ -136,13 +168,11 @@ def _run_points(sweep: Sweep, out: Path, todo: list[Point], rows: dict, fmu_byte
             done += 1
             errors += row["outcome"] == "error"
             progress(done, errors)
-            if time.perf_counter() - flushed >= FLUSH_EVERY_S:
-                write_results(out / SWEEP_RESULTS, list(rows.values()), sweep.axes)
-                flushed = time.perf_counter()
+            table.flush(rows)
     except KeyboardInterrupt:
         interrupted = True
         for ref in pending:
             ray.cancel(ref, force=True)
     finally:
-        write_results(out / SWEEP_RESULTS, list(rows.values()), sweep.axes)
-    return interrupted, errors, done
+        table.write(rows)
+    return interrupted, errors, done, time.perf_counter() - t0
