@@ -1,5 +1,6 @@
 """One point of a sweep run as its worker runs it: a lockstep point on the virtual bus gives
-bitwise the metrics of the same point in MIL (as tests/test_hil.py holds for the runs)."""
+bitwise the metrics of the same point in MIL (as tests/test_hil.py holds for the runs); a sweep
+file is read as a config is; a Ray that does not start is tried again, then one line."""
 
 from __future__ import annotations
 
@@ -44,3 +45,32 @@ def test_a_sweep_file_is_read_as_a_config_is(tmp_path):
     twice.write_text("base: paper_fig3\nbase: paper_fig4\n")
     with pytest.raises(ConfigError, match="duplicate key 'base'"):
         load_sweep(twice)
+
+
+def test_a_local_ray_that_does_not_start_is_tried_again_then_one_line(monkeypatch):
+    import ray
+
+    from hil.errors import CraneHilError
+    from hil.sweep import cluster
+
+    calls = []
+
+    def timed_out(**kwargs):
+        calls.append(kwargs)
+        raise Exception("The current node timed out during startup. This could happen "
+                        "because some of the raylet failed to startup")
+
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(ray, "init", timed_out)
+    monkeypatch.setattr(ray, "shutdown", lambda: calls.append("shutdown"))
+    with pytest.raises(CraneHilError, match=r"^cannot start or reach Ray \(3 attempts\): "
+                                            r"The current node timed out during startup"):
+        with cluster.ray_session(workers=2):
+            pass
+    assert len(calls) == 2 * cluster.START_ATTEMPTS  # each failed start shut down
+    assert calls[0]["num_cpus"] == 2 and calls[1] == "shutdown"
+    calls.clear()
+    with pytest.raises(CraneHilError, match=r"^cannot start or reach Ray at ray://x:1: "):
+        with cluster.ray_session(address="ray://x:1"):
+            pass
+    assert len(calls) == 2  # a cluster's address: one attempt

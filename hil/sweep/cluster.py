@@ -23,6 +23,7 @@ from hil.errors import CraneHilError
 from hil.paths import CONFIGS, REPO_ROOT
 
 _SHIPPED = ("hil", "controller")
+START_ATTEMPTS = 3
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "sweeps")
 
 
@@ -60,7 +61,19 @@ def ray_session(address: str | None = None, workers: int | None = None) -> Itera
         yield _session(ray, owned=False)
         return
     with tempfile.TemporaryDirectory(prefix="crane-hil-code-") as staged:
-        env = runtime_env(stage_code(Path(staged)))
+        _init(ray, address, workers, runtime_env(stage_code(Path(staged))))
+        try:
+            yield _session(ray, owned=True)
+        finally:
+            ray.shutdown()
+
+
+def _init(ray, address: str | None, workers: int | None, env: dict) -> None:
+    """``ray.init``, a local start tried ``START_ATTEMPTS`` times: Ray gives its raylet 30 s
+    to register and then raises a bare ``Exception``, which a loaded machine reaches (seen
+    at a load of 10 on 2 cores). Any failure is one line."""
+    where = f" at {address}" if address else ""
+    for attempt in range(1, (1 if address else START_ATTEMPTS) + 1):
         try:
             if address:
                 ray.init(address=address, runtime_env=env, logging_level="error",
@@ -68,14 +81,13 @@ def ray_session(address: str | None = None, workers: int | None = None) -> Itera
             else:
                 ray.init(num_cpus=workers, runtime_env=env, include_dashboard=False,
                          logging_level="error", log_to_driver=False)
-        except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise CraneHilError(f"cannot start or reach Ray"
-                                f"{' at ' + address if address else ''}: "
-                                f"{' '.join(str(exc).split())}") from exc
-        try:
-            yield _session(ray, owned=True)
-        finally:
-            ray.shutdown()
+            return
+        except Exception as exc:  # noqa: BLE001 - Ray's start-up timeout is a bare Exception
+            ray.shutdown()  # what the failed start left running
+            error = exc
+    raise CraneHilError(f"cannot start or reach Ray{where}"
+                        f"{f' ({attempt} attempts)' if attempt > 1 else ''}: "
+                        f"{' '.join(str(error).split())}") from error
 
 
 def _session(ray, owned: bool) -> Session:
