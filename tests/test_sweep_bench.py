@@ -13,14 +13,15 @@ import time
 import pytest
 
 from hil.bench import cpu_share
-from hil.bench.sweep import QUIET_OTHERS_CPUS, sweep_rows
+from hil.bench.sweep import QUIET_OTHERS_CPUS, print_sweep, sweep_rows
 
 
 def _sweep(workers: int, wall_s: float, mil_s: float, others: float = 0.0) -> dict:
     return {"workers": workers, "wall_s": wall_s, "points_per_s": 8 / wall_s,
-            "mil_s_per_point": mil_s, "loop_s_per_point": mil_s / 2, "worker_pids": [1],
-            "cpus": {"busy_cpus": 1.0 + others, "ours_cpus": 1.0, "others_cpus": others,
-                     "steal_cpus": 0.0, "load_1min": 1.0}, "rows": []}
+            "mil_s_per_point": mil_s, "loop_s_per_point": mil_s / 2, "cpu_s_per_point": mil_s,
+            "worker_pids": [1], "cpus": {"busy_cpus": 1.0 + others, "ours_cpus": 1.0,
+                                         "workers_cpus": 0.9, "others_cpus": others,
+                                         "steal_cpus": 0.0, "load_1min": 1.0}, "rows": []}
 
 
 def test_the_verdicts_are_on_the_median_round_and_each_round_keeps_its_own_ratio():
@@ -47,6 +48,16 @@ def test_a_sweep_while_others_took_cpus_is_no_verdict_and_a_slow_median_fails():
     assert not r["quiet"] and r["others_cpus_max"] == pytest.approx(busy)
 
 
+def test_the_table_prints_each_round_and_says_a_busy_machine_gives_no_verdict(capsys):
+    rounds = [{1: _sweep(1, 9.6, 1.0), 2: _sweep(2, 6.4, 1.0, others=1.0)}]
+    r = {**sweep_rows(rounds, 8), "costs": {"ray_round_trip_s": 0.003, "table_write_s": 0.02,
+                                            "fmu_open_s": 0.05}}
+    print_sweep(r)
+    out = capsys.readouterr().out
+    assert "median of 1 rounds: 1.50 x (target >= 1.8 x: NOT met)" in out
+    assert "other processes took up to 1.00 CPUs" in out and "no verdict" in out
+
+
 def test_the_cpus_of_this_process_and_its_children_are_the_benchs_own():
     before = cpu_share.sample()
     child = subprocess.Popen([sys.executable, "-c",
@@ -55,14 +66,15 @@ def test_the_cpus_of_this_process_and_its_children_are_the_benchs_own():
                               "time.sleep(30)"])
     try:
         after = cpu_share.sample()
-        while after.ours_s - before.ours_s < 0.4 and child.poll() is None \
+        while after.ours.get(child.pid, 0.0) < 0.4 and child.poll() is None \
                 and after.t_s - before.t_s < 20:  # the child's busy half second, counted
             time.sleep(0.05)
             after = cpu_share.sample()
     finally:
         child.kill()
         child.wait()
-    d, wall_s = cpu_share.between(before, after), after.t_s - before.t_s
-    assert d["ours_cpus"] * wall_s >= 0.4
+    d, wall_s = cpu_share.between(before, after, frozenset({child.pid})), after.t_s - before.t_s
+    assert d["workers_cpus"] * wall_s >= 0.4  # the child, as a worker of a sweep
+    assert d["ours_cpus"] >= d["workers_cpus"]
     assert d["busy_cpus"] * wall_s >= d["ours_cpus"] * wall_s - 0.05  # ours is in the busy
     assert d["others_cpus"] >= 0.0 and d["steal_cpus"] >= 0.0

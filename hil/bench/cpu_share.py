@@ -20,9 +20,9 @@ from hil.runs.machine import AGGREGATE, clock_ticks_per_s, parse_loadavg, parse_
 _PROC = Path("/proc")
 
 
-def _tree_cpu_s(root_pid: int) -> float:
-    """User + system CPU seconds of ``root_pid`` and every live process below it, plus what
-    they had of their children already ended (cutime, cstime)."""
+def _tree_cpu_s(root_pid: int) -> dict[int, float]:
+    """User + system CPU seconds of ``root_pid`` and of every live process below it, each
+    with what its children already ended had (cutime, cstime), by pid."""
     parents, cpu = {}, {}
     for entry in _PROC.iterdir():
         if not entry.name.isdigit():
@@ -44,15 +44,20 @@ def _tree_cpu_s(root_pid: int) -> float:
             if child not in ours:
                 ours.add(child)
                 frontier.append(child)
-    return sum(cpu.get(pid, 0) for pid in ours) / clock_ticks_per_s()
+    hz = clock_ticks_per_s()
+    return {pid: cpu[pid] / hz for pid in ours if pid in cpu}
 
 
 @dataclass
 class Sample:
     t_s: float
     cpu: dict[str, float]  # /proc/stat's aggregate line, seconds over all CPUs
-    ours_s: float
+    ours: dict[int, float]  # CPU seconds of this process and each below it, by pid
     load_1min: float
+
+    @property
+    def ours_s(self) -> float:
+        return sum(self.ours.values())
 
 
 def sample() -> Sample:
@@ -61,14 +66,17 @@ def sample() -> Sample:
                   _tree_cpu_s(os.getpid()), parse_loadavg(Path("/proc/loadavg").read_text())[0])
 
 
-def between(a: Sample, b: Sample) -> dict:
+def between(a: Sample, b: Sample, workers: frozenset[int] = frozenset()) -> dict:
     """The CPUs over [a, b], in CPUs (1.0: one CPU busy all the time): ``busy_cpus``,
-    ``ours_cpus`` (this process and below), ``others_cpus`` (the rest of the busy time),
-    ``steal_cpus``; ``load_1min`` at the end."""
+    ``ours_cpus`` (this process and below), of which ``workers_cpus`` (the pids
+    ``workers``: the rest is the driver and Ray's own processes), ``others_cpus`` (the rest
+    of the busy time), ``steal_cpus``; ``load_1min`` at the end."""
     wall = max(b.t_s - a.t_s, 1e-9)
     d = {k: b.cpu[k] - a.cpu[k] for k in b.cpu}
     busy = sum(d.values()) - d["idle"] - d["iowait"] - d["steal"]
-    ours = b.ours_s - a.ours_s
+    used = {pid: s - a.ours.get(pid, 0.0) for pid, s in b.ours.items()}
+    ours = sum(used.values())
     return {"busy_cpus": busy / wall, "ours_cpus": ours / wall,
+            "workers_cpus": sum(used.get(pid, 0.0) for pid in workers) / wall,
             "others_cpus": max(busy - ours, 0.0) / wall, "steal_cpus": d["steal"] / wall,
             "load_1min": b.load_1min}

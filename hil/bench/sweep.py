@@ -12,8 +12,11 @@ The rounds are interleaved, and within a round the order alternates (1 worker th
 then 1), so that a load that comes and goes on a shared machine falls on both: the ratio of a
 round is its two sweeps' ratio, and the verdict is on the median over the rounds. Next to
 each sweep: what the machine's CPUs did meanwhile (``hil.bench.cpu_share``): the bench's own
-CPUs, the other processes', the stolen ones, the load. A ratio measured while others took
-CPUs is no verdict on the bench: a line says so.
+CPUs (its workers', and the rest: the driver and Ray's own processes), the other processes',
+the stolen ones, the load; and the bench's CPU seconds per point. A ratio measured while
+others took CPUs is no verdict on the bench: a line says so. The CPU seconds per point are
+less load-bound: the same with 1 and with 2 workers, the points parallelise, and what a
+ratio lacks of 2 is CPUs the bench did not get.
 
 The MIL cost of a point is what its worker spent on it (``wall_s`` of its row: reading the
 scenario, the network, the FMU, the run, the summary), of which ``run_wall_s`` is the loop;
@@ -63,13 +66,14 @@ def _timed(sweep, workers: int) -> dict:
         if result.errors:
             raise RuntimeError(f"{result.errors} point(s) of the bench sweep failed")
         rows = read_results(Path(out) / SWEEP_RESULTS)
-    points = len(rows)
+    points, pids = len(rows), frozenset(r["worker_pid"] for r in rows)
+    cpus = cpu_share.between(before, after, pids)
     return {"workers": workers, "wall_s": result.points_wall_s,
             "points_per_s": points / result.points_wall_s,
             "mil_s_per_point": statistics.fmean(r["wall_s"] for r in rows),
             "loop_s_per_point": statistics.fmean(r["run_wall_s"] for r in rows),
-            "worker_pids": sorted({r["worker_pid"] for r in rows}),
-            "cpus": cpu_share.between(before, after), "rows": rows}
+            "cpu_s_per_point": cpus["ours_cpus"] * (after.t_s - before.t_s) / points,
+            "worker_pids": sorted(pids), "cpus": cpus, "rows": rows}
 
 
 def _echo(point: dict, fmu_bytes: bytes) -> dict:
@@ -142,14 +146,15 @@ def sweep_rows(rounds: list[dict[int, dict]], points: int) -> dict:
 
 
 def print_sweep(r: dict) -> None:
-    print(f"{'round':>5} {'workers':>7} {'wall s':>8} {'points/s':>9} {'ours':>5} "
-          f"{'others':>6} {'steal':>5} {'load':>5}   ({r['points']} points of 10 s; CPUs "
-          f"used meanwhile)")
+    print(f"{'round':>5} {'workers':>7} {'wall s':>8} {'points/s':>9} {'CPU s/pt':>8} "
+          f"{'ours':>5} {'workers':>7} {'others':>6} {'steal':>5} {'load':>5}   "
+          f"({r['points']} points of 10 s; CPUs meanwhile)")
     for i, rnd in enumerate(r["rounds"]):
         for w in (1, 2):
             row, c = rnd[f"workers_{w}"], rnd[f"workers_{w}"]["cpus"]
             print(f"{i + 1:>5} {w:>7} {row['wall_s']:8.3f} {row['points_per_s']:9.3f} "
-                  f"{c['ours_cpus']:5.2f} {c['others_cpus']:6.2f} {c['steal_cpus']:5.2f} "
+                  f"{row['cpu_s_per_point']:8.3f} {c['ours_cpus']:5.2f} "
+                  f"{c['workers_cpus']:7.2f} {c['others_cpus']:6.2f} {c['steal_cpus']:5.2f} "
                   f"{c['load_1min']:5.2f}")
         print(f"{'':>5} 2 workers / 1: {rnd['speedup_2_over_1']:.2f} x, overhead "
               f"{100 * rnd['overhead_share']:.1f} %")
