@@ -37,6 +37,7 @@ def test_the_verdicts_are_on_the_median_round_and_each_round_keeps_its_own_ratio
     assert r["overhead_share"] == pytest.approx(0.05 / 1.2)
     assert r["overhead_met"]
     assert "rows" not in r["rounds"][0]["workers_1"]
+    assert r["cpu_s_per_point_2_over_1"] == pytest.approx(1.0)
 
 
 def test_a_sweep_while_others_took_cpus_is_no_verdict_and_a_slow_median_fails():
@@ -51,6 +52,7 @@ def test_a_sweep_while_others_took_cpus_is_no_verdict_and_a_slow_median_fails():
 def test_the_table_prints_each_round_and_says_a_busy_machine_gives_no_verdict(capsys):
     rounds = [{1: _sweep(1, 9.6, 1.0), 2: _sweep(2, 6.4, 1.0, others=1.0)}]
     r = {**sweep_rows(rounds, 8), "costs": {"ray_round_trip_s": 0.003, "table_write_s": 0.02,
+                                            "network_s": 0.1, "grid_s": 0.1,
                                             "fmu_open_s": 0.05}}
     print_sweep(r)
     out = capsys.readouterr().out

@@ -23,8 +23,9 @@ scenario, the network, the FMU, the run, the summary), of which ``run_wall_s`` i
 the overhead per point is a one-worker sweep's timed part per point, less that: Ray's
 scheduling, the transfer of the point and its row, the driver's bookkeeping. Measured apart
 to say where it goes: a no-op task with the same arguments and row (Ray's round trip), one
-write of the table, the plant FMU's opening (part of the MIL cost: ``crane-hil mil`` pays it
-too).
+write of the table; and what every point repeats alike before its loop, part of the MIL cost
+(``crane-hil mil`` pays it too): the network's EDS files read and checked, the disturbances
+evaluated on the grid, the plant FMU extracted and opened.
 
 Targets: 2 workers >= ``TARGET_SPEEDUP`` x one worker (a 2-core machine); the overhead per
 point <= ``TARGET_OVERHEAD`` of a point's MIL cost.
@@ -83,10 +84,24 @@ def _echo(point: dict, fmu_bytes: bytes) -> dict:
     return error_row(point, "")
 
 
+def _median_s(f, repeats: int = 5) -> float:
+    """The median wall time of ``f()`` [s]."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
 def _costs(sweep, rows: list[dict]) -> dict:
-    """Where a point's time goes besides its run, each measured apart [s]."""
+    """Where a point's time goes besides its loop, each measured apart [s]: the sweep's own
+    (Ray's round trip, a write of the table) and parts of the MIL cost that every point of a
+    sweep repeats alike (what ``run_mil`` does before its loop)."""
     import ray
 
+    from hil.canopen.network import load_network
+    from hil.canopen.od import scaling_of
     from hil.config.loader import load_dataclass
     from hil.config.scenario import Scenario
     from hil.plant.build import fmu_path
@@ -95,26 +110,25 @@ def _costs(sweep, rows: list[dict]) -> dict:
     echo, fmu = ray.remote(num_cpus=1, max_retries=0)(_echo), fmu_path()
     ref, point = ray.put(fmu.read_bytes()), asdict(sweep.points[0])
     ray.get(echo.remote(point, ref))  # exported to a worker before the timing
-    echoes = []
-    for _ in range(ECHOES):
-        t0 = time.perf_counter()
-        ray.get(echo.remote(point, ref))
-        echoes.append(time.perf_counter() - t0)
     with tempfile.TemporaryDirectory(prefix="crane-hil-bench-table-") as out:
-        writes = []
-        for _ in range(5):
-            t0 = time.perf_counter()
-            write_results(Path(out) / SWEEP_RESULTS, rows, sweep.axes)
-            writes.append(time.perf_counter() - t0)
-    scenario, opens = load_dataclass(Scenario, point["scenario"], "bench"), []
-    for _ in range(5):
-        t0 = time.perf_counter()
+        table_s = _median_s(lambda: write_results(Path(out) / SWEEP_RESULTS, rows, sweep.axes))
+    scenario = load_dataclass(Scenario, point["scenario"], "bench")
+
+    def on_grid():
+        n, period = scenario.n_cycles, scenario.controller.period_s
+        for signal in scenario.disturbance_signals():
+            signal.on_grid(n)
+        for k in range(n):
+            scenario.payload(k * period)
+
+    def plant():
         with open_plant(scenario, fmu):
             pass
-        opens.append(time.perf_counter() - t0)
-    return {"ray_round_trip_s": statistics.median(echoes),
-            "table_write_s": statistics.median(writes),
-            "fmu_open_s": statistics.median(opens)}
+
+    return {"ray_round_trip_s": _median_s(lambda: ray.get(echo.remote(point, ref)), ECHOES),
+            "table_write_s": table_s,
+            "network_s": _median_s(lambda: scaling_of(load_network(scenario.network))),
+            "grid_s": _median_s(on_grid), "fmu_open_s": _median_s(plant)}
 
 
 def sweep_rows(rounds: list[dict[int, dict]], points: int) -> dict:
@@ -132,6 +146,8 @@ def sweep_rows(rounds: list[dict[int, dict]], points: int) -> dict:
                        for w in sorted(r)}}
                    for ratio, s, r in zip(ratios, shares, rounds)],
         "speedup_2_over_1": speedup,
+        "cpu_s_per_point_2_over_1": statistics.median(
+            r[2]["cpu_s_per_point"] / r[1]["cpu_s_per_point"] for r in rounds),
         "mil_s_per_point": statistics.median(r[1]["mil_s_per_point"] for r in rounds),
         "loop_s_per_point": statistics.median(r[1]["loop_s_per_point"] for r in rounds),
         "overhead_s_per_point": statistics.median(overheads),
@@ -160,15 +176,18 @@ def print_sweep(r: dict) -> None:
               f"{100 * rnd['overhead_share']:.1f} %")
     print(f"2 workers / 1 worker, median of {len(r['rounds'])} rounds: "
           f"{r['speedup_2_over_1']:.2f} x (target >= {TARGET_SPEEDUP} x: "
-          f"{'met' if r['speedup_met'] else 'NOT met'})")
+          f"{'met' if r['speedup_met'] else 'NOT met'}); the bench's CPU seconds per point, 2 "
+          f"workers / 1: {r['cpu_s_per_point_2_over_1']:.2f}")
     print(f"overhead per point {r['overhead_s_per_point'] * 1e3:.1f} ms next to its MIL cost "
           f"{r['mil_s_per_point'] * 1e3:.1f} ms (the loop {r['loop_s_per_point'] * 1e3:.1f} "
           f"ms): {100 * r['overhead_share']:.1f} % (target <= {100 * TARGET_OVERHEAD:.0f} %: "
           f"{'met' if r['overhead_met'] else 'NOT met'})")
-    c = r["costs"]
-    print(f"measured apart: Ray's round trip of a point {c['ray_round_trip_s'] * 1e3:.1f} ms, "
-          f"a write of the table {c['table_write_s'] * 1e3:.1f} ms (not in the workers' "
-          f"path), the plant FMU's opening {c['fmu_open_s'] * 1e3:.1f} ms (in the MIL cost)")
+    c = {k: v * 1e3 for k, v in r["costs"].items()}
+    print(f"measured apart: Ray's round trip of a point {c['ray_round_trip_s']:.1f} ms, a "
+          f"write of the table {c['table_write_s']:.1f} ms (not in the workers' path); in the "
+          f"MIL cost, before the loop: the network's EDS read and checked "
+          f"{c['network_s']:.1f} ms, the disturbances on the grid {c['grid_s']:.1f} ms, the "
+          f"plant FMU opened {c['fmu_open_s']:.1f} ms")
     if not r["quiet"]:
         print(f"other processes took up to {r['others_cpus_max']:.2f} CPUs during a sweep "
               f"(quiet: <= {QUIET_OTHERS_CPUS}): the figures are no verdict on the bench")
