@@ -165,6 +165,8 @@ def print_sweep(r: dict) -> None:
     print(f"{'round':>5} {'workers':>7} {'wall s':>8} {'points/s':>9} {'CPU s/pt':>8} "
           f"{'ours':>5} {'workers':>7} {'others':>6} {'steal':>5} {'load':>5}   "
           f"({r['points']} points of 10 s; CPUs meanwhile)")
+    print("timed: the points alone (Ray's start-up, the code's staging, the FMU's shipping "
+          "and each worker's first task are before)")
     for i, rnd in enumerate(r["rounds"]):
         for w in (1, 2):
             row, c = rnd[f"workers_{w}"], rnd[f"workers_{w}"]["cpus"]
