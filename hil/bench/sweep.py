@@ -43,6 +43,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from hil.bench import cpu_share
+from hil.errors import CraneHilError
 from hil.paths import CONFIGS
 from hil.rundir.schema import SWEEP_RESULTS
 from hil.sweep.cluster import ray_session
@@ -64,9 +65,11 @@ def _timed(sweep, workers: int) -> dict:
         before = cpu_share.sample()
         result = run_sweep(sweep, Path(out), workers=workers, progress=False)
         after = cpu_share.sample()
-        if result.errors:
-            raise RuntimeError(f"{result.errors} point(s) of the bench sweep failed")
         rows = read_results(Path(out) / SWEEP_RESULTS)
+    if result.errors:
+        first = next(r["error"] for r in rows if r["outcome"] == "error")
+        raise CraneHilError(f"{result.errors} point(s) of the bench sweep failed, the first: "
+                            f"{first}")
     points, pids = len(rows), frozenset(r["worker_pid"] for r in rows)
     cpus = cpu_share.between(before, after, pids)
     return {"workers": workers, "wall_s": result.points_wall_s,
