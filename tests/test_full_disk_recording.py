@@ -1,0 +1,51 @@
+"""A disk that fills mid-run keeps the recording too (issue 17, "A disk that fills mid-run
+destroys the run": ``recording.rrd`` was one of the 0-byte files, beside ``signals.csv`` and
+``frames.blf``). ``tests/test_full_disk.py`` checks the tables, the summary, ``signals.csv``
+and the frame log of such a run; this checks its Rerun recording: the nodes' files are there,
+Rerun reads them together, and each node's series holds the cycles it recorded before the
+disk filled, from cycle 0 on."""
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from hil.recording.layout import CONTROLLER_LAYOUT, DRIVE_LAYOUT
+from hil.recording.rrd import read_recording
+from hil.rundir.schema import RunDir
+from test_full_disk import ROOT, SCENARIO, _fill, needs_root, small_disk  # noqa: F401
+
+
+@needs_root
+@pytest.mark.xfail(strict=True, reason="open (issue 17, item 3): after a disk filled mid-run "
+                   "the nodes' recordings hold the events only, no series (measured: drive.rrd "
+                   "21,608 B and controller.rrd 82,830 B with /events/* alone, while the tables "
+                   "held the rows)")
+def test_a_disk_that_fills_mid_run_leaves_each_nodes_recording_readable(tmp_path, small_disk):
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(SCENARIO)
+    out = small_disk / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", str(cfg), "--out",
+                             str(out), "--bus", "virtual", "--mode", "lockstep"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 120
+    frames = out / "frames.blf"
+    while not (frames.exists() and frames.stat().st_size > 100_000):
+        assert proc.poll() is None and time.monotonic() < deadline, "the run did not start"
+        time.sleep(0.02)
+    _fill(small_disk)
+    _, stderr = proc.communicate(timeout=300)
+    assert "Traceback" not in stderr, stderr[-3000:]
+    files = RunDir(out).recordings()
+    assert [p.name for p in files] == ["drive.rrd", "controller.rrd"], (files, stderr[-2000:])
+    sizes = {p.name: p.stat().st_size for p in files}
+    rec = read_recording(files)
+    for layout in (DRIVE_LAYOUT, CONTROLLER_LAYOUT):
+        entity = "/" + layout[0][0]
+        assert entity in rec, (entity, sizes, sorted(rec))
+        cycles = rec[entity]["cycle"]
+        assert len(cycles) > 0, entity
+        assert np.array_equal(cycles, np.arange(len(cycles))), entity  # no hole, no repeat
