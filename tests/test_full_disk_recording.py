@@ -2,8 +2,10 @@
 destroys the run": ``recording.rrd`` was one of the 0-byte files, beside ``signals.csv`` and
 ``frames.blf``). ``tests/test_full_disk.py`` checks the tables, the summary, ``signals.csv``
 and the frame log of such a run; this checks its Rerun recording: the nodes' files are there,
-Rerun reads them together, and each node's series holds the cycles it recorded before the
-disk filled, from cycle 0 on."""
+Rerun reads them together, and each node's series holds the cycles it received before its
+recorder stopped (for want of disk: ``recording stopped ... below the reserve``), from cycle 0
+on without a hole: those rows were measured, and the reserve the recorder keeps is room for
+them."""
 
 import subprocess
 import sys
@@ -19,10 +21,12 @@ from test_full_disk import ROOT, SCENARIO, _fill, needs_root, small_disk  # noqa
 
 
 @needs_root
-@pytest.mark.xfail(strict=True, reason="open (issue 17, item 3): after a disk filled mid-run "
-                   "the nodes' recordings hold the events only, no series (measured: drive.rrd "
-                   "21,608 B and controller.rrd 82,830 B with /events/* alone, while the tables "
-                   "held the rows)")
+@pytest.mark.xfail(strict=True, reason="open (issue 17, item 3; hil/recording/recorder.py): "
+                   "when the disk runs low the recorder stops (_follow returns) without sending "
+                   "the rows it holds for its next block (up to SEND_ROWS = 5000 rows or SEND_S "
+                   "= 5 s): on this 80 MiB disk it stopped at its first check (73 MB free, "
+                   "below its 268 MB reserve) and drive.rrd and controller.rrd hold the events "
+                   "only, no series, while the tables hold every row")
 def test_a_disk_that_fills_mid_run_leaves_each_nodes_recording_readable(tmp_path, small_disk):
     cfg = tmp_path / "s.yaml"
     cfg.write_text(SCENARIO)
