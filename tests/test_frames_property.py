@@ -112,6 +112,9 @@ def refused_by_drive(node: DriveNode, msg: can.Message) -> bool | None:
         return len(data) != 8 or data[0] & 0xE0 == 0xE0
     if cob in node.servo.rpdos:
         return len(data) != node.servo.rpdos[cob].codec.dlc
+    if 0x701 <= cob <= 0x77F and cob - 0x700 not in (DRIVE_ID, ENCODER_ID):
+        # another node's heartbeat (the master's): seen by every node, refused if it is none
+        return len(data) != 1 or data[0] not in (0x00, 0x04, 0x05, 0x7F)
     return True  # no device takes it
 
 

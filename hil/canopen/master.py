@@ -14,12 +14,16 @@ order of a Lely (ros2_canopen) master:
    overflow, 0x1006 = the SYNC period (each only where present: CiA 301 makes them optional
    for a SYNC consumer); each PDO of the network file remapped in the order CiA 301
    prescribes (invalidate the COB-ID, transmission type, event timer, count 0, entries,
-   count, validate); the heartbeat producer 0x1017; the file's own SDO writes (sent even for
-   an object the EDS lacks: the device's abort is the error);
+   count, validate); the heartbeat producer 0x1017 and, for a node with
+   ``heartbeat_consumer: true``, its consumer of the master's heartbeat 0x1016 (master node
+   id << 16 | ``master.heartbeat_producer`` x ``master.heartbeat_multiplier`` ms, in the entry
+   Lely's dcfgen picks); the file's own SDO writes (sent even for an object the EDS lacks:
+   the device's abort is the error);
 4. read back: the units (0x6076, 0x608F, 0x6092, 0x6001, 0x6002), the max torque 0x6072 from
    the force limit (a drive without it: the master clips), the mode in effect 0x6061 and
    every PDO as the device now holds it, compiled into codecs;
-5. NMT start; the heartbeats are consumed from then on (``hil.control.link.Watch``).
+5. NMT start; the heartbeats are consumed from then on (``hil.control.link.Watch``), and
+   the master's own is sent (``hil.control.heartbeat``).
 
 Then the notifier stops and the controller's loop reads the bus itself (``hil.control``).
 """
@@ -36,7 +40,7 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from hil.canopen.cia301 import NMT_RESET_COMMUNICATION, NMT_START, PDO_INVALID
 from hil.canopen.network import Network, NodeParams, pdo_cob_id
-from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling
+from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling, consumer_heartbeat_sub
 from hil.canopen.pdo import Pdo, compile_pdo, entry, mapped_variables
 from hil.errors import NodeError
 
@@ -229,15 +233,23 @@ class Master:
             self._sdo(link, 0x1006, 0, round(period_s * 1e6))
 
     def _heartbeats(self, link: NodeLink) -> None:
-        """The node's heartbeat producer 0x1017 (the master's own heartbeat, and so a node's
-        consumer 0x1016 of it, are refused by the network file's check: not sent yet)."""
-        p = link.params
+        """The node's heartbeat producer 0x1017, and with ``heartbeat_consumer`` its consumer
+        of the master's heartbeat 0x1016 (as Lely's master: the consumer time is the
+        master's producer time x the master's ``heartbeat_multiplier``)."""
+        p, m = link.params, self.network.master
         if self._has(link, 0x1017):
             self._sdo(link, 0x1017, 0, p.heartbeat_producer)
         elif p.heartbeat_producer:
             raise NodeError(f"{link.name} (node {p.node_id}) has no 0x1017 in its EDS: it "
                             f"cannot produce the heartbeat_producer {p.heartbeat_producer} ms "
                             "the network file asks for")
+        if not p.heartbeat_consumer:
+            return
+        sub = consumer_heartbeat_sub(link.remote.object_dictionary, m.node_id)
+        if sub is None:  # (netcheck refuses such a file before any process starts)
+            raise NodeError(f"{link.name} (node {p.node_id}) has no free entry of 0x1016 in "
+                            "its EDS: it cannot consume the master's heartbeat")
+        self._sdo(link, 0x1016, sub, m.node_id << 16 | m.consumer_time_ms)
 
     def configure(self, period_s: float, force_limit_n: float,
                   lockstep: bool = False) -> Configured:

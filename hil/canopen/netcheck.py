@@ -8,7 +8,8 @@ its file (exit 2), and not a ``KeyError`` after every process started:
   vendor 0x1018:1; the drive's units and mode display 0x6061; the encoder's units), and
   where it has them, the optional ones the master writes are writable (SYNC period 0x1006,
   SYNC overflow 0x1019, heartbeat 0x1017, the drive's max torque 0x6072); a heartbeat
-  producer time needs 0x1017;
+  producer time needs 0x1017, ``heartbeat_consumer: true`` a writable entry of 0x1016 for the
+  master's heartbeat (chosen as Lely's dcfgen does: ``od.consumer_heartbeat_sub``);
 - each PDO of the file has its communication and mapping objects (RPDO n: 0x1400 + n - 1 and
   0x1600 + n - 1, TPDO n: 0x1800 + n - 1 and 0x1A00 + n - 1), its mapped objects exist, an
   RPDO's are writable and a TPDO's readable, and they fit a classic CAN frame (<= 64 bits);
@@ -20,7 +21,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from hil.canopen.network import Network, NodeParams
-from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, import_od
+from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, consumer_heartbeat_sub, import_od
 from hil.errors import ConfigError
 
 CAN_PAYLOAD_BITS = 64  # a classic CAN frame's 8 data bytes
@@ -87,6 +88,20 @@ def _sdo_problems(od, node: NodeParams) -> list[str]:
     return problems
 
 
+def _heartbeat_problems(od, network: Network, node: NodeParams) -> list[str]:
+    """0x1017 for a producer time, 0x1016 for the master's heartbeat a node consumes."""
+    problems = []
+    if node.heartbeat_producer and _variable(od, 0x1017, 0) is None:
+        problems.append(f"heartbeat_producer {node.heartbeat_producer} ms, but 0x1017 is not "
+                        "in its object dictionary: give 0")
+    if node.heartbeat_consumer and consumer_heartbeat_sub(od, network.master.node_id) is None:
+        why = ("is not in its object dictionary" if 0x1016 not in od else
+               "has no writable entry free for the master's heartbeat")
+        problems.append(f"heartbeat_consumer: true, but 0x1016 (consumer heartbeat time) {why}: "
+                        "give false")
+    return problems
+
+
 def node_problems(network: Network, name: str, node: NodeParams) -> list[str]:
     """Every problem of one node against its EDS, each as ``EDS path: nodes.NAME...``."""
     path: Path = network.eds_path(node)
@@ -99,9 +114,7 @@ def node_problems(network: Network, name: str, node: NodeParams) -> list[str]:
                if _variable(od, o[0], o[1]) is not None]
     problems = [p for i, s, access in needed + tuple(present)
                 if (p := _access_problem(od, i, s, access))]
-    if node.heartbeat_producer and _variable(od, 0x1017, 0) is None:
-        problems.append(f"heartbeat_producer {node.heartbeat_producer} ms, but 0x1017 is not "
-                        "in its object dictionary: give 0")
+    problems += _heartbeat_problems(od, network, node)
     for kind in PDO_OBJECTS:
         for number, pdo in sorted(getattr(node, kind).items()):
             problems += _pdo_problems(od, kind, number, pdo)

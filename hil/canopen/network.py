@@ -10,9 +10,10 @@ Lely's ``dcfgen`` write it (``docs/canopen.md``, Network file):
       sync_period: 1000           # us; absent: the scenario's controller.period_s
       sync_overflow: 240          # SYNC counter 1..240 (0: SYNC without counter)
       heartbeat_consumer: true    # the master watches the nodes' heartbeats
-      heartbeat_multiplier: 3     # the bench's: the default of each node's (below); in Lely
-                                  # the slaves' consumer time of the master's heartbeat
-      heartbeat_producer: 0       # ms, the master's own heartbeat: only 0 (none) yet
+      heartbeat_multiplier: 3     # Lely: a node's consumer time of the master's heartbeat =
+                                  # heartbeat_producer x this (0x1016); the bench's: also the
+                                  # default of each node's (below)
+      heartbeat_producer: 100     # ms, the master's own heartbeat (0x77F here); 0: none
       boot_time: 5000             # ms to wait for every boot-up (alias: boot_timeout_ms)
     defaults: {...}               # keys every node has unless it gives its own
     nodes:
@@ -22,8 +23,8 @@ Lely's ``dcfgen`` write it (``docs/canopen.md``, Network file):
         role: drive               # bench extension; absent: from 0x1000 in the EDS
         heartbeat_producer: 100   # ms, written to 0x1017
         heartbeat_multiplier: 3   # Lely: the master's consumer time = producer x this
-        heartbeat_consumer: false # Lely: the node watches the master's heartbeat (0x1016);
-                                  # only false yet (the master sends no heartbeat)
+        heartbeat_consumer: true  # Lely: the node watches the master's heartbeat: the
+                                  # master writes its 0x1016 (node id, producer x multiplier)
         vendor_id: 0              # identity checked against 0x1018 where given
         sdo: [{index: 0x6060, sub_index: 0, value: 10}]
         rpdo: {1: {enabled: true, cob_id: auto, transmission: 1, event_timer: 0,
@@ -83,8 +84,17 @@ class MasterParams:
     driver: str = ""
     package: str = ""
 
+    @property
+    def consumer_time_ms(self) -> int:
+        """A node's consumer time of the master's heartbeat (Lely: the master's producer
+        time x its multiplier), the low 16 bits of the node's 0x1016 entry; 0: none."""
+        return int(self.heartbeat_producer * self.heartbeat_multiplier)
+
     def check(self) -> list[str]:
-        bounds = {"boot_time": (self.boot_time, MAX_BOOT_TIMEOUT_MS)}
+        bounds = {"boot_time": (self.boot_time, MAX_BOOT_TIMEOUT_MS),
+                  "heartbeat_producer": (self.heartbeat_producer, UNSIGNED16),
+                  "heartbeat_producer x heartbeat_multiplier": (self.consumer_time_ms,
+                                                                UNSIGNED16)}
         if self.sync_period is not None:  # 0x1006 is UNSIGNED32, in us
             bounds["sync_period"] = (self.sync_period, 0xFFFFFFFF)
         return _at_most(bounds)
@@ -178,11 +188,10 @@ class Network:
         if len(set(ids)) != len(ids) or self.master.node_id in ids:
             problems.append(f"node ids must be distinct (master {self.master.node_id}, "
                             f"nodes {ids})")
-        if self.master.heartbeat_producer or any(n.heartbeat_consumer
-                                                 for n in self.nodes.values()):
-            problems.append("master.heartbeat_producer and a node's heartbeat_consumer: the "
-                            "bench's master sends no heartbeat of its own yet; leave them 0 "
-                            "and false")
+        if not self.master.heartbeat_producer:
+            problems += [f"nodes.{name}.heartbeat_consumer: true, but master.heartbeat_producer "
+                         "is 0: the master sends no heartbeat to consume; give it in ms"
+                         for name, n in self.nodes.items() if n.heartbeat_consumer]
         return problems
 
     def role_problems(self) -> list[str]:

@@ -59,6 +59,22 @@ def value_after_writes(network: Network, node: NodeParams, od, index: int, sub: 
     return value
 
 
+def consumer_heartbeat_sub(od, master_node_id: int) -> int | None:
+    """The sub-index of 0x1016 (consumer heartbeat time: node id << 16 | ms) the master's
+    heartbeat goes into, chosen as Lely's ``dcfgen`` does from the EDS: the entry that
+    already names the master, else the first unused one (time 0, or no valid node id); None
+    when the EDS has no 0x1016 or no such writable entry."""
+    obj = od.get(0x1016)
+    if obj is None or not hasattr(obj, "subindices"):
+        return None
+    entries = [(sub, var.default if isinstance(var.default, int) else 0)
+               for sub, var in sorted(obj.subindices.items())
+               if sub and "w" in var.access_type]
+    named = [sub for sub, v in entries if (v >> 16) & 0xFF == master_node_id]
+    free = [sub for sub, v in entries if not v & 0xFFFF or not 1 <= (v >> 16) & 0xFF <= 127]
+    return (named or free or [None])[0]
+
+
 @dataclass(frozen=True)
 class Scaling:
     """SI units of the frames' integers (see the module docstring)."""

@@ -122,6 +122,8 @@ class ControlCycles:
         x.compute_s = perf_counter() - c0
         link = self.link
         x.t_tx = self._send(link.rpdo_id, link.rpdo_data(controlword, x.u_n))
+        if x.t_tx >= self.beat.due:  # the master's heartbeat, in the cycle's slack
+            self._beat(x.t_tx)
 
     def _record(self, k: int) -> None:
         """Record step of cycle ``k``: the row, in CONTROLLER's column order then the law's

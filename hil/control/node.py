@@ -46,6 +46,7 @@ from hil.config.faults import FRAME_FAULTS, HOLDING_FAULTS
 from hil.config.scenario import Scenario
 from hil.control.applied import ForceWatch
 from hil.control.cycles import LOCKSTEP_LOST_S, ControlCycles
+from hil.control.heartbeat import MasterHeartbeat
 from hil.control.link import PlantLink, Watch
 from hil.control.report import ControllerReport
 from hil.control.state import Exchange, Phase, PhaseLog, Window
@@ -103,6 +104,7 @@ class ControllerNode(ControlCycles):
                                      lateness_s=lambda: self.x.lateness_s)
         self.link: PlantLink | None = None
         self.watch: Watch | None = None
+        self.beat = MasterHeartbeat(network.master.node_id, 0, 0.0)  # none before bring-up
 
     @property
     def started(self) -> bool:
@@ -134,9 +136,14 @@ class ControllerNode(ControlCycles):
             raise NodeError(f"{cfg.drive.name} reports mode of operation {cfg.mode_display} "
                             f"(0x6061), not {MODE_CST} (cyclic synchronous torque): set it "
                             "with an SDO write of 0x6060 in the network file")
-        self.link = PlantLink(cfg, self.network.master.sync_overflow)
-        self.bus.own_ids = frozenset({0x000, 0x080, self.link.rpdo_id,
+        m = self.network.master
+        self.link = PlantLink(cfg, m.sync_overflow)
+        self.beat = MasterHeartbeat(m.node_id, m.heartbeat_producer, self.clock.now())
+        self.bus.own_ids = frozenset({0x000, 0x080, self.link.rpdo_id, self.beat.cob_id,
                                       *(0x600 + n for n in self.link.nodes)})
+        if m.heartbeat_producer:
+            self.event("nmt", f"master heartbeat 0x{self.beat.cob_id:03X} every "
+                              f"{m.heartbeat_producer} ms")
         self.watch = Watch(self.link, self.network, self.clock.now(), self.event,
                            lambda: self.t)
         res_n = cfg.scaling.force_n_per_permille  # the drive's declared limits (0x6076, 0x6072)
@@ -147,6 +154,12 @@ class ControllerNode(ControlCycles):
         if heartbeat_s and self.window.realtime:  # (lockstep: LOCKSTEP_LOST_S decides)
             self.supervisor.verdict_cycles = math.ceil(heartbeat_s / self.sc.controller.period_s)
         return self.link
+
+    def _beat(self, now: float) -> None:
+        """The master's heartbeat, due at ``now`` (``hil.control.heartbeat``); in lockstep
+        held to go with the next SYNC."""
+        self._send_frame(self.beat.cob_id, self.beat.data, not self.window.realtime)
+        self.beat.sent_at(now)
 
     def _wait_tick(self, timer: CycleTimer) -> None:
         """Real time: waits for the next tick; sets ``x.tick``, its receive deadline and how
@@ -168,6 +181,8 @@ class ControllerNode(ControlCycles):
         x.t_sync = self._send(0x080, data)
         self._receive(counter, sent_wall)
         x.t_rx = self.clock.now()
+        if x.t_rx >= self.beat.due:
+            self._beat(x.t_rx)
         return x.got_pos
 
     def enable(self, timer: CycleTimer) -> None:

@@ -10,7 +10,9 @@ It receives the servo's RPDOs (CiA 301): an event-driven RPDO's entries are writ
 once, a synchronous one's are kept until the next SYNC (``take_rpdo``), the one buffer a
 received command waits in. Each entry is written through the servo's writer of its object,
 the function an SDO download of that object goes through (``ServoDrive.writer``). A
-heartbeat a device consumes (its 0x1016) goes to that device.
+heartbeat a device consumes (its 0x1016) goes to that device; another node's heartbeat (the
+master's, when no device consumes it) is taken and ignored, as every CANopen node sees them;
+one that is no heartbeat (CiA 301: 1 byte, an NMT state) is refused.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from hil.canopen.network import Network
 from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling, import_od
 from hil.canopen.pdo import Pdo
 from hil.canopen.cia301 import (NMT_PRE_OPERATIONAL, NMT_RESET_COMMUNICATION, NMT_RESET_NODE,
-                                NMT_START, NMT_STOP, OPERATIONAL)
+                                NMT_STATES, NMT_START, NMT_STOP, OPERATIONAL)
 from hil.drive.encoder import RotaryEncoder
 from hil.drive.servo import LIVE, ServoDrive
 from hil.errors import FrameError
@@ -96,6 +98,7 @@ class Devices:
 
     def _heartbeat(self, node_id: int) -> Callable[[bytes, float], None]:
         def handle(data: bytes, now: float) -> None:
+            _check_heartbeat(node_id, data)
             for s in self.slaves:
                 s.on_heartbeat(node_id, now)
         return handle
@@ -174,6 +177,10 @@ class Devices:
         self.rpdo_synchronous = any(pdo.synchronous for pdo in servo.rpdos.values())
         for node_id in {n for s in self.slaves for n in s.consumed_heartbeats()}:
             dispatch.setdefault(0x700 + node_id, self._heartbeat(node_id))
+        mine = {s.node_id for s in self.slaves}
+        for node_id in set(range(1, 128)) - mine:  # the others': seen, not consumed
+            dispatch.setdefault(0x700 + node_id, lambda data, now, n=node_id:
+                                _check_heartbeat(n, data))
         self._dispatch = dispatch
         self.scaling = Scaling.from_objects(
             {n: servo.value(i, s) for n, (i, s) in DRIVE_UNITS.items()},
@@ -256,3 +263,10 @@ class Devices:
         """Heartbeats and event timers due now; returns when the next one is due."""
         due = min(s.poll(now) for s in self.slaves)
         return min(due, self.send_event_tpdos(now)) if self._event_plan else due
+
+
+def _check_heartbeat(node_id: int, data: bytes) -> None:
+    """CiA 301: a heartbeat (or boot-up) is 1 byte, an NMT state."""
+    if len(data) != 1 or data[0] not in NMT_STATES:
+        raise FrameError(f"heartbeat of node {node_id}: {data.hex() or 'no data'}, not 1 byte "
+                         "with an NMT state (CiA 301)", value=bytes(data))
