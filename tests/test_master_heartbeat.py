@@ -10,10 +10,14 @@ from dataclasses import replace
 from pathlib import Path
 
 import can
+import numpy as np
 import pytest
 import yaml
+from test_hil import no_leaks, udp_usable  # noqa: F401 - the leak check, as in test_hil
 
 from fakebus import RowCollector
+from hil.bus.canlog import read_log
+from hil.bus.transport import resolve_bus
 from hil.bus.transport import BusConfig, open_bus
 from hil.canopen.network import load_network
 from hil.config.scenario import load_scenario
@@ -21,7 +25,10 @@ from hil.control.node import ControllerNode
 from hil.cycle import FakeClock
 from hil.drive.node import DriveNode
 from hil.errors import ConfigError
+from hil.rundir.schema import SIGNALS
 from hil.runs.assembly import node_session
+from hil.runs.mil import run_mil
+from hil.runs.orchestrator import run_hil
 from scripted_plant import ScriptedBus, ScriptedPlant
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -182,3 +189,23 @@ def test_the_masters_heartbeat_stopped_faults_the_drive_with_emcy_0x8130(crane_f
     assert "EMCY 0x8130" in report.reason, report.reason
     assert 0x8130 in [code for node_id, code, _ in ctrl.watch.emcy if node_id == 1]
     assert report.cycles < 10000
+
+
+# -- lockstep with the master's heartbeat stays MIL, bit for bit -----------------------------
+@pytest.mark.parametrize("transport", [
+    "virtual", pytest.param("udp_multicast_1mbit", marks=pytest.mark.skipif(
+        not udp_usable(), reason="needs root and iproute2 for the private network namespace"))])
+def test_lockstep_with_the_masters_heartbeat_equals_mil(transport, crane_fmu, tmp_path):
+    """Its frames share the bus (on the wire-timed UDP bus, the arbitration) with the cycle's;
+    no device steps on them: the loop is MIL's."""
+    sc = load_scenario(ROOT / "configs" / "paper_fig4.yaml")
+    sc = replace(sc, run=replace(sc.run, duration_s=1.0, settle_time_s=0.5),
+                 network=str(heartbeat_network(tmp_path, heartbeat_multiplier=10)))
+    hil = run_hil(sc, resolve_bus(transport), "lockstep", tmp_path / "run", record=False)
+    mil = run_mil(sc, crane_fmu)
+    assert hil.summary["run"]["outcome"] == "completed", hil.summary["run"]["reason"]
+    for name in SIGNALS.columns:
+        assert np.array_equal(hil.signals[name], mil.signals[name]), name
+    beats = [f for f in read_log(tmp_path / "run" / "frames.blf")
+             if f.arbitration_id == HEARTBEAT_ID]
+    assert beats and all(bytes(f.data) == b"\x05" for f in beats)
