@@ -20,8 +20,10 @@ order of a Lely (ros2_canopen) master:
    Lely's dcfgen picks); the file's own SDO writes (sent even for an object the EDS lacks:
    the device's abort is the error);
 4. read back: the units (0x6076, 0x608F, 0x6092, 0x6001, 0x6002), the max torque 0x6072 from
-   the force limit (a drive without it: the master clips), the mode in effect 0x6061 and
-   every PDO as the device now holds it, compiled into codecs;
+   the force limit (a drive without it: the master clips), the mode in effect 0x6061, the
+   drive's own watchdog where it has the bench's objects for it (0x2002 SYNC loss, 0x2003
+   RPDO timeout: the master's watchdog follows it, ``hil.control.timing``) and every PDO as
+   the device now holds it, compiled into codecs;
 5. NMT start; the heartbeats are consumed from then on (``hil.control.link.Watch``), and
    the master's own is sent (``hil.control.heartbeat``).
 
@@ -49,6 +51,8 @@ IDENTITY = ((1, "vendor"), (2, "product"), (3, "revision"), (4, "serial"))
 IDENTITY_KEYS = {"vendor": "vendor_id", "product": "product_code",
                  "revision": "revision_number", "serial": "serial_number"}
 STEPS_PER_SYNC = 0x2001  # the bench's drive: 1 = it steps its plant once per SYNC
+# the bench's drive: its watchdog, SYNC loss (periods of 0x1006) and RPDO timeout (SYNCs)
+WATCHDOG_OBJECTS = (0x2002, 0x2003)
 SDO_TIMEOUT_S = 1.0  # canopen's default 0.3 s is short for an emulated guest
 
 
@@ -73,6 +77,8 @@ class Configured:
     # the drive has no max torque 0x6072: the master clips the target torque to this (per
     # mille), else None (the drive clips it)
     master_limit_permille: int | None = None
+    # SYNCs the drive's own watchdog waits (the longer of 0x2002 and 0x2003); 0: none declared
+    drive_watchdog_syncs: int = 0
 
 
 class Master:
@@ -301,6 +307,7 @@ class Master:
             self._event("sdo", f"{drive.name} has no max torque 0x6072: the master clips the "
                         f"target torque to +-{force_limit_n:g} N itself")
         mode = self._sdo(drive, 0x6061, 0)
+        watchdog = self._drive_watchdog_syncs(drive)
         for link in self.links.values():
             link.tpdos = self._read_pdos(link, "tpdo")
             link.rpdos = self._read_pdos(link, "rpdo")
@@ -308,7 +315,18 @@ class Master:
             link.remote.nmt.send_command(NMT_START)
             self._event("nmt", f"{link.name}: start")
         return Configured(scaling, drive, enc, mode,
-                          None if drive_limits else scaling.force_limit_permille(force_limit_n))
+                          None if drive_limits else scaling.force_limit_permille(force_limit_n),
+                          watchdog)
+
+    def _drive_watchdog_syncs(self, drive: NodeLink) -> int:
+        """The SYNCs the drive's own watchdog waits, read by SDO as the configuration left them
+        (0 = off): the longer of 0x2002 and 0x2003, for a drive whose EDS has the bench's
+        manufacturer objects (0x2001 to 0x2003; on another drive those indices mean something
+        else, or nothing); 0 when it has not."""
+        od = drive.remote.object_dictionary
+        if not all(i in od for i in (STEPS_PER_SYNC, *WATCHDOG_OBJECTS)):
+            return 0
+        return max(self._sdo(drive, i, 0) for i in WATCHDOG_OBJECTS)
 
 
 def _bits(od, mapped) -> int:

@@ -214,7 +214,9 @@ class MasterParams:
     """
 
     on_fault: str = rule("in", ("stop", "recover"), default="stop")
-    watchdog_cycles: int = rule(">=", 1, default=10)
+    # None: from the drive's own watchdog (0x2002, 0x2003) x the network file's
+    # heartbeat_multiplier, + 1 (10 for the bench's drive; hil.control.timing)
+    watchdog_cycles: int | None = rule(">=", 1, default=None)
     # how long the controller waits for the TPDOs of a SYNC, as a fraction of the period
     rx_deadline_fraction: float = rule(">", 0, default=0.6)
     # lockstep, with frame faults in the scenario: the same in wall time (a TPDO they lose
@@ -223,7 +225,7 @@ class MasterParams:
 
     def check(self) -> list[str]:
         problems = upper_bound_problems({
-            "watchdog_cycles": (self.watchdog_cycles, MAX_WATCHDOG_CYCLES)})
+            "watchdog_cycles": (self.watchdog_cycles or 0, MAX_WATCHDOG_CYCLES)})
         if self.rx_deadline_fraction >= 1.0:
             problems.append(f"rx_deadline_fraction (={self.rx_deadline_fraction}) must be < 1")
         return problems

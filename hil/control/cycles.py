@@ -21,10 +21,9 @@ from time import perf_counter
 from hil.canopen.cia402 import ENABLE_OPERATION
 from hil.control.link import drain
 from hil.control.state import Phase
+from hil.control.timing import LOCKSTEP_LOST_S  # noqa: F401 - the default of window.lost_s
 from hil.cycle import CycleTimer
 from hil.errors import FrameError, StopRun
-
-LOCKSTEP_LOST_S = 1.0  # lockstep: no TPDO at all for this long (wall time): node_lost
 NAN = math.nan
 NO_INTERNALS = (NAN,) * 6  # the law's internals of a cycle it did not step
 
@@ -144,7 +143,7 @@ class ControlCycles:
     def _receive(self, counter: int, sent_wall: float = 0.0) -> None:
         """The TPDOs of the SYNC just sent, until both came or ``x.deadline`` (lockstep: None,
         ``master.lockstep_rx_timeout_s`` of wall time; ``StopRun`` node_lost once no TPDO came
-        for ``LOCKSTEP_LOST_S``); other frames go to the heartbeat/EMCY consumer. Sets
+        for ``window.lost_s``, ``hil.control.timing``); other frames go to the heartbeat/EMCY consumer. Sets
         ``x.got_pos``, ``x.got_ang``, ``x.stale``, ``x.late`` and the values received.
 
         Stale is a TPDO that does not answer this SYNC: its SYNC counter echo (0x2000)
@@ -158,15 +157,16 @@ class ControlCycles:
         tpdo_id, enc_id, deadline = link.tpdo_id, link.enc_id, x.deadline
         got_pos = got_ang = False
         stale = late = 0
-        limit = now_fn() + self.window.lockstep_timeout_s if deadline is None else deadline
+        w = self.window  # lockstep: a frame fault's wait, else as long as for a lost node
+        limit = now_fn() + (w.lockstep_timeout_s or w.lost_s) if deadline is None else deadline
         while not (got_pos and got_ang):
             remaining = limit - now_fn()
             msg = recv(remaining if remaining > 0 else 0.0)  # (a frame that came during a stall)
             if msg is None:
-                if deadline is None and now_fn() - x.heard >= LOCKSTEP_LOST_S:
+                if deadline is None and now_fn() - x.heard >= self.window.lost_s:
                     raise StopRun("node_lost", f"no TPDO from the plant for "
                                                f"{now_fn() - x.heard:.1f} s (SYNC tick "
-                                               f"{x.tick}, lockstep)")
+                                               f"{x.tick}, lockstep; {self.window.lost_why})")
                 break
             mid = msg.arbitration_id
             if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:

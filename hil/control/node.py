@@ -11,7 +11,8 @@ as 0x6072), the units read back, NMT start. Then everything runs on one tick gri
 2. control, cycle k: send SYNC, read the TPDOs of this SYNC (drive: statusword, position;
    encoder: angle) — in real time only until ``master.rx_deadline_fraction`` of the period, in
    lockstep until ``master.lockstep_rx_timeout_s`` of wall time if the scenario has frame
-   faults (else up to ``LOCKSTEP_LOST_S``); a TPDO that has not come by then is missing —,
+   faults (else up to ``window.lost_s``, ``hil.control.timing``); a TPDO that has not come by
+   then is missing —,
    run the law (on a missing sample: the last command again), send the RPDO;
 3. stop, within one period of the last cycle: Quick stop, then Disable voltage (by RPDO, at
    SYNCs), then NMT pre-operational.
@@ -29,7 +30,6 @@ are ``hil.control.state.TRANSITIONS``, and ``node.phases.path`` is the way it we
 
 from __future__ import annotations
 
-import math
 import threading
 from collections.abc import Callable
 
@@ -45,8 +45,10 @@ from hil.canopen.network import Network
 from hil.config.faults import FRAME_FAULTS, HOLDING_FAULTS
 from hil.config.scenario import Scenario
 from hil.control.applied import ForceWatch
-from hil.control.cycles import LOCKSTEP_LOST_S, ControlCycles
+from hil.control.cycles import ControlCycles
 from hil.control.heartbeat import MasterHeartbeat
+from hil.control.timing import (FALLBACK_WATCHDOG_CYCLES, lockstep_lost, master_watchdog_cycles,
+                                verdict_cycles)
 from hil.control.link import PlantLink, Watch
 from hil.control.report import ControllerReport
 from hil.control.state import Exchange, Phase, PhaseLog, Window
@@ -93,13 +95,15 @@ class ControllerNode(ControlCycles):
         m, period_s = scenario.master, scenario.controller.period_s
         # lockstep time is virtual: a TPDO is late only because a stalled machine delays it,
         # lost only because a fault of the scenario loses or holds it (all frame faults but
-        # duplicate); only then does the controller give up on it before LOCKSTEP_LOST_S
+        # duplicate); only then does the controller give up on it before window.lost_s
         lossy = any(isinstance(f, HOLDING_FAULTS) for f in scenario.faults)
         # ... and then (or with duplicates) a TPDO can come after its cycle: _drain
         drains = mode == "lockstep" and any(isinstance(f, FRAME_FAULTS) for f in scenario.faults)
         self.window = Window(mode == "realtime", period_s, m.rx_deadline_fraction * period_s,
-                             m.lockstep_rx_timeout_s if lossy else LOCKSTEP_LOST_S, drains)
-        self.supervisor = Supervisor(m.on_fault, m.watchdog_cycles, period_s, self.event,
+                             m.lockstep_rx_timeout_s if lossy else None, drains)
+        # the watchdog as the scenario gives it, or once the drive said its own (configure)
+        self.supervisor = Supervisor(m.on_fault, m.watchdog_cycles or FALLBACK_WATCHDOG_CYCLES,
+                                     period_s, self.event,
                                      lambda: self.watch.last_emcy() if self.watch else "",
                                      lateness_s=lambda: self.x.lateness_s)
         self.link: PlantLink | None = None
@@ -146,14 +150,27 @@ class ControllerNode(ControlCycles):
                               f"{m.heartbeat_producer} ms")
         self.watch = Watch(self.link, self.network, self.clock.now(), self.event,
                            lambda: self.t)
+        self._deadlines(cfg)
+        return self.link
+
+    def _deadlines(self, cfg) -> None:
+        """The master's deadlines the scenario leaves unset, from what the network file and
+        the drive declare (``hil.control.timing``), each said in an event."""
+        sup, w = self.supervisor, self.window
+        sup.watchdog_cycles, sup.watchdog_why = master_watchdog_cycles(
+            self.sc.master.watchdog_cycles, cfg.drive_watchdog_syncs,
+            self.network.master.heartbeat_multiplier)
         res_n = cfg.scaling.force_n_per_permille  # the drive's declared limits (0x6076, 0x6072)
         limit_n = cfg.scaling.force_limit_permille(self.sc.drive.force_limit_n) * res_n
-        self.supervisor.force = ForceWatch(limit_n, res_n, self.sc.drive.delay_cycles,
-                                           self.sc.master.watchdog_cycles)
-        heartbeat_s = self.watch.limits.get(cfg.drive.params.node_id)
-        if heartbeat_s and self.window.realtime:  # (lockstep: LOCKSTEP_LOST_S decides)
-            self.supervisor.verdict_cycles = math.ceil(heartbeat_s / self.sc.controller.period_s)
-        return self.link
+        sup.force = ForceWatch(limit_n, res_n, self.sc.drive.delay_cycles, sup.watchdog_cycles)
+        consumer_s = self.watch.limits.get(cfg.drive.params.node_id)
+        if w.realtime:  # (lockstep: no silence is judged before lost_s)
+            sup.verdict_cycles = verdict_cycles(consumer_s, self.sc.controller.period_s)
+        w.lost_s, w.lost_why = lockstep_lost(consumer_s)
+        self.event("timing", f"master watchdog {sup.watchdog_cycles} cycles "
+                             f"({sup.watchdog_why}); drive heartbeat consumer time "
+                             + (f"{consumer_s * 1e3:.0f} ms" if consumer_s else "none")
+                             + (f"; lockstep: {w.lost_why}" if not w.realtime else ""))
 
     def _beat(self, now: float) -> None:
         """The master's heartbeat, due at ``now`` (``hil.control.heartbeat``); in lockstep

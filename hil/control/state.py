@@ -17,6 +17,7 @@ import math
 import time
 from enum import Enum
 
+from hil.control.timing import lockstep_lost
 from hil.errors import NodeError
 
 
@@ -64,20 +65,24 @@ class Window:
     """The tick grid and how a cycle waits for its TPDOs (see ``hil.control.node``)."""
 
     __slots__ = ("realtime", "period_s", "rx_deadline_s", "lockstep_timeout_s", "drains",
-                 "wall", "t0", "k0")
+                 "wall", "t0", "k0", "lost_s", "lost_why")
 
     def __init__(self, realtime: bool, period_s: float, rx_deadline_s: float,
-                 lockstep_timeout_s: float, drains: bool):
+                 lockstep_timeout_s: float | None, drains: bool):
         self.realtime = realtime
         self.period_s = period_s
         self.rx_deadline_s = rx_deadline_s  # real time: after the tick's due time
-        self.lockstep_timeout_s = lockstep_timeout_s  # lockstep: wall time after the SYNC
+        # lockstep with frame faults: wall time after the SYNC (None: ``lost_s``)
+        self.lockstep_timeout_s = lockstep_timeout_s
         self.drains = drains  # lockstep with frame faults: drop what came after a give-up
         # the wall clock of the frames' timestamps, to tell a late TPDO (real time only);
         # lockstep: float() gives 0.0, and no TPDO is older than that
         self.wall = time.time if realtime else float
         self.t0 = 0.0  # the timer's start and the tick of cycle 0: tick k0 + k is due at
         self.k0 = 0    # t0 + (k0 + k) * period_s (the slack of a cycle's RPDO)
+        # lockstep: no TPDO at all for this long ends the run node_lost, and why that long
+        # (set at bring-up from the network file, ``hil.control.timing.lockstep_lost``)
+        self.lost_s, self.lost_why = lockstep_lost(None)
 
 
 class Exchange:

@@ -44,6 +44,7 @@ class Supervisor:
                  lateness_s: Callable[[], float] = lambda: 0.0):
         self.on_fault = on_fault
         self.watchdog_cycles = watchdog_cycles
+        self.watchdog_why = "master.watchdog_cycles"  # where its value came from (the reason)
         self.verdict_cycles = verdict_cycles  # stop: how long a silent drive may answer again
         self.period_s = period_s
         self._event = event
@@ -83,7 +84,7 @@ class Supervisor:
         stop = self.on_fault == "stop"
         if self.silent == self.watchdog_cycles:
             reason = (f"the drive sent no valid TPDO for {self.silent} cycles from t = "
-                      f"{(k - self.silent + 1) * self.period_s:.3f} s (master.watchdog_cycles; "
+                      f"{(k - self.silent + 1) * self.period_s:.3f} s ({self.watchdog_why}; "
                       f"the master's SYNCs meanwhile up to {self.silent_late_s * 1e3:.1f} ms "
                       "late)")
             self._event("master_watchdog", reason)
