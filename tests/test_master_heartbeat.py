@@ -4,6 +4,9 @@ the 0x1016 entry the master writes at bring-up, the frames the controller sends,
 end against the simulated drive: a run completes while the heartbeat comes, and the drive
 faults (EMCY 0x8130) when it stops."""
 
+import shutil
+import subprocess
+import sys
 import threading
 import time
 from dataclasses import replace
@@ -209,3 +212,24 @@ def test_lockstep_with_the_masters_heartbeat_equals_mil(transport, crane_fmu, tm
     beats = [f for f in read_log(tmp_path / "run" / "frames.blf")
              if f.arbitration_id == HEARTBEAT_ID]
     assert beats and all(bytes(f.data) == b"\x05" for f in beats)
+
+
+# -- the same 0x1016 entry as Lely's dcfgen makes of the exported file -----------------------
+DCFGEN = shutil.which("dcfgen") or str(Path(sys.executable).parent / "dcfgen")
+
+
+@pytest.mark.skipif(not Path(DCFGEN).exists(), reason="needs Lely's dcfgen (pip install "
+                                                       "dcf-tools)")
+def test_lelys_dcfgen_writes_the_drive_the_0x1016_entry_the_master_writes(tmp_path):
+    from hil.cli import main
+
+    flat = tmp_path / "flat.yml"
+    assert main(["network", "export", str(heartbeat_network(tmp_path)), "--out",
+                 str(flat)]) == 0
+    run = subprocess.run([DCFGEN, "-v", "-d", str(tmp_path), str(flat)], capture_output=True,
+                         text=True, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr[-1500:]
+    entry = (MASTER_ID << 16 | 300).to_bytes(4, "little")  # what the master writes (above)
+    assert (f"drive: writing 4 bytes to 0x1016/1: {entry.hex(' ').upper()}"
+            in run.stdout), run.stdout
+    assert "encoder: writing 4 bytes to 0x1016" not in run.stdout
