@@ -7,6 +7,9 @@ files and the frames on the bus, so the same code faces the simulated drive or a
 - ``state``: its state by concept: the phase of its life, the receive window, one SYNC's
   exchange;
 - ``link``: its view of the configured devices: TPDO decoding, heartbeat and EMCY consumer;
+- ``heartbeat``: the master's own heartbeat (``heartbeat_producer`` of the network file);
+- ``timing``: the master's deadlines the scenario leaves unset, from the network file and
+  the drive;
 - ``supervisor``: what the controller makes of the drive each cycle, and the run's outcome;
 - ``applied``: whether an enabled drive applies the force it is commanded (0x6077, 0x6061);
 - ``report``: what the controller counts and returns from ``run()``.
