@@ -24,6 +24,7 @@ from hil.control.state import Phase
 from hil.control.timing import LOCKSTEP_LOST_S  # noqa: F401 - the default of window.lost_s
 from hil.cycle import CycleTimer
 from hil.errors import FrameError, StopRun
+
 NAN = math.nan
 NO_INTERNALS = (NAN,) * 6  # the law's internals of a cycle it did not step
 
@@ -143,8 +144,9 @@ class ControlCycles:
     def _receive(self, counter: int, sent_wall: float = 0.0) -> None:
         """The TPDOs of the SYNC just sent, until both came or ``x.deadline`` (lockstep: None,
         ``master.lockstep_rx_timeout_s`` of wall time; ``StopRun`` node_lost once no TPDO came
-        for ``window.lost_s``, ``hil.control.timing``); other frames go to the heartbeat/EMCY consumer. Sets
-        ``x.got_pos``, ``x.got_ang``, ``x.stale``, ``x.late`` and the values received.
+        for ``window.lost_s``, ``hil.control.timing``); other frames go to the heartbeat/EMCY
+        consumer. Sets ``x.got_pos``, ``x.got_ang``, ``x.stale``, ``x.late`` and the values
+        received.
 
         Stale is a TPDO that does not answer this SYNC: its SYNC counter echo (0x2000)
         differs, or (real time) it was received before the SYNC was sent (``sent_wall``, on
@@ -163,10 +165,10 @@ class ControlCycles:
             remaining = limit - now_fn()
             msg = recv(remaining if remaining > 0 else 0.0)  # (a frame that came during a stall)
             if msg is None:
-                if deadline is None and now_fn() - x.heard >= self.window.lost_s:
+                if deadline is None and now_fn() - x.heard >= w.lost_s:
                     raise StopRun("node_lost", f"no TPDO from the plant for "
                                                f"{now_fn() - x.heard:.1f} s (SYNC tick "
-                                               f"{x.tick}, lockstep; {self.window.lost_why})")
+                                               f"{x.tick}, lockstep; {w.lost_why})")
                 break
             mid = msg.arbitration_id
             if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
