@@ -144,9 +144,8 @@ class ControlCycles:
     def _receive(self, counter: int, sent_wall: float = 0.0) -> None:
         """The TPDOs of the SYNC just sent, until both came or ``x.deadline`` (lockstep: None,
         ``master.lockstep_rx_timeout_s`` of wall time; ``StopRun`` node_lost once no TPDO came
-        for ``window.lost_s``, ``hil.control.timing``); other frames go to the heartbeat/EMCY
-        consumer. Sets ``x.got_pos``, ``x.got_ang``, ``x.stale``, ``x.late`` and the values
-        received.
+        for ``window.lost_s``); other frames go to the heartbeat/EMCY consumer. Sets
+        ``x.got_pos``, ``x.got_ang``, ``x.stale``, ``x.late`` and the values received.
 
         Stale is a TPDO that does not answer this SYNC: its SYNC counter echo (0x2000)
         differs, or (real time) it was received before the SYNC was sent (``sent_wall``, on
