@@ -14,12 +14,18 @@ order of a Lely (ros2_canopen) master:
    overflow, 0x1006 = the SYNC period (each only where present: CiA 301 makes them optional
    for a SYNC consumer); each PDO of the network file remapped in the order CiA 301
    prescribes (invalidate the COB-ID, transmission type, event timer, count 0, entries,
-   count, validate); the heartbeat producer 0x1017; the file's own SDO writes (sent even for
-   an object the EDS lacks: the device's abort is the error);
+   count, validate); the heartbeat producer 0x1017 and, for a node with
+   ``heartbeat_consumer: true``, its consumer of the master's heartbeat 0x1016 (master node
+   id << 16 | ``master.heartbeat_producer`` x ``master.heartbeat_multiplier`` ms, in the entry
+   Lely's dcfgen picks); the file's own SDO writes (sent even for an object the EDS lacks:
+   the device's abort is the error);
 4. read back: the units (0x6076, 0x608F, 0x6092, 0x6001, 0x6002), the max torque 0x6072 from
-   the force limit (a drive without it: the master clips), the mode in effect 0x6061 and
-   every PDO as the device now holds it, compiled into codecs;
-5. NMT start; the heartbeats are consumed from then on (``hil.control.link.Watch``).
+   the force limit (a drive without it: the master clips), the mode in effect 0x6061, the
+   drive's own watchdog where it has the bench's objects for it (0x2002 SYNC loss, 0x2003
+   RPDO timeout: the master's watchdog follows it, ``hil.control.timing``) and every PDO as
+   the device now holds it, compiled into codecs;
+5. NMT start; the heartbeats are consumed from then on (``hil.control.link.Watch``), and
+   the master's own is sent (``hil.control.heartbeat``).
 
 Then the notifier stops and the controller's loop reads the bus itself (``hil.control``).
 """
@@ -36,7 +42,7 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from hil.canopen.cia301 import NMT_RESET_COMMUNICATION, NMT_START, PDO_INVALID
 from hil.canopen.network import Network, NodeParams, pdo_cob_id
-from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling
+from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling, consumer_heartbeat_sub
 from hil.canopen.pdo import Pdo, compile_pdo, entry, mapped_variables
 from hil.errors import NodeError
 
@@ -45,6 +51,8 @@ IDENTITY = ((1, "vendor"), (2, "product"), (3, "revision"), (4, "serial"))
 IDENTITY_KEYS = {"vendor": "vendor_id", "product": "product_code",
                  "revision": "revision_number", "serial": "serial_number"}
 STEPS_PER_SYNC = 0x2001  # the bench's drive: 1 = it steps its plant once per SYNC
+# the bench's drive: its watchdog, SYNC loss (periods of 0x1006) and RPDO timeout (SYNCs)
+WATCHDOG_OBJECTS = (0x2002, 0x2003)
 SDO_TIMEOUT_S = 1.0  # canopen's default 0.3 s is short for an emulated guest
 
 
@@ -69,6 +77,8 @@ class Configured:
     # the drive has no max torque 0x6072: the master clips the target torque to this (per
     # mille), else None (the drive clips it)
     master_limit_permille: int | None = None
+    # SYNCs the drive's own watchdog waits (the longer of 0x2002 and 0x2003); 0: none declared
+    drive_watchdog_syncs: int = 0
 
 
 class Master:
@@ -229,15 +239,23 @@ class Master:
             self._sdo(link, 0x1006, 0, round(period_s * 1e6))
 
     def _heartbeats(self, link: NodeLink) -> None:
-        """The node's heartbeat producer 0x1017 (the master's own heartbeat, and so a node's
-        consumer 0x1016 of it, are refused by the network file's check: not sent yet)."""
-        p = link.params
+        """The node's heartbeat producer 0x1017, and with ``heartbeat_consumer`` its consumer
+        of the master's heartbeat 0x1016 (as Lely's master: the consumer time is the
+        master's producer time x the master's ``heartbeat_multiplier``)."""
+        p, m = link.params, self.network.master
         if self._has(link, 0x1017):
             self._sdo(link, 0x1017, 0, p.heartbeat_producer)
         elif p.heartbeat_producer:
             raise NodeError(f"{link.name} (node {p.node_id}) has no 0x1017 in its EDS: it "
                             f"cannot produce the heartbeat_producer {p.heartbeat_producer} ms "
                             "the network file asks for")
+        if not p.heartbeat_consumer:
+            return
+        sub = consumer_heartbeat_sub(link.remote.object_dictionary, m.node_id)
+        if sub is None:  # (netcheck refuses such a file before any process starts)
+            raise NodeError(f"{link.name} (node {p.node_id}) has no free entry of 0x1016 in "
+                            "its EDS: it cannot consume the master's heartbeat")
+        self._sdo(link, 0x1016, sub, m.node_id << 16 | m.consumer_time_ms)
 
     def configure(self, period_s: float, force_limit_n: float,
                   lockstep: bool = False) -> Configured:
@@ -289,6 +307,7 @@ class Master:
             self._event("sdo", f"{drive.name} has no max torque 0x6072: the master clips the "
                         f"target torque to +-{force_limit_n:g} N itself")
         mode = self._sdo(drive, 0x6061, 0)
+        watchdog = self._drive_watchdog_syncs(drive)
         for link in self.links.values():
             link.tpdos = self._read_pdos(link, "tpdo")
             link.rpdos = self._read_pdos(link, "rpdo")
@@ -296,7 +315,18 @@ class Master:
             link.remote.nmt.send_command(NMT_START)
             self._event("nmt", f"{link.name}: start")
         return Configured(scaling, drive, enc, mode,
-                          None if drive_limits else scaling.force_limit_permille(force_limit_n))
+                          None if drive_limits else scaling.force_limit_permille(force_limit_n),
+                          watchdog)
+
+    def _drive_watchdog_syncs(self, drive: NodeLink) -> int:
+        """The SYNCs the drive's own watchdog waits, read by SDO as the configuration left them
+        (0 = off): the longer of 0x2002 and 0x2003, for a drive whose EDS has the bench's
+        manufacturer objects (0x2001 to 0x2003; on another drive those indices mean something
+        else, or nothing); 0 when it has not."""
+        od = drive.remote.object_dictionary
+        if not all(i in od for i in (STEPS_PER_SYNC, *WATCHDOG_OBJECTS)):
+            return 0
+        return max(self._sdo(drive, i, 0) for i in WATCHDOG_OBJECTS)
 
 
 def _bits(od, mapped) -> int:
