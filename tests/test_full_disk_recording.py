@@ -12,7 +12,6 @@ import sys
 import time
 
 import numpy as np
-import pytest
 
 from hil.recording.layout import CONTROLLER_LAYOUT, DRIVE_LAYOUT
 from hil.recording.rrd import read_recording
@@ -21,12 +20,6 @@ from test_full_disk import ROOT, SCENARIO, _fill, needs_root, small_disk  # noqa
 
 
 @needs_root
-@pytest.mark.xfail(strict=True, reason="open (issue 17, item 3; hil/recording/recorder.py): "
-                   "when the disk runs low the recorder stops (_follow returns) without sending "
-                   "the rows it holds for its next block (up to SEND_ROWS = 5000 rows or SEND_S "
-                   "= 5 s): on this 80 MiB disk it stopped at its first check (73 MB free, "
-                   "below its 268 MB reserve) and drive.rrd and controller.rrd hold the events "
-                   "only, no series, while the tables hold every row")
 def test_a_disk_that_fills_mid_run_leaves_each_nodes_recording_readable(tmp_path, small_disk):
     cfg = tmp_path / "s.yaml"
     cfg.write_text(SCENARIO)

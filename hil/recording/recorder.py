@@ -184,6 +184,9 @@ def _follow(cfg: dict, ring: RingReader, events: _EventTail, rec, blocks: _Block
         if time.monotonic() >= next_disk_check:
             next_disk_check += DISK_CHECK_S
             if stopped := _low_disk(cfg):
+                # the rows read so far were measured, and the reserve is room for them: up
+                # to a block's worth (SEND_ROWS, SEND_S), all of them on a disk low from the start
+                blocks.send_due(time.monotonic(), closed=True)
                 return stopped
         if closed:
             return None
