@@ -5,38 +5,41 @@ applies to ``node`` (no cost at all), else a ``FaultyBus`` around it. The wrappe
 same on every transport: it only sees frames the node receives (``rx``) and sends (``tx``).
 
 Each frame that enters (from the bus in ``recv``, from the node in ``send``) goes once through
-the faults that select its ID and direction, at the node's time ``now()``: first silence and
+the faults that select its ID and direction, at the run's time ``now()``: first silence and
 drop, which lose it, then the others in the order they are listed: delay and corrupt add to
 its delay, duplicate makes two copies, reorder holds it until the next frame of that
 direction has been delivered.
 
-Time is the node's: windows, delays and jitter are in units of ``now()``, so lockstep and
-real time select the same cycles; ``recv`` waits for a held frame as many wall seconds as
-``now()`` still has to go. A held received frame is delivered by the node's next ``recv``
-once due; a held sent frame by a thread of the wrapper (started with the first one). In
-lockstep ``now()`` only moves when the node moves on, so a node that blocks for a frame
-delayed beyond its cycle waits until its own timeout.
+Time is the run's (``hil.bus.run_clock``: t = k * period_s of the master's SYNC k since time
+zero): windows, delays and jitter are in units of ``now()``, so lockstep and real time select
+the same cycles. A SYNC consumer's clock counts the SYNCs as they come from the wire, before
+any fault acts (``on_sync``), so a window that loses SYNCs still closes. ``recv`` waits for a
+held frame as many wall seconds as ``now()`` still has to go. A held received frame is
+delivered by the node's next ``recv`` once due; a held sent frame by a thread of the wrapper
+(started with the first one). In lockstep ``now()`` only moves with the SYNCs, so a node that
+blocks for a frame delayed beyond its cycle waits until its own timeout.
 
 Every injected fault is counted in ``counts[(kind, can_id)]`` and reported to ``on_event(wall,
 t, kind, text)`` with kind ``fault_<kind>``: one event per dropped, duplicated, reordered or
 corrupted frame; one when a delay or silence window starts acting and one when it ends.
+``by_fault()`` says, per fault of the scenario, how many frames it took and when.
 """
 
 from __future__ import annotations
 
 import heapq
 import itertools
-import math
-import random
 import threading
 import time
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 
 from hil.bus.base import NodeBus, classical_frame
+from hil.bus.injector import Injector
+from hil.bus.load import SYNC_ID
 from hil.config.faults import (FAULT_KINDS, FRAME_FAULTS, PROCESS_FAULTS, RETRANSMISSION_S,
                                Babble, Corrupt, Delay, Drop, Duplicate, Kill, Pause, Reorder,
-                               Silence, kind_name, parse_fault)
+                               Silence, parse_fault)
 
 __all__ = ["FAULT_KINDS", "FRAME_FAULTS", "PROCESS_FAULTS", "RETRANSMISSION_S", "Babble",
            "Corrupt", "Delay", "Drop", "Duplicate", "Kill", "Pause", "Reorder", "Silence",
@@ -55,64 +58,44 @@ def frame_faults_for(node: str, faults: Sequence) -> list:
 
 
 def with_faults(bus, node: str, faults: Sequence, now: Callable[[], float],
-                on_event: EventSink | None = None):
+                on_event: EventSink | None = None,
+                on_sync: Callable[[bytes], None] | None = None):
     """``bus`` itself if no frame fault acts on ``node``, else a ``FaultyBus`` around it."""
     if not frame_faults_for(node, faults):
         return bus
-    return FaultyBus(bus, node, faults, now, on_event)
-
-
-class _Injector:
-    """One fault spec in one direction of one node, with its own random stream."""
-
-    __slots__ = ("spec", "kind", "ids", "start", "end", "rng", "p", "burst_left",
-                 "keep_order", "last_due", "active", "hits", "window")
-
-    def __init__(self, spec, seed_text: str):
-        self.spec = spec
-        self.kind = kind_name(spec)
-        self.ids = frozenset(spec.ids)
-        self.start = spec.start_s
-        self.end = math.inf if spec.end_s is None else spec.end_s
-        self.rng = random.Random(seed_text)
-        self.p = getattr(spec, "probability", 1.0)
-        self.burst_left = 0
-        self.keep_order = isinstance(spec, Delay) and spec.keep_order
-        self.last_due = -math.inf
-        self.active = False  # delay and silence: the window has started acting
-        self.hits = 0        # ... and frames it acted on since
-        self.window = isinstance(spec, Delay | Silence)
-
-    def selects(self, can_id: int) -> bool:
-        return not self.ids or can_id in self.ids
+    return FaultyBus(bus, node, faults, now, on_event, on_sync=on_sync)
 
 
 class FaultyBus(NodeBus):
     """``recv``/``send`` of ``bus`` with the frame faults of ``faults`` that act on ``node``.
 
-    node: ``drive`` or ``controller``; now: the node's time [s]; on_event: (wall, t, kind,
-    text) per injected fault; wall: the clock of ``recv`` timeouts [s].
+    node: ``drive`` or ``controller``; now: the run's time [s]; on_event: (wall, t, kind,
+    text) per injected fault; wall: the clock of ``recv`` timeouts [s]; on_sync: called with
+    the data of every SYNC received, before any fault acts (a SYNC consumer's run clock).
     ``shutdown()`` ends the windows still open and shuts ``bus`` down.
     """
 
     def __init__(self, bus, node: str, faults: Sequence, now: Callable[[], float],
                  on_event: EventSink | None = None,
-                 wall: Callable[[], float] = time.monotonic):
+                 wall: Callable[[], float] = time.monotonic,
+                 on_sync: Callable[[bytes], None] | None = None):
         self.inner = bus
+        self.on_sync = on_sync
         self.node = node
         self.now = now
         self.wall = wall
         self.on_event = on_event
         self.counts: Counter = Counter()
-        self._injectors: dict[str, list[_Injector]] = {d: [] for d in DIRECTIONS}
+        self._injectors: dict[str, list[Injector]] = {d: [] for d in DIRECTIONS}
         for index, spec in enumerate(faults):
             if not isinstance(spec, FRAME_FAULTS) or spec.node not in (node, "both"):
                 continue
             for d in DIRECTIONS:
                 if spec.direction in (d, "both"):
-                    self._injectors[d].append(_Injector(spec, f"{spec.seed}:{node}:{d}:{index}"))
-        self._rx_chains: dict[int, tuple[_Injector, ...]] = {}
-        self._tx_chains: dict[int, tuple[_Injector, ...]] = {}
+                    self._injectors[d].append(Injector(spec, index,
+                                                            f"{spec.seed}:{node}:{d}:{index}"))
+        self._rx_chains: dict[int, tuple[Injector, ...]] = {}
+        self._tx_chains: dict[int, tuple[Injector, ...]] = {}
         self._seq = itertools.count()
         self._rx_ready: deque = deque()
         self._rx_heap: list = []  # (due, seq, msg)
@@ -140,7 +123,7 @@ class FaultyBus(NodeBus):
         return getattr(self.inner, "python_can", None)
 
     # -- the faults ------------------------------------------------------------------------
-    def _chain(self, direction: str, can_id: int) -> tuple[_Injector, ...]:
+    def _chain(self, direction: str, can_id: int) -> tuple[Injector, ...]:
         chain = tuple(sorted((f for f in self._injectors[direction] if f.selects(can_id)),
                              key=lambda f: f.kind not in LOSSES))  # stable: else as listed
         (self._rx_chains if direction == "rx" else self._tx_chains)[can_id] = chain
@@ -150,36 +133,25 @@ class FaultyBus(NodeBus):
         if self.on_event is not None:
             self.on_event(self.wall(), t, f"fault_{kind}", text)
 
-    def _hit(self, f: _Injector, msg, direction: str, t: float, text: str | None) -> None:
+    def _hit(self, f: Injector, msg, direction: str, t: float, text: str | None) -> None:
         self.counts[(f.kind, msg.arbitration_id)] += 1
+        f.took(t)
         if f.window:
             f.hits += 1
             if not f.active:
                 f.active = True
-                self._event(t, f.kind, f"{f.kind} starts on {self._what(f, direction)}: "
-                            f"{self._describe(f.spec)}")
+                self._event(t, f.kind, f"{f.kind} starts on {f.what(direction)}: "
+                            f"{f.describe()}")
         else:
             self._event(t, f.kind, f"0x{msg.arbitration_id:03x} ({direction}): {text}")
 
-    def _end_window(self, f: _Injector, direction: str, t: float) -> None:
+    def _end_window(self, f: Injector, direction: str, t: float) -> None:
         f.active = False
-        self._event(t, f.kind, f"{f.kind} ends on {self._what(f, direction)}: "
+        self._event(t, f.kind, f"{f.kind} ends on {f.what(direction)}: "
                     f"{f.hits} frame(s)")
         f.hits = 0
 
-    @staticmethod
-    def _what(f: _Injector, direction: str) -> str:
-        ids = "+".join(f"0x{i:03x}" for i in sorted(f.ids)) if f.ids else "every ID"
-        return f"{ids} ({direction})"
-
-    @staticmethod
-    def _describe(spec) -> str:
-        if isinstance(spec, Delay):
-            return (f"{spec.delay_s * 1e3:g} ms + up to {spec.jitter_s * 1e3:g} ms"
-                    + (", in order" if spec.keep_order else ""))
-        return "nothing passes"
-
-    def _enter(self, msg, direction: str, chain: tuple[_Injector, ...], heap: list,
+    def _enter(self, msg, direction: str, chain: tuple[Injector, ...], heap: list,
                reordered: list) -> int:
         """Runs ``msg`` through ``chain`` at the node's time: how many copies to deliver now
         (0 when it is lost or held); held copies go to ``heap`` (delayed) or ``reordered``."""
@@ -248,6 +220,8 @@ class FaultyBus(NodeBus):
         msg = self.inner.recv(timeout)
         if msg is None:
             return None
+        if msg.arbitration_id == SYNC_ID and self.on_sync is not None:
+            self.on_sync(msg.data)  # the run's clock moves before any fault acts
         chain = self._rx_chains.get(msg.arbitration_id)
         if chain is None:
             chain = self._chain("rx", msg.arbitration_id)
@@ -288,6 +262,8 @@ class FaultyBus(NodeBus):
                 timed_out = True
                 continue
             timed_out = False
+            if msg.arbitration_id == SYNC_ID and self.on_sync is not None:
+                self.on_sync(msg.data)
             chain = self._rx_chains.get(msg.arbitration_id)
             if chain is None:
                 chain = self._chain("rx", msg.arbitration_id)
@@ -381,6 +357,19 @@ class FaultyBus(NodeBus):
         for (kind, _), n in self.counts.items():
             out[kind] += n
         return dict(out)
+
+    def by_fault(self) -> dict[int, dict]:
+        """Per fault of the scenario (its place in the list), the frames it took on this bus
+        in both directions and the run's time of the first and the last [s]."""
+        out: dict[int, dict] = {}
+        for f in (*self._injectors["rx"], *self._injectors["tx"]):
+            seen = out.setdefault(f.index, {"frames": 0, "first_t": None, "last_t": None})
+            if f.taken:
+                seen["frames"] += f.taken
+                first, last = seen["first_t"], seen["last_t"]
+                seen["first_t"] = f.first_t if first is None else min(first, f.first_t)
+                seen["last_t"] = f.last_t if last is None else max(last, f.last_t)
+        return out
 
     def close(self) -> None:
         """Stops the sending thread (held frames are dropped) and ends the open windows."""

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from controller import make_law
 from hil.bus.faults import FaultyBus, with_faults
+from hil.bus.run_clock import SyncClock
 from hil.canopen.network import load_network
 from hil.config.scenario import Scenario
 from hil.control.node import ControllerNode
@@ -83,18 +84,14 @@ def assemble(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
     schema = DRIVE if law is None else CONTROLLER.extended(law.adaptive_names)
     sink = open_sink(role, scenario, out, schema.columns, recording_id=recording_id,
                      realtime=realtime)
-    # faults act in the node's time from its time zero on (not on its start-up)
-    time_of = {"node": None}
+    time_of: dict = {"node": None}
+    node_time, on_sync = run_clock(role, scenario, network, time_of)
 
-    def node_time() -> float:
-        node = time_of["node"]
-        return node.t if node is not None and node.started else -1.0
-
-    def fault_event(wall, t, kind, text) -> None:
+    def fault_event(wall, t, kind, text) -> None:  # the run's cycle: the node's own t may stand
         if time_of["node"] is not None:
-            time_of["node"].event(kind, text)
+            time_of["node"].event(kind, f"{text} (run cycle {round(t / scenario.period_s)})")
 
-    bus = with_faults(bus, role, scenario.faults, node_time, fault_event)
+    bus = with_faults(bus, role, scenario.faults, node_time, fault_event, on_sync)
     try:
         if role == "drive":
             node = DriveNode(scenario, fmu_path(), network, bus, mode, clock=clock,
@@ -108,6 +105,26 @@ def assemble(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
     time_of["node"] = node
     sink.watch(node.report, counter_names(node.report))
     return node
+
+
+def run_clock(role: str, scenario: Scenario, network, time_of: dict):
+    """The run's clock the faults on the node's bus act in (``hil.bus.run_clock``): (now, the
+    SYNC hook of its bus). The controller's is its own SYNC tick since time zero (the master
+    counts the run's cycles); the drive's counts the master's SYNCs as they come from the
+    wire, before the faults (its own time stood still while a fault dropped them). -1 before
+    the node's time zero: no fault acts on the start-up. ``time_of["node"]``: the node, once
+    built."""
+    period_s = scenario.period_s
+    if role == "controller":
+        def now() -> float:
+            node = time_of["node"]
+            return ((node.x.tick - node.window.k0) * period_s
+                    if node is not None and node.started else -1.0)
+        return now, None
+    clock = SyncClock(period_s, network.master.sync_overflow,
+                      lambda: time_of["node"].seq if time_of["node"] is not None
+                      and time_of["node"].started else None)
+    return clock.now, clock.saw
 
 
 def counter_names(report) -> tuple[str, ...]:
@@ -124,6 +141,7 @@ def counters(node) -> dict:
            if isinstance(getattr(rep, f.name), int | dict | str)}
     if isinstance(node.bus, FaultyBus):
         out["injected_faults"] = node.bus.counts_by_kind()
+        out["faults_taken"] = {str(i): v for i, v in node.bus.by_fault().items()}
     return out
 
 
