@@ -16,7 +16,7 @@ import yaml
 from hil.bus.faults import (FAULT_KINDS, RETRANSMISSION_S, Babble, Corrupt, Delay, Drop,
                             Duplicate, FaultyBus, Kill, Pause, Reorder, Silence, parse_fault,
                             with_faults)
-from hil.bus.process_faults import ProcessFaults
+from hil.bus.process_faults import ProcessFaults, cue_cycles
 from hil.config.loader import dump_yaml, load_dataclass, load_yaml, variant_list
 from hil.errors import ConfigError
 
@@ -441,23 +441,36 @@ def _seen(pid: int, states: str, until) -> bool:
     return False
 
 
-def test_pause_stops_and_continues_then_kill():
+def test_pause_stops_and_continues_then_kill_each_at_its_cycle():
     # seen stopped between SIGSTOP and SIGCONT, running between SIGCONT and SIGKILL: 1 s
     # windows, polled, so a loaded machine that wakes the test late does not miss them
     proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
-    events, t0 = [], time.monotonic()
+    events = []
     faults = [Pause(process="drive", at_s=0.1, duration_s=1.0), Kill(process="drive", at_s=2.1),
-              Kill(process="controller", at_s=0.0)]
+              Kill(process="controller", at_s=0.0), Kill(process="drive", at_s=9.0)]
     try:
-        with ProcessFaults("drive", proc, faults, lambda: time.monotonic() - t0,
-                           lambda *e: events.append(e)) as pf:
-            assert _seen(proc.pid, "T", until=lambda: len(pf.sent) >= 2)
-            assert _seen(proc.pid, "SR", until=lambda: len(pf.sent) >= 3)
-            assert proc.wait(timeout=30) == -9
-        assert [name for _, name in pf.sent] == ["SIGSTOP", "SIGCONT", "SIGKILL"]
-        times = [t for t, _ in pf.sent]
-        assert times[0] >= 0.1 and times[1] >= 1.1 and times[2] >= 2.1
-        assert [e[2] for e in events] == ["fault_pause", "fault_pause", "fault_kill"]
+        pf = ProcessFaults({"drive": proc}, faults, 0.001, 10000, lambda *e: events.append(e))
+        pf.at_cycle(99)  # the controller's kill (cycle 0; no such process here)
+        assert not pf.sent
+        pf.at_cycle(100)  # the SIGSTOP
+        assert _seen(proc.pid, "T", until=lambda: len(pf.sent) >= 2)
+        assert _seen(proc.pid, "SR", until=lambda: False)  # SIGCONT 1 s of wall time later
+        pf.at_cycle(2099)
+        assert proc.poll() is None
+        pf.at_cycle(2100)
+        assert proc.wait(timeout=30) == -9
+        pf.stop()
+        assert [(name, k) for _, name, k, _ in pf.sent] == [
+            ("SIGSTOP", 100), ("SIGCONT", 100), ("SIGKILL", 2100)]
+        assert [e[2] for e in events] == ["fault_kill", "fault_pause", "fault_pause",
+                                          "fault_kill"]  # (the first: not sent)
+        assert pf.results() == {
+            0: {"fired": True, "cycle": 100, "t": 0.1},
+            1: {"fired": True, "cycle": 2100, "t": 2.1},
+            2: {"fired": False, "reason": "no controller process running at cycle 99"},
+            3: {"fired": False, "reason": "the run ended before cycle 9000"}}
+        pf.n_cycles = 2000
+        assert pf.results()[3]["reason"] == "after the run's end (cycle 9000; the run has 2000)"
     finally:
         proc.kill()
         proc.wait()
@@ -465,18 +478,24 @@ def test_pause_stops_and_continues_then_kill():
 
 def test_stop_never_leaves_a_process_stopped():
     proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
-    t0 = time.monotonic()
     try:
-        pf = ProcessFaults("logger", proc, [Pause(process="logger", at_s=0.0, duration_s=60)],
-                           lambda: time.monotonic() - t0).start()
+        pf = ProcessFaults({"logger": proc}, [Pause(process="logger", at_s=0.0, duration_s=60)],
+                           0.001, 1000)
+        pf.at_cycle(0)
         assert _seen(proc.pid, "T", until=lambda: False)  # (a stop takes effect when it runs)
         pf.stop()
         assert _state(proc.pid) in "SR"
-        assert [name for _, name in pf.sent] == ["SIGSTOP", "SIGCONT"]
-        assert not ProcessFaults("drive", proc, [Kill(process="logger")], time.monotonic)
+        assert [name for _, name, _, _ in pf.sent] == ["SIGSTOP", "SIGCONT"]
+        assert not ProcessFaults({"drive": proc}, [Drop()], 0.001, 1000)
     finally:
         proc.kill()
         proc.wait()
+
+
+def test_the_cues_of_a_run_are_the_cycles_its_process_faults_are_due_at():
+    faults = [Kill(process="logger", at_s=1.0), Pause(at_s=0.0105), Drop(),
+              Kill(process="drive", at_s=2.0)]
+    assert cue_cycles(faults, 0.001, 2000) == [11, 1000]  # 2.0 s is past the last cycle
 
 
 # -- the babbler (on a real bus: test_faults_bus.py; its rate: crane-hil bench faults) --------

@@ -16,8 +16,9 @@ from hil.bus.run_clock import SyncClock
 from hil.bus.transport import resolve_bus
 from hil.config.faults import parse_fault
 from hil.rundir.files import read_node
+from hil.rundir.summary import summary_table
 from hil.runs.orchestrator import run_hil
-from test_hil import no_leaks, scenario  # noqa: F401 (no_leaks: autouse)
+from test_hil import no_leaks, scenario, udp_usable  # noqa: F401 (no_leaks: autouse)
 
 T = 0.001
 
@@ -109,3 +110,83 @@ def test_a_lockstep_sync_drop_window_at_the_drive_closes(tmp_path, crane_fmu):
     assert (round(taken["first_t"] / T), round(taken["last_t"] / T)) == (1000, 1049)
     drops = [e for e in read_node(run.out, "drive").events if e["kind"] == "fault_drop"]
     assert [e["text"] for e in drops[:1]] == ["0x080 (rx): dropped (run cycle 1000)"]
+
+
+def test_a_frame_fault_after_the_runs_end_is_listed_not_fired_and_the_run_is_not_completed(
+        tmp_path, crane_fmu):
+    run = short_run(["drop:ids=0x080,node=drive,start_s=1,end_s=1.005",
+                     "drop:ids=0x181,start_s=5"], tmp_path)
+    listed = run.summary["faults"]["list"]
+    assert listed[0] | {"first": None, "last": None} == {
+        "fault": "drop:ids=0x080,node=drive,start_s=1,end_s=1.005", "kind": "drop",
+        "fired": True, "frames": 5, "first": None, "last": None}
+    assert (listed[0]["first"]["cycle"], listed[0]["last"]["cycle"]) == (1000, 1004)
+    assert listed[1] == {"fault": "drop:ids=0x181,start_s=5", "kind": "drop", "fired": False,
+                         "frames": 0, "reason": "its window starts after the run's end "
+                                                "(cycle 5000; the run has 2000)"}
+    assert run.outcome == "failed"
+    assert run.summary["run"]["reason"] == (
+        "injected fault(s) did not fire: drop:ids=0x181,start_s=5 (its window starts after "
+        "the run's end (cycle 5000; the run has 2000))")
+    table = summary_table(run.summary)
+    assert "NOT FIRED: drop:ids=0x181,start_s=5: its window starts after" in table
+    assert "fault drop:ids=0x080,node=drive,start_s=1,end_s=1.005: 5 frame(s), cycles 1000 " \
+           "to 1004" in table
+
+
+# -- process faults: the nodes are processes (the UDP bus in a private namespace) ----------
+
+needs_udp = pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2 for the "
+                               "private network namespace of the UDP bus")
+
+
+@needs_udp
+def test_a_lockstep_kill_of_the_logger_fires_at_its_cycle(tmp_path, crane_fmu):
+    """Before: on the wall clock since time zero, which a lockstep run does not keep to;
+    the run said completed and listed no fault."""
+    run = short_run(["kill:process=logger,at_s=1"], tmp_path, transport="udp_multicast")
+    faults = run.summary["faults"]
+    assert faults["list"] == [{"fault": "kill:process=logger", "kind": "kill", "fired": True,
+                               "cycle": 1000, "t": 1.0}]
+    assert faults["signals"] == [{"process": "logger", "signal": "SIGKILL", "cycle": 1000,
+                                  "t": 1.0}]
+    assert faults["injected"]["logger"] == {"kill": 1}
+    assert (run.outcome, run.summary["run"]["reason"]) == (
+        "node_lost", "logger was killed by SIGKILL: no message")
+
+
+@needs_udp
+def test_a_lockstep_kill_of_the_drive_lands_between_two_cycles(tmp_path, crane_fmu):
+    """The controller holds the SYNC of cycle 1000 until the signal is out: the drive
+    answered every SYNC up to 999, and the SYNC of cycle 1000 none (lockstep: node_lost
+    after 1 s without a TPDO, before cycle 1000 is decided)."""
+    run = short_run(["kill:process=drive,at_s=1"], tmp_path, transport="udp_multicast")
+    assert run.summary["faults"]["list"][0]["cycle"] == 1000
+    ctrl = read_node(run.out, "controller").table
+    assert list(ctrl["seq"].astype(int)) == list(range(1000))
+    assert not ctrl["missing"].any()
+    assert run.outcome == "node_lost"
+    assert run.summary["run"]["reason"].startswith("no TPDO from the plant for 1.0 s")
+
+
+@needs_udp
+def test_a_fault_after_the_runs_end_is_listed_not_fired(tmp_path, crane_fmu):
+    run = short_run(["kill:process=logger,at_s=5"], tmp_path, transport="udp_multicast",
+                    duration_s=1.0)
+    assert run.summary["faults"]["list"] == [{
+        "fault": "kill:process=logger,at_s=5", "kind": "kill", "fired": False,
+        "reason": "after the run's end (cycle 5000; the run has 1000)"}]
+    assert run.summary["faults"]["signals"] == []
+    assert run.outcome == "failed" and "did not fire: kill:process=logger,at_s=5" in \
+        run.summary["run"]["reason"]
+
+
+@needs_udp
+def test_a_real_time_kill_of_the_logger_fires_at_its_cycle(tmp_path, crane_fmu):
+    run = short_run(["kill:process=logger,at_s=0.5"], tmp_path, transport="udp_multicast",
+                    mode="realtime", duration_s=1.0)
+    fired = run.summary["faults"]["list"][0]
+    # the cue of cycle 500 (a master that skipped that tick after a stall cues at the next)
+    assert fired["fired"] and 500 <= fired["cycle"] <= 510, fired
+    assert run.summary["faults"]["signals"][0]["cycle"] == fired["cycle"]
+    assert run.outcome == "node_lost"

@@ -8,8 +8,12 @@ One frozen dataclass per fault kind, loaded from a scenario's ``faults:`` list (
 
 Frame faults select frames by CAN ID (``ids``, empty: all), by ``direction`` (``rx``: frames
 the node receives, ``tx``: frames it sends, ``both``), by ``node`` (``drive``, ``controller``,
-``both``) and by a window [``start_s``, ``end_s``) of the node's time (``end_s`` None: to the
+``both``) and by a window [``start_s``, ``end_s``) of the run's time (``end_s`` None: to the
 end of the run). Random decisions come from ``seed``: the same scenario gives the same faults.
+
+Every time of a fault is the run's: t = k * period_s of the master's SYNC k since time zero
+(``hil.bus.run_clock``), so that a window closes and a process fault fires in lockstep as in
+real time; ``fault_text`` writes a spec back as its ``--fault`` argument.
 """
 
 from __future__ import annotations
@@ -57,7 +61,7 @@ def _probability_problems(p: float) -> list[str]:
 
 @dataclass(frozen=True)
 class FrameFault:
-    """What every frame fault selects: IDs, direction, node and a window of the node's time."""
+    """What every frame fault selects: IDs, direction, node and a window of the run's time."""
 
     ids: tuple[int, ...] = ()  # empty: every ID
     direction: str = rule("in", DIRECTIONS, default="rx")
@@ -178,7 +182,7 @@ class Babble:
 
 @dataclass(frozen=True)
 class Kill:
-    """SIGKILL to ``process`` at ``at_s`` of the run's time."""
+    """SIGKILL to ``process`` at ``at_s`` of the run's time (the first cycle at or after it)."""
 
     process: str = rule("in", PROCESSES, default="controller")
     at_s: float = rule(">=", 0, default=1.0)
@@ -186,7 +190,8 @@ class Kill:
 
 @dataclass(frozen=True)
 class Pause:
-    """SIGSTOP to ``process`` at ``at_s``, SIGCONT ``duration_s`` later (run's time)."""
+    """SIGSTOP to ``process`` at ``at_s`` (run's time), SIGCONT ``duration_s`` of wall time
+    later (a stopped controller stops the run's clock in lockstep: a stall is wall time)."""
 
     process: str = rule("in", PROCESSES, default="controller")
     at_s: float = rule(">=", 0, default=1.0)
@@ -265,6 +270,27 @@ def parse_fault(text: str) -> object:
     if problems:
         raise ConfigError(source, problems)
     return load_dataclass(cls, data, source)
+
+
+def fault_text(spec: object) -> str:
+    """``spec`` as its ``--fault`` argument (``parse_fault`` reads it back): its kind and the
+    keys that differ from their defaults, e.g. ``drop:ids=0x080,node=drive,start_s=1``."""
+    parts = []
+    for f in dataclasses.fields(spec):
+        value = getattr(spec, f.name)
+        if f.default is not dataclasses.MISSING and value == f.default:
+            continue
+        if isinstance(value, bool) or value is None:
+            text = str(value).lower()
+        elif isinstance(value, tuple):
+            text = "+".join(f"0x{v:03x}" if f.name == "ids" else f"0x{v:02x}" for v in value)
+        elif f.name == "id":
+            text = f"0x{value:03x}"
+        else:
+            text = f"{value:g}" if isinstance(value, float) else str(value)
+        parts.append(f"{f.name}={text}")
+    kind = kind_name(spec)
+    return f"{kind}:{','.join(parts)}" if parts else kind
 
 
 def _expected(tp: typing.Any) -> str:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from hil.config.scenario import Scenario
+from hil.rundir.fault_list import fault_lines
 from hil.rundir.files import read_node
 from hil.rundir.machine import machine_lines
 from hil.rundir.metrics import control_metrics, honest_metrics, percentiles
@@ -385,6 +386,7 @@ def summary_table(summary: dict) -> str:
                 lines.append(f"  {title + ' (' + node + ')':<26} {text}")
     for event in faults.get("drive_events", []):
         lines.append(f"  WARNING at t = {event['t']:.3f} s: {event['text']}")
+    lines += fault_lines(faults)
     if "machine" in summary:
         lines += [f"  {line}" for line in machine_lines(summary["machine"])]
     return "\n".join(lines)

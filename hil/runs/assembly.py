@@ -23,7 +23,9 @@ from dataclasses import fields
 from pathlib import Path
 
 from controller import make_law
+from hil.bus.base import NodeBus
 from hil.bus.faults import FaultyBus, with_faults
+from hil.bus.process_faults import CueBus, cue_cycles
 from hil.bus.run_clock import SyncClock
 from hil.canopen.network import load_network
 from hil.config.scenario import Scenario
@@ -73,10 +75,12 @@ def open_sink(role: str, scenario: Scenario, out: Path, columns: tuple[str, ...]
 def assemble(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
              recording_id: str | None = None, clock=None,
              progress: Callable[[int, int], None] | None = None,
-             exit_on_disable: bool = True, realtime: str = "") -> DriveNode | ControllerNode:
+             exit_on_disable: bool = True, realtime: str = "",
+             cue: Callable[[int], None] | None = None) -> DriveNode | ControllerNode:
     """A ready node of ``role`` on ``bus``, streaming its rows and events into ``out``; a
     Rerun recording too when ``recording_id`` is given (the two nodes of a run share one).
-    Nothing runs until ``node.run()``."""
+    ``cue``: the controller's, called before the SYNC of each cycle a process fault is due
+    at (``hil.bus.process_faults.CueBus``). Nothing runs until ``node.run()``."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {', '.join(ROLES)}, not {role!r}")
     network = load_network(scenario.network)
@@ -92,6 +96,9 @@ def assemble(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
             time_of["node"].event(kind, f"{text} (run cycle {round(t / scenario.period_s)})")
 
     bus = with_faults(bus, role, scenario.faults, node_time, fault_event, on_sync)
+    if cue is not None and role == "controller" and (
+            cycles := cue_cycles(scenario.faults, scenario.period_s, scenario.n_cycles)):
+        bus = CueBus(bus, cycles, master_cycle(time_of), cue)
     try:
         if role == "drive":
             node = DriveNode(scenario, fmu_path(), network, bus, mode, clock=clock,
@@ -116,15 +123,32 @@ def run_clock(role: str, scenario: Scenario, network, time_of: dict):
     built."""
     period_s = scenario.period_s
     if role == "controller":
+        cycle = master_cycle(time_of)
+
         def now() -> float:
-            node = time_of["node"]
-            return ((node.x.tick - node.window.k0) * period_s
-                    if node is not None and node.started else -1.0)
+            k = cycle()
+            return -1.0 if k is None else k * period_s
         return now, None
     clock = SyncClock(period_s, network.master.sync_overflow,
                       lambda: time_of["node"].seq if time_of["node"] is not None
                       and time_of["node"].started else None)
     return clock.now, clock.saw
+
+
+def master_cycle(time_of: dict) -> Callable[[], int | None]:
+    """The controller's cycle since time zero, the run's clock: the tick of its last SYNC
+    less the tick of cycle 0 (None before time zero)."""
+    def cycle() -> int | None:
+        node = time_of["node"]
+        return node.x.tick - node.window.k0 if node is not None and node.started else None
+    return cycle
+
+
+def faulty(bus) -> FaultyBus | None:
+    """The ``FaultyBus`` among a node's bus layers (under a ``CueBus``), if there is one."""
+    while not isinstance(bus, FaultyBus) and isinstance(getattr(bus, "inner", None), NodeBus):
+        bus = bus.inner
+    return bus if isinstance(bus, FaultyBus) else None
 
 
 def counter_names(report) -> tuple[str, ...]:
@@ -139,9 +163,9 @@ def counters(node) -> dict:
     rep = node.report
     out = {f.name: getattr(rep, f.name) for f in fields(rep)
            if isinstance(getattr(rep, f.name), int | dict | str)}
-    if isinstance(node.bus, FaultyBus):
-        out["injected_faults"] = node.bus.counts_by_kind()
-        out["faults_taken"] = {str(i): v for i, v in node.bus.by_fault().items()}
+    if (bus := faulty(node.bus)) is not None:
+        out["injected_faults"] = bus.counts_by_kind()
+        out["faults_taken"] = {str(i): v for i, v in bus.by_fault().items()}
     return out
 
 
@@ -150,8 +174,8 @@ def finish(node, out: Path, realtime: str) -> None:
     writes its final counters into ``out``; the counters are written even when a consumer
     failed (its error is raised after)."""
     try:
-        if isinstance(node.bus, FaultyBus):
-            node.bus.close()  # held frames out, open fault windows logged as ended
+        if (bus := faulty(node.bus)) is not None:
+            bus.close()  # held frames out, open fault windows logged as ended
         node.recorder.close()
     finally:
         write_json(RunDir(out).node_counters(node.role),

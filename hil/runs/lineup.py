@@ -8,7 +8,8 @@ interface (``Lineup``), so that the orchestrator has one choreography for both.
   misses a frame another sends at its start.
 
 Both count what the run itself injected into an ``Injected``: frames babbled, and the
-signals sent to processes (``kill``, ``pause``: processes only).
+signals sent to processes (``kill``, ``pause``: processes only), each at the cycle the
+controller cues (``hil.bus.process_faults``).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from hil.bus.canlog import FrameLogger
 from hil.bus.netns import PrivateNetns
 from hil.bus.process_faults import ProcessFaults
 from hil.bus.transport import BusConfig, open_bus
-from hil.config.faults import Babble
+from hil.config.faults import PROCESS_FAULTS, Babble
 from hil.config.loader import to_data
 from hil.config.scenario import Scenario
 from hil.errors import CraneHilError
@@ -54,24 +55,29 @@ def babbles(scenario: Scenario) -> list[Babble]:
 
 @dataclass
 class Injected:
-    """What the run itself injected, besides the nodes' buses: frames babbled, and the
-    signals sent to processes, (process, signal name, run time [s])."""
+    """What the run itself injected, besides the nodes' buses: frames babbled (in all, and by
+    each babbler in the scenario's order), the signals sent to processes, (process, signal
+    name, cycle, run time [s]), and whether each process fault fired (by its place in the
+    scenario's faults: ``hil.bus.process_faults.ProcessFaults.results``)."""
 
     babbled: int = 0
     signals: list = field(default_factory=list)
+    babbled_by: list = field(default_factory=list)
+    fired: dict = field(default_factory=dict)
 
     def into(self, scenario: Scenario, faults: dict) -> None:
         """Adds them to a summary's ``faults``: counted in ``injected`` (by process, kind),
-        and each signal with its time in ``signals``."""
+        and each signal with its cycle and time in ``signals``."""
         injected = faults["injected"]
         if babbles(scenario):
             injected["babbler"] = {"babble": self.babbled}
-        for process, name, _ in self.signals:
+        for process, name, _, _ in self.signals:
             kind = {"SIGKILL": "kill", "SIGSTOP": "pause"}.get(name)
             if kind:
                 counts = injected.setdefault(process, {})
                 counts[kind] = counts.get(kind, 0) + 1
-        faults["signals"] = [{"process": p, "signal": n, "t": t} for p, n, t in self.signals]
+        faults["signals"] = [{"process": p, "signal": n, "cycle": k, "t": t}
+                             for p, n, k, t in self.signals]
 
 
 class Lineup(Protocol):
@@ -120,7 +126,8 @@ class ProcessLineup:
         self.bus_args = ("--bus", str(rd.bus))
         self.failures: list[str] = []
         self.children: dict[str, list[Child]] = {}  # by name, in the order they started
-        self.faults: list[ProcessFaults] = []
+        self.faults: ProcessFaults | None = None
+        self.lockstep = mode == "lockstep"
         self.t0_wall: float | None = None  # the controller's time zero, when it says so
         self.prefix: list[str] = []
         self._stack = ExitStack()
@@ -156,15 +163,22 @@ class ProcessLineup:
                     stopped, stdin=True)
 
     def start_controller(self, stopped: threading.Event) -> None:
-        ready = self._start("controller", ("controller", *self.node_args), stopped)
+        sc = self.scenario
+        signalled = any(isinstance(f, PROCESS_FAULTS) for f in sc.faults)
+        ready = self._start("controller", ("controller", *self.node_args), stopped,
+                            stdin=signalled)  # (its cues' answers)
         note(f"controller: {ready.get('realtime')}")
-        for name in ("drive", "controller", "logger"):
-            pf = ProcessFaults(name, self._one(name).proc, self.scenario.faults, self._run_time)
-            if pf:
-                self.faults.append(pf)
+        if signalled:
+            self.faults = ProcessFaults({n: self._one(n).proc for n in
+                                         ("drive", "controller", "logger")}, sc.faults,
+                                        sc.period_s, sc.n_cycles)
 
-    def _run_time(self) -> float:
-        return time.monotonic() - self.t0_wall if self.t0_wall is not None else -1.0
+    def _cue(self, k: int) -> None:
+        """The controller is at cycle ``k``: the signals due, then (lockstep) on it goes."""
+        if self.faults is not None:
+            self.faults.at_cycle(k)
+        if self.lockstep:
+            self._one("controller").tell("go")
 
     def stop_controller(self) -> None:
         self._one("controller").signal(signal.SIGTERM)
@@ -182,6 +196,8 @@ class ProcessLineup:
                 break
             if "started" in item and self.t0_wall is None:
                 self._started(item["started"])
+            if "cue" in item:
+                self._cue(item["cue"])
             if "progress" in item and self.progress is not None:
                 self.progress(*item["progress"])
         code = ctrl.proc.wait()
@@ -189,10 +205,8 @@ class ProcessLineup:
             self.failures.append(f"controller {exit_text(code)}: {ctrl.first_error()}")
 
     def _started(self, t0_wall: float) -> None:
-        """Time zero: the process faults start their clocks, the babblers are told."""
+        """Time zero: the babblers are told."""
         self.t0_wall = t0_wall
-        for pf in self.faults:
-            pf.start()
         for babbler in self.children.get("babbler", []):
             babbler.tell(repr(t0_wall))
 
@@ -206,14 +220,18 @@ class ProcessLineup:
             self.failures.append("drive did not finish: stopped")
 
     def stop_babblers(self) -> None:
-        for babbler in reversed(self.children.pop("babbler", [])):
+        babblers = self.children.pop("babbler", [])
+        for babbler in reversed(babblers):
             self._stop_child(babbler)
+        if babblers:
+            self.injected.babbled_by = [b.done.get("sent", 0) for b in babblers]
 
     def stop(self) -> None:
-        for pf in self.faults:
-            pf.stop()
-            self.injected.signals += [(pf.process, name, t) for t, name in pf.sent]
-        self.faults = []
+        if self.faults is not None:
+            self.faults.stop()
+            self.injected.signals += self.faults.sent
+            self.injected.fired = self.faults.results()
+            self.faults = None
         self.stop_babblers()
         for name in ("controller", "drive", "logger"):
             for child in self.children.pop(name, []):
@@ -323,6 +341,7 @@ class ThreadLineup:
         for _, thread in self.babblers:
             thread.join(2.0)
         self.injected.babbled = sum(b.sent for b, _ in self.babblers)
+        self.injected.babbled_by = [b.sent for b, _ in self.babblers]
 
     def stop(self) -> None:
         self.stop_babblers()

@@ -11,12 +11,16 @@ With ``bus.bitrate`` set, the frames of one cycle (as the network file defines t
 worst-case stuffing) are first checked against the period (``hil.bus.load``): a bitrate that
 cannot carry them stops the run before anything starts; above 70 % load the run is warned.
 
-Faults of the scenario (``faults:``): the frame faults act on each node's bus (the
+Faults of the scenario (``faults:``), each on the run's clock (cycle k of the master's SYNC
+since time zero, ``hil.bus.run_clock``): the frame faults act on each node's bus (the
 assembly wraps it); a babbling node runs as a process (a thread on the virtual bus), started
-before time zero and babbling in its window of the controller's time; ``kill`` and ``pause``
-signal a process at their time (not on the virtual bus, whose nodes are threads). The
-summary counts what they injected in ``faults.injected`` (``babbler``: frames sent; per
-process: kills, pauses) and lists each signal with its time in ``faults.signals``.
+before time zero and babbling in its window of the wall time since time zero; ``kill`` and
+``pause`` signal a process at the cycle the controller cues (``hil.bus.process_faults``; not
+on the virtual bus, whose nodes are threads). The summary counts what they injected in
+``faults.injected`` (``babbler``: frames sent; per process: kills, pauses), lists each signal
+with its cycle and time in ``faults.signals``, and every fault of the scenario with whether
+and when it fired in ``faults.list`` (``hil.rundir.fault_list``): a run with a fault that did
+not fire is not ``completed``.
 
 Ctrl-C or SIGTERM stop the run in order: the controller first (its stop sequence), then the
 drive, the logger; every file is flushed and the summary says ``interrupted``. During the
@@ -45,6 +49,7 @@ from hil.config.scenario import MIL_BYTES_PER_CYCLE, Scenario, hil_problems, mem
 from hil.errors import ConfigError, CraneHilError, RunError, StartInterrupted
 from hil.plant.build import fmu_path
 from hil.plant.fmu import check_scenario_plant
+from hil.rundir.fault_list import fault_list, judge, taken_on_buses
 from hil.rundir.files import write_json, write_run
 from hil.rundir.machine import node_timing
 from hil.rundir.schema import SIGNALS, RunDir, Table
@@ -181,6 +186,10 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
                                        failures=failures,
                                        interrupted=interrupts.signal_name)
         injected.into(scenario, summary["faults"])
+        summary["faults"]["list"] = listed = fault_list(
+            scenario.faults, scenario.period_s, scenario.n_cycles, summary["run"]["cycles"],
+            taken_on_buses(out), injected.babbled_by, injected.fired)
+        judge(summary["run"], listed)
         gaps, loop, events = node_timing(out)
         summary["machine"] = machine_summary(machine.result(summary["run"].get("realtime")),
                                              gaps, loop[0] if loop else None, events)

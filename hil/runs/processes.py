@@ -1,7 +1,8 @@
 """The bench's processes: drive, controller and bus logger, each runnable alone.
 
 Each one opens the bus, prints JSON lines on stdout for whoever started it (``{"ready": ...}``
-once the bus is open, ``{"progress": [k, n]}``, ``{"done": ...}``), and writes what it saw into
+once the bus is open, ``{"progress": [k, n]}``, the controller's ``{"cue": k}`` before a cycle
+a process fault is due at, ``{"done": ...}``), and writes what it saw into
 the run directory (``hil.rundir.schema.RunDir``: its table, events and counters).
 
 SIGTERM and SIGINT end each one cleanly: the controller runs its stop sequence (Quick stop,
@@ -16,10 +17,12 @@ from __future__ import annotations
 import ctypes
 import json
 import os
+import select
 import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from hil.bus.canlog import FrameLogger
@@ -30,6 +33,7 @@ from hil.control.supervisor import EXIT_CODES
 from hil.runs.assembly import new_recording_id, node_session
 
 PARENT_ENV = "CRANE_HIL_PARENT"  # the orchestrator's pid, set for the processes it starts
+CUE_WAIT_S = 10.0  # lockstep: how long the controller waits for a process fault's signal
 
 # SCHED_FIFO priority and CPU of each node in real time: the controller owns the clock.
 REALTIME = {"controller": (70, 1), "drive": (60, 0)}
@@ -103,6 +107,23 @@ def drive_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path,
     return 0
 
 
+def fault_cue(lockstep: bool) -> Callable[[int], None] | None:
+    """What the controller does before the SYNC of a cycle a process fault is due at
+    (``hil.bus.process_faults``): it says ``{"cue": k}``, and in lockstep waits for the
+    orchestrator's line on stdin (the signal is out then), at most ``CUE_WAIT_S``; a
+    controller the orchestrator did not start has no cue (no one would signal)."""
+    if not os.environ.get(PARENT_ENV):
+        return None
+
+    def cue(k: int) -> None:
+        emit(cue=k)
+        if lockstep:
+            ready, _, _ = select.select([sys.stdin], [], [], CUE_WAIT_S)
+            if ready:
+                os.read(sys.stdin.fileno(), 64)  # one short line per cue: the signal is out
+    return cue
+
+
 def controller_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path,
                     recording_id: str | None = None, record: bool = True) -> int:
     die_with_parent()
@@ -110,8 +131,8 @@ def controller_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path
     rid = (recording_id or new_recording_id()) if record else None
     with open_bus(bus_cfg) as bus, node_session("controller", scenario, bus, mode, out,
                                                realtime=rt, recording_id=rid,
-                                               progress=lambda k, n: emit(progress=[k, n])
-                                               ) as node:
+                                               progress=lambda k, n: emit(progress=[k, n]),
+                                               cue=fault_cue(mode == "lockstep")) as node:
         stop_on_signals(node.stop_requested)
         node.on_start = lambda: emit(started=time.monotonic())
         emit(ready="controller", bus=bus_cfg.name, realtime=rt)
