@@ -460,8 +460,10 @@ def test_pause_stops_and_continues_then_kill_each_at_its_cycle():
         pf.at_cycle(2100)
         assert proc.wait(timeout=30) == -9
         pf.stop()
-        assert [(name, k) for _, name, k, _ in pf.sent] == [
-            ("SIGSTOP", 100), ("SIGCONT", 100), ("SIGKILL", 2100)]
+        assert [name for _, name, _, _ in pf.sent] == ["SIGSTOP", "SIGCONT", "SIGKILL"]
+        (_, _, stop_k, stop_t), (_, _, cont_k, cont_t), (_, _, kill_k, _) = pf.sent
+        assert (stop_k, stop_t, kill_k) == (100, 0.1, 2100)
+        assert cont_t >= 1.1 and cont_k == round(cont_t / 0.001)  # 1 s of wall time later
         assert [e[2] for e in events] == ["fault_kill", "fault_pause", "fault_pause",
                                           "fault_kill"]  # (the first: not sent)
         assert pf.results() == {

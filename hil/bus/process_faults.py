@@ -123,8 +123,10 @@ class ProcessFaults:
     def __bool__(self) -> bool:
         return bool(self.specs)
 
-    def _signal(self, process: str, sig: signal.Signals, kind: str, k: int) -> bool:
-        t, proc = k * self.period_s, self.procs.get(process)
+    def _signal(self, process: str, sig: signal.Signals, kind: str, k: int,
+                t: float | None = None) -> bool:
+        t = k * self.period_s if t is None else t
+        proc = self.procs.get(process)
         if proc is None or proc.poll() is not None:
             text, sent = f"{sig.name} not sent: {process} had already exited", False
         else:
@@ -154,15 +156,19 @@ class ProcessFaults:
                     continue
                 self._results[index] = {"fired": True, "cycle": k, "t": k * self.period_s}
                 if kind == "pause":
-                    timer = threading.Timer(spec.duration_s, self._resume, (spec.process, k))
+                    timer = threading.Timer(spec.duration_s, self._resume,
+                                            (spec.process, k, self.wall()))
                     timer.daemon = True
                     self._timers.append(timer)
                     timer.start()
 
-    def _resume(self, process: str, k: int) -> None:
+    def _resume(self, process: str, k: int, stopped_wall: float) -> None:
+        """The SIGCONT of a pause from cycle ``k``: its time is the SIGSTOP's and the wall time
+        since (the run's time in real time; no cue tells the cycle in between)."""
         with self._lock:
-            if process in self._stopped:  # (at the pause's cycle: no cue tells a later one)
-                self._signal(process, signal.SIGCONT, "pause", k)
+            if process in self._stopped:
+                t = k * self.period_s + self.wall() - stopped_wall
+                self._signal(process, signal.SIGCONT, "pause", round(t / self.period_s), t)
 
     def stop(self) -> None:
         """Ends the timers; a process still stopped gets its SIGCONT."""
