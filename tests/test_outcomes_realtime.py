@@ -73,13 +73,18 @@ def test_a_50_ms_silence_trips_the_drive_and_ends_the_run_as_a_drive_fault(tmp_p
     ctrl = run.table("controller")
     down = (ctrl["t"] >= 1.0 + 10 * T) & (ctrl["t"] < 1.045)
     assert down.sum() >= 25 and np.all(ctrl["force_cmd"][down] == 0.0)
-    # the silence, at each node's own time: the controller sends nothing for 50 ms (a SYNC
-    # and an RPDO each cycle it ran: a tick the machine skipped sends neither; and the few
-    # heartbeats either way); the drive, whose time stops with its SYNCs, sees its edges only
+    # the silence, on the run's clock: the controller sends nothing for 50 ms (a SYNC and an
+    # RPDO each cycle it ran: a tick the machine skipped sends neither; and the few heartbeats
+    # either way); the drive's clock counts the master's SYNCs at the wire, which the
+    # controller's silence keeps from it: its bus takes nothing (on the drive's own time it
+    # took the window's edges)
     injected = run.faults["injected"]
     ran = int(np.count_nonzero((ctrl["t"] >= 1.0 - T / 2) & (ctrl["t"] < 1.05 - T / 2)))
     assert ran >= 40 and 2 * ran <= injected["controller"]["silence"] <= 2 * ran + 4, ran
-    assert set(injected["drive"]) == {"silence"} and injected["drive"]["silence"] <= 5
+    assert injected["drive"] == {}
+    (silence,) = run.faults["list"]
+    assert silence["fired"] and silence["frames"] == injected["controller"]["silence"]
+    assert 1000 <= silence["first"]["cycle"] <= silence["last"]["cycle"] < 1050
     assert any(e["text"] == "stop: drive reports FAULT" for e in run.events("controller"))
 
 

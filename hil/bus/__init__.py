@@ -9,8 +9,10 @@
   ``mmsg``: several datagrams in one system call (``sendmmsg``);
 - ``canlog``: the bus logger (BLF);
 - ``faults``: fault injection on a node's bus (drop, delay, duplicate, reorder, corrupt,
-  silence), ``babble``: a babbling node, ``process_faults``: SIGKILL / SIGSTOP to a process
-  (the specs are in ``hil.config.faults``, docs/faults.md);
+  silence), each fault in a direction an ``injector``; ``babble``: a babbling node,
+  ``process_faults``: SIGKILL / SIGSTOP to a process at a cycle the controller cues (the
+  specs are in ``hil.config.faults``, docs/faults.md); ``run_clock``: the run's clock every
+  fault is scheduled on (the master's SYNC count since time zero);
 - ``wire``: a classical CAN frame's exact length in bit times (stuff bits, CRC), pure;
 - ``timeline``: wire-timed delivery on the emulated buses (``bus.bitrate``);
 - ``load``: bus load per cycle, from a CAN log or from the frames of one cycle;

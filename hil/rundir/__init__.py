@@ -11,6 +11,7 @@
 - ``sink``: ``NodeSink``, what a node records into (ring, data writer, event log);
 - ``metrics``: control metrics, the percentile helper and the longest gaps between cycles;
 - ``machine``: the ``machine`` section of a summary (steal, load, gaps) and its lines;
+- ``fault_list``: every fault of the scenario in the summary, whether and when it fired;
 - ``summary``: the summary of a MIL run, the join of both nodes' rows of a HIL run, and the
   summary table printed at the end;
 - ``prepare``: ``prepare_run_dir``, the checks, the lock and the clean-up before a run writes
