@@ -113,9 +113,11 @@ def test_a_lockstep_sync_drop_window_at_the_drive_closes(tmp_path, crane_fmu):
 
 
 def test_a_frame_fault_after_the_runs_end_is_listed_not_fired_and_the_run_is_not_completed(
-        tmp_path, crane_fmu):
+        tmp_path, crane_fmu, capsys):
     run = short_run(["drop:ids=0x080,node=drive,start_s=1,end_s=1.005",
                      "drop:ids=0x181,start_s=5"], tmp_path)
+    assert ("warning: drop:ids=0x181,start_s=5 is due at cycle 5000, after the run's end (it "
+            "has 2000 cycles): it will not fire") in capsys.readouterr().err  # said first
     listed = run.summary["faults"]["list"]
     assert listed[0] | {"first": None, "last": None} == {
         "fault": "drop:ids=0x080,node=drive,start_s=1,end_s=1.005", "kind": "drop",
@@ -161,10 +163,10 @@ def test_a_lockstep_kill_of_the_drive_lands_between_two_cycles(tmp_path, crane_f
     answered every SYNC up to 999, and the SYNC of cycle 1000 none (lockstep: node_lost
     after 1 s without a TPDO, before cycle 1000 is decided)."""
     run = short_run(["kill:process=drive,at_s=1"], tmp_path, transport="udp_multicast")
-    assert run.summary["faults"]["list"][0]["cycle"] == 1000
     ctrl = read_node(run.out, "controller").table
     assert list(ctrl["seq"].astype(int)) == list(range(1000))
     assert not ctrl["missing"].any()
+    assert run.summary["faults"]["list"][0]["cycle"] == 1000
     assert run.outcome == "node_lost"
     assert run.summary["run"]["reason"].startswith("no TPDO from the plant for 1.0 s")
 

@@ -61,6 +61,18 @@ def _not_fired_why(start_s: float, period_s: float, n_cycles: int, cycles_run: i
     return "nothing it selects passed in its window"
 
 
+def after_the_end(faults, period_s: float, n_cycles: int) -> list[str]:
+    """A line for each fault scheduled after the run's last cycle (said before the run: it
+    will not fire, and the run will be ``failed``)."""
+    late = []
+    for spec in faults:
+        k = _start_cycle(getattr(spec, "at_s", getattr(spec, "start_s", 0.0)), period_s)
+        if k >= n_cycles:
+            late.append(f"{fault_text(spec)} is due at cycle {k}, after the run's end (it has "
+                        f"{n_cycles} cycles): it will not fire")
+    return late
+
+
 def fault_list(faults, period_s: float, n_cycles: int, cycles_run: int, buses: list[dict],
                babbled_by: list[int], fired: dict[int, dict]) -> list[dict]:
     """The entries of ``summary["faults"]["list"]``. ``buses``: ``taken_on_buses``;

@@ -49,7 +49,7 @@ from hil.config.scenario import MIL_BYTES_PER_CYCLE, Scenario, hil_problems, mem
 from hil.errors import ConfigError, CraneHilError, RunError, StartInterrupted
 from hil.plant.build import fmu_path
 from hil.plant.fmu import check_scenario_plant
-from hil.rundir.fault_list import fault_list, judge, taken_on_buses
+from hil.rundir.fault_list import after_the_end, fault_list, judge, taken_on_buses
 from hil.rundir.files import write_json, write_run
 from hil.rundir.machine import node_timing
 from hil.rundir.schema import SIGNALS, RunDir, Table
@@ -163,6 +163,8 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     if (checked := check_run(scenario, bus)) is not None:
         load, text = checked
         note(f"{'warning: ' if load > WARN_LOAD else ''}{bus.name}: {text}")
+    for text in after_the_end(scenario.faults, scenario.period_s, scenario.n_cycles):
+        note(f"warning: {text}")
     rd = RunDir(out)
     out = rd.path
     out.mkdir(parents=True, exist_ok=True)
