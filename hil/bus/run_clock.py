@@ -13,10 +13,10 @@ is the one clock both nodes share in both modes:
   acts on them (``SyncClock``, fed by ``hil.bus.faults.FaultyBus``): a SYNC a fault loses
   still moves the clock.
 
-With a SYNC counter (``master.sync_overflow``, CiA 301: 1..overflow, advanced every slot) a
-SYNC moves the clock by its counter's step, so the ticks a real-time master skipped after a
-stall count as they do for the master, and a repeated or old SYNC (a second source's)
-moves nothing; without a counter each SYNC is one cycle.
+With a SYNC counter (the network file's ``sync_overflow``, CiA 301 0x1019: 1..overflow,
+advanced every slot) a SYNC moves the clock by its counter's step, so the ticks a real-time
+master skipped after a stall count as they do for the master, and a repeated or old SYNC (a
+second source's) moves nothing; without a counter each SYNC is one cycle.
 """
 
 from __future__ import annotations
