@@ -188,7 +188,11 @@ def test_a_real_time_kill_of_the_logger_fires_at_its_cycle(tmp_path, crane_fmu):
     run = short_run(["kill:process=logger,at_s=0.5"], tmp_path, transport="udp_multicast",
                     mode="realtime", duration_s=1.0)
     fired = run.summary["faults"]["list"][0]
-    # the cue of cycle 500 (a master that skipped that tick after a stall cues at the next)
-    assert fired["fired"] and 500 <= fired["cycle"] <= 510, fired
+    # the cue of cycle 500, before its SYNC: a master that skipped that tick after a stall
+    # (no SYNC, no row) cues at the next SYNC it sends
+    seq = read_node(run.out, "controller").table["seq"].astype(int)
+    assert fired["fired"] and fired["cycle"] == seq[seq >= 500][0], fired
     assert run.summary["faults"]["signals"][0]["cycle"] == fired["cycle"]
-    assert run.outcome == "node_lost"
+    # (the outcome: node_lost, unless the machine stalled a node before: the failure is there)
+    assert any(f.startswith("logger was killed by SIGKILL") for f in
+               run.summary["run"]["failures"])
