@@ -49,6 +49,8 @@ def test_the_clock_counts_the_masters_sync_slots_from_the_nodes_time_zero():
     clock.saw(bytes([9]))  # the same counter again, an older one, one the master never sends
     clock.saw(bytes([7]))
     clock.saw(bytes([250]))
+    clock.saw(b"")  # a second source's SYNCs without a counter, or with two bytes
+    clock.saw(bytes([10, 0]))
     assert clock.cycle() == 6
     node.cycle = 1000  # read once: the node's later cycles do not move the clock
     assert clock.cycle() == 6
@@ -66,6 +68,7 @@ def test_the_counter_wraps_and_a_sync_without_one_is_one_cycle():
     plain = SyncClock(T, 0, node)
     plain.saw(b"")
     node.cycle = 0
+    plain.saw(bytes([1]))  # a counter where the master sends none: a second source's
     for _ in range(5):
         plain.saw(b"")
     assert plain.cycle() == 5

@@ -16,7 +16,9 @@ is the one clock both nodes share in both modes:
 With a SYNC counter (the network file's ``sync_overflow``, CiA 301 0x1019: 1..overflow,
 advanced every slot) a SYNC moves the clock by its counter's step, so the ticks a real-time
 master skipped after a stall count as they do for the master, and a repeated or old SYNC (a
-second source's) moves nothing; without a counter each SYNC is one cycle.
+second source's) moves nothing; without a counter each SYNC is one cycle. A SYNC unlike the
+master's (with a counter where the master sends none, or without one where it does) is a
+second source's, and moves nothing.
 """
 
 from __future__ import annotations
@@ -54,8 +56,10 @@ class SyncClock:
         """A SYNC from the wire: the slots it moves the clock by (its counter's step)."""
         if self.zero is None:
             self._place_zero()  # before this SYNC counts: it is past the node's zero SYNC
+        if (len(data) == 1) != bool(self.overflow):
+            return  # with a counter where the master sends none, or the other way round
         step = 1
-        if len(data) == 1 and self.overflow:
+        if self.overflow:
             counter = data[0]
             if not 1 <= counter <= self.overflow:
                 return  # not a counter the master sends: a second source's
