@@ -10,7 +10,10 @@ listed. The run clock itself: ``hil.bus.run_clock``.
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
+
+from hil.bus.canlog import read_log
 
 from hil.bus.run_clock import SyncClock
 from hil.bus.transport import resolve_bus
@@ -199,3 +202,25 @@ def test_a_real_time_kill_of_the_logger_fires_at_its_cycle(tmp_path, crane_fmu):
     # (the outcome: node_lost, unless the machine stalled a node before: the failure is there)
     assert any(f.startswith("logger was killed by SIGKILL") for f in
                run.summary["run"]["failures"])
+
+
+@needs_udp
+def test_a_lockstep_babble_window_is_on_the_runs_clock(tmp_path, crane_fmu):
+    """The babbler, a process that sees no cycle, is told the run's time at the window's
+    edges (cued by the controller): its frames fall between the master's SYNCs of cycles
+    1000 and 1500 (before: the wall time since time zero, which a lockstep run does not
+    keep to). Its rate stays in wall Hz."""
+    run = short_run(["babble:id=0x123,rate_hz=500,start_s=1,end_s=1.5"], tmp_path,
+                    transport="udp_multicast")
+    assert run.outcome == "completed", run.summary["run"]
+    log = list(read_log(run.out / "frames.blf"))
+    syncs = np.cumsum([f.arbitration_id == 0x080 and not f.is_extended_id for f in log])
+    babbled = [i for i, f in enumerate(log) if f.arbitration_id == 0x123]
+    # the cycle of a frame: the SYNCs before it less the enable's (the last is cycle 0); the
+    # edges reach the babbler within a pipe's latency, a few lockstep cycles (seen: 5; the
+    # controller waits for the window's end to be told before its SYNC of cycle 1500)
+    enable = int(read_node(run.out, "controller").counters["enable_cycles"])
+    first, last = syncs[babbled[0]] - enable, syncs[babbled[-1]] - enable
+    assert 1000 <= first <= 1000 + 50 and 1500 - 50 <= last <= 1500 + 50, (first, last)
+    (entry,) = run.summary["faults"]["list"]
+    assert entry["fired"] and entry["frames"] == len(babbled)

@@ -33,21 +33,29 @@ from collections.abc import Callable, Sequence
 
 from hil.bus.base import NodeBus
 from hil.bus.load import SYNC_ID
-from hil.config.faults import PROCESS_FAULTS, Kill, Pause
+from hil.config.faults import PROCESS_FAULTS, Babble, Kill, Pause
 
 EventSink = Callable[[float, float, str, str], None]  # (wall, t, kind, text)
 
 
 def fault_cycle(spec: Kill | Pause, period_s: float) -> int:
     """The run's cycle a process fault acts at: the first at or after ``at_s``."""
-    return max(0, math.ceil(spec.at_s / period_s - 1e-9))
+    return run_cycle(spec.at_s, period_s)
+
+
+def run_cycle(t: float, period_s: float) -> int:
+    """The first cycle of the run at or after the run's time ``t`` [s]."""
+    return max(0, math.ceil(t / period_s - 1e-9))
 
 
 def cue_cycles(faults: Sequence, period_s: float, n_cycles: int) -> list[int]:
-    """The cycles of the run a process fault of ``faults`` is due at (those past its last
-    cycle never come: they are not fired, and listed so)."""
-    return sorted({k for spec in faults if isinstance(spec, PROCESS_FAULTS)
-                   if (k := fault_cycle(spec, period_s)) < n_cycles})
+    """The cycles of the run the orchestrator must be told of: where a process fault is due,
+    and where a babble's window opens or closes (a babbling process sees no cycle). Those
+    past its last cycle never come: such a fault is not fired, and listed so."""
+    edges = [spec.at_s for spec in faults if isinstance(spec, PROCESS_FAULTS)]
+    edges += [t for spec in faults if isinstance(spec, Babble)
+              for t in (spec.start_s, spec.end_s) if t]  # (0: the babbler's own time zero)
+    return sorted({k for t in edges if (k := run_cycle(t, period_s)) < n_cycles})
 
 
 class CueBus(NodeBus):

@@ -166,7 +166,7 @@ class ProcessLineup:
         sc = self.scenario
         signalled = any(isinstance(f, PROCESS_FAULTS) for f in sc.faults)
         ready = self._start("controller", ("controller", *self.node_args), stopped,
-                            stdin=signalled)  # (its cues' answers)
+                            stdin=signalled or bool(babbles(sc)))  # (its cues' answers)
         note(f"controller: {ready.get('realtime')}")
         if signalled:
             self.faults = ProcessFaults({n: self._one(n).proc for n in
@@ -174,9 +174,12 @@ class ProcessLineup:
                                         sc.period_s, sc.n_cycles)
 
     def _cue(self, k: int) -> None:
-        """The controller is at cycle ``k``: the signals due, then (lockstep) on it goes."""
+        """The controller is at cycle ``k``: the signals due, the babblers told the run's time
+        (a window's edge), then (lockstep) on it goes."""
         if self.faults is not None:
             self.faults.at_cycle(k)
+        for babbler in self.children.get("babbler", []):
+            babbler.tell(repr(k * self.scenario.period_s))
         if self.lockstep:
             self._one("controller").tell("go")
 

@@ -14,7 +14,7 @@ cannot carry them stops the run before anything starts; above 70 % load the run 
 Faults of the scenario (``faults:``), each on the run's clock (cycle k of the master's SYNC
 since time zero, ``hil.bus.run_clock``): the frame faults act on each node's bus (the
 assembly wraps it); a babbling node runs as a process (a thread on the virtual bus), started
-before time zero and babbling in its window of the wall time since time zero; ``kill`` and
+before time zero and babbling in its window, whose edges the controller cues; ``kill`` and
 ``pause`` signal a process at the cycle the controller cues (``hil.bus.process_faults``; not
 on the virtual bus, whose nodes are threads). The summary counts what they injected in
 ``faults.injected`` (``babbler``: frames sent; per process: kills, pauses), lists each signal

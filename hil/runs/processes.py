@@ -156,10 +156,13 @@ def logger_main(bus_cfg: BusConfig, path: Path) -> int:
 
 
 def babble_main(bus_cfg: BusConfig, spec_json: str, t0: float | None) -> int:
-    """A babbling node (a ``babble`` fault of the scenario): its window counts from ``t0``, the
-    controller's time zero on the system's monotonic clock; None: ready first, then ``t0``
-    from the first line of stdin (the orchestrator starts it before time zero, so that a
-    window from 0 s is not lost to the start-up of a process)."""
+    """A babbling node (a ``babble`` fault of the scenario). With ``t0`` (the controller's
+    time zero on the system's monotonic clock, a babbler started by hand) its window counts
+    in wall time from ``t0``. Without it: ready first, then the orchestrator's lines on stdin
+    (it starts the babbler before time zero, so that a window from 0 s is not lost to the
+    start-up of a process): the first at time zero, then the run's time at each cue of the
+    controller (``hil.bus.process_faults``: a window's edges), so that the window is on the
+    run's clock; the rate stays in wall Hz (a babbler loads the bus in real seconds)."""
     from hil.bus.babble import Babbler
     from hil.config.faults import Babble
     from hil.config.loader import load_dataclass
@@ -175,8 +178,20 @@ def babble_main(bus_cfg: BusConfig, spec_json: str, t0: float | None) -> int:
             if not line.strip():  # the run ended (or never started) before its time zero
                 emit(done="babbler", sent=0, skipped=0)
                 return 0
-            t0 = float(line)
-        babbler = Babbler(bus, spec, lambda: time.monotonic() - t0)
+            told = [0.0]  # the run's time, as the orchestrator last told it [s]
+            threading.Thread(target=_read_run_times, args=(told,), daemon=True).start()
+            babbler = Babbler(bus, spec, lambda: told[0])
+        else:
+            babbler = Babbler(bus, spec, lambda: time.monotonic() - t0)
         babbler.run(stop)
     emit(done="babbler", sent=babbler.sent, skipped=babbler.skipped)
     return 0
+
+
+def _read_run_times(told: list[float]) -> None:
+    """The run's times the orchestrator tells, one a line, into ``told[0]``."""
+    for line in sys.stdin:
+        try:
+            told[0] = float(line)
+        except ValueError:
+            continue
