@@ -14,8 +14,9 @@ def add_parser(subparsers) -> None:
     babble.add_argument("--bus", help=BUS_HELP)
     babble.add_argument("--spec", required=True, help="the babble fault, as JSON")
     babble.add_argument("--t0", type=float,
-                        help="the run's time zero on the monotonic clock (default: read from "
-                             "the first line of stdin, after it is ready)")
+                        help="the run's time zero on the monotonic clock: the window in wall "
+                             "time from it (default: time zero is the first line of stdin, "
+                             "after it is ready, and each later line the run's time [s])")
     babble.set_defaults(func=run)
 
 
