@@ -2,7 +2,7 @@
 
 - ``recorder``: ``Recorder``, the recorder process that reads a node's shared-memory ring
   (``hil.rundir.ring``, next to the data writer) and sends it to a ``.rrd`` file in blocks;
-- ``layout``: which column goes to which entity, the default blueprint;
+- ``layout``: which column goes to which series of the node's one entity, the default blueprint;
 - ``rrd``: sending blocks, recordings of finished runs, reading a run's files back together,
   the CLI env;
 - ``viewer``: ``crane-hil view``;
