@@ -57,15 +57,24 @@ def _param_names(layout: MessageLayout) -> list[str]:
 
 
 def _encoder_source(layout: MessageLayout, saturate: frozenset[str], name: str,
-                    per_call: bool) -> str:
+                    per_call: bool, bound: tuple[tuple[str, ...], tuple[str, ...]] | None = None
+                    ) -> str:
     """``def name(*values)``; with ``per_call`` a keyword ``saturate=False`` that, when true,
-    hands the call to ``_saturate_all`` (the encoder that clamps every signal)."""
-    params = _param_names(layout)
-    args = ", ".join(params)
+    hands the call to ``_saturate_all`` (the encoder that clamps every signal). ``bound``:
+    (parameters, one expression over them per signal) instead of a value per signal
+    (``MessageCodec.bound_encoder``)."""
+    if bound is None:
+        params = _param_names(layout)
+        args = ", ".join(params)
+        failed = f"_not_encodable(({args},), _e)"
+    else:
+        args = ", ".join(bound[0])
+        params = [f"_v{i}" for i in range(len(layout.signals))]
+        failed = "_not_encodable_bound(locals(), _e)"
     head = [f"def {name}({args}, *, saturate=False):",
             f"    if saturate: return _saturate_all({args})"] if per_call else \
            [f"def {name}({args}):"]
-    body = []
+    body = [] if bound is None else [f"        _v{i} = {expr}" for i, expr in enumerate(bound[1])]
     for i, (s, p) in enumerate(zip(layout.signals, params)):
         if s.offset:
             scaled = f"({p} - {s.offset!r}) / {s.factor!r}"
@@ -94,7 +103,7 @@ def _encoder_source(layout: MessageLayout, saturate: frozenset[str], name: str,
         "    try:",
         *body,
         "    except (TypeError, ValueError, OverflowError) as _e:",
-        f"        raise _not_encodable(({args},), _e) from _e",
+        f"        raise {failed} from _e",
         f"    return {pack}",
     ])
 
@@ -147,7 +156,7 @@ class MessageCodec:
     """
 
     __slots__ = ("layout", "name", "frame_id", "dlc", "signal_names", "units", "saturated",
-                 "encode", "decode", "encoder_source", "decoder_source")
+                 "encode", "decode", "encoder_source", "decoder_source", "_namespace")
 
     def __init__(self, layout: MessageLayout, saturate: frozenset[str] = frozenset()):
         self.layout = layout
@@ -167,7 +176,9 @@ class MessageCodec:
             "_from_bytes": int.from_bytes,
             "_pack": packer.pack if packer else None,
             "_unpack": packer.unpack if packer else None,
+            "_not_encodable_bound": self._not_encodable_bound,
         }
+        self._namespace = namespace
         everything = frozenset(self.signal_names)
         _compile(_encoder_source(layout, everything, "_saturate_all", per_call=False),
                  "_saturate_all", namespace)
@@ -176,6 +187,21 @@ class MessageCodec:
         self.encode: Callable[..., bytes] = _compile(self.encoder_source, "encode", namespace)
         self.decode: Callable[[bytes], tuple] = _compile(self.decoder_source, "decode",
                                                          namespace)
+
+    def bound_encoder(self, params: tuple[str, ...], values: tuple[str, ...],
+                      constants: Mapping[str, object] | None = None) -> Callable[..., bytes]:
+        """An encoder of ``params`` whose signal values (physical, signal order) are the Python
+        expressions ``values`` over them and ``constants``: a caller that converts its own
+        quantities into the signals' units (``hil.control.link``: newtons into per mille)
+        has the conversion compiled into the encoder, one call a frame instead of two.
+        Checked as ``encode`` is (``FrameError`` naming the signal and its value)."""
+        if len(values) != len(self.signal_names):
+            raise FrameError(f"{self.name}: {len(values)} values for "
+                             f"{len(self.signal_names)} signals", message_name=self.name)
+        namespace = {**self._namespace, **(constants or {})}
+        source = _encoder_source(self.layout, self.saturated, "bound", per_call=False,
+                                 bound=(tuple(params), tuple(values)))
+        return _compile(source, "bound", namespace)
 
     def __repr__(self) -> str:
         sat = f", saturate={sorted(self.saturated)}" if self.saturated else ""
@@ -222,6 +248,13 @@ class MessageCodec:
                                   allowed=s.range_text())
         return FrameError(f"{self.name}: cannot encode {values!r}: {exc}",
                           message_name=self.name)
+
+    def _not_encodable_bound(self, where: dict, exc: Exception) -> FrameError:
+        """A bound encoder's failure: the signal values it computed, as ``encode`` says them."""
+        values = tuple(where.get(f"_v{i}") for i in range(len(self.signal_names)))
+        if any(f"_v{i}" not in where for i in range(len(values))):
+            return FrameError(f"{self.name}: cannot encode: {exc}", message_name=self.name)
+        return self._not_encodable(values, exc)
 
     def _bad_length(self, data: bytes) -> FrameError:
         return FrameError(f"{self.name}: data is {len(data)} bytes, expected {self.dlc}",

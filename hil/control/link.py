@@ -101,22 +101,19 @@ def _drive_reader(tpdo: Pdo, s, echo: int | None) -> Callable[[bytes, int], tupl
 def _rpdo_encoder(rpdo: Pdo, n_per_permille: float,
                   limit_permille: int | None = None) -> Callable[[int, float], bytes]:
     """``rpdo_data(controlword, force_n)``: the RPDO's frame data, the other mapped objects 0.
-    A closure over one list of the mapped values, rewritten in place every cycle: the 1 kHz
-    path builds no dict and no list for its RPDO. ``limit_permille``: a drive without max
-    torque 0x6072 gets its target torque clipped to that here."""
-    order, encode = rpdo.indices, rpdo.codec.encode
-    values = [0] * len(order)
-    cw_at, torque_at = order.index(0x6040), order.index(0x6071)
-
-    def rpdo_data(controlword: int, force_n: float) -> bytes:
-        values[cw_at], values[torque_at] = controlword, force_n / n_per_permille
-        return encode(*values)
-
-    def clipped_rpdo_data(controlword: int, force_n: float) -> bytes:
-        permille = max(-limit_permille, min(limit_permille, round(force_n / n_per_permille)))
-        values[cw_at], values[torque_at] = controlword, permille
-        return encode(*values)
-    return rpdo_data if limit_permille is None else clipped_rpdo_data
+    The link knows the mapping and the units, so the conversion of newtons into the target
+    torque's per mille is compiled into the RPDO's encoder (``MessageCodec.bound_encoder``):
+    one call from the law's force to the frame's bytes, nothing built per cycle.
+    ``limit_permille``: a drive without max torque 0x6072 gets its target torque clipped to
+    that here."""
+    order = rpdo.indices
+    torque = "force_n / _n_per_permille" if limit_permille is None else \
+        "max(-_limit, min(_limit, round(force_n / _n_per_permille)))"
+    values = tuple("controlword" if i == 0x6040 else torque if i == 0x6071 else "0"
+                   for i in order)
+    return rpdo.codec.bound_encoder(("controlword", "force_n"), values,
+                                    {"_n_per_permille": n_per_permille,
+                                     "_limit": limit_permille})
 
 
 class Watch:
