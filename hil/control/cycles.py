@@ -104,7 +104,7 @@ class ControlCycles:
             self.event("stale", f"SYNC {k}: {x.stale} stale TPDO(s)")
         recovering = sup.cycle(k, x.got_pos, x.statusword)
         x.ref = x_d, x_d_dot, x_d_ddot = self.sc.reference(t)
-        c0 = perf_counter()
+        c0, link = perf_counter(), self.link
         if recovering is None:
             if sup.resumed:
                 law.reset_estimates()  # no velocity from the gap
@@ -115,13 +115,24 @@ class ControlCycles:
                 x.u_n = law.step(x.x_m, x.phi_m, x_d, x_d_dot, x_d_ddot)
                 s = law.last
                 x.internals = (s.sigma, s.sigma_dot, s.x_dot, s.phi_dot, s.w_n, s.switching_n)
-            controlword = ENABLE_OPERATION
+            # the command goes into its frame at once: the supervisor's judgement of the
+            # applied force against it reads it, the RPDO carries it (docs/design.md: the
+            # force path)
+            data = link.rpdo_data(ENABLE_OPERATION, x.u_n)
             sup.applied(k, x.applied_n, x.u_n)
         else:  # the drive is down: no force, the controlword that brings it back
-            x.u_n, x.internals, controlword = 0.0, NO_INTERNALS, recovering
+            x.u_n, x.internals = 0.0, NO_INTERNALS
+            data = link.rpdo_data(recovering, 0.0)
         x.compute_s = perf_counter() - c0
-        link = self.link
-        x.t_tx = self._send(link.rpdo_id, link.rpdo_data(controlword, x.u_n))
+        x.t_tx = self._send(link.rpdo_id, data)
+
+    def _send(self, cob_id: int, data: bytes) -> float:
+        """A frame of the master's; returns when it was sent. Lockstep: the RPDO goes with
+        the next frame, the next SYNC (the drive acts on it only then), in one system call:
+        the drive wakes once for both (``hil.bus.base``: ``more``)."""
+        more = not self.window.realtime and self.link is not None and cob_id == self.link.rpdo_id
+        self._send_frame(cob_id, data, more)
+        return self.clock.now()
 
     def _record(self, k: int) -> None:
         """Record step of cycle ``k``: the row, in CONTROLLER's column order then the law's

@@ -109,13 +109,6 @@ class ControllerNode(ControlCycles):
         """From time zero (cycle 0) on."""
         return self.phases.started
 
-    def _send(self, cob_id: int, data: bytes) -> float:
-        # lockstep: the RPDO goes with the next frame, the next SYNC (the drive acts on it
-        # only then), in one system call: the drive wakes once for both (hil.bus.base)
-        more = not self.window.realtime and self.link is not None and cob_id == self.link.rpdo_id
-        self._send_frame(cob_id, data, more)
-        return self.clock.now()
-
     def _reject(self, kind: str, text: str) -> None:
         count_rejected(self.report.rejected_frames, kind, text, self.event)
 
