@@ -1,13 +1,16 @@
 """The crane as the drive steps it: the FMU with what drives it from one SYNC to the next,
-the force in effect and the disturbances and payload, the actuator that turns the target
-into that force and the sensors that measure the crane, held together so the node keeps one
-object for the plant side of a cycle."""
+the force in effect and the disturbances and payload, the actuator that turns the servo's
+target into that force (``put_into_effect``) and the sensors that measure the crane, held
+together so the node keeps one object for the plant side of a cycle."""
 
 from __future__ import annotations
 
+from hil.canopen.cia402 import State
 from hil.config.scenario import Scenario
-from hil.plant.effects import Actuator, SensorNoise
+from hil.plant.effects import Actuator, SensorNoise, clip
 from hil.plant.fmu import open_plant
+
+BRAKING = (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE, State.FAULT)
 
 
 class Crane:
@@ -26,6 +29,7 @@ class Crane:
         period = scenario.period_s
         self.noise = SensorNoise.of(scenario.sensors.noise, period, scenario.n_cycles)
         self.actuator = Actuator.of(scenario.drive.actuator, period)
+        self._drive = scenario.drive  # the fault reaction and its brake gain
 
     def step(self, dt_s: float) -> None:
         ex, ep, m = self.inputs
@@ -35,3 +39,25 @@ class Crane:
         """The disturbances and the payload at plant time ``t_s``, until the next SYNC."""
         eta_x, eta_phi, payload = self._signals
         self.inputs = (eta_x(t_s), eta_phi(t_s), payload(t_s))
+
+    def put_into_effect(self, servo, n_per_permille: float, x_dot: float) -> None:
+        """The force in effect until the next SYNC: the servo's target in effect, clipped to
+        its max torque 0x6072 (as the MIL run: clip(quantised)), through the actuator, while
+        the servo applies force; else the fault reaction's (the actuator back at rest, the
+        targets held dropped: enabled again, none from before)."""
+        if servo.force_enabled:
+            self.applied_n = self.actuator.apply(
+                clip(servo.target_in_effect() * n_per_permille,
+                     servo.max_permille * n_per_permille))
+        else:
+            self.actuator.reset()
+            self.applied_n = self.reaction_force(servo, x_dot)
+            servo.forget_targets()
+
+    def reaction_force(self, servo, x_dot: float) -> float:
+        """The force of the drive's fault reaction [N]: the brake's (``drive.fault_reaction``
+        brake) while it stops or is in fault, else none."""
+        d = self._drive
+        if d.fault_reaction == "brake" and servo.sm.state in BRAKING:
+            return clip(-d.brake_gain_n_s_per_m * x_dot, d.force_limit_n)
+        return 0.0

@@ -6,11 +6,10 @@ encoder, with their frames dispatched and their PDOs sent.
 each SYNC, with a value getter per mapped object. It is rebuilt whenever a device changes
 its NMT state or the master writes an object (a PDO mapping or a unit may have changed).
 
-It receives the servo's RPDOs (CiA 301): an event-driven RPDO's entries are written at
-once, a synchronous one's are kept until the next SYNC (``take_rpdo``), the one buffer a
-received command waits in. Each entry is written through the servo's writer of its object,
-the function an SDO download of that object goes through (``ServoDrive.writer``). A
-heartbeat a device consumes (its 0x1016) goes to that device.
+Its ``dispatch`` maps each COB-ID to the handler of its frames, which the drive node calls
+itself: an RPDO goes straight to the servo's handler of that mapping
+(``ServoDrive.rpdo_handler``, which keeps a synchronous one until the next SYNC), a SYNC
+straight to the node. A heartbeat a device consumes (its 0x1016) goes to that device.
 """
 
 from __future__ import annotations
@@ -23,7 +22,7 @@ from hil.canopen.pdo import Pdo
 from hil.canopen.cia301 import (NMT_PRE_OPERATIONAL, NMT_RESET_COMMUNICATION, NMT_RESET_NODE,
                                 NMT_START, NMT_STOP, OPERATIONAL)
 from hil.drive.encoder import RotaryEncoder
-from hil.drive.servo import LIVE, ServoDrive
+from hil.drive.servo import ServoDrive
 from hil.errors import FrameError
 
 NMT_COMMANDS = frozenset({NMT_START, NMT_STOP, NMT_PRE_OPERATIONAL, NMT_RESET_NODE,
@@ -31,27 +30,26 @@ NMT_COMMANDS = frozenset({NMT_START, NMT_STOP, NMT_PRE_OPERATIONAL, NMT_RESET_NO
 
 
 class Devices:
-    """``on_frame(cob_id, data, now)`` takes every frame that is not the node's own;
-    ``on_sync(data, now)`` goes to the drive node, ``reject(kind, text)`` counts an RPDO
-    entry the servo refused; ``servo_hooks`` go to ``ServoDrive`` (``transitions``,
-    ``switched_off``, ``timing``, ``delay_cycles``, ``watchdog_cycles``). ``rpdo_fresh``:
-    an RPDO came since the last ``take_rpdo``; ``rpdo_synchronous``: the servo has a valid
-    synchronous RPDO (one is then expected at every SYNC; an event-driven one comes when
-    its data change)."""
+    """``dispatch[cob_id](data, now)`` takes every frame that is not the node's own (a COB-ID
+    missing from it: no device takes it); ``on_sync(data, now)`` goes to the drive node,
+    ``reject(kind, text)`` counts an RPDO entry the servo refused; ``servo_hooks`` go to
+    ``ServoDrive`` (``transitions``, ``switched_off``, ``timing``, ``delay_cycles``,
+    ``watchdog_cycles``). ``rpdo_synchronous``: the servo has a valid synchronous RPDO (one
+    is then expected at every SYNC; an event-driven one comes when its data change)."""
 
     def __init__(self, network: Network, bus, send: Callable[[int, bytes], None],
                  event: Callable[[str, str], None], on_sync: Callable,
                  reject: Callable[[str, str], None], **servo_hooks):
         self._send = send
-        self._on_sync, self._reject = on_sync, reject
+        self._on_sync = on_sync
         (drive_name, drive), (enc_name, enc) = network.node("drive"), network.node("encoder")
         self.servo = ServoDrive(drive_name, drive.node_id, import_od(network, drive), bus, send,
-                                event, **servo_hooks)
+                                event, reject=reject, changed=self._changed, **servo_hooks)
         self.encoder = RotaryEncoder(enc_name, enc.node_id, import_od(network, enc), bus, send,
                                      event)
         self.slaves = (self.servo, self.encoder)
         self.scaling: Scaling | None = None
-        self._dispatch: dict[int, Callable[[bytes, float], None]] = {}
+        self.dispatch: dict[int, Callable[[bytes, float], None]] = {}
         self._tpdo_plan: list[tuple[Pdo, tuple[Callable[[], float], ...], int]] = []
         self._event_plan: list[tuple[Pdo, tuple[Callable[[], float], ...], float, float]] = []
         self._sync_count: dict[int, int] = {}
@@ -59,11 +57,7 @@ class Devices:
         self.own_ids: frozenset[int] = frozenset()
         self.sync_id = 0x080
         self.dirty = True
-        self.rpdo_fresh = False
         self.rpdo_synchronous = False
-        self._received: tuple | None = None  # (writes, values) of a synchronous RPDO
-        self._window: list[tuple[int, str]] = []  # (COB-ID, name) of each synchronous
-        #   RPDO received since the last SYNC
 
     def power_on(self) -> None:
         for s in self.slaves:
@@ -71,14 +65,6 @@ class Devices:
         self.rebuild()
 
     # -- frames ------------------------------------------------------------------------
-    def on_frame(self, cob_id: int, data: bytes, now: float) -> bool:
-        """False for a frame no device takes (the caller counts it)."""
-        handler = self._dispatch.get(cob_id)
-        if handler is None:
-            return False
-        handler(data, now)
-        return True
-
     def _nmt(self, data: bytes, now: float) -> None:
         """An NMT command (CiA 301: 2 bytes, a command specifier it defines): any other frame
         on 0x000 is refused (``FrameError``, counted), not handed to the slaves."""
@@ -100,63 +86,9 @@ class Devices:
                 s.on_heartbeat(node_id, now)
         return handle
 
-    def _rpdo(self, pdo: Pdo) -> Callable[[bytes, float], None]:
-        decode, servo = pdo.codec.decode, self.servo
-        # each entry's writer looked up once per mapping, not once per frame
-        writes = tuple((servo.writer(v.index), v.index, v.sub, v.index not in LIVE)
-                       for v in pdo.variables)
-        if pdo.synchronous:
-            key = (pdo.cob_id, pdo.codec.name)
-
-            def handle(data: bytes, now: float) -> None:  # acts at the next SYNC
-                self._received = (writes, decode(data))  # a wrong length: FrameError, counted
-                self._window.append(key)
-                self.rpdo_fresh = True
-        else:
-            def handle(data: bytes, now: float) -> None:
-                values = decode(data)
-                self.rpdo_fresh = True
-                self._write(writes, values)
-        return handle
-
-    def take_rpdo(self, slots: int = 1, judged: bool = True) -> None:
-        """At a SYNC taken for ``slots`` SYNC slots (the lost ones included): the synchronous
-        RPDO received since the last one acts now. A master sends one per slot: more of one
-        RPDO in a ``judged`` window are counted ``rpdo_forged`` (``_forged``). The drive node
-        judges every window but the one that ends the scenario: the master's stop sequence puts
-        Quick stop over its last cycle's command before that SYNC."""
-        if judged and len(self._window) > slots:
-            self._forged(slots)
-        self._window.clear()
-        if self._received is not None:
-            self._write(*self._received)
-            self._received = None
-        self.rpdo_fresh = False
-
-    def _forged(self, slots: int) -> None:
-        """More synchronous RPDOs of one COB-ID in a SYNC window than it has slots: a second
-        source's or a duplicate (a CAN frame names no sender: the window tells). As a CiA 301
-        device's buffer of a synchronous RPDO, the last one received before the SYNC acts;
-        each one beyond the slots is counted and, the first ten, reported."""
-        for key in sorted(set(self._window)):
-            (cob_id, name), n = key, self._window.count(key)
-            for _ in range(n - slots):
-                self._reject("rpdo_forged", f"{name} (0x{cob_id:03X}): {n} in one SYNC window "
-                             f"of {slots} slot(s), a second source's or a duplicate: the last "
-                             "one acts")
-
-    def _write(self, writes, values) -> None:
-        """An RPDO's entries, each as an SDO download of its object would be written."""
-        store = self.servo.store
-        for (write, index, sub, stored), value in zip(writes, values):
-            try:
-                write(sub, value)
-                if stored:
-                    store(index, sub, value)
-            except Exception as exc:  # noqa: BLE001 - an SdoAbortedError: refused
-                self._reject("rpdo_value", f"0x{index:04X} = {value}: {exc}")
-            if stored:
-                self.dirty = True  # a unit or a mapping may have changed
+    def _changed(self) -> None:
+        """The servo stored an object an RPDO wrote: the next SYNC rebuilds."""
+        self.dirty = True
 
     # -- configuration -----------------------------------------------------------------
     def rebuild(self) -> None:
@@ -166,15 +98,15 @@ class Devices:
             if s.nmt_state == OPERATIONAL and self.dirty:
                 s.compile_pdos()
         self.sync_id = servo.value(0x1005) & 0x7FF
-        dispatch = {0x000: self._nmt, self.sync_id: lambda data, now: self._on_sync(data, now)}
+        dispatch = {0x000: self._nmt, self.sync_id: self._on_sync}
         for s in self.slaves:
             dispatch[s.sdo_cob_id] = self._sdo(s)
         for cob_id, pdo in servo.rpdos.items():
-            dispatch[cob_id] = self._rpdo(pdo)
+            dispatch[cob_id] = servo.rpdo_handler(pdo)
         self.rpdo_synchronous = any(pdo.synchronous for pdo in servo.rpdos.values())
         for node_id in {n for s in self.slaves for n in s.consumed_heartbeats()}:
             dispatch.setdefault(0x700 + node_id, self._heartbeat(node_id))
-        self._dispatch = dispatch
+        self.dispatch = dispatch
         self.scaling = Scaling.from_objects(
             {n: servo.value(i, s) for n, (i, s) in DRIVE_UNITS.items()},
             {n: enc.value(i, s) for n, (i, s) in ENCODER_UNITS.items()})

@@ -55,7 +55,6 @@ from hil.drive.report import DriveReport
 from hil.drive.sync import SyncGate
 from hil.drive.watchdog import Watchdog
 from hil.errors import ConfigError, FrameError
-from hil.plant.effects import clip
 
 WAITING, RUNNING, OVER, OWN_TIMER, ENDED = (Phase.WAITING, Phase.RUNNING, Phase.OVER,
                                             Phase.OWN_TIMER, Phase.ENDED)
@@ -159,9 +158,12 @@ class DriveNode:
                     "remote" if msg.is_remote_frame else "error")
             self._reject(kind, f"0x{msg.arbitration_id:X}")
             return
+        handler = self.devices.dispatch.get(msg.arbitration_id)  # (an RPDO: the servo's)
         try:
-            if not self.devices.on_frame(msg.arbitration_id, bytes(msg.data), now):
+            if handler is None:
                 self._reject("unknown_id", f"0x{msg.arbitration_id:03X}")
+            else:
+                handler(bytes(msg.data), now)
         except FrameError as exc:
             self._reject("malformed", str(exc))
         if self.devices.event_driven:
@@ -169,12 +171,12 @@ class DriveNode:
 
     # -- the cycle ----------------------------------------------------------------------
     def on_sync(self, data: bytes, now: float) -> None:
-        rep, devices, phase = self.report, self.devices, self.phase
+        rep, devices, servo, phase = self.report, self.devices, self.servo, self.phase
         if len(data) > 1:
             raise FrameError(f"SYNC with {len(data)} data bytes (0 or 1)")
         counter = data[0] if data else None
         prev_wall = self.sync.last_wall
-        verdict = self.sync.judge(counter, now, phase is RUNNING, devices.rpdo_fresh)
+        verdict = self.sync.judge(counter, now, phase is RUNNING, servo.rpdo.fresh)
         for kind, text in verdict.rejected:  # counted and recorded, never fatal
             rep.rejected_syncs += 1
             self.event(kind, text)
@@ -203,15 +205,15 @@ class DriveNode:
                 self.seq += slots
                 dt = self.period * slots if self.mode == "lockstep" else now - prev_wall
                 self._advance(dt)
-                on_time = devices.rpdo_fresh or not devices.rpdo_synchronous
-                if not on_time and self.servo.force_enabled:
+                on_time = servo.rpdo.fresh or not devices.rpdo_synchronous
+                if not on_time and servo.force_enabled:
                     rep.deadline_misses += 1
                     self.event("deadline_miss", f"no RPDO before SYNC slot {self.seq}")
-                if self.watchdog.on_sync(on_time or not self.servo.force_enabled):
+                if self.watchdog.on_sync(on_time or not servo.force_enabled):
                     self._trip()
-        devices.take_rpdo(slots, judged=not (phase is RUNNING and self.phase is OVER))
+        servo.take_rpdo(slots, judged=not (phase is RUNNING and self.phase is OVER))
         x, phi, x_dot, phi_dot = self.crane.plant.outputs()
-        self._put_into_effect(x_dot)
+        self.crane.put_into_effect(servo, devices.scaling.force_n_per_permille, x_dot)
         self._report_state(x, phi, x_dot, counter)
         self.answer.row = (x, phi, x_dot, phi_dot, dt, on_time, now)
         self._answer()
@@ -220,7 +222,7 @@ class DriveNode:
 
     def _sync_on_own_timer(self, counter: int | None) -> None:
         """The own timer steps the crane; a SYNC gets the state reported."""
-        self.devices.take_rpdo()
+        self.servo.take_rpdo()
         self._report_state(*self.crane.plant.outputs()[:3], counter)
         self._answer()
         if self.phase is OWN_TIMER and self.servo.force_enabled:  # after a fault reset
@@ -273,25 +275,6 @@ class DriveNode:
         self.crane.step(dt)
         self.t = self.seq * self.period if self.mode == "lockstep" else self.t + dt
 
-    def _put_into_effect(self, x_dot: float) -> None:
-        servo = self.servo
-        if servo.force_enabled:
-            res = self.devices.scaling.force_n_per_permille
-            # as the MIL run: clip(quantised)
-            self.crane.applied_n = self.crane.actuator.apply(
-                clip(servo.target_in_effect() * res, servo.max_permille * res))
-        else:
-            self.crane.actuator.reset()
-            self.crane.applied_n = self._reaction_force(x_dot)
-            servo.forget_targets()  # enabled again: no target from before
-
-    def _reaction_force(self, x_dot: float) -> float:
-        d = self.sc.drive
-        if d.fault_reaction == "brake" and self.servo.sm.state in (
-                State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE, State.FAULT):
-            return clip(-d.brake_gain_n_s_per_m * x_dot, d.force_limit_n)
-        return 0.0
-
     def _record(self, x, phi, x_dot, phi_dot, dt, on_time, now) -> None:
         crane = self.crane
         ex, ep, m = crane.inputs
@@ -307,14 +290,15 @@ class DriveNode:
         self.event("watchdog", f"watchdog tripped: {self.watchdog.reason}; fault reaction "
                                 f"{self.sc.drive.fault_reaction}")
         self.servo.fault(self.watchdog.code, self.watchdog.reason)
-        self.crane.applied_n = self._reaction_force(self.crane.plant.outputs()[2])
+        self.crane.applied_n = self.crane.reaction_force(self.servo,
+                                                         self.crane.plant.outputs()[2])
 
     def _own_tick(self, now: float) -> None:
         """No SYNC any more: the drive steps the crane on its own timer (nominal period)."""
         self.seq += 1
         self._advance(self.period)
         x, phi, x_dot, phi_dot = self.crane.plant.outputs()
-        self._put_into_effect(x_dot)
+        self.crane.put_into_effect(self.servo, self.devices.scaling.force_n_per_permille, x_dot)
         self.crane.take_inputs(self.t)
         self._record(x, phi, x_dot, phi_dot, self.period, False, now)
 

@@ -30,13 +30,18 @@ What the objects mean (``configs/canopen/crane_drive.eds``):
   are the scenario's ``drive.watchdog_cycles``, written at power-on and reset node).
 
 An object written means the same whichever way it came: an SDO download (``write_object``,
-from the SDO server) and an RPDO entry (``hil.drive.devices``) go through the one table of
-writers, ``writer(index)``. The objects the drive holds itself (``LIVE``: the
+from the SDO server) and an RPDO entry go through the one table of writers,
+``writer(index)``. The servo receives its RPDOs itself (CiA 301): ``rpdo_handler(pdo)`` is
+what the drive node calls with an RPDO's data; an event-driven RPDO's entries are written at
+once, a synchronous one's wait in ``rpdo`` (the one buffer a received command waits in)
+until the next SYNC (``take_rpdo``): one call from the received frame to the target. The objects the drive holds itself (``LIVE``: the
 controlword, the target) are answered live on SDO upload and not stored; the others are
 stored after their writer accepted them.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 from canopen.sdo import SdoAbortedError
 
@@ -45,11 +50,25 @@ from hil.canopen.cia301 import (ABORT_VALUE_HIGH, ABORT_VALUE_LOW, ABORT_VALUE_R
                                 ERROR_REGISTER_COMMUNICATION, OPERATIONAL)
 from hil.canopen.cia402 import (MODE_BITS, MODE_CST, SW_DRIVE_FOLLOWS, SWITCHED_ON_STATES, Cia402,
                                 Command, State, command_from_controlword)
+from hil.canopen.pdo import Pdo
 from hil.canopen.slave import Slave
 from hil.plant.effects import CommandDelay
 
 LIVE = frozenset({0x6040, 0x6071})  # held by the drive: read live, never stored
 TIMING = (0x1006, 0x2002, 0x2003)  # the period expected, SYNC loss, RPDO timeout
+
+
+class RpdoBuffer:
+    """The servo's synchronous RPDO since the last SYNC: ``received`` (its writes and
+    values: the last one acts), ``window`` (COB-ID, name) of each one received, ``fresh``: an
+    RPDO (of either kind) came since the last ``take_rpdo``."""
+
+    __slots__ = ("received", "window", "fresh")
+
+    def __init__(self):
+        self.received: tuple | None = None
+        self.window: list[tuple[int, str]] = []
+        self.fresh = False
 
 
 class ServoDrive(Slave):
@@ -60,15 +79,20 @@ class ServoDrive(Slave):
     ``target_in_effect()`` gives the one in effect at this SYNC, ``drive.delay_cycles - 1``
     SYNCs old. Hooks: ``transitions(list)`` for each CiA 402 move, ``switched_off()`` for a
     new Disable voltage to a switched-on drive, ``timing(period_us, sync_loss, rpdo_timeout)``
-    when 0x1006, 0x2002 or 0x2003 is written or reset. ``watchdog_cycles``: what 0x2002 and
-    0x2003 hold after power-on and reset node (the scenario's)."""
+    when 0x1006, 0x2002 or 0x2003 is written or reset, ``reject(kind, text)`` for an RPDO
+    entry refused or an RPDO forged, ``changed()`` when an RPDO wrote a stored object (a unit
+    or a mapping may have changed). ``watchdog_cycles``: what 0x2002 and 0x2003 hold after
+    power-on and reset node (the scenario's)."""
 
-    def __init__(self, *args, transitions=None, switched_off=None, timing=None,
-                 delay_cycles: int = 1, watchdog_cycles: int = 3, **kwargs):
+    def __init__(self, *args, transitions=None, switched_off=None, timing=None, reject=None,
+                 changed=None, delay_cycles: int = 1, watchdog_cycles: int = 3, **kwargs):
         nothing = (lambda *a: None)
         self._transitions = transitions or nothing
         self._switched_off = switched_off or nothing
         self._timing = timing or nothing
+        self._reject = reject or nothing
+        self._changed = changed or nothing
+        self.rpdo = RpdoBuffer()
         self._watchdog_cycles = watchdog_cycles
         self._writers = {0x6040: self._write_controlword, 0x6060: self._write_mode,
                          0x6071: self._write_target, 0x6072: self._write_max_torque,
@@ -143,6 +167,68 @@ class ServoDrive(Slave):
         self.store(0x1001, 0, ERROR_REGISTER_COMMUNICATION)
         self.emcy(code, ERROR_REGISTER_COMMUNICATION)
         self._transitions(self.sm.fault_reaction_done())
+
+    # -- RPDOs (CiA 301) ----------------------------------------------------------------
+    def rpdo_handler(self, pdo: Pdo) -> Callable[[bytes, float], None]:
+        """``handle(data, now)`` of an RPDO of this mapping: a synchronous one is kept until
+        the next SYNC, an event-driven one written at once. Each entry's writer is looked up
+        once per mapping, not once per frame; a wrong length raises ``FrameError``."""
+        decode, buf, write = pdo.codec.decode, self.rpdo, self._write_rpdo
+        writes = tuple((self.writer(v.index), v.index, v.sub, v.index not in LIVE)
+                       for v in pdo.variables)
+        if pdo.synchronous:
+            key = (pdo.cob_id, pdo.codec.name)
+
+            def handle(data: bytes, now: float) -> None:  # acts at the next SYNC
+                buf.received = (writes, decode(data))
+                buf.window.append(key)
+                buf.fresh = True
+        else:
+            def handle(data: bytes, now: float) -> None:
+                values = decode(data)
+                buf.fresh = True
+                write(writes, values)
+        return handle
+
+    def take_rpdo(self, slots: int = 1, judged: bool = True) -> None:
+        """At a SYNC taken for ``slots`` SYNC slots (the lost ones included): the synchronous
+        RPDO received since the last one acts now. A master sends one per slot: more of one
+        RPDO in a ``judged`` window are counted ``rpdo_forged`` (``_forged``). The drive node
+        judges every window but the one that ends the scenario: the master's stop sequence puts
+        Quick stop over its last cycle's command before that SYNC."""
+        buf = self.rpdo
+        if judged and len(buf.window) > slots:
+            self._forged(slots)
+        buf.window.clear()
+        if buf.received is not None:
+            self._write_rpdo(*buf.received)
+            buf.received = None
+        buf.fresh = False
+
+    def _forged(self, slots: int) -> None:
+        """More synchronous RPDOs of one COB-ID in a SYNC window than it has slots: a second
+        source's or a duplicate (a CAN frame names no sender: the window tells). As a CiA 301
+        device's buffer of a synchronous RPDO, the last one received before the SYNC acts;
+        each one beyond the slots is counted and, the first ten, reported."""
+        window = self.rpdo.window
+        for key in sorted(set(window)):
+            (cob_id, name), n = key, window.count(key)
+            for _ in range(n - slots):
+                self._reject("rpdo_forged", f"{name} (0x{cob_id:03X}): {n} in one SYNC window "
+                             f"of {slots} slot(s), a second source's or a duplicate: the last "
+                             "one acts")
+
+    def _write_rpdo(self, writes, values) -> None:
+        """An RPDO's entries, each as an SDO download of its object would be written."""
+        for (write, index, sub, stored), value in zip(writes, values):
+            try:
+                write(sub, value)
+                if stored:
+                    self.store(index, sub, value)
+            except Exception as exc:  # noqa: BLE001 - an SdoAbortedError: refused
+                self._reject("rpdo_value", f"0x{index:04X} = {value}: {exc}")
+            if stored:
+                self._changed()  # a unit or a mapping may have changed
 
     # -- the object dictionary ---------------------------------------------------------
     def read_object(self, index: int, sub: int):
