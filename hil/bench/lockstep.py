@@ -12,7 +12,7 @@ import tempfile
 from pathlib import Path
 
 from hil.bench.hops import hop_floor
-from hil.bench.runs import _lockstep_row, _mil_us_per_cycle, scenario, udp_usable
+from hil.bench.runs import lockstep_row, mil_us_per_cycle, scenario, udp_usable
 from hil.errors import CraneHilError
 
 TARGET_CYCLES_PER_S = 5000.0  # issue 15: lockstep over UDP without recording
@@ -23,11 +23,11 @@ def bench_lockstep(out: Path, seconds: float = 10.0, rounds: int = 2) -> dict:
     if not udp_usable():
         raise CraneHilError("bench lockstep needs root and iproute2 (a private namespace)")
     sc = scenario(seconds)
-    mil_us, mil = _mil_us_per_cycle(sc, repeats=1)
+    mil_us, mil = mil_us_per_cycle(sc, repeats=1)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(rounds):
-            row = _lockstep_row(sc, "udp_multicast", Path(tmp) / f"lockstep-{i}", False, mil,
+            row = lockstep_row(sc, "udp_multicast", Path(tmp) / f"lockstep-{i}", False, mil,
                                 mil_us)
             row["hop_floor"] = hop_floor(row["cycles"])
             row["ratio_to_hop_floor"] = row["us_per_cycle"] / row["hop_floor"]["us_per_cycle"]
