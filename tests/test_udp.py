@@ -4,6 +4,8 @@ byte for byte what ``pack_message`` gives, and what it receives is the message p
 sends to itself (unicast: nothing leaves the host) stands in for the multicast socket."""
 
 import socket
+import struct
+import threading
 import time
 from types import SimpleNamespace
 
@@ -12,7 +14,7 @@ import pytest
 from can.interfaces.udp_multicast.bus import SO_TIMESTAMPNS
 from can.interfaces.udp_multicast.utils import pack_message, unpack_message
 
-from hil.bus.udp import UdpBus, _peek_id, _Template
+from hil.bus.udp import LONG_WAIT_S, TICK_MARGIN_S, UdpBus, _peek_id, _Template
 
 FIELDS = ("arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame", "channel",
           "dlc", "data", "is_fd", "bitrate_switch", "error_state_indicator")
@@ -91,3 +93,36 @@ def test_own_frames_are_dropped_and_fd_frames_ignored(frames):
     got = frames.recv(1.0)
     assert (got.arbitration_id, bytes(got.data)) == (0x181, b"\x02")
     assert frames.recv(0.0) is None
+
+
+def _rcvtimeo_s(bus) -> float:
+    sec, usec = struct.unpack("@ll", bus._sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
+                                                          struct.calcsize("@ll")))
+    return sec + usec * 1e-6
+
+
+@pytest.mark.parametrize("wait_s", [0.0, 0.01, LONG_WAIT_S, 0.2])
+def test_a_wait_with_nothing_queued_ends_empty_and_the_receive_timeout_never_exceeds_it(
+        frames, wait_s):
+    """A long wait blocks in the read itself (SO_RCVTIMEO), which the kernel rounds up to its
+    tick (the value read back is the kernel's): set ``TICK_MARGIN_S`` inside the wait, it
+    stays within it; a short one selects."""
+    assert frames.recv(wait_s) is None
+    rcvtimeo = _rcvtimeo_s(frames)
+    assert rcvtimeo == 0.0 if wait_s < LONG_WAIT_S else 0.0 < rcvtimeo <= wait_s
+    assert TICK_MARGIN_S < LONG_WAIT_S / 2  # (the first timeout set: half the wait)
+
+
+def test_a_blocking_read_takes_a_frame_sent_while_it_waits_and_one_queued_before(frames):
+    frames.send_frame(0x181, b"\x01")
+    first = frames.recv(2.0)
+    sender = threading.Timer(0.05, frames.send_frame, (0x182, b"\x02"))
+    sender.start()
+    second = frames.recv(2.0)
+    sender.join()
+    assert [(m.arbitration_id, bytes(m.data)) for m in (first, second)] == [
+        (0x181, b"\x01"), (0x182, b"\x02")]
+    frames.send_frame(0x183, b"\x03")
+    frames._sock.settimeout(0.5)  # as python-can's send with a timeout leaves it
+    assert frames.recv(None).arbitration_id == 0x183  # a wait for ever: no receive timeout
+    assert _rcvtimeo_s(frames) == 0.0 and frames._sock.gettimeout() is None

@@ -17,8 +17,14 @@ interoperate frame for frame:
   with ``more=True`` it is held and goes with the next frame sent without it, all in one
   ``sendmmsg`` (``mmsg.py``: the peer wakes once for all of them);
 - ``recv(timeout)``: the node's own frames are dropped by the kernel (``udp_filter.py``: a
-  socket filter on ``own_ids``: never queued, never read); first a read that does not wait (``MSG_DONTWAIT``: a frame already
-  queued costs one system call), only then a ``select`` for the time left; the kernel's
+  socket filter on ``own_ids``: never queued, never read). A wait of ``LONG_WAIT_S`` or more
+  (lockstep's: the master waits up to a second for its TPDOs, the drive for the next SYNC
+  until its heartbeat is due) is one blocking read with the socket's receive timeout
+  (``SO_RCVTIMEO``): the wake-up and the frame in one system call, where a read that found
+  nothing, a ``select`` and the read after it took three (``_wait_for``). A shorter one (a
+  real-time deadline) first reads without waiting (``MSG_DONTWAIT``: a frame already queued
+  costs one system call), only then a ``select`` for the time left, whose timer is precise
+  (the receive timeout counts in the kernel's ticks, 1-10 ms); the kernel's
   receive timestamp, as python-can takes it; a frame whose identifier is in ``own_ids`` is
   dropped before it is unpacked (the identifier sits at a fixed offset of python-can's
   encoding); a classical data frame laid out byte for byte as the template of its
@@ -45,6 +51,10 @@ from hil.bus.udp_filter import attach
 from hil.errors import BusError, internal
 
 _TIMESPEC = struct.Struct("@ll")
+_TIMEVAL = struct.Struct("@ll")
+LONG_WAIT_S = 0.025  # a wait this long or longer blocks in the read (SO_RCVTIMEO)
+TICK_MARGIN_S = 0.01  # what SO_RCVTIMEO may add to a wait: it rounds up to a kernel tick
+#   (CONFIG_HZ 100: 10 ms), so it is set at most the wait minus this
 _FLOAT = struct.Struct(">d")
 # python-can's pack_message: a map of 11 keys, in this order, the timestamp first
 _HEAD = b"\x8b\xa9timestamp\xcb"  # then the float64 timestamp (8 bytes)
@@ -126,6 +136,7 @@ class UdpBus(NodeBus):
         self._recvmsg = sock.recvmsg
         self._batch = BatchSender(sock, dest)
         self._held: list[bytes] = []  # datagrams sent with more=True, not yet out
+        self._rcvtimeo = 0.0  # the socket's SO_RCVTIMEO [s] (0: none, a read waits for ever)
         self.own_ids = self._own_ids  # the kernel's filter too
 
     @property
@@ -209,6 +220,24 @@ class UdpBus(NodeBus):
             return data, sec + nsec * 1e-9
         return data, time.time()
 
+    def _wait_for(self, left: float | None) -> None:
+        """The receive timeout for a blocking read that may wait ``left`` seconds (None: for
+        ever): never longer than ``left`` with the kernel's rounding, and kept while it is
+        at least a quarter of the wait (lockstep's waits, about equal every cycle, set it
+        once; a read that woke early finds the time left and sets it again)."""
+        if left is None:
+            want = 0.0
+        else:
+            now = self._rcvtimeo
+            if 0.0 < now <= left - TICK_MARGIN_S and left <= 4.0 * now:
+                return
+            want = 0.5 * left  # (LONG_WAIT_S: at least 12.5 ms, past the margin)
+        if want != self._rcvtimeo:
+            sec = int(want)
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
+                                  _TIMEVAL.pack(sec, int((want - sec) * 1e6)))
+            self._rcvtimeo = want
+
     def recv(self, timeout: float | None = None):
         """The next frame whose identifier is not in ``own_ids``, or None after ``timeout``
         seconds (None: wait for ever)."""
@@ -218,18 +247,25 @@ class UdpBus(NodeBus):
         if sock.gettimeout() is not None:  # python-can's send with a timeout sets one
             sock.settimeout(None)  # (with one, a read would wait before MSG_DONTWAIT)
         deadline = None if timeout is None else time.monotonic() + timeout
+        left = timeout
         while True:
-            got = read(socket.MSG_DONTWAIT)
-            if got is None:
+            if left is None or left >= LONG_WAIT_S:
+                self._wait_for(left)
+                got = read(0)  # blocks until a frame comes or the receive timeout
+            else:
+                got = read(socket.MSG_DONTWAIT)
+                if got is None:
+                    if left <= 0 or not select.select((sock,), (), (), left)[0]:
+                        return None
+            if got is None:  # (a select's wake-up without a frame, or the timeout)
                 left = None if deadline is None else deadline - time.monotonic()
                 if left is not None and left <= 0:
-                    return None
-                if not select.select((sock,), (), (), left)[0]:
                     return None
                 continue
             data, stamp = got
             cob_id = _peek_id(data)
             if own and cob_id in own:
+                left = None if deadline is None else deadline - time.monotonic()
                 continue
             if cob_id is not None and cob_id <= 0x7FF:  # a classical frame as the nodes send
                 payload = self._template(cob_id).data(data)
@@ -242,9 +278,8 @@ class UdpBus(NodeBus):
                 msg = can.Message(check=True, **fields)
             except Exception as exc:  # noqa: BLE001 - as python-can reports it
                 raise can.CanOperationError("could not unpack received message") from exc
-            if msg.is_fd:  # a classical bus (fd=False) ignores FD frames, as python-can does
-                continue
-            if own and msg.arbitration_id in own:
+            if msg.is_fd or (own and msg.arbitration_id in own):  # (as python-can ignores
+                left = None if deadline is None else deadline - time.monotonic()  # FD frames)
                 continue
             return msg
 
