@@ -11,7 +11,6 @@ run are what to compare; absolute times drift on shared machines.
 - ``targets``: each target of the suite, judged on one run;
 - ``mil``: MIL cost per cycle next to the plant alone, as a ratio to ``fmpy.simulate_fmu``;
 - ``hil``: real-time and lockstep HIL runs over the UDP bus;
-- ``lockstep``: the suite's UDP lockstep row alone, next to its hop floor;
 - ``codec``: the compiled frame codec against cantools;
 - ``recording``: what recording costs the loop;
 - ``faults``: what the fault wrapper costs a frame.

@@ -64,8 +64,7 @@ def lockstep_transports() -> list[str]:
     return names
 
 
-def mil_us_per_cycle(sc, repeats: int = 3) -> tuple[float, object]:
-    """The best of ``repeats`` MIL runs of ``sc``: (us per cycle, its result)."""
+def _mil_us_per_cycle(sc, repeats: int = 3) -> tuple[float, object]:
     best, result = float("inf"), None
     for _ in range(repeats):
         result = run_mil(sc, fmu_path())
@@ -73,9 +72,7 @@ def mil_us_per_cycle(sc, repeats: int = 3) -> tuple[float, object]:
     return best, result
 
 
-def lockstep_row(sc, bus_name: str, out: Path, record: bool, mil, mil_us: float) -> dict:
-    """One lockstep run of ``sc`` on ``bus_name`` into ``out``: its speed, its ratio to the
-    MIL run ``mil`` (``mil_us`` a cycle) and whether it equals that run bit for bit."""
+def _lockstep_row(sc, bus_name: str, out: Path, record: bool, mil, mil_us: float) -> dict:
     r = run_hil(sc, resolve_bus(bus_name), "lockstep", out, record=record)
     run, t = r.summary["run"], r.summary["timing"]
     rate = run["loop_cycles_per_s"]
@@ -92,12 +89,12 @@ def lockstep_section(tmp: Path, seconds: float) -> dict:
     """Lockstep on every transport here (recorded), and on UDP also without recording, then
     the hop floor of that run (as many cycles)."""
     sc = scenario(seconds)
-    mil_us, mil = mil_us_per_cycle(sc)
+    mil_us, mil = _mil_us_per_cycle(sc)
     rows, section = [], {"sim_s": seconds, "mil_us_per_cycle": mil_us}
     for bus_name in lockstep_transports():
-        rows.append(lockstep_row(sc, bus_name, tmp / f"lockstep-{bus_name}", True, mil, mil_us))
+        rows.append(_lockstep_row(sc, bus_name, tmp / f"lockstep-{bus_name}", True, mil, mil_us))
         if bus_name == "udp_multicast":
-            rows.append(lockstep_row(sc, bus_name, tmp / f"lockstep-{bus_name}-norec", False,
+            rows.append(_lockstep_row(sc, bus_name, tmp / f"lockstep-{bus_name}-norec", False,
                                       mil, mil_us))
             section["udp_hop_floor"] = hop_floor(rows[-1]["cycles"])
     section["rows"] = rows

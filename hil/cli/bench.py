@@ -8,7 +8,7 @@ from pathlib import Path
 
 from hil.errors import CraneHilError
 
-BENCHMARKS = ("mil", "hil", "lockstep", "codec", "recording", "faults", "sweep")
+BENCHMARKS = ("mil", "hil", "codec", "recording", "faults", "sweep")
 
 
 def add_parser(subparsers) -> None:
@@ -17,9 +17,8 @@ def add_parser(subparsers) -> None:
                                                 "targets")
     bench.add_argument("which", nargs="?", choices=BENCHMARKS,
                        help="one benchmark alone: mil: MIL cost per cycle vs the plant; hil: "
-                            "real-time 60 s and lockstep over the UDP bus; lockstep: the UDP "
-                            "lockstep row (no recording) and its hop floor, twice; codec: frame "
-                            "codec vs cantools; recording: cost of recording on the loop thread; "
+                            "real-time 60 s and lockstep over the UDP bus; codec: frame codec "
+                            "vs cantools; recording: cost of recording on the loop thread; "
                             "faults: the fault wrapper per frame; sweep: sweep points per second "
                             "with 1 and 2 Ray workers (default: the whole suite)")
     bench.add_argument("--quick", action="store_true",
