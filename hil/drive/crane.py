@@ -17,7 +17,8 @@ class Crane:
     """``applied_n``: the force in effect until the next SYNC [N]; ``inputs``: (eta_x [N],
     eta_phi [N m], payload [kg]) in effect until the next SYNC, taken by ``take_inputs``;
     ``actuator``: the drive's force loop (the MIL run's, as in its loop); ``noise``: what
-    the sensors add to x and phi (``noise.measured``)."""
+    the sensors add to x and phi (``noise.measured``); ``reaction_n``: the force of a drive
+    that applies no target (``drive.fault_reaction``)."""
 
     def __init__(self, scenario: Scenario, fmu_path):
         # the project's crane (FMI 2.0 or 3.0) or the user's FMU, checked (hil.plant)
@@ -51,13 +52,13 @@ class Crane:
                      servo.max_permille * n_per_permille))
         else:
             self.actuator.reset()
-            self.applied_n = self.reaction_force(servo, x_dot)
+            self.applied_n = self.reaction_n(servo.sm.state, x_dot)
             servo.forget_targets()
 
-    def reaction_force(self, servo, x_dot: float) -> float:
-        """The force of the drive's fault reaction [N]: the brake's (``drive.fault_reaction``
-        brake) while it stops or is in fault, else none."""
+    def reaction_n(self, state: State, x_dot: float) -> float:
+        """The force of a drive in ``state`` that applies no target [N]: ``brake`` (-gain
+        x_dot, clipped to the force limit) in a quick stop or a fault's reaction, else 0."""
         d = self._drive
-        if d.fault_reaction == "brake" and servo.sm.state in BRAKING:
+        if d.fault_reaction == "brake" and state in BRAKING:
             return clip(-d.brake_gain_n_s_per_m * x_dot, d.force_limit_n)
         return 0.0

@@ -9,7 +9,10 @@ its NMT state or the master writes an object (a PDO mapping or a unit may have c
 Its ``dispatch`` maps each COB-ID to the handler of its frames, which the drive node calls
 itself: an RPDO goes straight to the servo's handler of that mapping
 (``ServoDrive.rpdo_handler``, which keeps a synchronous one until the next SYNC), a SYNC
-straight to the node. A heartbeat a device consumes (its 0x1016) goes to that device.
+straight to the node. A heartbeat a device consumes (its 0x1016) goes to that device;
+another node's heartbeat (the master's, when no device consumes it) is taken and ignored, as
+every CANopen node sees them; one that is no heartbeat (CiA 301: 1 byte, an NMT state) is
+refused.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from hil.canopen.network import Network
 from hil.canopen.od import DRIVE_UNITS, ENCODER_UNITS, Scaling, import_od
 from hil.canopen.pdo import Pdo
 from hil.canopen.cia301 import (NMT_PRE_OPERATIONAL, NMT_RESET_COMMUNICATION, NMT_RESET_NODE,
-                                NMT_START, NMT_STOP, OPERATIONAL)
+                                NMT_STATES, NMT_START, NMT_STOP, OPERATIONAL)
 from hil.drive.encoder import RotaryEncoder
 from hil.drive.servo import ServoDrive
 from hil.errors import FrameError
@@ -32,10 +35,12 @@ NMT_COMMANDS = frozenset({NMT_START, NMT_STOP, NMT_PRE_OPERATIONAL, NMT_RESET_NO
 class Devices:
     """``dispatch[cob_id](data, now)`` takes every frame that is not the node's own (a COB-ID
     missing from it: no device takes it); ``on_sync(data, now)`` goes to the drive node,
-    ``reject(kind, text)`` counts an RPDO entry the servo refused; ``servo_hooks`` go to
-    ``ServoDrive`` (``transitions``, ``switched_off``, ``timing``, ``delay_cycles``,
-    ``watchdog_cycles``). ``rpdo_synchronous``: the servo has a valid synchronous RPDO (one
-    is then expected at every SYNC; an event-driven one comes when its data change)."""
+    ``reject(kind, text)`` counts an RPDO entry the servo refused (``rpdo_value``), an RPDO
+    forged (``rpdo_forged``) and an SDO download it refused in its present state
+    (``sdo_refused``); ``servo_hooks`` go to ``ServoDrive`` (``transitions``,
+    ``switched_off``, ``timing``, ``delay_cycles``, ``watchdog_cycles``).
+    ``rpdo_synchronous``: the servo has a valid synchronous RPDO (one is then expected at
+    every SYNC; an event-driven one comes when its data change)."""
 
     def __init__(self, network: Network, bus, send: Callable[[int, bytes], None],
                  event: Callable[[str, str], None], on_sync: Callable,
@@ -44,7 +49,8 @@ class Devices:
         self._on_sync = on_sync
         (drive_name, drive), (enc_name, enc) = network.node("drive"), network.node("encoder")
         self.servo = ServoDrive(drive_name, drive.node_id, import_od(network, drive), bus, send,
-                                event, reject=reject, changed=self._changed, **servo_hooks)
+                                event, refused=lambda text: reject("sdo_refused", text),
+                                reject=reject, changed=self._changed, **servo_hooks)
         self.encoder = RotaryEncoder(enc_name, enc.node_id, import_od(network, enc), bus, send,
                                      event)
         self.slaves = (self.servo, self.encoder)
@@ -82,6 +88,7 @@ class Devices:
 
     def _heartbeat(self, node_id: int) -> Callable[[bytes, float], None]:
         def handle(data: bytes, now: float) -> None:
+            _check_heartbeat(node_id, data)
             for s in self.slaves:
                 s.on_heartbeat(node_id, now)
         return handle
@@ -106,6 +113,10 @@ class Devices:
         self.rpdo_synchronous = any(pdo.synchronous for pdo in servo.rpdos.values())
         for node_id in {n for s in self.slaves for n in s.consumed_heartbeats()}:
             dispatch.setdefault(0x700 + node_id, self._heartbeat(node_id))
+        mine = {s.node_id for s in self.slaves}
+        for node_id in set(range(1, 128)) - mine:  # the others': seen, not consumed
+            dispatch.setdefault(0x700 + node_id, lambda data, now, n=node_id:
+                                _check_heartbeat(n, data))
         self.dispatch = dispatch
         self.scaling = Scaling.from_objects(
             {n: servo.value(i, s) for n, (i, s) in DRIVE_UNITS.items()},
@@ -188,3 +199,10 @@ class Devices:
         """Heartbeats and event timers due now; returns when the next one is due."""
         due = min(s.poll(now) for s in self.slaves)
         return min(due, self.send_event_tpdos(now)) if self._event_plan else due
+
+
+def _check_heartbeat(node_id: int, data: bytes) -> None:
+    """CiA 301: a heartbeat (or boot-up) is 1 byte, an NMT state."""
+    if len(data) != 1 or data[0] not in NMT_STATES:
+        raise FrameError(f"heartbeat of node {node_id}: {data.hex() or 'no data'}, not 1 byte "
+                         "with an NMT state (CiA 301)", value=bytes(data))
