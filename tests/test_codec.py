@@ -355,3 +355,22 @@ def test_codec_imports_neither_python_can_nor_cantools():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, check=True).stdout.split()
     assert out == ["False", "False"]
+
+
+def test_a_bound_encoder_encodes_its_expressions_as_encode_does_and_says_errors_alike():
+    """``bound_encoder``: the caller's conversion compiled in (the controller's newtons into
+    the RPDO's units), the same bytes and the same errors as ``encode`` of the values."""
+    m = CODEC.message("DRIVE_RPDO1")  # controlword, the target force, a third signal
+    force = m.signal_names[1]
+    exprs = {"controlword": "controlword", force: "force_n / _n_per"}
+    bound = m.bound_encoder(("controlword", "force_n"),
+                            tuple(exprs.get(n, "0") for n in m.signal_names), {"_n_per": 0.5})
+    for cw, force_n in ((0x0F, 0.0), (0x0F, 123.4), (0x06, -1638.35), (0, 1e-9)):
+        values = {"controlword": cw, force: force_n / 0.5}
+        assert bound(cw, force_n) == m.encode(*(values.get(n, 0) for n in m.signal_names))
+    with pytest.raises(FrameError, match=rf"^DRIVE_RPDO1\.{force}: .* is not a finite"):
+        bound(0x0F, float("nan"))
+    with pytest.raises(FrameError, match=rf"^DRIVE_RPDO1\.{force}: .* is outside"):
+        bound(0x0F, 1e9)
+    with pytest.raises(FrameError, match=f"1 values for {len(m.signal_names)} signals"):
+        m.bound_encoder(("controlword",), ("controlword",))
