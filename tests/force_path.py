@@ -27,6 +27,7 @@ from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("hil", "controller", "tests", "fmu")  # the repository's code
 if str(ROOT) not in sys.path:  # run as a script
     sys.path.insert(0, str(ROOT))
 
@@ -115,6 +116,8 @@ def _where(frame) -> tuple[str, str]:
     try:
         name = path.resolve().relative_to(ROOT).as_posix()
     except ValueError:
+        name = f"external:{path.name}"
+    if name.split("/")[0] not in PACKAGES:  # a venv inside the clone (make's .venv) is not ours
         name = f"external:{path.name}"
     return name, frame.f_code.co_qualname
 
