@@ -73,3 +73,19 @@ def network_variant(directory: Path, heartbeat_ms: int | None = None,
     path = directory / "network.yaml"
     path.write_text(yaml.safe_dump(net))
     return path
+
+
+@pytest.fixture(autouse=True)
+def signal_dispositions_kept(request: pytest.FixtureRequest):
+    """No test (nor the in-process commands it calls) leaves SIGINT or SIGTERM handled
+    otherwise than before it: every process started later inherits an ignored signal (a
+    web viewer that ignored Ctrl-C in the full suite, not alone)."""
+    import signal
+
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    after = {s: signal.getsignal(s) for s in before}
+    changed = {s.name: (before[s], after[s]) for s in before if after[s] != before[s]}
+    for s in before:
+        signal.signal(s, before[s])  # the next tests run as they would alone
+    assert not changed, f"{request.node.nodeid} left signal handlers changed: {changed}"

@@ -188,16 +188,21 @@ def test_rerun_cli_runs_with_analytics_disabled():
     assert str(ROOT / ".cache") in out.stdout  # the bench's own config, not the user's
 
 
-def _web_view(run_dir: Path, port: int) -> subprocess.Popen:
+def _web_view(run_dir: Path, port: int, sigint_ignored: bool = False) -> subprocess.Popen:
     """``crane-hil view RUN --web`` on ``port`` (gRPC on the next one) of a short MIL run,
-    in a session of its own."""
+    in a session of its own (``sigint_ignored``: started as a script's background job is,
+    with SIGINT ignored)."""
+    import signal
+
     from hil.plant.build import fmu_path
 
     write_mil(run_dir, run_mil(short("paper_fig3", 0.2), fmu_path()))
     return subprocess.Popen([sys.executable, "-m", "hil.cli", "view", str(run_dir), "--web",
                              "--port", str(port), "--grpc-port", str(port + 1)],
                             cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True, start_new_session=True)
+                            stderr=subprocess.DEVNULL, text=True, start_new_session=True,
+                            preexec_fn=(lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+                            if sigint_ignored else None)
 
 
 def test_view_web_serves_on_loopback_only(tmp_path):
@@ -244,13 +249,14 @@ def test_view_web_serves_on_loopback_only(tmp_path):
     assert not left(), "the viewer left a process running"
 
 
-def test_view_web_stops_on_ctrl_c_and_leaves_nothing(tmp_path):
+@pytest.mark.parametrize("sigint_ignored", [False, True], ids=["", "started-ignoring-sigint"])
+def test_view_web_stops_on_ctrl_c_and_leaves_nothing(tmp_path, sigint_ignored):
     import signal
     import socket
     import time
 
-    port = 19500 + os.getpid() % 400
-    proc = _web_view(tmp_path, port)
+    port = 19500 + os.getpid() % 400 + 2 * sigint_ignored
+    proc = _web_view(tmp_path, port, sigint_ignored)
     try:
         assert proc.stdout.readline().startswith(f"web viewer: http://127.0.0.1:{port}/")
         assert len(group_pids(proc.pid)) >= 3  # us, the rerun wrapper, the rerun binary

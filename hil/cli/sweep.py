@@ -31,8 +31,12 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise CraneHilError(f"--workers (={args.workers}) must be >= 1")
     sweep = load_sweep(args.config)  # every point checked before Ray starts
-    signal.signal(signal.SIGTERM, signal.default_int_handler)  # ends it as Ctrl-C does
-    result = run_sweep(sweep, args.out, workers=args.workers, address=args.address)
+    # SIGTERM ends it as Ctrl-C does; given back at the end (a caller in the same process)
+    before = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        result = run_sweep(sweep, args.out, workers=args.workers, address=args.address)
+    finally:
+        signal.signal(signal.SIGTERM, before)
     print(f"sweep {sweep.name}: {len(sweep.points)} points, {result.ran} run now, "
           f"{result.kept} kept from before, {result.errors} failed, on {result.nodes} "
           f"node(s) in {result.wall_s:.1f} s")

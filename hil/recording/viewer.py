@@ -44,11 +44,11 @@ def view(run_dir: Path, web: bool, web_port: int = 9090, grpc_port: int = 9876) 
     paths = [str(p) for p in files]
     has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     if not web and has_display:
-        return _run(subprocess.Popen([rerun_cli(), *paths], env=rerun_env()))
+        return _run(_rerun([rerun_cli(), *paths]))
     with WebProxy(web_port, _free_port(), grpc_port) as proxy:  # fails early if the port is taken
         cmd = [rerun_cli(), *paths, "--serve-web", "--bind", "127.0.0.1",
                "--web-viewer-port", str(proxy.upstream_port), "--port", str(grpc_port)]
-        proc = subprocess.Popen(cmd, env=rerun_env())
+        proc = _rerun(cmd)
         return _run(proc, lambda: _serve(proxy, proc, ", ".join(p.name for p in files),
                                           grpc_port, has_display))
 
@@ -66,6 +66,16 @@ def _serve(proxy: WebProxy, proc: subprocess.Popen, names: str, grpc_port: int,
           "127.0.0.1; Ctrl-C to stop)", flush=True)
     if open_browser:
         webbrowser.open(url)
+
+
+def _rerun(cmd: list[str]) -> subprocess.Popen:
+    """The viewer stops on Ctrl-C even when started with SIGINT ignored (a background job of
+    a script inherits that; Python then raises no KeyboardInterrupt): Ctrl-C is ours again,
+    and Rerun starts with the default action (the child would inherit the ignored signal)."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    return subprocess.Popen(cmd, env=rerun_env(),
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def _run(proc: subprocess.Popen, before=lambda: None) -> int:
