@@ -24,7 +24,22 @@ ROOT = Path(__file__).resolve().parents[1]
 EDS = str(ROOT / "configs" / "canopen" / "crane_drive.eds")
 
 
-def run_master(bus, forces_permille: list[int], node_id: int = 1) -> dict:
+def _until_quiet(tpdo, quiet_s: float = 0.3, limit_s: float = 10.0) -> None:
+    """Until no TPDO1 came for ``quiet_s``: the TPDOs of the producer's last SYNCs are in (a
+    slow host, the emulated guest, may still be answering SYNCs queued well before)."""
+    end = time.monotonic() + limit_s
+    with tpdo.receive_condition:
+        while time.monotonic() < end:
+            before = tpdo.timestamp
+            if not tpdo.receive_condition.wait_for(lambda: tpdo.timestamp != before, quiet_s):
+                return
+    raise AssertionError(f"TPDO1 still coming {limit_s} s after the SYNC producer stopped")
+
+
+def run_master(bus, forces_permille: list[int], node_id: int = 1,
+               sync_period_s: float = 0.005) -> dict:
+    """``sync_period_s``: the period of canopen's ``SyncProducer`` while the drive is
+    enabled (an emulated guest's drive needs longer than 5 ms a SYNC)."""
     net = canopen.Network(bus)
     net.connect()
     try:
@@ -47,15 +62,15 @@ def run_master(bus, forces_permille: list[int], node_id: int = 1) -> dict:
         node.op_mode = "CYCLIC SYNCHRONOUS TORQUE"
         out["mode_display"] = node.sdo[0x6061].raw
         node.nmt.state = "OPERATIONAL"
-        net.sync.start(0.005)
+        net.sync.start(sync_period_s)
         try:
             node.state = "OPERATION ENABLED"
         finally:
             net.sync.stop()
-        time.sleep(0.2)  # the TPDOs of the last periodic SYNCs are in by now
+        tpdo = node.tpdo[1]
+        _until_quiet(tpdo)
         out["state"] = node.state
         positions = []
-        tpdo = node.tpdo[1]
         for f in forces_permille:
             node.rpdo[1]["Target torque"].raw = f
             node.rpdo[1].transmit()

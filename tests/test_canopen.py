@@ -188,7 +188,11 @@ def test_canopens_master_runs_the_simulated_drive_over_udp(crane_fmu, tmp_path):
 def test_canopens_master_runs_the_simulated_drive_on_vcan0(crane_fmu):
     with _drive_running(crane_fmu, BusConfig(interface="socketcan", channel="vcan0"),
                         finish_s=10):
-        out = run_master(can.Bus(interface="socketcan", channel="vcan0"), FORCES)
+        # the emulated guest runs the drive 20 to 50 times slower than the host: a SYNC every
+        # 5 ms while enabling queued SYNCs faster than it answered them (their TPDOs then
+        # came after the steps' SYNCs, and canopen's 0.8 s to OPERATION ENABLED ran out)
+        out = run_master(can.Bus(interface="socketcan", channel="vcan0"), FORCES,
+                         sync_period_s=0.05)
     _check_master_result(out, crane_fmu)
 
 
