@@ -39,7 +39,7 @@ def test_view_gives_rerun_every_file_of_the_run(tmp_path, monkeypatch):
     started = []
 
     class Rerun:
-        def __init__(self, argv, env):
+        def __init__(self, argv, env, **popen_kwargs):
             started.append(argv)
             self.returncode = 0
 
