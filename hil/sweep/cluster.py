@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import functools
 import shutil
+import signal
 import tempfile
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -60,12 +62,19 @@ def ray_session(address: str | None = None, workers: int | None = None) -> Itera
     if ray.is_initialized():
         yield _session(ray, owned=False)
         return
+    # ray.init installs SIGTERM (and SIGINT) handlers of its own and shutdown leaves them:
+    # given back, so that a caller in the same process (a test) stops as it did before
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     with tempfile.TemporaryDirectory(prefix="crane-hil-code-") as staged:
-        _init(ray, address, workers, runtime_env(stage_code(Path(staged))))
         try:
+            _init(ray, address, workers, runtime_env(stage_code(Path(staged))))
             yield _session(ray, owned=True)
         finally:
-            ray.shutdown()
+            if ray.is_initialized():
+                ray.shutdown()
+            if threading.current_thread() is threading.main_thread():
+                for signum, handler in handlers.items():
+                    signal.signal(signum, handler)
 
 
 def _init(ray, address: str | None, workers: int | None, env: dict) -> None:
