@@ -67,6 +67,30 @@ class NodeBus:
         self.shutdown()
 
 
+class WrapperBus(NodeBus):
+    """A layer over the bus ``inner`` (set by the subclass): the node's own identifiers, the
+    config and the python-can bus at the bottom are the inner bus's (what a node sets
+    reaches the bus that filters)."""
+
+    inner: NodeBus
+
+    @property
+    def own_ids(self) -> frozenset[int]:
+        return self.inner.own_ids
+
+    @own_ids.setter
+    def own_ids(self, ids: frozenset[int]) -> None:
+        self.inner.own_ids = ids
+
+    @property
+    def cfg(self):
+        return self.inner.cfg
+
+    @property
+    def python_can(self):
+        return getattr(self.inner, "python_can", None)
+
+
 def classical_frame(cob_id: int, data: bytes):
     """A classical data frame of a standard identifier, as python-can's ``can.Message``."""
     import can

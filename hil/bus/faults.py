@@ -34,7 +34,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 
-from hil.bus.base import NodeBus, classical_frame
+from hil.bus.base import WrapperBus, classical_frame
 from hil.bus.injector import Injector
 from hil.bus.load import SYNC_ID
 from hil.config.faults import (FAULT_KINDS, FRAME_FAULTS, PROCESS_FAULTS, RETRANSMISSION_S,
@@ -66,7 +66,7 @@ def with_faults(bus, node: str, faults: Sequence, now: Callable[[], float],
     return FaultyBus(bus, node, faults, now, on_event, on_sync=on_sync)
 
 
-class FaultyBus(NodeBus):
+class FaultyBus(WrapperBus):
     """``recv``/``send`` of ``bus`` with the frame faults of ``faults`` that act on ``node``.
 
     node: ``drive`` or ``controller``; now: the run's time [s]; on_event: (wall, t, kind,
@@ -105,22 +105,6 @@ class FaultyBus(NodeBus):
         self._tx_cond = threading.Condition()
         self._tx_thread: threading.Thread | None = None
         self._closed = False
-
-    @property
-    def own_ids(self) -> frozenset[int]:  # what a node sets reaches the bus that filters
-        return self.inner.own_ids
-
-    @own_ids.setter
-    def own_ids(self, ids: frozenset[int]) -> None:
-        self.inner.own_ids = ids
-
-    @property
-    def cfg(self):
-        return self.inner.cfg
-
-    @property
-    def python_can(self):
-        return getattr(self.inner, "python_can", None)
 
     # -- the faults ------------------------------------------------------------------------
     def _chain(self, direction: str, can_id: int) -> tuple[Injector, ...]:

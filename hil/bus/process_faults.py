@@ -31,7 +31,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 
-from hil.bus.base import NodeBus
+from hil.bus.base import WrapperBus
 from hil.bus.load import SYNC_ID
 from hil.config.faults import PROCESS_FAULTS, Babble, Kill, Pause
 
@@ -58,7 +58,7 @@ def cue_cycles(faults: Sequence, period_s: float, n_cycles: int) -> list[int]:
     return sorted({k for t in edges if (k := run_cycle(t, period_s)) < n_cycles})
 
 
-class CueBus(NodeBus):
+class CueBus(WrapperBus):
     """The master's bus in a run with process faults: ``cue(k)`` before the SYNC of each cycle
     of ``cycles`` goes out. ``cycle()``: the master's cycle since time zero (None before);
     a real-time master that skipped the cycle cues at the next SYNC it sends, with its k."""
@@ -67,22 +67,6 @@ class CueBus(NodeBus):
                  cue: Callable[[int], None]):
         self.inner, self.cycle, self.cue = bus, cycle, cue
         self._due = sorted(cycles)
-
-    @property
-    def own_ids(self) -> frozenset[int]:
-        return self.inner.own_ids
-
-    @own_ids.setter
-    def own_ids(self, ids: frozenset[int]) -> None:
-        self.inner.own_ids = ids
-
-    @property
-    def cfg(self):
-        return self.inner.cfg
-
-    @property
-    def python_can(self):
-        return getattr(self.inner, "python_can", None)
 
     def _before_sync(self) -> None:
         k = self.cycle()
