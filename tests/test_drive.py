@@ -470,8 +470,12 @@ def test_a_drive_left_in_quick_stop_without_sync_runs_on_and_finishes(make_drive
     put(node, bus, clock, rpdo(QUICK_STOP, 0))
     tick(node, bus, clock, c)
     assert node.servo.sm.state is State.QUICK_STOP_ACTIVE and not node.servo.force_enabled
-    assert node._timeout(clock.now(), float("inf")) > 0.003  # waits for the next SYNC
-    clock.advance(0.0036)
+    t, poll = clock.now(), node.sc.drive.sync_poll_s
+    due = node.sync.next_due()  # sleeps until it polls for the next SYNC, a poll before due
+    assert poll > 0 and node._timeout(t, float("inf")) == pytest.approx(due - poll - t)
+    clock.advance(due + poll - t)  # no SYNC in the poll: it waits for the watchdog, no spin
+    assert not node._polls(clock.now()) and node._timeout(clock.now(), float("inf")) > 0.0015
+    clock.advance(0.0036 - (due + poll - t))
     node.on_idle(clock.now())
     assert node.phase is Phase.OWN_TIMER and node.report.watchdog_trips == 0
     assert node._timeout(clock.now(), float("inf")) > 0.0  # the own timer's next tick

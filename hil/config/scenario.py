@@ -36,6 +36,7 @@ MIL_BYTES_PER_CYCLE = 3 << 10
 # stalled the end of a run). A watchdog of 10^4 cycles (10 s at 1 kHz) no longer watches.
 MAX_DELAY_CYCLES = 1000
 MAX_WATCHDOG_CYCLES = 10_000
+MAX_POLL_S = 0.01  # a poll longer than 10 ms is a busy CPU, not a faster wake-up
 MAX_SEED = 2**32 - 1  # numpy's generators take a seed of 0 .. 2^32 - 1
 
 
@@ -194,12 +195,19 @@ class DriveParams:
     # zero_force: quick stop with F = 0; brake: the drive damps the trolley, F = -gain x_dot.
     fault_reaction: str = rule("in", ("zero_force", "brake"), default="zero_force")
     brake_gain_n_s_per_m: float = rule(">=", 0, default=50.0)
+    # HIL real time: the drive polls its bus for the next SYNC instead of sleeping, from this
+    # long before it is due to this long after: a sleeper's wake-up costs tens of microseconds
+    # of the round trip (docs/design.md, "Polling for the next frame"); 0: it always sleeps.
+    sync_poll_s: float = rule(">=", 0, default=200e-6)
     actuator: ActuatorParams = nested(ActuatorParams)
 
     def check(self) -> list[str]:
-        return upper_bound_problems({
+        problems = upper_bound_problems({
             "delay_cycles": (self.delay_cycles, MAX_DELAY_CYCLES),
             "watchdog_cycles": (self.watchdog_cycles, MAX_WATCHDOG_CYCLES)})
+        if self.sync_poll_s > MAX_POLL_S:
+            problems.append(f"sync_poll_s (={self.sync_poll_s}) must be <= {MAX_POLL_S}")
+        return problems
 
 
 @dataclass(frozen=True)
@@ -222,10 +230,16 @@ class MasterParams:
     # lockstep, with frame faults in the scenario: the same in wall time (a TPDO they lose
     # never comes); no TPDO at all for 1 s ends the run, node_lost (hil.control.node)
     lockstep_rx_timeout_s: float = rule(">", 0, default=0.1)
+    # HIL real time: how long after a SYNC the controller polls its bus for the TPDOs before
+    # it sleeps until they come or the deadline (docs/design.md, "Polling for the next
+    # frame"); 0: it always sleeps
+    rx_poll_s: float = rule(">=", 0, default=400e-6)
 
     def check(self) -> list[str]:
         problems = upper_bound_problems({
             "watchdog_cycles": (self.watchdog_cycles or 0, MAX_WATCHDOG_CYCLES)})
+        if self.rx_poll_s > MAX_POLL_S:
+            problems.append(f"rx_poll_s (={self.rx_poll_s}) must be <= {MAX_POLL_S}")
         if self.rx_deadline_fraction >= 1.0:
             problems.append(f"rx_deadline_fraction (={self.rx_deadline_fraction}) must be < 1")
         return problems

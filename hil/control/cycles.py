@@ -163,17 +163,17 @@ class ControlCycles:
         the clock of the frames' receive timestamps): a late answer to an earlier SYNC, which
         came after that cycle's deadline. Without this check such a TPDO would pass for this
         cycle's, and the loop would run one cycle behind from then on, unnoticed. How many of
-        the stale ones were late: ``x.late``."""
-        x, link, watch, recv, now_fn = self.x, self.link, self.watch, self.bus.recv, \
+        the stale ones were late: ``x.late``. Each frame from ``_frame``: polled for first."""
+        x, link, watch, frame, now_fn = self.x, self.link, self.watch, self._frame, \
             self.clock.now
         tpdo_id, enc_id, deadline = link.tpdo_id, link.enc_id, x.deadline
         got_pos = got_ang = False
         stale = late = 0
         w = self.window  # lockstep: a frame fault's wait, else as long as for a lost node
-        limit = now_fn() + (w.lockstep_timeout_s or w.lost_s) if deadline is None else deadline
+        w.poll_end = (now := now_fn()) + w.poll_s  # (real time: master.rx_poll_s; else 0)
+        limit = now + (w.lockstep_timeout_s or w.lost_s) if deadline is None else deadline
         while not (got_pos and got_ang):
-            remaining = limit - now_fn()
-            msg = recv(remaining if remaining > 0 else 0.0)  # (a frame that came during a stall)
+            msg = frame(limit)
             if msg is None:
                 if deadline is None and now_fn() - x.heard >= w.lost_s:
                     raise StopRun("node_lost", f"no TPDO from the plant for "
@@ -212,6 +212,23 @@ class ControlCycles:
         if not got_pos:
             x.applied_n = NAN  # nothing reported this cycle: not judged
         x.got_pos, x.got_ang, x.stale, x.late = got_pos, got_ang, stale, late
+
+    def _frame(self, limit: float):
+        """The next frame before ``limit``, or None: polled for until ``window.poll_end`` (the
+        answer to a SYNC usually comes by then, and a sleeper's wake-up would add tens of
+        microseconds to the round trip: ``docs/design.md``, "Polling for the next frame"),
+        then waited for in the receive (one that came in a stall: at once)."""
+        w, recv, now_fn = self.window, self.bus.recv, self.clock.now
+        while True:
+            now = now_fn()
+            remaining = limit - now
+            if now >= w.poll_end or remaining <= 0:
+                return recv(remaining if remaining > 0 else 0.0)
+            msg = recv(0.0)
+            if msg is not None:
+                return msg
+            if now_fn() == now:  # a clock that does not move (a test's) times no poll
+                w.poll_end = now
 
     def _other(self, msg) -> None:
         """A frame that is no TPDO of the plant's: a heartbeat or an EMCY, else rejected (a

@@ -100,7 +100,8 @@ class ControllerNode(ControlCycles):
         # ... and then (or with duplicates) a TPDO can come after its cycle: _drain
         drains = mode == "lockstep" and any(isinstance(f, FRAME_FAULTS) for f in scenario.faults)
         self.window = Window(mode == "realtime", period_s, m.rx_deadline_fraction * period_s,
-                             m.lockstep_rx_timeout_s if lossy else None, drains)
+                             m.lockstep_rx_timeout_s if lossy else None, drains,
+                             m.rx_poll_s if mode == "realtime" else 0.0)
         # the watchdog as the scenario gives it, or once the drive said its own (configure)
         self.supervisor = Supervisor(m.on_fault, m.watchdog_cycles or FALLBACK_WATCHDOG_CYCLES,
                                      period_s, self.event,

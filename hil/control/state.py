@@ -65,16 +65,18 @@ class Window:
     """The tick grid and how a cycle waits for its TPDOs (see ``hil.control.node``)."""
 
     __slots__ = ("realtime", "period_s", "rx_deadline_s", "lockstep_timeout_s", "drains",
-                 "wall", "t0", "k0", "lost_s", "lost_why")
+                 "poll_s", "poll_end", "wall", "t0", "k0", "lost_s", "lost_why")
 
     def __init__(self, realtime: bool, period_s: float, rx_deadline_s: float,
-                 lockstep_timeout_s: float | None, drains: bool):
+                 lockstep_timeout_s: float | None, drains: bool, poll_s: float = 0.0):
         self.realtime = realtime
         self.period_s = period_s
         self.rx_deadline_s = rx_deadline_s  # real time: after the tick's due time
         # lockstep with frame faults: wall time after the SYNC (None: ``lost_s``)
         self.lockstep_timeout_s = lockstep_timeout_s
         self.drains = drains  # lockstep with frame faults: drop what came after a give-up
+        self.poll_s = poll_s  # after the SYNC, poll for its TPDOs this long, then sleep:
+        self.poll_end = 0.0   # until then, in the current receive
         # the wall clock of the frames' timestamps, to tell a late TPDO (real time only);
         # lockstep: float() gives 0.0, and no TPDO is older than that
         self.wall = time.time if realtime else float

@@ -50,6 +50,7 @@ from hil.cycle import MonotonicClock, no_collection
 from hil.drive.answer import PendingAnswer
 from hil.drive.crane import Crane
 from hil.drive.devices import Devices
+from hil.drive.idle import BetweenFrames
 from hil.drive.phase import Phase, check_move
 from hil.drive.report import DriveReport
 from hil.drive.sync import SyncGate
@@ -60,7 +61,7 @@ WAITING, RUNNING, OVER, OWN_TIMER, ENDED = (Phase.WAITING, Phase.RUNNING, Phase.
                                             Phase.OWN_TIMER, Phase.ENDED)
 
 
-class DriveNode:
+class DriveNode(BetweenFrames):
     """The drive and the encoder on one bus. ``run()`` returns when the run is over."""
 
     role = "drive"
@@ -294,58 +295,11 @@ class DriveNode:
         self.crane.applied_n = self.crane.reaction_n(self.servo.sm.state,
                                                      self.crane.plant.outputs()[2])
 
-    def _own_tick(self, now: float) -> None:
-        """No SYNC any more: the drive steps the crane on its own timer (nominal period)."""
-        self.seq += 1
-        self._advance(self.period)
-        x, phi, x_dot, phi_dot = self.crane.plant.outputs()
-        self.crane.put_into_effect(self.servo, self.devices.scaling.force_n_per_permille, x_dot)
-        self.crane.take_inputs(self.t)
-        self._record(x, phi, x_dot, phi_dot, self.period, False, now)
-
     # -- main loop --------------------------------------------------------------------------
     def _finished(self) -> bool:
         """Stopped, ended, or the master lost before time zero (``on_idle``)."""
         return (self.stop_event.is_set() or self.phase is ENDED
                 or self.phase is WAITING and self.watchdog.tripped and self.exit_on_disable)
-
-    def _timeout(self, now: float, heartbeat_due: float) -> float:
-        """How long to wait for the next frame before there is work without one."""
-        if self.phase is OWN_TIMER:
-            due = self._next_own_tick
-        elif self.phase is RUNNING or self.servo.sm.force_enabled:  # watched: on_idle
-            due = self.watchdog.due(self.sync.last_wall)
-        else:
-            due = now + 0.1
-        return max(0.0, min(due, heartbeat_due) - now)
-
-    def on_idle(self, now: float) -> None:
-        """No frame came in time: run the own timer, or check the no-SYNC watchdog."""
-        if self.phase is OWN_TIMER:
-            end = self.sc.end_time_s - 1e-9
-            while now >= self._next_own_tick and self.t < end:
-                self._own_tick(now)
-                self._next_own_tick += self.period
-            if self.t >= end:
-                self._move(ENDED)  # the own timer reached the scenario's end
-            return
-        if self.phase not in (RUNNING, WAITING):
-            return
-        # armed while enabled, in any mode (as a CiA 402 drive's communication watchdog): the
-        # master's stop sequence disables the drive first
-        if self.servo.sm.force_enabled and self.watchdog.on_idle(now, self.sync.last_wall):
-            self._trip()
-            if self.phase is WAITING and self.exit_on_disable:  # no run: ends (_finished)
-                self.event("timeout", f"enabled outside mode 10 (0x6060 = {self.servo.mode}),"
-                                      " no SYNC since: no time zero came, the drive ends")
-        if self.phase is WAITING:
-            return
-        if self.watchdog.tripped or now - self.sync.last_wall >= self.watchdog.sync_timeout_s:
-            self._move(OWN_TIMER, "own_timer", "SYNC lost: the drive runs the crane on its "
-                                               "own timer")
-            self.sync.lost()
-            self._next_own_tick = self.sync.last_wall + self.period
-            self.on_idle(now)
 
     def run(self, startup_timeout_s: float = 60.0) -> DriveReport:
         """Serves the bus until the master disables the drive after the run, the own timer
@@ -362,8 +316,13 @@ class DriveNode:
                         self._send_answer()
                         continue
                 else:
-                    now = clock.now()
-                    msg = self.bus.recv(self._timeout(now, self.devices.poll(now)))
+                    now, msg = clock.now(), None
+                    if self._polls(now):
+                        msg = self.bus.recv(0.0)
+                        if msg is None and clock.now() != now:  # (a test's clock stands still)
+                            continue
+                    if msg is None:
+                        msg = self.bus.recv(self._timeout(now, self.devices.poll(now)))
                 now = clock.now()
                 if msg is not None:
                     self.on_frame(msg, now)

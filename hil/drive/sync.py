@@ -92,6 +92,11 @@ class SyncGate:
         self._period_s = value
         self._timed = value > 0.0 and not self.lockstep  # SYNCs judged by their time
 
+    def next_due(self) -> float:
+        """When the next SYNC is due on the drive's clock: a period after the last one taken
+        (0.0: none expected, in lockstep or before the first SYNC)."""
+        return self.last_wall + self._period_s if self._timed and self._taken else 0.0
+
     def jitter_us(self) -> tuple[int, int]:
         """(max, rms) of the jitter, whole us (the drive's report holds integers)."""
         return round(self.jitter_max_s * 1e6), round(self.jitter_rms_s * 1e6)

@@ -1,0 +1,75 @@
+"""What the drive does between frames (a mixin of ``DriveNode``, ``hil.drive.node``, which
+holds the state these read): how long ``run`` waits for the next frame, and whether it polls
+for it instead (real time, ``drive.sync_poll_s`` either side of the next SYNC's due time:
+docs/design.md, "Polling for the next frame"); and, when no frame came in time, the
+no-SYNC watchdog and the own timer that runs the crane once SYNCs have stopped."""
+
+from __future__ import annotations
+
+from hil.drive.phase import Phase
+
+WAITING, RUNNING, OWN_TIMER, ENDED = Phase.WAITING, Phase.RUNNING, Phase.OWN_TIMER, Phase.ENDED
+
+
+class BetweenFrames:
+    """``_timeout``, ``_polls``, ``on_idle`` and the own timer's tick of ``DriveNode``."""
+
+    def _timeout(self, now: float, heartbeat_due: float) -> float:
+        """How long to wait for the next frame before there is work without one (or the
+        drive polls for the next SYNC: ``_polls``)."""
+        if self.phase is OWN_TIMER:
+            due = self._next_own_tick
+        elif self.phase is RUNNING or self.servo.sm.force_enabled:  # watched: on_idle
+            due = self.watchdog.due(self.sync.last_wall)
+            if self.phase is RUNNING and (poll := self.sc.drive.sync_poll_s):
+                if now < (start := self.sync.next_due() - poll):
+                    due = min(due, start)
+        else:
+            due = now + 0.1
+        return max(0.0, min(due, heartbeat_due) - now)
+
+    def _polls(self, now: float) -> bool:
+        """Whether the drive polls its bus now instead of sleeping in the receive: in real
+        time, from ``drive.sync_poll_s`` before the next SYNC is due to that long after
+        (docs/design.md, "Polling for the next frame")."""
+        poll = self.sc.drive.sync_poll_s
+        if not poll or self.phase is not RUNNING or (due := self.sync.next_due()) == 0.0:
+            return False  # (lockstep: no SYNC is due at a time, next_due() is 0.0)
+        return due - poll <= now < due + poll
+
+    def on_idle(self, now: float) -> None:
+        """No frame came in time: run the own timer, or check the no-SYNC watchdog."""
+        if self.phase is OWN_TIMER:
+            end = self.sc.end_time_s - 1e-9
+            while now >= self._next_own_tick and self.t < end:
+                self._own_tick(now)
+                self._next_own_tick += self.period
+            if self.t >= end:
+                self._move(ENDED)  # the own timer reached the scenario's end
+            return
+        if self.phase not in (RUNNING, WAITING):
+            return
+        # armed while enabled, in any mode (as a CiA 402 drive's communication watchdog): the
+        # master's stop sequence disables the drive first
+        if self.servo.sm.force_enabled and self.watchdog.on_idle(now, self.sync.last_wall):
+            self._trip()
+            if self.phase is WAITING and self.exit_on_disable:  # no run: ends (_finished)
+                self.event("timeout", f"enabled outside mode 10 (0x6060 = {self.servo.mode}),"
+                                      " no SYNC since: no time zero came, the drive ends")
+        if self.phase is WAITING:
+            return
+        if self.watchdog.tripped or now - self.sync.last_wall >= self.watchdog.sync_timeout_s:
+            self._move(OWN_TIMER, "own_timer", "SYNC lost: the drive runs the crane on its "
+                                               "own timer")
+            self.sync.lost()
+            self._next_own_tick = self.sync.last_wall + self.period
+            self.on_idle(now)
+
+    def _own_tick(self, now: float) -> None:
+        """No SYNC any more: the drive steps the crane on its own timer (nominal period)."""
+        self.seq += 1
+        self._advance(self.period)
+        x, phi, x_dot, phi_dot = self.crane.plant.outputs()
+        self.crane.put_into_effect(self.servo, self.devices.scaling.force_n_per_permille, x_dot)
+        self.crane.take_inputs(self.t)
+        self._record(x, phi, x_dot, phi_dot, self.period, False, now)
