@@ -52,7 +52,7 @@ def bench():
     made = []
 
     def run(mode="lockstep", script=lambda plant: None, faults=(), on_step=None,
-            duration_s=0.02):
+            duration_s=0.02, network=None):
         from controller import make_law
         sc = load_scenario(ROOT / "configs" / "paper_fig3.yaml")
         sc = replace(sc, run=replace(sc.run, duration_s=duration_s), faults=tuple(faults))
@@ -63,8 +63,8 @@ def bench():
         script(plant)
         rows = RowCollector()
         law = SpyLaw(make_law(sc.controller))
-        node = ControllerNode(sc, load_network(sc.network), bus, mode, clock=clock, law=law,
-                              recorder=rows)
+        node = ControllerNode(sc, network or load_network(sc.network), bus, mode, clock=clock,
+                              law=law, recorder=rows)
         if on_step is not None:
             law.on_step = lambda n: on_step(node, n)
         rep = node.run()
@@ -112,6 +112,26 @@ def test_a_drive_whose_mode_is_not_cst_fails_the_bring_up_before_any_sync(bench)
     with pytest.raises(NodeError, match=r"drive \(node 1\) 0x6060:0: SDO write aborted: "
                                         r"Code 0x06090030"):
         bench(script=script)
+
+
+def test_a_drive_that_never_enables_ends_the_bring_up_at_the_network_files_enable_time(bench):
+    """``master.enable_time`` (ms, the bench's extension of the network file) bounds the CiA 402
+    enable, and the error says where the limit came from."""
+    net = load_network()
+    net = replace(net, master=replace(net.master, enable_time=30))
+    object.__setattr__(net, "source", load_network().source)
+
+    def script(plant):
+        step = plant._sync
+
+        def ignoring_every_controlword():
+            plant.controlword = 0x0000  # Disable voltage, whatever the master sent
+            return step()
+        plant._sync = ignoring_every_controlword
+    with pytest.raises(NodeError, match=r"did not reach OPERATION_ENABLED within 30 ms of SYNCs "
+                                        r"\(master.enable_time of the network file; last "
+                                        r"state: SWITCH_ON_DISABLED\)"):
+        bench("realtime", script=script, network=net)
 
 
 def test_a_stop_requested_before_the_start_up_sends_nothing():

@@ -183,3 +183,39 @@ def test_a_mapping_the_object_dictionary_does_not_fit_is_a_config_error():
     too_long = tuple(MappedVariable(0x6064, 0, f"p{i}", 32, True) for i in range(3))
     with pytest.raises(ConfigError, match="maps 96 bits; a CAN frame holds 64"):
         compile_pdo("T", 1, 0x181, 1, too_long)
+
+
+def _with_sdo_timeouts(master_ms=None, encoder_ms=None):
+    net = load_network()
+    name, enc = net.node("encoder")
+    net = replace(net, nodes={**net.nodes, name: replace(enc, sdo_timeout_ms=encoder_ms)})
+    if master_ms is not None:
+        net = replace(net, master=replace(net.master, sdo_timeout_ms=master_ms))
+    object.__setattr__(net, "source", load_network().source)
+    return net
+
+
+def test_each_node_waits_its_own_sdo_timeout_else_the_masters(plant):
+    """ros2_canopen's per-node ``sdo_timeout_ms``; unset, the master's (1000 ms)."""
+    m = Master(plant.bus, _with_sdo_timeouts(encoder_ms=250), lambda k, t: None)
+    assert m.links["encoder"].remote.sdo.RESPONSE_TIMEOUT == 0.25
+    assert m.links["drive"].remote.sdo.RESPONSE_TIMEOUT == 1.0
+    m = Master(plant.bus, _with_sdo_timeouts(master_ms=400), lambda k, t: None)
+    assert {r: link.remote.sdo.RESPONSE_TIMEOUT for r, link in m.links.items()} == \
+        {"drive": 0.4, "encoder": 0.4}
+
+
+def test_an_sdo_server_that_never_answers_is_named_with_the_timeout_waited(plant):
+    answer = plant._sdo
+    plant._sdo = lambda node, data: [] if node.node_id == 2 else answer(node, data)
+    with pytest.raises(NodeError, match=r"^encoder \(node 2\) 0x[0-9A-F]{4}:\d+: SDO (read|write) "
+                                        r"failed: .*\(sdo_timeout_ms 50 of the network file\)$"):
+        configure(plant, _with_sdo_timeouts(encoder_ms=50))
+
+
+def test_sdo_and_enable_times_are_bounded():
+    net = load_network()
+    assert replace(net.master, sdo_timeout_ms=10**7).check()
+    assert replace(net.master, enable_time=10**7).check()
+    assert replace(net.node("drive")[1], sdo_timeout_ms=10**7).check()
+    assert not replace(net.master, sdo_timeout_ms=300, enable_time=2000).check()

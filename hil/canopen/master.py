@@ -53,7 +53,6 @@ IDENTITY_KEYS = {"vendor": "vendor_id", "product": "product_code",
 STEPS_PER_SYNC = 0x2001  # the bench's drive: 1 = it steps its plant once per SYNC
 # the bench's drive: its watchdog, SYNC loss (periods of 0x1006) and RPDO timeout (SYNCs)
 WATCHDOG_OBJECTS = (0x2002, 0x2003)
-SDO_TIMEOUT_S = 1.0  # canopen's default 0.3 s is short for an emulated guest
 
 
 @dataclass
@@ -91,7 +90,7 @@ class Master:
         self.links: dict[str, NodeLink] = {}
         for name, params in network.nodes.items():
             remote = canopen.RemoteNode(params.node_id, str(network.eds_path(params)))
-            remote.sdo.RESPONSE_TIMEOUT = SDO_TIMEOUT_S
+            remote.sdo.RESPONSE_TIMEOUT = network.sdo_timeout_ms(params) / 1000
             self.net.add_node(remote)
             self.links[params.role] = NodeLink(name, params, remote)
 
@@ -128,8 +127,10 @@ class Master:
             raise NodeError(f"{what}: SDO {'read' if value is None else 'write'} aborted: "
                             f"{exc}") from exc
         except (SdoCommunicationError, KeyError) as exc:
+            waited = (f" (sdo_timeout_ms {self.network.sdo_timeout_ms(link.params)} of the "
+                      "network file)" if isinstance(exc, SdoCommunicationError) else "")
             raise NodeError(f"{what}: SDO {'read' if value is None else 'write'} failed: "
-                            f"{exc}") from exc
+                            f"{exc}{waited}") from exc
 
     # -- bring-up ----------------------------------------------------------------------
     def reset_and_wait_for_boot_ups(self) -> None:

@@ -15,6 +15,8 @@ Lely's ``dcfgen`` write it (``docs/canopen.md``, Network file):
                                   # default of each node's (below)
       heartbeat_producer: 100     # ms, the master's own heartbeat (0x77F here); 0: none
       boot_time: 5000             # ms to wait for every boot-up (alias: boot_timeout_ms)
+      sdo_timeout_ms: 1000        # ms for an SDO answer (ros2_canopen's; a node may set its own)
+      enable_time: 5000           # ms for the CiA 402 enable (bench extension)
     defaults: {...}               # keys every node has unless it gives its own
     nodes:
       drive:                      # the node's name
@@ -81,6 +83,11 @@ class MasterParams:
     heartbeat_multiplier: float = rule(">=", 1.0, default=3.0)
     heartbeat_producer: int = rule(">=", 0, default=0)  # ms; 0: the master sends none
     boot_time: int = rule(">", 0, default=5000)  # ms
+    # ms a node has to answer an SDO request (ros2_canopen's per-node key, here also the
+    # default of every node's); the bench's 1 s: canopen's 0.3 s is short for an emulated guest
+    sdo_timeout_ms: int = rule(">", 0, default=1000)
+    # bench extension: ms from the first SYNC of the CiA 402 enable to OPERATION ENABLED
+    enable_time: int = rule(">", 0, default=5000)
     driver: str = ""
     package: str = ""
 
@@ -92,6 +99,8 @@ class MasterParams:
 
     def check(self) -> list[str]:
         bounds = {"boot_time": (self.boot_time, MAX_BOOT_TIMEOUT_MS),
+                  "sdo_timeout_ms": (self.sdo_timeout_ms, MAX_BOOT_TIMEOUT_MS),
+                  "enable_time": (self.enable_time, MAX_BOOT_TIMEOUT_MS),
                   "heartbeat_producer": (self.heartbeat_producer, UNSIGNED16),
                   "heartbeat_producer x heartbeat_multiplier": (self.consumer_time_ms,
                                                                 UNSIGNED16)}
@@ -145,6 +154,7 @@ class NodeParams:
     product_code: int | None = None
     revision_number: int | None = None
     serial_number: int | None = None
+    sdo_timeout_ms: int | None = rule(">", 0, default=None)  # None: the master's
     driver: str = ""
     package: str = ""
     sdo: tuple[SdoWrite, ...] = ()
@@ -153,7 +163,8 @@ class NodeParams:
 
     def check(self) -> list[str]:
         problems = [f"dcf (={self.dcf!r}) must name an EDS file"] if not self.dcf else []
-        problems += _at_most({"heartbeat_producer": (self.heartbeat_producer, UNSIGNED16)})
+        problems += _at_most({"heartbeat_producer": (self.heartbeat_producer, UNSIGNED16),
+                              "sdo_timeout_ms": (self.sdo_timeout_ms or 0, MAX_BOOT_TIMEOUT_MS)})
         for kind, pdos in (("rpdo", self.rpdo), ("tpdo", self.tpdo)):
             for n, p in pdos.items():
                 if not 1 <= n <= 512:
@@ -207,6 +218,10 @@ class Network:
     def node(self, role: str) -> tuple[str, NodeParams]:
         """(name, parameters) of the node that plays ``role``."""
         return next((name, n) for name, n in self.nodes.items() if n.role == role)
+
+    def sdo_timeout_ms(self, node: NodeParams) -> int:
+        """How long the master waits for the node's SDO answers: its own, else the master's."""
+        return node.sdo_timeout_ms or self.master.sdo_timeout_ms
 
     def eds_path(self, node: NodeParams) -> Path:
         path = Path(node.dcf)

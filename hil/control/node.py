@@ -57,7 +57,6 @@ from hil.cycle import CycleTimer, MonotonicClock, no_collection
 from hil.errors import NodeError, StopRun
 from hil.rundir.schema import CONTROLLER
 
-ENABLE_TIMEOUT_S = 5.0
 STOP_CYCLES = 20  # SYNCs the stop sequence may take before it is given up
 
 
@@ -200,7 +199,8 @@ class ControllerNode(ControlCycles):
         """CiA 402 enable at SYNCs, until a TPDO reports OPERATION ENABLED; that SYNC's
         tick stays ``x.tick`` (time zero), its values the first cycle's."""
         x, controlword, state = self.x, DISABLE_VOLTAGE, None
-        deadline = self.clock.now() + ENABLE_TIMEOUT_S
+        limit_ms = self.network.master.enable_time
+        deadline = self.clock.now() + limit_ms / 1000
         while self.clock.now() < deadline:
             if self.stop_requested.is_set():  # the drive is not enabled for a run not to be
                 raise StopRun("interrupted", "stopped by a signal before time zero")
@@ -215,8 +215,9 @@ class ControllerNode(ControlCycles):
                     return
                 controlword = next_controlword_towards_operation_enabled(state, controlword)
             self._send(self.link.rpdo_id, self.link.rpdo_data(controlword, 0.0))
-        raise NodeError(f"the drive did not reach OPERATION_ENABLED within {ENABLE_TIMEOUT_S} "
-                        f"s of SYNCs (last state: {state.name if state else 'no TPDO'})")
+        raise NodeError(f"the drive did not reach OPERATION_ENABLED within {limit_ms} ms of "
+                        f"SYNCs (master.enable_time of the network file; last state: "
+                        f"{state.name if state else 'no TPDO'})")
 
     def stop(self, timer: CycleTimer) -> None:
         """Quick stop, then Disable voltage, each until the drive confirms it."""
