@@ -130,7 +130,13 @@ def test_realtime_rows_quote_their_floor_and_what_each_tick_ran_on(quick):
     w = r["bus_load"]["wire_rtt"]
     assert close(w["model_rtt_us"], sum(w["model"]["steps_us"].values()))
     assert close(w["sum_model_rtt_us"], w["wire_us"] + w["unemulated_rtt_p50_us"])
-    assert w["model_rtt_us"] <= w["sum_model_rtt_us"]  # an overlap is counted once
+    # an overlap is counted once: the model is at most the sum model, but for the derived
+    # parts that read negative (the wire-timed drive's work, its bus's bookkeeping included,
+    # longer than the plain drive's whole response: docs/benchmarks.md), which a max drops
+    parts = w["model"]["parts_us"]
+    negative = (max(0.0, -parts["drive_wakeup"])
+                + max(0.0, -(parts["tpdo_gap"] + parts["controller_side"])))
+    assert w["model_rtt_us"] <= w["sum_model_rtt_us"] + negative + 1e-6
     assert close(w["ratio_to_model"], w["measured_rtt_p50_us"] / w["model_rtt_us"])
     assert w["unemulated_rtt_p50_us"] == rows["1 kHz"]["rtt_us"]["p50"]
     assert 200 < w["wire_us"] < 300  # three frames at 1 Mbit/s

@@ -17,9 +17,10 @@ from hil.cli import main
 GARBAGE_NODES = (3, 5)
 
 
-def _garbage_answers(channel: str, stop: threading.Event, frame) -> None:
-    """Answers every SDO request to GARBAGE_NODES with ``frame(request, rng)``."""
-    bus = can.Bus(interface="virtual", channel=channel)
+def _garbage_answers(bus, stop: threading.Event, frame) -> None:
+    """Answers every SDO request to GARBAGE_NODES on ``bus`` with ``frame(request, rng)``
+    (the bus is opened before the thread starts: a virtual bus delivers only to the buses
+    open when a frame is sent, and a thread slow to start would miss the scan)."""
     rng = random.Random(17)
     try:
         while not stop.is_set():
@@ -49,7 +50,8 @@ def _drive_of_wrong_sizes(request: bytes, rng: random.Random) -> bytes:
 def test_probe_of_a_bus_with_garbage_answers_reports_them(frame):
     channel = f"garbage-{os.getpid()}-{frame.__name__}"
     stop = threading.Event()
-    responder = threading.Thread(target=_garbage_answers, args=(channel, stop, frame))
+    answering = can.Bus(interface="virtual", channel=channel)
+    responder = threading.Thread(target=_garbage_answers, args=(answering, stop, frame))
     responder.start()
     bus = can.Bus(interface="virtual", channel=channel)
     try:
@@ -71,7 +73,8 @@ def test_probe_of_a_bus_with_garbage_answers_reports_them(frame):
 def test_probe_of_a_short_answer_to_one_node_counts_it():
     channel = f"garbage-one-{os.getpid()}"
     stop = threading.Event()
-    responder = threading.Thread(target=_garbage_answers, args=(channel, stop, _short))
+    answering = can.Bus(interface="virtual", channel=channel)
+    responder = threading.Thread(target=_garbage_answers, args=(answering, stop, _short))
     responder.start()
     bus = can.Bus(interface="virtual", channel=channel)
     try:

@@ -55,15 +55,17 @@ def _median(values: list[float]) -> float:
 
 def frame_times_us(logs: list[list], bitrate: float) -> dict:
     """The wire time [us] of a cycle's frames, median over the cycles: the SYNC to its end of
-    frame, the drive's TPDO whole, the encoder's to its end of frame; ``wire`` their sum."""
-    sync, drive, enc, total = [], [], [], []
+    frame, the drive's TPDO whole, the encoder's to its end of frame; ``wire`` the sum of
+    those three medians (the model adds the same three: a median of the cycles' sums could
+    differ from it by the stuff bits of data that varies)."""
+    sync, drive, enc = [], [], []
     for c in _cycles(logs):
         sync.append(message_bits(c[SYNC]).to_end_of_frame / bitrate * 1e6)
         drive.append(message_bits(c[DRIVE]).total / bitrate * 1e6)
         enc.append(message_bits(c[ENCODER]).to_end_of_frame / bitrate * 1e6)
-        total.append(sync[-1] + drive[-1] + enc[-1])
-    return {"sync": _median(sync), "drive_tpdo": _median(drive), "encoder_tpdo": _median(enc),
-            "wire": _median(total)}
+    out = {"sync": _median(sync), "drive_tpdo": _median(drive), "encoder_tpdo": _median(enc)}
+    out["wire"] = out["sync"] + out["drive_tpdo"] + out["encoder_tpdo"]
+    return out
 
 
 def host_split_us(logs: list[list], bitrate: float | None = None) -> dict:
