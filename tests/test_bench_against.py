@@ -3,17 +3,17 @@ themselves take minutes: docs/benchmarks.md has a full comparison)."""
 
 import pytest
 
-from hil.bench.against import compare, holds
+from hil.bench.against import compare, holds, per_floor
 from hil.cli import main
 
 
-def rows(late, rtt, misses=0, cps=2500.0):
+def rows(late, rtt, misses=0, cps=2500.0, floor=(1.0, 1.0)):
     rt = {"bus": "udp_multicast", "mode": "realtime", "recording": True,
           "deadline_misses": misses, "sync_lateness_p99_us": late, "rtt_p50_us": rtt / 2,
           "rtt_p99_us": rtt, "stale_frames": 3, "loop_cycles_per_s": 1000.0}
     ls = {"bus": "udp_multicast", "mode": "lockstep", "recording": True,
           "loop_cycles_per_s": cps}
-    return [rt, ls]
+    return per_floor([rt, ls], floor)
 
 
 def test_a_figure_holds_within_ten_percent_or_better():
@@ -28,14 +28,14 @@ def test_medians_of_the_rounds_are_compared():
     current = [rows(2.0, 250.0), rows(30.0, 260.0), rows(2.1, 240.0)]  # one noisy round
     previous = [rows(2.0, 240.0), rows(2.2, 245.0), rows(2.4, 250.0)]
     by = {(f["row"], f["figure"]): f for f in compare(current, previous)}
-    late = by["udp_multicast realtime recorded", "SYNC lateness p99 [us]"]
+    late = by["udp_multicast realtime recorded", "SYNC lateness p99/floor"]
     assert (late["current_median"], late["previous_median"]) == (2.1, 2.2) and late["holds"]
     rtt = by["udp_multicast realtime recorded", "RTT p99 [us]"]
     assert rtt["ratio"] == pytest.approx(250.0 / 245.0) and rtt["holds"]
     assert ("udp_multicast lockstep recorded", "cycles/s") in by
     assert ("udp_multicast realtime recorded", "cycles/s") not in by  # real time: fixed rate
     slower = compare([rows(2.0, 300.0)], [rows(2.0, 250.0)])
-    assert [f["figure"] for f in slower if not f["holds"]] == ["RTT p50 [us]", "RTT p99 [us]"]
+    assert [f["figure"] for f in slower if f["holds"] is False] == ["RTT p50 [us]", "RTT p99 [us]"]
 
 
 def test_against_is_for_the_hil_benchmark_and_a_known_commit(capsys):
@@ -43,3 +43,20 @@ def test_against_is_for_the_hil_benchmark_and_a_known_commit(capsys):
     assert "--against compares" in capsys.readouterr().err
     assert main(["bench", "hil", "--against", "no-such-commit-anywhere"]) == 1
     assert "no-such-commit-anywhere" in capsys.readouterr().err
+
+
+def test_sync_lateness_is_judged_against_the_floor_around_each_run_and_the_raw_one_shown():
+    """The machine's level moved between the runs: this checkout's p99 is twice the other's,
+    and so is the floor measured around it; judged per floor it holds, the raw p99 (1.9x) is
+    a figure with no verdict, and the whole comparison holds."""
+    current = [rows(16.0, 250.0, floor=(7.0, 9.0)), rows(17.0, 250.0, floor=(8.5, 8.5))]
+    previous = [rows(8.0, 250.0, floor=(4.0, 4.0)), rows(9.0, 250.0, floor=(4.5, 4.5))]
+    by = {(f["row"], f["figure"]): f for f in compare(current, previous)}
+    judged = by["udp_multicast realtime recorded", "SYNC lateness p99/floor"]
+    assert judged["current"] == [2.0, 2.0] and judged["previous"] == [2.0, 2.0]
+    assert judged["holds"] is True
+    raw = by["udp_multicast realtime recorded", "SYNC lateness p99 [us]"]
+    assert raw["ratio"] == pytest.approx(16.5 / 8.5) and raw["holds"] is None
+    worse = compare([rows(16.0, 250.0, floor=(4.0, 4.0))], [rows(8.0, 250.0, floor=(4.0, 4.0))])
+    assert [f["figure"] for f in worse if f["holds"] is False] == ["SYNC lateness p99/floor"]
+    assert rows(8.0, 250.0, floor=(3.0, 5.0))[0]["floor_p99_us"] == [3.0, 5.0]

@@ -36,8 +36,12 @@ ROOT = Path(__file__).resolve().parents[1]
 UDP = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("ip"),
                          reason="needs root and iproute2 for the private network namespace")
 # not about watchdogs: a stall of this loaded machine must not end the run before the signal
-SCENARIO = ("name: interrupt\nrun: {duration_s: 8.0, settle_time_s: 1.0}\n"
-            "drive: {watchdog_cycles: 1000}\nmaster: {watchdog_cycles: 1000}\nnetwork: ")
+SCENARIO = ("name: interrupt\nrun: {{duration_s: {duration_s}, settle_time_s: 1.0}}\n"
+            "drive: {{watchdog_cycles: 1000}}\nmaster: {{watchdog_cycles: 1000}}\nnetwork: ")
+# how long a run lasts: 8 s in real time; lockstep (4,000-5,000 cycles/s, its nodes at
+# SCHED_FIFO on a CPU each) is given 40 s of scenario, 8-10 s of wall time, so that the
+# signal that follows its first 1000 rows always comes mid-run
+DURATION_S = {"realtime": 8.0, "lockstep": 40.0}
 
 _RUNS: list[subprocess.Popen] = []
 
@@ -55,7 +59,8 @@ def no_run_left():
 
 def _start(tmp_path: Path, mode: str = "realtime", *extra: str) -> tuple[subprocess.Popen, Path]:
     cfg, out = tmp_path / "sc.yaml", tmp_path / "run"
-    cfg.write_text(SCENARIO + str(network_variant(tmp_path, heartbeat_ms=1000)) + "\n")
+    cfg.write_text(SCENARIO.format(duration_s=DURATION_S[mode])
+                   + str(network_variant(tmp_path, heartbeat_ms=1000)) + "\n")
     proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", str(cfg), "--out",
                              str(out), "--bus", "udp_multicast", "--mode", mode, *extra],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -141,7 +146,7 @@ def test_a_signal_mid_run_stops_both_nodes_in_order_and_keeps_every_file(tmp_pat
     s = _readable(out)
     run = s["run"]
     assert run["outcome"] == "interrupted" and signame in run["reason"]
-    assert rows <= run["cycles"] < run["expected_cycles"] == 8000
+    assert rows <= run["cycles"] < run["expected_cycles"] == round(DURATION_S[mode] * 1000)
     assert s["faults"]["watchdog_trips"] == 0 and s["faults"]["emcy"] == []
     ctrl, drive = read_node(out, "controller"), read_node(out, "drive")
     assert ctrl.counters["outcome"] == "interrupted" and len(ctrl.table) == run["cycles"]

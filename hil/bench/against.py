@@ -8,6 +8,14 @@ worktree (its own FMU is built there) and run with this checkout's Python enviro
 (``PYTHONPATH``); the worktree is removed at the end. A figure holds when this checkout's is
 at most ``TOLERANCE`` above REV's (for cycles per second: at most that much below); equal
 figures hold (0 misses against 0).
+
+SYNC lateness is the machine's more than the code's: the same commit's p99 moved between
+about 8 and 18 us from one run to the next here, in levels that last minutes (a neighbour
+on the host). So, as the real-time target does (``pairs.py``), it is judged as a ratio to a
+floor measured next to it: this checkout's floor loop (``floor.py``: the nodes' timer,
+priorities and CPUs, doing nothing else) runs ``FLOOR_S`` right before and right after each
+``bench hil``, and a run's lateness is divided by the mean of the two floors' p99 (the
+controller's: the SYNC is its tick). The raw p99 is still listed, as a figure (not judged).
 """
 
 from __future__ import annotations
@@ -24,13 +32,15 @@ from hil.errors import CraneHilError
 from hil.paths import REPO_ROOT
 
 TOLERANCE = 0.10
-# (row key, figure, better when: "lower" or "higher")
-FIGURES = (("deadline_misses", "misses", "lower"),
-           ("sync_lateness_p99_us", "SYNC lateness p99 [us]", "lower"),
-           ("rtt_p50_us", "RTT p50 [us]", "lower"),
-           ("rtt_p99_us", "RTT p99 [us]", "lower"),
-           ("stale_frames", "stale TPDOs", "lower"),
-           ("loop_cycles_per_s", "cycles/s", "higher"))
+FLOOR_S = 10.0  # each floor's length, before and after a bench run
+# (row key, figure, better when: "lower" or "higher", judged: False for a figure only shown)
+FIGURES = (("deadline_misses", "misses", "lower", True),
+           ("sync_lateness_p99_per_floor", "SYNC lateness p99/floor", "lower", True),
+           ("sync_lateness_p99_us", "SYNC lateness p99 [us]", "lower", False),
+           ("rtt_p50_us", "RTT p50 [us]", "lower", True),
+           ("rtt_p99_us", "RTT p99 [us]", "lower", True),
+           ("stale_frames", "stale TPDOs", "lower", True),
+           ("loop_cycles_per_s", "cycles/s", "higher", True))
 
 
 def _git(*args: str) -> str:
@@ -48,14 +58,36 @@ def _row_name(row: dict) -> str:
     return f"{row['bus']} {row['mode']} {'recorded' if row['recording'] else 'not recorded'}"
 
 
-def _bench_once(tree: Path, out: Path) -> list[dict]:
+def _floor_p99_us(seconds: float) -> float:
+    """The p99 lateness of the controller's floor loop, now (both nodes' loops at once)."""
+    from hil.bench.floor import floors
+    from hil.runs.processes import REALTIME
+
+    return floors(1e-3, seconds, REALTIME)["controller"]["lateness_us"]["p99"]
+
+
+def per_floor(rows: list[dict], floor_us: tuple[float, float]) -> list[dict]:
+    """The real-time rows with their SYNC lateness p99 over the mean of the floors' p99
+    around the run (``floor_us``: before, after), and those floors."""
+    floor = sum(floor_us) / len(floor_us)
+    for row in rows:
+        if row["mode"] == "realtime":
+            row["floor_p99_us"] = list(floor_us)
+            row["sync_lateness_p99_per_floor"] = (row["sync_lateness_p99_us"] / floor
+                                                  if floor > 0 else float("inf"))
+    return rows
+
+
+def _bench_once(tree: Path, out: Path, floor_s: float = FLOOR_S) -> list[dict]:
     env = dict(os.environ, PYTHONPATH=str(tree))
+    before = _floor_p99_us(floor_s)
     done = subprocess.run([sys.executable, "-m", "hil.cli", "bench", "hil", "--out", str(out)],
                           cwd=tree, env=env, capture_output=True, text=True)
     if done.returncode != 0 or not out.is_file():
         raise CraneHilError(f"`crane-hil bench hil` of {tree} failed (exit {done.returncode}): "
                             f"{(done.stderr or done.stdout).strip()[-800:]}")
-    return json.loads(out.read_text())["rows"]
+    after = _floor_p99_us(floor_s)
+    return per_floor(json.loads(out.read_text())["rows"], (before, after))
 
 
 def holds(current: float, previous: float, better: str) -> bool:
@@ -69,12 +101,13 @@ def holds(current: float, previous: float, better: str) -> bool:
 
 def compare(current: list[list[dict]], previous: list[list[dict]]) -> list[dict]:
     """Per row and figure: each round's values, their medians, the ratio and whether it
-    holds. ``current``, ``previous``: the rows of each round."""
+    holds (None: a figure shown, not judged). ``current``, ``previous``: the rows of each
+    round."""
     out = []
     for i, row in enumerate(current[0]):
         realtime = row["mode"] == "realtime"
-        for key, label, better in FIGURES:
-            if (key == "loop_cycles_per_s") == realtime:
+        for key, label, better, judged in FIGURES:
+            if (key == "loop_cycles_per_s") == realtime or key not in row:
                 continue  # real time: timing figures; lockstep: speed
             a = [r[i][key] for r in current]
             b = [r[i][key] for r in previous]
@@ -82,7 +115,7 @@ def compare(current: list[list[dict]], previous: list[list[dict]]) -> list[dict]
             out.append({"row": _row_name(row), "figure": label, "current": a, "previous": b,
                         "current_median": ma, "previous_median": mb,
                         "ratio": ma / mb if mb else (1.0 if ma == mb else float("inf")),
-                        "holds": holds(ma, mb, better)})
+                        "holds": holds(ma, mb, better) if judged else None})
     return out
 
 
@@ -110,7 +143,7 @@ def bench_against(rev: str, out: Path, rounds: int = 3) -> dict:
     figures = compare(results["current"], results["previous"])
     result = {"benchmark": "hil_against", "current": head + (" (modified)" if dirty else ""),
               "previous": sha, "rounds": rounds, "tolerance": TOLERANCE, "figures": figures,
-              "rows": results, "holds": all(f["holds"] for f in figures)}
+              "rows": results, "holds": all(f["holds"] is not False for f in figures)}
     print_against(result)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
@@ -123,8 +156,10 @@ def print_against(result: dict) -> None:
           f"{result['previous'][:8]}, {result['rounds']} round(s) each, alternating; medians")
     print(f"{'row':<34} {'figure':<24} {'this':>9} {'against':>9} {'ratio':>6}  holds")
     for f in result["figures"]:
-        print(f"{f['row']:<34} {f['figure']:<24} {f['current_median']:>9.1f} "
-              f"{f['previous_median']:>9.1f} {f['ratio']:>6.2f}  "
-              f"{'yes' if f['holds'] else 'NO'}")
+        verdict = "(figure)" if f["holds"] is None else "yes" if f["holds"] else "NO"
+        digits = 2 if f["figure"].endswith("/floor") else 1
+        print(f"{f['row']:<34} {f['figure']:<24} {f['current_median']:>9.{digits}f} "
+              f"{f['previous_median']:>9.{digits}f} {f['ratio']:>6.2f}  {verdict}")
     print("within 10 % of the other commit (or better): "
-          + ("every figure" if result["holds"] else "NOT every figure"))
+          + ("every judged figure" if result["holds"] else "NOT every judged figure")
+          + "; SYNC lateness is judged as its ratio to the floor measured around each run")

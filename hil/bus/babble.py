@@ -26,7 +26,9 @@ from hil.config.faults import Babble
 # The longest stall made up for by frames sent back to back: the count of frames then
 # depends on the scenario only, not on how loaded the machine was.
 CATCH_UP_S = 1.0
-POLL_S = 0.01  # how often to look at now() before the window opens
+POLL_S = 0.001  # how often to look at now() before the window opens (a lockstep run's
+#   cycle is 0.2-0.3 ms: its window's start is told the babbler on the run's clock, and
+#   a 10 ms poll found it 45-50 cycles late)
 
 
 class Babbler:

@@ -202,6 +202,26 @@ def _grow_receive_buffer(bus, interface: str) -> None:
         pass
 
 
+def kernel_drops(bus) -> int | None:
+    """How many datagrams the kernel dropped for ``bus``'s socket because its receive buffer
+    was full (the ``drops`` column of ``/proc/self/net/udp``, for this network namespace);
+    None where the bus has no UDP socket (virtual, SocketCAN) or the kernel does not say."""
+    cfg = getattr(bus, "cfg", None)
+    if cfg is None or cfg.interface != "udp_multicast" or bus.python_can is None:
+        return None
+    inode = str(os.fstat(_receive_socket(bus.python_can, cfg.interface).fileno()).st_ino)
+    for table in ("udp", "udp6"):
+        try:
+            lines = Path(f"/proc/self/net/{table}").read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            fields = line.split()
+            if len(fields) > 12 and fields[9] == inode:
+                return int(fields[-1])
+    return None
+
+
 def _check_socketcan(channel: str) -> None:
     import socket
 

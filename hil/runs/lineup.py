@@ -244,6 +244,10 @@ class ProcessLineup:
         code = child.stop()
         if child.name in ("logger", "babbler") and code not in (0, -15):
             self.failures.append(f"{child.name} {exit_text(code)}: {child.first_error()}")
+        if child.name == "logger" and (dropped := child.done.get("dropped")):
+            self.failures.append(f"logger: the kernel dropped {dropped} frame(s) it could not "
+                                 "take in time (its receive buffer was full): frames.blf "
+                                 "lacks them")
         if child.name == "babbler":
             self.injected.babbled += child.done.get("sent", 0)
 

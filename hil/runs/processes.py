@@ -26,7 +26,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from hil.bus.canlog import FrameLogger
-from hil.bus.transport import BusConfig, open_bus
+from hil.bus.transport import BusConfig, kernel_drops, open_bus
 from hil.config.scenario import Scenario
 from hil.cycle import try_realtime
 from hil.control.supervisor import EXIT_CODES
@@ -35,8 +35,13 @@ from hil.runs.assembly import new_recording_id, node_session
 PARENT_ENV = "CRANE_HIL_PARENT"  # the orchestrator's pid, set for the processes it starts
 CUE_WAIT_S = 10.0  # lockstep: how long the controller waits for a process fault's signal
 
-# SCHED_FIFO priority and CPU of each node in real time: the controller owns the clock.
+# SCHED_FIFO priority and CPU of each node (both modes): the controller owns the clock.
 REALTIME = {"controller": (70, 1), "drive": (60, 0)}
+# The bus logger's SCHED_FIFO priority, below the nodes', on no CPU of its own: it takes only
+# what the nodes leave, but before the table writers and recorders (SCHED_OTHER), so that a
+# lockstep run, whose nodes leave little, cannot outrun it (docs/design.md, "Lockstep on a
+# CPU each").
+LOGGER_PRIORITY = 50
 
 
 def emit(**payload) -> None:
@@ -85,8 +90,12 @@ def die_with_parent() -> None:
 
 
 def _realtime(role: str, mode: str) -> str:
-    if mode != "realtime":
-        return "not requested (lockstep)"
+    """SCHED_FIFO and a CPU of its own for a node, in both modes. Lockstep needs no deadline,
+    but its cycle is a ping-pong of the two nodes: with a CPU each it runs as fast as the hop
+    floor allows; at SCHED_OTHER, whatever else ran (the bus logger, the table writers, the
+    orchestrator, a CPU hog at nice 19) pushed both nodes onto one CPU for the time, and a
+    cycle took 1.5-1.7 times as long (docs/design.md, "Lockstep on a CPU each"). A lockstep
+    node never spins: it blocks in its receive until the peer's frame comes."""
     priority, cpu = REALTIME[role]
     return try_realtime(priority=priority, cpu=cpu)
 
@@ -145,13 +154,15 @@ def controller_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path
 
 def logger_main(bus_cfg: BusConfig, path: Path) -> int:
     die_with_parent()
+    try_realtime(priority=LOGGER_PRIORITY)
     # wire-timed: the log needs the frames' times, not a precise wake-up for each
     with open_bus(bus_cfg, precise_delivery=False) as bus:
         logger = FrameLogger(bus, path)
         stop_on_signals(logger.stop)
         emit(ready="logger", bus=bus_cfg.name)
         n = logger.run()
-    emit(done="logger", frames=n)
+        dropped = kernel_drops(bus)
+    emit(done="logger", frames=n, dropped=dropped)
     return 0
 
 
