@@ -322,6 +322,34 @@ def test_heartbeat_reports_the_nmt_state(make_drive):
     assert bus.frames(0x700 + DRIVE_ID)[-1] == b"\x05"
 
 
+def test_the_slaves_are_polled_when_a_heartbeat_is_due_or_a_frame_moved_it(make_drive):
+    """Between frames ``Devices.poll`` asks the slaves only once the next heartbeat is due;
+    an SDO write of 0x1017 moves it (the new period from the next poll on), and so does an
+    NMT command (the state in the heartbeat)."""
+    node, bus, clock = make_drive()
+    put(node, bus, clock, sdo_download(DRIVE_ID, 0x1017, 0, 100, 2))
+    calls = []
+    for slave in node.devices.slaves:
+        slave.poll = (lambda poll: lambda now: calls.append(now) or poll(now))(slave.poll)
+    bus.clear()
+    due = node.devices.poll(clock.now())  # the heartbeat at once, the next in 100 ms
+    assert due == pytest.approx(clock.now() + 0.1) and len(calls) == 2
+    for _ in range(9):
+        clock.advance(0.01)
+        assert node.devices.poll(clock.now()) == due
+    assert len(calls) == 2 and bus.frames(0x700 + DRIVE_ID) == [b"\x7f"]
+    put(node, bus, clock, sdo_download(DRIVE_ID, 0x1017, 0, 20, 2))  # 90 ms in: 20 ms now
+    node.devices.poll(clock.now())
+    assert len(calls) == 4 and bus.frames(0x700 + DRIVE_ID)[-1] == b"\x7f"
+    clock.advance(0.02)
+    assert node.devices.poll(clock.now()) == pytest.approx(clock.now() + 0.02)
+    assert len(bus.frames(0x700 + DRIVE_ID)) == 3  # at 0, 90 (the new period) and 110 ms
+    put(node, bus, clock, nmt(NMT_START, DRIVE_ID))
+    clock.advance(0.02)
+    node.devices.poll(clock.now())
+    assert bus.frames(0x700 + DRIVE_ID)[-1] == b"\x05"
+
+
 def test_leaving_operational_while_enabled_faults_the_drive(make_drive):
     node, bus, clock = make_drive()
     configure(node, bus, clock)

@@ -17,6 +17,7 @@ refused.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 from hil.canopen.network import Network
@@ -64,11 +65,17 @@ class Devices:
         self.sync_id = 0x080
         self.dirty = True
         self.rpdo_synchronous = False
+        self._poll_due = -math.inf  # when a heartbeat is next due (``poll``)
 
     def power_on(self) -> None:
         for s in self.slaves:
             s.boot()
         self.rebuild()
+
+    def _moved(self) -> None:
+        """A frame may have moved a heartbeat's time (an NMT command, an SDO write of 0x1016
+        or 0x1017, a heartbeat consumed): the next ``poll`` asks the slaves again."""
+        self._poll_due = -math.inf
 
     # -- frames ------------------------------------------------------------------------
     def _nmt(self, data: bytes, now: float) -> None:
@@ -77,6 +84,7 @@ class Devices:
         if len(data) != 2 or data[0] not in NMT_COMMANDS:
             raise FrameError(f"NMT frame {data.hex() or 'without data'}: not 2 bytes with a "
                              "CiA 301 command")
+        self._moved()
         if any([s.on_nmt(data) for s in self.slaves]):
             self.rebuild()
 
@@ -84,6 +92,7 @@ class Devices:
         def handle(data: bytes, now: float) -> None:
             slave.on_sdo(data, now)
             self.dirty = True  # the next SYNC rebuilds: an object may have changed
+            self._moved()
         return handle
 
     def _heartbeat(self, node_id: int) -> Callable[[bytes, float], None]:
@@ -91,16 +100,19 @@ class Devices:
             _check_heartbeat(node_id, data)
             for s in self.slaves:
                 s.on_heartbeat(node_id, now)
+            self._moved()
         return handle
 
     def _changed(self) -> None:
         """The servo stored an object an RPDO wrote: the next SYNC rebuilds."""
         self.dirty = True
+        self._moved()
 
     # -- configuration -----------------------------------------------------------------
     def rebuild(self) -> None:
         """Dispatch, TPDO plan, units and own COB-IDs from the objects as they are now."""
         servo, enc = self.servo, self.encoder
+        self._moved()
         for s in self.slaves:
             if s.nmt_state == OPERATIONAL and self.dirty:
                 s.compile_pdos()
@@ -196,9 +208,14 @@ class Devices:
         return due
 
     def poll(self, now: float) -> float:
-        """Heartbeats and event timers due now; returns when the next one is due."""
-        due = min(s.poll(now) for s in self.slaves)
-        return min(due, self.send_event_tpdos(now)) if self._event_plan else due
+        """Heartbeats and event timers due now; returns when the next one is due. The slaves
+        are asked only once that time has come (or a frame moved it: ``_moved``): between
+        two frames the drive asks twice a cycle, and 0x1017, 0x1016 and the NMT state, all
+        a heartbeat's time depends on, change only with a frame."""
+        if now >= self._poll_due:
+            self._poll_due = min(s.poll(now) for s in self.slaves)
+        return (min(self._poll_due, self.send_event_tpdos(now)) if self._event_plan
+                else self._poll_due)
 
 
 def _check_heartbeat(node_id: int, data: bytes) -> None:
