@@ -9,13 +9,20 @@ worktree (its own FMU is built there) and run with this checkout's Python enviro
 at most ``TOLERANCE`` above REV's (for cycles per second: at most that much below); equal
 figures hold (0 misses against 0).
 
-SYNC lateness is the machine's more than the code's: the same commit's p99 moved between
-about 8 and 18 us from one run to the next here, in levels that last minutes (a neighbour
-on the host). So, as the real-time target does (``pairs.py``), it is judged as a ratio to a
-floor measured next to it: this checkout's floor loop (``floor.py``: the nodes' timer,
+The rounds of one commit scatter: the same commit's SYNC lateness p99 moved between about 2
+and 20 us from one run to the next here, its stale TPDOs (a count of a few to a few tens)
+between 0 and 190. So each figure also gets ``p_worse``: the one-sided Mann-Whitney U test's
+p-value that this checkout's rounds are worse than the other's (small: the difference is
+more than the scatter of the rounds; 0.05 or more: the rounds cannot tell the two apart).
+The verdict (``holds``) stays the medians' 10 %; ``p_worse`` says what a verdict means.
+
+A floor is measured too: this checkout's floor loop (``floor.py``: the nodes' timer,
 priorities and CPUs, doing nothing else) runs ``FLOOR_S`` right before and right after each
-``bench hil``, and a run's lateness is divided by the mean of the two floors' p99 (the
-controller's: the SYNC is its tick). The raw p99 is still listed, as a figure (not judged).
+``bench hil``, and ``SYNC lateness p99/floor`` divides a run's p99 by the mean of the two
+floors' p99 (the controller's: the SYNC is its tick). It is shown, not judged: a floor
+outside the run did not follow the machine's level during it (a floor p99 of 4 us beside a
+run's 9, of 20 beside a run's 3, in one comparison), unlike the interleaved floor of the
+real-time target (``pairs.py``), which the other commit's benchmark does not have.
 """
 
 from __future__ import annotations
@@ -35,8 +42,8 @@ TOLERANCE = 0.10
 FLOOR_S = 10.0  # each floor's length, before and after a bench run
 # (row key, figure, better when: "lower" or "higher", judged: False for a figure only shown)
 FIGURES = (("deadline_misses", "misses", "lower", True),
-           ("sync_lateness_p99_per_floor", "SYNC lateness p99/floor", "lower", True),
-           ("sync_lateness_p99_us", "SYNC lateness p99 [us]", "lower", False),
+           ("sync_lateness_p99_us", "SYNC lateness p99 [us]", "lower", True),
+           ("sync_lateness_p99_per_floor", "SYNC lateness p99/floor", "lower", False),
            ("rtt_p50_us", "RTT p50 [us]", "lower", True),
            ("rtt_p99_us", "RTT p99 [us]", "lower", True),
            ("stale_frames", "stale TPDOs", "lower", True),
@@ -115,8 +122,21 @@ def compare(current: list[list[dict]], previous: list[list[dict]]) -> list[dict]
             out.append({"row": _row_name(row), "figure": label, "current": a, "previous": b,
                         "current_median": ma, "previous_median": mb,
                         "ratio": ma / mb if mb else (1.0 if ma == mb else float("inf")),
-                        "holds": holds(ma, mb, better) if judged else None})
+                        "holds": holds(ma, mb, better) if judged else None,
+                        "p_worse": p_worse(a, b, better)})
     return out
+
+
+def p_worse(current: list[float], previous: list[float], better: str) -> float:
+    """The one-sided Mann-Whitney U test's p-value that ``current``'s rounds are worse than
+    ``previous``'s (greater for a figure better when lower); 1.0 when the rounds are all
+    equal."""
+    from scipy.stats import mannwhitneyu
+
+    if len(set(current) | set(previous)) <= 1:
+        return 1.0
+    alternative = "greater" if better == "lower" else "less"
+    return float(mannwhitneyu(current, previous, alternative=alternative).pvalue)
 
 
 def bench_against(rev: str, out: Path, rounds: int = 3) -> dict:
@@ -154,12 +174,15 @@ def bench_against(rev: str, out: Path, rounds: int = 3) -> dict:
 def print_against(result: dict) -> None:
     print(f"\n`crane-hil bench hil`: {result['current'][:8]} (this checkout) against "
           f"{result['previous'][:8]}, {result['rounds']} round(s) each, alternating; medians")
-    print(f"{'row':<34} {'figure':<24} {'this':>9} {'against':>9} {'ratio':>6}  holds")
+    print(f"{'row':<34} {'figure':<24} {'this':>9} {'against':>9} {'ratio':>6} "
+          f"{'p worse':>8}  holds")
     for f in result["figures"]:
         verdict = "(figure)" if f["holds"] is None else "yes" if f["holds"] else "NO"
         digits = 2 if f["figure"].endswith("/floor") else 1
         print(f"{f['row']:<34} {f['figure']:<24} {f['current_median']:>9.{digits}f} "
-              f"{f['previous_median']:>9.{digits}f} {f['ratio']:>6.2f}  {verdict}")
+              f"{f['previous_median']:>9.{digits}f} {f['ratio']:>6.2f} {f['p_worse']:>8.3f}  "
+              f"{verdict}")
     print("within 10 % of the other commit (or better): "
-          + ("every judged figure" if result["holds"] else "NOT every judged figure")
-          + "; SYNC lateness is judged as its ratio to the floor measured around each run")
+          + ("every figure" if result["holds"] else "NOT every figure")
+          + "; p worse: the rounds' one-sided Mann-Whitney p-value that this checkout is worse "
+            "(under 0.05: beyond the scatter of the rounds)")
