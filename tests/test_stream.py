@@ -549,3 +549,46 @@ def test_a_controller_killed_before_the_settle_time_still_gives_a_summary(tmp_pa
     assert np.isnan(c["max_abs_error_after_settle_m"]) and np.isnan(
         c["max_abs_sway_after_settle_rad"])  # not measured: null in summary.json
     assert c["final_error_m"] == 0.0 and summary["run"]["cycles"] == 300
+
+
+def test_a_lockstep_ring_waits_for_its_readers_and_gives_up_one_that_hangs(monkeypatch):
+    """Back-pressure: with ``wait_for_readers`` the node does not overwrite a row a reader
+    has not read (it waits; a lockstep run has no deadline); a reader that never reads is
+    given up after ``READER_WAIT_S`` and counts its loss; one that detached is not waited
+    for. Without it (real time) the node never waits."""
+    import threading
+    import time as _time
+
+    from hil.rundir import ring as ring_module
+    from hil.rundir.ring import Ring, RingReader
+
+    ring = Ring(("a", "b"), capacity=8)
+    ring.wait_for_readers = True
+    reader = RingReader(ring.fd, ring.add_reader())
+    writer = threading.Thread(target=lambda: [ring.record((k, -k)) for k in range(20)])
+    writer.start()
+    _time.sleep(0.2)
+    assert ring.count == 8 and writer.is_alive()  # full: waits for the reader
+    rows = []
+    while writer.is_alive() or ring.count > reader.done:
+        rows.extend(reader.read()[:, 0].tolist())
+        _time.sleep(0.01)
+    writer.join()
+    assert rows == list(range(20)) and reader.lost == 0 and ring.waits > 0
+    monkeypatch.setattr(ring_module, "READER_WAIT_S", 0.1)
+    hung = RingReader(ring.fd, ring.add_reader())  # never reads
+    reader.detach()
+    t0 = _time.monotonic()
+    for k in range(20, 40):
+        ring.record((k, -k))
+    assert 0.1 <= _time.monotonic() - t0 < 5.0 and ring.given_up == 1
+    assert not ring.wait_for_readers  # the rest of the run overwrites, as in real time
+    hung.read()
+    assert hung.lost == 40 - 8 + 1  # (its copy checked again: the oldest row may be torn)
+    free = Ring(("a",), capacity=4)  # real time: overwrites, never waits
+    RingReader(free.fd, free.add_reader())
+    for k in range(10):
+        free.record((k,))
+    assert free.waits == 0
+    del reader, hung
+    ring.release()

@@ -12,6 +12,9 @@ def add_parser(subparsers) -> None:
     log = subparsers.add_parser("log", help="log every frame on a bus to a BLF file until SIGINT")
     log.add_argument("--bus", help=BUS_HELP)
     log.add_argument("--out", type=Path, required=True, help="BLF file")
+    log.add_argument("--priority", type=int, choices=range(1, 100), metavar="1-99",
+                     help="SCHED_FIFO priority (a lockstep run's logger: 50, below its nodes; "
+                          "default: normal scheduling)")
     log.set_defaults(func=run)
 
 
@@ -19,4 +22,4 @@ def run(args: argparse.Namespace) -> int:
     from hil.bus.transport import resolve_bus
     from hil.runs.processes import logger_main
 
-    return logger_main(resolve_bus(args.bus), args.out)
+    return logger_main(resolve_bus(args.bus), args.out, args.priority)

@@ -47,6 +47,7 @@ SEND_ROWS = 5000
 SEND_S = 5.0
 DISK_CHECK_S = 1.0
 DISK_RESERVE_BYTES = 256 * 2**20
+LOST_ROWS = 3  # the exit code of a recorder that lost rows (a ring overrun)
 
 
 class Recorder:
@@ -64,7 +65,8 @@ class Recorder:
         self.node = node
         config = {"path": str(path), "recording_id": recording_id,
                   "columns": list(ring.columns), "node": node, "blueprint": blueprint,
-                  "ring_fd": ring.fd, "events": str(events), "parent": os.getpid(),
+                  "ring_fd": ring.fd, "ring_slot": ring.add_reader(), "events": str(events),
+                  "parent": os.getpid(),
                   "disk_reserve_bytes": disk_reserve_bytes, "labels": labels or {}}
         self._proc = subprocess.Popen([sys.executable, "-m", "hil.recording.recorder",
                                        json.dumps(config)], pass_fds=(ring.fd,),
@@ -85,6 +87,10 @@ class Recorder:
         except subprocess.TimeoutExpired:
             self._proc.kill()
             code = self._proc.wait()
+        if code == LOST_ROWS:
+            raise RecordingError(f"the {self.node} recorder lost rows the node overwrote before "
+                                 f"it read them (ring overrun): its recording lacks them (the "
+                                 f"count: {self.node}_events.jsonl, recording_lost)")
         if code != 0:
             raise RecordingError(f"the {self.node} recorder failed (exit code {code})")
 
@@ -210,7 +216,7 @@ def _log_stopped(cfg: dict, rec, last: tuple[float, int], why: str) -> None:
 
 def _serve(cfg: dict) -> None:
     consumer_priority()
-    ring = RingReader(cfg["ring_fd"])
+    ring = RingReader(cfg["ring_fd"], cfg.get("ring_slot"))
     events = _EventTail(Path(cfg["events"]))
     import rerun as rr
 
@@ -228,6 +234,7 @@ def _serve(cfg: dict) -> None:
     log_series(rec, series)
     blocks = _Blocks(rec, series, columns)
     stopped = _follow(cfg, ring, events, rec, blocks)
+    ring.detach()  # (a recording stopped early: the node waits for it no more)
     if stopped:
         _log_stopped(cfg, rec, blocks.last, stopped)
     if blocks.hist:
@@ -237,6 +244,13 @@ def _serve(cfg: dict) -> None:
                                              "overrun)", level="ERROR"))
     rec.flush()
     rec.disconnect()
+    if ring.lost:  # the run lost data: it must not end as if it had not (Recorder.close)
+        log = EventLog(Path(cfg["events"]), truncate=False)
+        log.append(blocks.last[0], blocks.last[1], "recording_lost",
+                   f"the recorder lost {ring.lost} rows: the node overwrote them before it "
+                   "read them (ring overrun)")
+        log.close()
+        raise SystemExit(LOST_ROWS)
 
 
 if __name__ == "__main__":

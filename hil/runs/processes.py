@@ -37,10 +37,11 @@ CUE_WAIT_S = 10.0  # lockstep: how long the controller waits for a process fault
 
 # SCHED_FIFO priority and CPU of each node (both modes): the controller owns the clock.
 REALTIME = {"controller": (70, 1), "drive": (60, 0)}
-# The bus logger's SCHED_FIFO priority, below the nodes', on no CPU of its own: it takes only
-# what the nodes leave, but before the table writers and recorders (SCHED_OTHER), so that a
-# lockstep run, whose nodes leave little, cannot outrun it (docs/design.md, "Lockstep on a
-# CPU each").
+# The bus logger's SCHED_FIFO priority in lockstep, below the nodes', on no CPU of its own: it
+# takes only what the nodes leave, but before the table writers and recorders (SCHED_OTHER),
+# so that a lockstep run, whose nodes leave little, cannot outrun it. Not in real time: there
+# it starved the kernel's deferred work (SCHED_OTHER threads) and the 2 kHz loop skipped
+# more ticks and tripped more watchdogs (docs/design.md, "Lockstep on a CPU each").
 LOGGER_PRIORITY = 50
 
 
@@ -152,14 +153,16 @@ def controller_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path
     return EXIT_CODES[rep.outcome]
 
 
-def logger_main(bus_cfg: BusConfig, path: Path) -> int:
+def logger_main(bus_cfg: BusConfig, path: Path, priority: int | None = None) -> int:
+    """The bus logger; ``priority``: SCHED_FIFO at that priority (a lockstep run's), else as
+    started."""
     die_with_parent()
-    try_realtime(priority=LOGGER_PRIORITY)
+    scheduling = try_realtime(priority=priority) if priority is not None else "as started"
     # wire-timed: the log needs the frames' times, not a precise wake-up for each
     with open_bus(bus_cfg, precise_delivery=False) as bus:
         logger = FrameLogger(bus, path)
         stop_on_signals(logger.stop)
-        emit(ready="logger", bus=bus_cfg.name)
+        emit(ready="logger", bus=bus_cfg.name, realtime=scheduling)
         n = logger.run()
         dropped = kernel_drops(bus)
     emit(done="logger", frames=n, dropped=dropped)
