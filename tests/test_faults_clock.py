@@ -231,8 +231,7 @@ def test_frames_the_kernel_dropped_for_the_logger_fail_the_run(tmp_path, crane_f
     """The logger stopped (SIGSTOP) from cycle 100 to the run's end: the kernel queues what
     its 8 MB receive buffer holds (about 10,000 datagrams here) and drops the rest, which
     frames.blf then lacks. The run said completed before; now it fails, naming the count
-    (``/proc/self/net/udp``'s drops of the logger's socket). A lockstep run's nodes are at
-    SCHED_FIFO on a CPU each, as in real time, and the summary says so."""
+    (``/proc/self/net/udp``'s drops of the logger's socket)."""
     run = short_run(["pause:process=logger,at_s=0.1,duration_s=60"], tmp_path,
                     transport="udp_multicast", duration_s=10.0)
     reason = run.summary["run"]["reason"]
@@ -242,6 +241,3 @@ def test_frames_the_kernel_dropped_for_the_logger_fail_the_run(tmp_path, crane_f
     logged = len(read_log(run.out / "frames.blf"))
     assert dropped > 0 and logged + dropped >= 4 * 10_000  # SYNC, RPDO and two TPDOs a cycle
     assert "FAILED: logger: the kernel dropped" in summary_table(run.summary)
-    sched = run.summary["run"]["realtime"]
-    assert sched["drive"].startswith("SCHED_FIFO priority 60")
-    assert sched["controller"].startswith("SCHED_FIFO priority 70")

@@ -24,7 +24,9 @@ from test_hil import udp_usable
 
 ROOT = Path(__file__).resolve().parents[1]
 TMPFS_MIB = 80  # above prepare_run_dir's 64 MiB, a few runs of 10 s at most
-SCENARIO = "name: full-disk\nrun: {duration_s: 10.0, settle_time_s: 1.0}\n"
+# 30 s of scenario: lockstep over UDP runs 3,000-5,000 cycles/s, and a run of 10 s was once
+# over before the disk was filled (the run completed)
+SCENARIO = "name: full-disk\nrun: {duration_s: 30.0, settle_time_s: 1.0}\n"
 
 needs_root = pytest.mark.skipif(os.geteuid() != 0, reason="mounting a tmpfs needs root")
 BUSES = ["virtual", pytest.param("udp_multicast", marks=pytest.mark.skipif(

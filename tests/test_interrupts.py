@@ -38,9 +38,9 @@ UDP = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("ip"),
 # not about watchdogs: a stall of this loaded machine must not end the run before the signal
 SCENARIO = ("name: interrupt\nrun: {{duration_s: {duration_s}, settle_time_s: 1.0}}\n"
             "drive: {{watchdog_cycles: 1000}}\nmaster: {{watchdog_cycles: 1000}}\nnetwork: ")
-# how long a run lasts: 8 s in real time; lockstep (4,000-5,000 cycles/s, its nodes at
-# SCHED_FIFO on a CPU each) is given 40 s of scenario, 8-10 s of wall time, so that the
-# signal that follows its first 1000 rows always comes mid-run
+# how long a run lasts: 8 s in real time; lockstep (3,000-5,000 cycles/s) is given 40 s of
+# scenario, 8-13 s of wall time, so that the signal that follows its first 1000 rows always
+# comes mid-run
 DURATION_S = {"realtime": 8.0, "lockstep": 40.0}
 
 _RUNS: list[subprocess.Popen] = []

@@ -329,8 +329,8 @@ from hil.errors import CraneHilError
 from hil.recording.recorder import Recorder
 from hil.rundir.schema import DRIVE
 from hil.rundir.sink import NodeSink
-path, n, lockstep = Path(sys.argv[1]), int(sys.argv[2]), sys.argv[3] == "lockstep"
-sink = NodeSink(path.parent, "drive", DRIVE.columns, n, capacity=256, wait_for_readers=lockstep)
+path, n = Path(sys.argv[1]), int(sys.argv[2])
+sink = NodeSink(path.parent, "drive", DRIVE.columns, n, capacity=256)
 sink.attach(Recorder(sink.ring, path, "rid-test", "drive", path.parent / "drive_events.jsonl"))
 row = [0.0] * len(DRIVE.columns)
 for k in range(n):  # at once: the consumers are still starting (Rerun's import: ~0.5 s)
@@ -344,27 +344,18 @@ except CraneHilError as exc:
 """
 
 
-@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
-def test_a_recorder_that_lost_rows_fails_and_lockstep_waits_for_it(tmp_path, mode):
-    """Real time: 3,000 rows into a ring of 256 before the consumers have started: they
-    lose most of them, and the recorder's loss fails the node's sink too (it said so only
-    inside the recording before), with the count in the node's events. Lockstep: the node
-    waits for its consumers (back-pressure), and every row is recorded and written."""
+def test_a_recorder_that_lost_rows_fails_the_node(tmp_path):
+    """3,000 rows into a ring of 256 before the consumers have started: they lose most of
+    them, and the recorder's loss fails the node's sink too (it said so only inside the
+    recording before), with the count in the node's events."""
     path = tmp_path / "drive.rrd"
-    proc = subprocess.run([sys.executable, "-c", OVERRUN, str(path), "3000", mode], cwd=ROOT,
+    proc = subprocess.run([sys.executable, "-c", OVERRUN, str(path), "3000"], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     from hil.rundir.files import read_node
 
     events = read_node(tmp_path, "drive").events
-    if mode == "realtime":
-        assert proc.returncode == 1, proc.stderr
-        assert "the drive recorder lost rows the node overwrote before it read them" \
-               in proc.stdout
-        (lost,) = [e for e in events if e["kind"] == "recording_lost"]
-        assert lost["text"].startswith("the recorder lost ") and "ring overrun" in lost["text"]
-        assert 0 < int(lost["text"].split()[3]) <= 3000 - 255  # (the oldest left may be torn)
-    else:
-        assert proc.returncode == 0, proc.stdout + proc.stderr
-        assert not [e for e in events if e["kind"] == "recording_lost"]
-        assert np.array_equal(read_recording(path)["/plant/x"]["cycle"], np.arange(3000))
-        assert np.array_equal(read_node(tmp_path, "drive").table["seq"], np.arange(3000))
+    assert proc.returncode == 1, proc.stderr
+    assert "the drive recorder lost rows the node overwrote before it read them" in proc.stdout
+    (lost,) = [e for e in events if e["kind"] == "recording_lost"]
+    assert lost["text"].startswith("the recorder lost ") and "ring overrun" in lost["text"]
+    assert 0 < int(lost["text"].split()[3]) <= 3000 - 255  # (the oldest left may be torn)

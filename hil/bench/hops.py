@@ -5,8 +5,7 @@ drive; the controller sends the RPDO with the next SYNC, the drive its two TPDOs
 (``hil.bus.base``: ``more``). This benchmark runs the same datagrams between two processes
 in the same kind of private network namespace, on buses opened as the nodes open theirs
 (``open_bus``: the same socket, the same receive path, the same sends), with no plant, no law,
-no codec, no recording and no logger, at the nodes' SCHED_FIFO priorities and on their CPUs
-(``hil.runs.processes.REALTIME``): a "master" that sends the SYNC and waits for both
+no codec, no recording and no logger, scheduled as lockstep's nodes are (as started): a "master" that sends the SYNC and waits for both
 TPDOs, a "device" that answers each SYNC with them. Its cycles per second are what lockstep
 could reach on this machine, now; ``crane-hil bench`` gives the lockstep run's ratio to it.
 
@@ -95,11 +94,6 @@ def hop_floor(cycles: int, bus_name: str = "udp_multicast") -> dict:
 
 def _main(role: str, cfg_path: str, cycles: int) -> None:
     from hil.bus.transport import open_bus, resolve_bus
-    from hil.cycle import try_realtime
-    from hil.runs.processes import REALTIME
-
-    priority, cpu = REALTIME["drive" if role == "device" else "controller"]
-    try_realtime(priority=priority, cpu=cpu)  # as the nodes of a lockstep run
     with open_bus(resolve_bus(cfg_path)) as bus:
         if role == "device":
             print("ready", flush=True)

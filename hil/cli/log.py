@@ -13,8 +13,8 @@ def add_parser(subparsers) -> None:
     log.add_argument("--bus", help=BUS_HELP)
     log.add_argument("--out", type=Path, required=True, help="BLF file")
     log.add_argument("--priority", type=int, choices=range(1, 100), metavar="1-99",
-                     help="SCHED_FIFO priority (a lockstep run's logger: 50, below its nodes; "
-                          "default: normal scheduling)")
+                     help="SCHED_FIFO priority (below the nodes' 60 and 70; default: normal "
+                          "scheduling, as a run's logger)")
     log.set_defaults(func=run)
 
 

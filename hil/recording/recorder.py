@@ -65,8 +65,7 @@ class Recorder:
         self.node = node
         config = {"path": str(path), "recording_id": recording_id,
                   "columns": list(ring.columns), "node": node, "blueprint": blueprint,
-                  "ring_fd": ring.fd, "ring_slot": ring.add_reader(), "events": str(events),
-                  "parent": os.getpid(),
+                  "ring_fd": ring.fd, "events": str(events), "parent": os.getpid(),
                   "disk_reserve_bytes": disk_reserve_bytes, "labels": labels or {}}
         self._proc = subprocess.Popen([sys.executable, "-m", "hil.recording.recorder",
                                        json.dumps(config)], pass_fds=(ring.fd,),
@@ -216,7 +215,7 @@ def _log_stopped(cfg: dict, rec, last: tuple[float, int], why: str) -> None:
 
 def _serve(cfg: dict) -> None:
     consumer_priority()
-    ring = RingReader(cfg["ring_fd"], cfg.get("ring_slot"))
+    ring = RingReader(cfg["ring_fd"])
     events = _EventTail(Path(cfg["events"]))
     import rerun as rr
 
@@ -234,7 +233,6 @@ def _serve(cfg: dict) -> None:
     log_series(rec, series)
     blocks = _Blocks(rec, series, columns)
     stopped = _follow(cfg, ring, events, rec, blocks)
-    ring.detach()  # (a recording stopped early: the node waits for it no more)
     if stopped:
         _log_stopped(cfg, rec, blocks.last, stopped)
     if blocks.hist:

@@ -19,14 +19,6 @@ Row i is written before the count becomes i + 1 (x86 keeps stores in order), so 
 sees a row before it is complete. The node may overwrite row i once it starts on row
 i + capacity; a reader validates what it copied against the count read after the copy.
 
-Back-pressure (lockstep): each consumer the node side starts gets a reader slot in the header
-(``add_reader``) where it publishes how far it has read (``RingReader(fd, slot)``). A ring
-with ``wait_for_readers`` set does not overwrite a row a live reader has not read: ``record``
-waits for room. A reader that has not read the row in question within ``READER_WAIT_S`` ends
-the back-pressure for the run, and the ring overwrites as before (a reader that hangs must not
-hang the run; each reader counts its loss). A lockstep run has no deadline, so it goes
-as fast as its slowest consumer instead of losing rows; real time never waits.
-
 The counters: the node side copies the scalar fields of the node's report (``watch``) into
 the header every ``snapshot_rows`` rows and at each event, so the data writer can keep
 ``NODE.json`` current while the node runs, and after it is killed.
@@ -38,22 +30,16 @@ import json
 import mmap
 import os
 import struct
-import time
 
 import numpy as np
 
 COUNT, CLOSED, NCOLS, CAPACITY, NCOUNTERS = range(5)
-READERS = (5, 6, 7)          # the slots where consumers publish their read position
-WAITING = 8                  # 1 while the node waits for its readers (back-pressure)
-COUNTERS = 9                 # first counter slot
-MAX_COUNTERS = 23
+COUNTERS = 8                 # first counter slot
+MAX_COUNTERS = 24
 HEADER_SLOTS = COUNTERS + MAX_COUNTERS
 NAMES_BYTES = 1024
 ROWS_OFFSET = HEADER_SLOTS * 8 + NAMES_BYTES
 DEFAULT_CAPACITY = 16384     # 16 s at 1 kHz: a consumer may stall that long without a loss
-READER_WAIT_S = 30.0         # back-pressure: the longest wait for a reader (then given up:
-#   Rerun's import alone took 15 s in an emulated guest)
-GONE = 1 << 62               # the position a reader publishes when it reads no more
 
 
 class Ring:
@@ -80,61 +66,10 @@ class Ring:
         self._snapshot_rows = snapshot_rows
         self._next_snapshot = snapshot_rows
         self._watched: tuple[object, tuple[str, ...]] | None = None
-        self._readers: list[int] = []  # the reader slots handed out
-        self._read_int = struct.Struct("<q").unpack_from
-        self._waits_for_readers = False  # lockstep: no row overwritten before it is read
-        self.waits = 0  # rows that waited for a reader
-        self.given_up = 0  # readers that ended the back-pressure (READER_WAIT_S behind)
-        self._safe_until = capacity  # no reader can be overrun before this row
-
-    @property
-    def wait_for_readers(self) -> bool:
-        return self._waits_for_readers
-
-    @wait_for_readers.setter
-    def wait_for_readers(self, on: bool) -> None:
-        """Set (lockstep): ``record`` waits rather than overwrite a row a reader has not read;
-        the readers see it in the header (a row they copy cannot change under them then)."""
-        self._waits_for_readers = bool(on)
-        self._int(self._map, 8 * WAITING, int(bool(on)))
-
-    def add_reader(self) -> int:
-        """A slot for one more consumer to publish its read position in (``RingReader``)."""
-        taken = len(self._readers)
-        if taken == len(READERS):
-            raise ValueError(f"a ring has at most {len(READERS)} readers")
-        slot = READERS[taken]
-        self._readers.append(slot)
-        return slot
-
-    def _room(self, count: int) -> None:
-        """Waits until every reader has read row ``count - capacity`` (the one row
-        ``count`` overwrites); a reader that has not read it within ``READER_WAIT_S`` ends
-        the back-pressure (``wait_for_readers`` off: each reader counts its own loss)."""
-        cap, done = self.capacity, self._done
-        behind = [s for s in self._readers if count - done(s) >= cap]
-        if not behind:
-            self._safe_until = min((done(s) for s in self._readers), default=GONE) + cap
-            return
-        self.waits += 1
-        deadline = time.monotonic() + READER_WAIT_S
-        while behind:
-            time.sleep(200e-6)
-            behind = [s for s in behind if count - done(s) >= cap]
-            if behind and time.monotonic() >= deadline:  # no back-pressure any more: the
-                self.given_up += len(behind)  # readers check their copies again
-                self.wait_for_readers = False
-                return
-        self._safe_until = min((done(s) for s in self._readers), default=GONE) + cap
-
-    def _done(self, slot: int) -> int:
-        return self._read_int(self._map, 8 * slot)[0]
 
     def record(self, row) -> None:
         """Copies one row (numbers in ``columns`` order) into the ring."""
         count = self._count
-        if self._waits_for_readers and count >= self._safe_until:
-            self._room(count)
         self._pack(self._map, ROWS_OFFSET + (count % self.capacity) * self._row_bytes, *row)
         count += 1
         self._count = count
@@ -178,14 +113,10 @@ class Ring:
 
 
 class RingReader:
-    """A consumer's view of a ring: its own read position, its own count of lost rows;
-    ``slot``: the header slot it publishes its position in (``Ring.add_reader``), None for a
-    reader the node does not wait for."""
+    """A consumer's view of a ring: its own read position, its own count of lost rows."""
 
-    def __init__(self, fd: int, slot: int | None = None):
-        self._slot = slot
-        self._map = mmap.mmap(fd, 0, access=mmap.ACCESS_READ if slot is None
-                              else mmap.ACCESS_WRITE)
+    def __init__(self, fd: int):
+        self._map = mmap.mmap(fd, 0, access=mmap.ACCESS_READ)
         self._header = np.frombuffer(self._map, dtype=np.int64, count=HEADER_SLOTS)
         self.ncols = int(self._header[NCOLS])
         self.capacity = int(self._header[CAPACITY])
@@ -222,31 +153,15 @@ class RingReader:
         if stop <= start:
             self.lost += start - self.done
             self.done = start
-            self._publish()
             return np.empty((0, self.ncols))
         a, b = start % cap, (stop - 1) % cap + 1
         block = (np.array(self._data[a:b]) if a < b else
                  np.concatenate([self._data[a:], self._data[:b]]))
-        # the node may have started overwriting the oldest of these rows while we copied,
-        # unless it waits for this reader (back-pressure: it writes row n only once this
-        # reader is past row n - cap)
-        waited = self._slot is not None and bool(self._header[WAITING])
-        valid_from = min(stop, max(start, self.count - cap + (0 if waited else 1)))
+        # the node may have started overwriting the oldest of these rows while we copied
+        valid_from = min(stop, max(start, self.count - cap + 1))
         self.lost += valid_from - self.done
         self.done = stop
-        self._publish()
         return block[valid_from - start:]
-
-    def _publish(self, done: int | None = None) -> None:
-        """How far this reader has read, for the node's back-pressure (its slot only)."""
-        if self._slot is not None:
-            struct.pack_into("<q", self._map, 8 * self._slot,
-                             self.done if done is None else done)
-
-    def detach(self) -> None:
-        """This reader reads no more (it ended, or stopped early): the node waits no longer
-        for it."""
-        self._publish(GONE)
 
 
 def consumer_priority() -> None:

@@ -156,18 +156,14 @@ class NodeSink:
     """A node's rows and events, streamed to its run directory while it runs."""
 
     def __init__(self, out: str | Path, node: str, columns: tuple[str, ...],
-                 expected_rows: int, *, realtime: str = "", capacity: int = DEFAULT_CAPACITY,
-                 wait_for_readers: bool = False):
+                 expected_rows: int, *, realtime: str = "", capacity: int = DEFAULT_CAPACITY):
         """``columns``: the node's table columns in row order; ``expected_rows``: the rows
-        of the run (the disk reservation); ``realtime``: the scheduling the node got;
-        ``wait_for_readers``: no row overwritten before its consumers read it (lockstep:
-        ``hil.rundir.ring``, back-pressure)."""
+        of the run (the disk reservation); ``realtime``: the scheduling the node got."""
         rd = RunDir(out)
         rd.path.mkdir(parents=True, exist_ok=True)
         self.node = node
         self.columns = tuple(columns)
         self.ring = Ring(self.columns, capacity, name=node)
-        self.ring.wait_for_readers = wait_for_readers
         self.events = EventChannel(rd.node_events(node))
         try:
             self.writer = DataWriter(self.ring, rd.node_table(node), rd.node_counters(node),

@@ -64,7 +64,6 @@ class DataWriter:
             if events:  # so do the events, up to EVENTS_BYTES
                 hold_appends(events[1], EVENTS_BYTES)
             config = {"node": node, "columns": list(ring.columns), "ring_fd": ring.fd,
-                      "ring_slot": ring.add_reader(),
                       "table_fd": fd, "counters": str(counters_path), "realtime": realtime,
                       "parent": os.getpid(), "events": events}
             self._proc = subprocess.Popen(
@@ -218,7 +217,7 @@ class _TableOut:
 
 def _serve(cfg: dict) -> None:
     consumer_priority()
-    ring = RingReader(cfg["ring_fd"], cfg.get("ring_slot"))
+    ring = RingReader(cfg["ring_fd"])
     counters_path = Path(cfg["counters"])
     parent = cfg["parent"]
     out = _TableOut(cfg["table_fd"], cfg["node"], tuple(cfg["columns"]))
@@ -252,7 +251,6 @@ def _serve(cfg: dict) -> None:
         if closed:
             break
         events.wait(POLL_S)
-    ring.detach()
     events.finish()
     out.close()
     if events.unwritten:

@@ -54,14 +54,11 @@ def expected_rows(scenario: Scenario) -> int:
 
 
 def open_sink(role: str, scenario: Scenario, out: Path, columns: tuple[str, ...], *,
-              recording_id: str | None = None, realtime: str = "",
-              lockstep: bool = False) -> NodeSink:
+              recording_id: str | None = None, realtime: str = "") -> NodeSink:
     """The sink of a node: ring, data writer (disk space reserved, or DiskSpaceError) and
-    event log, and the Rerun recorder on the same ring when ``recording_id`` is given; in
-    ``lockstep`` the node waits for them rather than overwrite a row they have not read."""
+    event log, and the Rerun recorder on the same ring when ``recording_id`` is given."""
     rd = RunDir(out)
-    sink = NodeSink(out, role, columns, expected_rows(scenario), realtime=realtime,
-                    wait_for_readers=lockstep)
+    sink = NodeSink(out, role, columns, expected_rows(scenario), realtime=realtime)
     if recording_id:
         try:
             labels = (plant_labels(fmu_names(dict(scenario.plant.variables)))
@@ -90,7 +87,7 @@ def assemble(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
     law = make_law(scenario.controller) if role == "controller" else None
     schema = DRIVE if law is None else CONTROLLER.extended(law.adaptive_names)
     sink = open_sink(role, scenario, out, schema.columns, recording_id=recording_id,
-                     realtime=realtime, lockstep=mode == "lockstep")
+                     realtime=realtime)
     time_of: dict = {"node": None}
     node_time, on_sync = run_clock(role, scenario, network, time_of)
 

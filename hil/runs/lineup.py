@@ -40,7 +40,6 @@ from hil.plant.build import fmu_path
 from hil.rundir.schema import RunDir
 from hil.runs.assembly import node_session
 from hil.runs.children import Child, exit_text, node_command
-from hil.runs.processes import LOGGER_PRIORITY
 
 Progress = Callable[[int, int], None] | None
 
@@ -154,11 +153,7 @@ class ProcessLineup:
         return self.children[name][0]
 
     def start_logger(self, stopped: threading.Event) -> None:
-        fifo = ("--priority", str(LOGGER_PRIORITY)) if self.lockstep else ()
-        ready = self._start("logger", ("log", *self.bus_args, "--out", str(self.frames), *fifo),
-                            stopped, 30)
-        if fifo:
-            note(f"logger: {ready.get('realtime')}")
+        self._start("logger", ("log", *self.bus_args, "--out", str(self.frames)), stopped, 30)
 
     def start_drive(self, stopped: threading.Event) -> None:
         note(f"drive: {self._start('drive', ('drive', *self.node_args), stopped).get('realtime')}")

@@ -35,14 +35,8 @@ from hil.runs.assembly import new_recording_id, node_session
 PARENT_ENV = "CRANE_HIL_PARENT"  # the orchestrator's pid, set for the processes it starts
 CUE_WAIT_S = 10.0  # lockstep: how long the controller waits for a process fault's signal
 
-# SCHED_FIFO priority and CPU of each node (both modes): the controller owns the clock.
+# SCHED_FIFO priority and CPU of each node in real time: the controller owns the clock.
 REALTIME = {"controller": (70, 1), "drive": (60, 0)}
-# The bus logger's SCHED_FIFO priority in lockstep, below the nodes', on no CPU of its own: it
-# takes only what the nodes leave, but before the table writers and recorders (SCHED_OTHER),
-# so that a lockstep run, whose nodes leave little, cannot outrun it. Not in real time: there
-# it starved the kernel's deferred work (SCHED_OTHER threads) and the 2 kHz loop skipped
-# more ticks and tripped more watchdogs (docs/design.md, "Lockstep on a CPU each").
-LOGGER_PRIORITY = 50
 
 
 def emit(**payload) -> None:
@@ -91,12 +85,12 @@ def die_with_parent() -> None:
 
 
 def _realtime(role: str, mode: str) -> str:
-    """SCHED_FIFO and a CPU of its own for a node, in both modes. Lockstep needs no deadline,
-    but its cycle is a ping-pong of the two nodes: with a CPU each it runs as fast as the hop
-    floor allows; at SCHED_OTHER, whatever else ran (the bus logger, the table writers, the
-    orchestrator, a CPU hog at nice 19) pushed both nodes onto one CPU for the time, and a
-    cycle took 1.5-1.7 times as long (docs/design.md, "Lockstep on a CPU each"). A lockstep
-    node never spins: it blocks in its receive until the peer's frame comes."""
+    """SCHED_FIFO and a CPU of its own for a node in real time. Lockstep runs as started:
+    at SCHED_FIFO on a CPU each its cycle was 1.3-1.5 times as fast, but its nodes then left
+    the logger, the table writers and the recorders too little CPU, and those lost frames and
+    rows (docs/design.md, "Lockstep's scheduling")."""
+    if mode != "realtime":
+        return "not requested (lockstep)"
     priority, cpu = REALTIME[role]
     return try_realtime(priority=priority, cpu=cpu)
 
