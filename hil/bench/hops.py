@@ -5,7 +5,7 @@ drive; the controller sends the RPDO with the next SYNC, the drive its two TPDOs
 (``hil.bus.base``: ``more``). This benchmark runs the same datagrams between two processes
 in the same kind of private network namespace, on buses opened as the nodes open theirs
 (``open_bus``: the same socket, the same receive path, the same sends), with no plant, no law,
-no codec, no recording and no logger, scheduled as lockstep's nodes are (as started): a "master" that sends the SYNC and waits for both
+no codec, no recording and no logger: a "master" that sends the SYNC and waits for both
 TPDOs, a "device" that answers each SYNC with them. Its cycles per second are what lockstep
 could reach on this machine, now; ``crane-hil bench`` gives the lockstep run's ratio to it.
 
@@ -94,6 +94,7 @@ def hop_floor(cycles: int, bus_name: str = "udp_multicast") -> dict:
 
 def _main(role: str, cfg_path: str, cycles: int) -> None:
     from hil.bus.transport import open_bus, resolve_bus
+
     with open_bus(resolve_bus(cfg_path)) as bus:
         if role == "device":
             print("ready", flush=True)
