@@ -148,8 +148,8 @@ def controller_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path
 
 
 def logger_main(bus_cfg: BusConfig, path: Path, priority: int | None = None) -> int:
-    """The bus logger; ``priority``: SCHED_FIFO at that priority (``crane-hil log --priority``), else as
-    started."""
+    """The bus logger; ``priority``: SCHED_FIFO at that priority (``crane-hil log
+    --priority``), else as started."""
     die_with_parent()
     scheduling = try_realtime(priority=priority) if priority is not None else "as started"
     # wire-timed: the log needs the frames' times, not a precise wake-up for each
