@@ -80,3 +80,41 @@ def test_the_frames_held_are_written_when_the_bus_fails(tmp_path):
     batches = [(0.0, [frame(0x182, 0.0002), frame(0x181, 0.0001)])]
     got = logged(tmp_path, batches, fail=can.CanOperationError("bus gone"))
     assert got == [(0x181, 0.0001), (0x182, 0.0002)]
+
+
+class QueuedBus(ScriptedBus):
+    """As ``ScriptedBus``, but the rest of a batch comes by ``queued()``, as the UDP bus hands
+    it over: a classical data frame as (timestamp, id, data), any other as its Message."""
+
+    def queued(self):
+        got, self.current = self.current[:3], self.current[3:]  # (a few a call)
+        return [(m.timestamp, None, m) if m.is_extended_id or m.is_remote_frame
+                else (m.timestamp, m.arbitration_id, bytes(m.data)) for m in got]
+
+
+def test_frames_handed_over_without_a_message_make_the_file_python_can_writes(tmp_path):
+    # the same frames, out of order across batches, through recv alone and through queued:
+    # the two files are byte for byte the same (python-can's on_message_received for each)
+    frames = [can.Message(arbitration_id=0x080 + i % 5, data=bytes(range(i % 9)),
+                          is_extended_id=False, timestamp=T0 + i * 1e-4) for i in range(40)]
+    frames[7] = can.Message(arbitration_id=0x1234, data=b"\1", is_extended_id=True,
+                            timestamp=T0 + 7e-4)
+    frames[9] = can.Message(arbitration_id=0x181, dlc=2, is_remote_frame=True,
+                            is_extended_id=False, timestamp=T0 + 9e-4)
+    order = frames[:10] + frames[15:25] + frames[10:15] + frames[25:]  # a late batch
+    batches = [(T0 + 0.01 * (k + 1), order[k * 8:(k + 1) * 8]) for k in range(5)]
+    files = []
+    for kind in (ScriptedBus, QueuedBus):
+        wall = [0.0]
+        bus = kind([(at, [can.Message(**{f: getattr(m, f) for f in (
+            "arbitration_id", "data", "is_extended_id", "is_remote_frame", "dlc",
+            "timestamp")}) for m in b]) for at, b in batches], wall)
+        path = tmp_path / f"{kind.__name__}.blf"
+        logger = FrameLogger(bus, path, batch_s=0.0, wall=lambda w=wall: w[0])
+        bus.logger = logger
+        assert logger.run() == 40
+        files.append(path.read_bytes())
+    assert files[0] == files[1]
+    got = read_log(tmp_path / "QueuedBus.blf")
+    assert [(m.arbitration_id, round(m.timestamp - T0, 6)) for m in got] == [
+        (m.arbitration_id, round(m.timestamp - T0, 6)) for m in frames]

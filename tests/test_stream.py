@@ -550,3 +550,31 @@ def test_a_controller_killed_before_the_settle_time_still_gives_a_summary(tmp_pa
         c["max_abs_sway_after_settle_rad"])  # not measured: null in summary.json
     assert c["final_error_m"] == 0.0 and summary["run"]["cycles"] == 300
 
+
+
+def test_the_writer_says_when_it_has_started_and_a_gone_one_never_does(tmp_path):
+    with NodeSink(tmp_path / "up", "drive", DRIVE.columns, 10) as sink:
+        assert sink.writer.wait_ready(60.0)
+        sink.record(tuple(range(len(DRIVE.columns))))
+    assert len(read_node(tmp_path / "up", "drive").table) == 1
+    sink = NodeSink(tmp_path / "gone", "drive", DRIVE.columns, 10)
+    os.kill(sink.writer.pid, signal.SIGKILL)
+    assert not sink.writer.wait_ready(60.0)  # (its pipe ends: at once)
+    with pytest.raises(RunDirError, match="data writer failed"):
+        sink.close()
+
+
+def test_a_lockstep_ring_holds_the_whole_run_up_to_its_bound():
+    from dataclasses import replace
+
+    from hil.config.scenario import RunParams, Scenario
+    from hil.rundir.ring import DEFAULT_CAPACITY
+    from hil.runs.assembly import LOCKSTEP_RING_ROWS, expected_rows, ring_rows
+
+    def scenario(seconds):
+        return replace(Scenario(), run=RunParams(duration_s=seconds, settle_time_s=0.0))
+
+    assert ring_rows(scenario(60.0), "realtime") == DEFAULT_CAPACITY
+    assert ring_rows(scenario(5.0), "lockstep") == DEFAULT_CAPACITY
+    assert ring_rows(scenario(60.0), "lockstep") == expected_rows(scenario(60.0)) > 60_000
+    assert ring_rows(scenario(3600.0), "lockstep") == LOCKSTEP_RING_ROWS

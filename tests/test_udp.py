@@ -126,3 +126,37 @@ def test_a_blocking_read_takes_a_frame_sent_while_it_waits_and_one_queued_before
     frames._sock.settimeout(0.5)  # as python-can's send with a timeout leaves it
     assert frames.recv(None).arbitration_id == 0x183  # a wait for ever: no receive timeout
     assert _rcvtimeo_s(frames) == 0.0 and frames._sock.gettimeout() is None
+
+
+MIXED = [can.Message(arbitration_id=0x181, data=b"\x37\x02\x10\x00\x00\x00\x05\x00",
+                     is_extended_id=False),
+         can.Message(arbitration_id=0x080, data=b"", is_extended_id=False),
+         can.Message(arbitration_id=0x123456, data=b"\1\2\3", is_extended_id=True),
+         can.Message(arbitration_id=0x181, dlc=3, is_remote_frame=True, is_extended_id=False),
+         can.Message(arbitration_id=0x701, data=b"\x05", is_extended_id=False,
+                     channel="vcan0")]
+
+
+def test_queued_hands_over_every_frame_in_batches_as_recv_would(frames):
+    # 150 frames sent, the 30 SYNCs the node's own (the kernel's filter drops them): 120
+    # queued, two recvmmsg batches (64 a call), then nothing; a classical data frame as
+    # (stamp, id, data), anything else as the Message recv gives
+    frames.own_ids = frozenset({0x080})
+    sent = [MIXED[i % len(MIXED)] for i in range(150)]
+    before = time.time()
+    for msg in sent:
+        frames._sock.sendto(pack_message(msg), frames._dest)
+    batches = []
+    while got := frames.queued():
+        batches.append(got)
+    assert [len(b) for b in batches] == [64, 56]
+    kept = [m for m in sent if m.arbitration_id != 0x080]
+    for (stamp, cob_id, data), msg in zip([e for b in batches for e in b], kept, strict=True):
+        assert before - 1.0 < stamp < time.time() + 1.0  # the kernel's receive time
+        if cob_id is None:
+            assert same(data, unpack_message(pack_message(msg)))
+            assert data.timestamp == stamp
+        else:
+            assert (cob_id, data) == (msg.arbitration_id, bytes(msg.data))
+            assert not (msg.is_extended_id or msg.is_remote_frame or msg.channel)
+    assert frames.queued() == []

@@ -94,7 +94,11 @@ def hop_floor(cycles: int, bus_name: str = "udp_multicast") -> dict:
 
 def _main(role: str, cfg_path: str, cycles: int) -> None:
     from hil.bus.transport import open_bus, resolve_bus
+    from hil.cycle import try_realtime
+    from hil.runs.processes import REALTIME
 
+    priority, cpu = REALTIME["drive" if role == "device" else "controller"]
+    try_realtime(priority=priority, cpu=cpu)  # as the nodes of a lockstep run
     with open_bus(resolve_bus(cfg_path)) as bus:
         if role == "device":
             print("ready", flush=True)

@@ -6,6 +6,7 @@ Vector tools). ``read_log`` returns the frames back, for tests and reports.
 
 from __future__ import annotations
 
+import bisect
 import errno
 import heapq
 import itertools
@@ -15,8 +16,13 @@ import time
 from pathlib import Path
 
 import can
+from can.io import blf
 
-from hil.errors import DiskSpaceError
+from hil.errors import DiskSpaceError, internal
+
+# python-can's BLF writer, below ``on_message_received``: the object of a classical frame
+# and how it is added (``FrameLogger``: the frames a UDP bus hands over without a Message)
+_BLF_INTERNALS = ("CAN_MSG_STRUCT", "CAN_MESSAGE")
 
 
 class FrameLogger:
@@ -36,7 +42,14 @@ class FrameLogger:
     hand it to every socket in turn, so the answer to a frame, sent from another CPU, can
     reach the logger before the frame does (seen on vcan0 in an emulated guest: an RPDO
     ahead of the encoder TPDO it answers). A frame that comes more than ``hold_s`` late is
-    written when it comes; the ones held are written at the end whatever ends the run."""
+    written when it comes; the ones held are written at the end whatever ends the run.
+
+    A bus that hands over what is queued in one go (``queued()``: the UDP bus, one
+    ``recvmmsg`` for up to 64 frames, a classical data frame as its identifier and data, no
+    ``can.Message``) is drained that way, and those frames go into the file as python-can's
+    ``BLFWriter.on_message_received`` writes them, without the Message (``_write``): the
+    logger takes every frame of the bus, and at about 16 us a frame it took 30 % of a CPU
+    from a lockstep run's nodes; this way it takes about a third of that."""
 
     BATCH_S = 0.01
     HOLD_S = 0.5
@@ -50,26 +63,66 @@ class FrameLogger:
         self.batch_s = batch_s
         self.hold_s = hold_s
         self._wall = wall
-        self._held: list = []  # heap (timestamp, seq, message)
+        # (timestamp, seq, cob_id, data) sorted; cob_id None: data is a can.Message
+        self._held: list = []
         self._seq = itertools.count()
+        self._queued = getattr(bus, "queued", None)
 
     def _take(self, first) -> None:
-        msg, recv, held = first, self.bus.recv, self._held
+        """``first`` and what is queued behind it, into the frames held, in order."""
+        batch, seq, wall = [], self._seq, self._wall
+        msg = first
         while msg is not None:
-            msg.channel = None  # one bus: BLF channel 1 (names like vcan0 don't map)
-            heapq.heappush(held, (msg.timestamp or self._wall(), next(self._seq), msg))
-            msg = recv(0.0)
+            if msg.channel is not None:
+                msg.channel = None  # one bus: BLF channel 1 (names like vcan0 don't map)
+            batch.append((msg.timestamp or wall(), next(seq), None, msg))
+            msg = None if self._queued else self.bus.recv(0.0)
+        if self._queued:
+            while got := self._queued():
+                for stamp, cob_id, data in got:
+                    if cob_id is None and data.channel is not None:
+                        data.channel = None
+                    batch.append((stamp or wall(), next(seq), cob_id, data))
+        self._hold(batch)
+
+    def _hold(self, batch: list) -> None:
+        """Merges ``batch`` into the frames held (sorted): usually after them all."""
+        batch.sort()
+        held = self._held
+        if not batch:
+            return
+        if not held or batch[0] > held[-1]:
+            held.extend(batch)
+            return
+        i = bisect.bisect_right(held, batch[0])
+        tail = held[i:]
+        del held[i:]
+        held.extend(heapq.merge(tail, batch))
 
     def _write(self, writer, until: float) -> None:
         """Writes the frames held whose timestamp is at or before ``until``, in order."""
         held = self._held
-        while held and held[0][0] <= until:
-            writer.on_message_received(heapq.heappop(held)[2])
+        n = bisect.bisect_right(held, (until, math.inf))
+        if not n:
+            return
+        add, pack, kind, channel = (writer._add_object, blf.CAN_MSG_STRUCT.pack,
+                                    blf.CAN_MESSAGE, writer.channel)
+        for k in range(n):
+            stamp, _, cob_id, data = held[k]
+            if cob_id is None:
+                writer.on_message_received(data)
+            else:  # as on_message_received writes a received classical frame
+                add(kind, pack(channel, 0, len(data), cob_id, data), stamp)
             self.count += 1
+        del held[:n]
 
     def run(self) -> int:
         """Logs until ``stop``; returns the frames logged. A full disk ends it with a
         DiskSpaceError (one line): the log then ends at its last complete container."""
+        if (any(not hasattr(blf, name) for name in _BLF_INTERNALS)
+                or not hasattr(can.BLFWriter, "_add_object")):
+            raise internal("python-can", can.__version__,
+                           "can.io.blf.CAN_MSG_STRUCT/CAN_MESSAGE/BLFWriter._add_object")
         writer = can.BLFWriter(str(self.path))
         try:
             try:

@@ -1,6 +1,6 @@
-"""``sendmmsg(2)`` for a socket with a fixed destination: several datagrams, one system call.
+"""``sendmmsg(2)`` and ``recvmmsg(2)``: several datagrams, one system call.
 
-Python's socket module has no ``sendmmsg``. Why the UDP bus wants it: on this kernel
+Python's socket module has neither. Why the UDP bus sends with ``sendmmsg``: on this kernel
 (``PREEMPT_NONE``) a datagram that wakes the peer node lets the peer preempt the sender at
 the return of its ``sendto`` when both run on one CPU; a drive sending its two TPDOs with two
 ``sendto`` let the controller run between them, wake up for the first, find no second and
@@ -8,14 +8,22 @@ sleep again (the drive's ``sendto`` took 84 us on average in a lockstep run, the
 controller's 19 us). With both datagrams queued by one call, the peer wakes once and finds
 both. Each frame is still a datagram of its own, so every receiver (python-can's own
 ``UdpMulticastBus``, the logger, canopen's master) reads them as before.
+
+Why the bus logger receives with ``recvmmsg`` (``BatchReceiver``): it takes every frame of
+every node, four a lockstep cycle, and a ``recvmsg`` with its timestamp costs about 3 us of
+Python a frame; one ``recvmmsg`` takes up to 64 queued frames with their kernel timestamps
+(``SO_TIMESTAMPNS``) for about the cost of two.
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import errno
 import os
 import socket
+
+import numpy as np
 
 
 class _Iovec(ctypes.Structure):
@@ -45,6 +53,21 @@ def _libc_sendmmsg():
 
 
 _SENDMMSG = _libc_sendmmsg()
+
+
+def _libc_recvmmsg():
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+        fn = libc.recvmmsg
+    except (OSError, AttributeError):
+        return None
+    fn.argtypes = (ctypes.c_int, ctypes.POINTER(_Mmsghdr), ctypes.c_uint, ctypes.c_int,
+                   ctypes.c_void_p)
+    fn.restype = ctypes.c_int
+    return fn
+
+
+_RECVMMSG = _libc_recvmmsg()
 
 
 def _sockaddr(family: int, dest: tuple) -> bytes:
@@ -101,3 +124,64 @@ class BatchSender:
             raise OSError(err, os.strerror(err))
         for d in datagrams[sent:]:  # a partial send (the socket buffer was full)
             self._sock.sendto(d, self._dest)
+
+
+_SCM_TIMESTAMPNS = 35  # (Linux; socket.SO_TIMESTAMPNS is missing from Python's module)
+
+
+class BatchReceiver:
+    """``receive()``: the datagrams queued on ``sock`` now, up to ``slots``, without waiting,
+    as ``(data, timestamp)`` pairs, the timestamp the kernel's ``SO_TIMESTAMPNS`` receive time
+    (the socket must have it on) or None where a datagram came without it. Raises
+    ``OSError`` as ``recvmsg`` does; ``available`` is False where libc has no ``recvmmsg``.
+
+    The headers the kernel fills in are read as arrays (a field of a ctypes structure costs
+    a Python object each): ``msg_controllen`` and ``msg_len`` of every ``mmsghdr``, and of
+    every datagram's ancillary data the first ``cmsghdr`` and the timespec after it."""
+
+    MAX_DATAGRAM = 4096
+    CONTROL = 64  # bytes of ancillary data a datagram gets room for (a timespec needs 32)
+
+    def __init__(self, sock: socket.socket, slots: int = 64):
+        self._fd, self._slots = sock.fileno(), slots
+        self._data = ctypes.create_string_buffer(slots * self.MAX_DATAGRAM)
+        self._control = ctypes.create_string_buffer(slots * self.CONTROL)
+        self._view = memoryview(self._data).cast("B")
+        self._iov = (_Iovec * slots)()
+        self._msgs = (_Mmsghdr * slots)()
+        base, cbase = ctypes.addressof(self._data), ctypes.addressof(self._control)
+        for i, msg in enumerate(self._msgs):
+            self._iov[i].iov_base = base + i * self.MAX_DATAGRAM
+            self._iov[i].iov_len = self.MAX_DATAGRAM
+            hdr = msg.msg_hdr
+            hdr.msg_iov = ctypes.pointer(self._iov[i])
+            hdr.msg_iovlen = 1
+            hdr.msg_control = cbase + i * self.CONTROL
+            hdr.msg_controllen = self.CONTROL
+        words = ctypes.sizeof(_Mmsghdr) // 8
+        self._headers = np.frombuffer(self._msgs, dtype=np.uint64).reshape(slots, words)
+        self._controllen = _Msghdr.msg_controllen.offset // 8
+        self._len = _Mmsghdr.msg_len.offset // 8  # (the low half of that word: little-endian)
+        self._cmsg = np.frombuffer(self._control, dtype=np.int64).reshape(slots, -1)
+
+    @property
+    def available(self) -> bool:
+        return _RECVMMSG is not None
+
+    def receive(self) -> list[tuple[bytes, float | None]]:
+        n = _RECVMMSG(self._fd, self._msgs, self._slots, socket.MSG_DONTWAIT, None)
+        if n < 0:
+            err = ctypes.get_errno()
+            if err in (errno.EAGAIN, errno.EWOULDBLOCK):
+                return []
+            raise OSError(err, os.strerror(err))
+        headers, cmsg = self._headers[:n], self._cmsg[:n]
+        lens = (headers[:, self._len] & 0xFFFFFFFF).tolist()
+        # cmsghdr: len (8 bytes), level and type (4 each), then the timespec (8 + 8)
+        stamped = ((headers[:, self._controllen] >= 32)
+                   & (cmsg[:, 1] == (_SCM_TIMESTAMPNS << 32 | socket.SOL_SOCKET)))
+        stamps = np.where(stamped, cmsg[:, 2] + cmsg[:, 3] * 1e-9, np.nan).tolist()
+        headers[:, self._controllen] = self.CONTROL  # the kernel shortened it to what it wrote
+        view, size = self._view, self.MAX_DATAGRAM
+        return [(bytes(view[i * size:i * size + lens[i]]), None if stamp != stamp else stamp)
+                for i, stamp in enumerate(stamps)]

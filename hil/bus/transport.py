@@ -15,6 +15,7 @@ identifier first (``timeline.py``). Without it they deliver as fast as the host 
 from __future__ import annotations
 
 import os
+import struct
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -202,24 +203,28 @@ def _grow_receive_buffer(bus, interface: str) -> None:
         pass
 
 
+SO_MEMINFO = 55  # (Linux; missing from Python's socket module): the socket's memory counters
+SK_MEMINFO_DROPS = 8  # ... of which the last, sk_drops: what its full receive buffer dropped
+
+
 def kernel_drops(bus) -> int | None:
-    """How many datagrams the kernel dropped for ``bus``'s socket because its receive buffer
-    was full (the ``drops`` column of ``/proc/self/net/udp``, for this network namespace);
-    None where the bus has no UDP socket (virtual, SocketCAN) or the kernel does not say."""
+    """How many frames the kernel dropped for ``bus``'s socket because its receive buffer
+    was full (``sk_drops``, from ``SO_MEMINFO``: the ``drops`` column of
+    ``/proc/self/net/udp`` for a UDP socket, and the same count for a SocketCAN one); None
+    where the bus has no socket (virtual) or the kernel does not say."""
+    import socket
+
     cfg = getattr(bus, "cfg", None)
-    if cfg is None or cfg.interface != "udp_multicast" or bus.python_can is None:
+    if cfg is None or cfg.interface == "virtual" or getattr(bus, "python_can", None) is None:
         return None
-    inode = str(os.fstat(_receive_socket(bus.python_can, cfg.interface).fileno()).st_ino)
-    for table in ("udp", "udp6"):
-        try:
-            lines = Path(f"/proc/self/net/{table}").read_text().splitlines()[1:]
-        except OSError:
-            continue
-        for line in lines:
-            fields = line.split()
-            if len(fields) > 12 and fields[9] == inode:
-                return int(fields[-1])
-    return None
+    sock = _receive_socket(bus.python_can, cfg.interface)
+    try:
+        info = sock.getsockopt(socket.SOL_SOCKET, SO_MEMINFO, 4 * (SK_MEMINFO_DROPS + 1))
+    except (OSError, AttributeError):
+        return None
+    if len(info) < 4 * (SK_MEMINFO_DROPS + 1):
+        return None
+    return struct.unpack_from("=I", info, 4 * SK_MEMINFO_DROPS)[0]
 
 
 def _check_socketcan(channel: str) -> None:

@@ -46,7 +46,7 @@ import msgpack
 from can.interfaces.udp_multicast.utils import pack_message
 
 from hil.bus.base import NodeBus
-from hil.bus.mmsg import BatchSender
+from hil.bus.mmsg import BatchReceiver, BatchSender
 from hil.bus.udp_filter import attach
 from hil.errors import BusError, internal
 
@@ -135,6 +135,7 @@ class UdpBus(NodeBus):
         self._sendto = sock.sendto
         self._recvmsg = sock.recvmsg
         self._batch = BatchSender(sock, dest)
+        self._receiver: BatchReceiver | None = None  # (queued(): made on its first call)
         self._held: list[bytes] = []  # datagrams sent with more=True, not yet out
         self._rcvtimeo = 0.0  # the socket's SO_RCVTIMEO [s] (0: none, a read waits for ever)
         self.own_ids = self._own_ids  # the kernel's filter too
@@ -272,16 +273,54 @@ class UdpBus(NodeBus):
                 if payload is not None:
                     return can.Message(timestamp=stamp, arbitration_id=cob_id, data=payload,
                                        is_extended_id=False, check=False)
-            try:
-                fields = msgpack.unpackb(data, raw=False)
-                fields["timestamp"] = stamp
-                msg = can.Message(check=True, **fields)
-            except Exception as exc:  # noqa: BLE001 - as python-can reports it
-                raise can.CanOperationError("could not unpack received message") from exc
-            if msg.is_fd or (own and msg.arbitration_id in own):  # (as python-can ignores
-                left = None if deadline is None else deadline - time.monotonic()  # FD frames)
+            msg = self._unpack(data, stamp)
+            if msg is None:
+                left = None if deadline is None else deadline - time.monotonic()
                 continue
             return msg
+
+    def _unpack(self, data: bytes, stamp: float):
+        """The Message of a datagram in full; None for an FD frame (python-can ignores them)
+        or one of the node's own."""
+        try:
+            fields = msgpack.unpackb(data, raw=False)
+            fields["timestamp"] = stamp
+            msg = can.Message(check=True, **fields)
+        except Exception as exc:  # noqa: BLE001 - as python-can reports it
+            raise can.CanOperationError("could not unpack received message") from exc
+        if msg.is_fd or (self._own_ids and msg.arbitration_id in self._own_ids):
+            return None
+        return msg
+
+    def queued(self) -> list:
+        """The frames queued on the socket now, without waiting, at most 64 a call (none:
+        empty): ``(timestamp, cob_id, data)`` for a classical data frame laid out as the
+        nodes send them, ``(timestamp, None, message)`` for any other; the node's own left
+        out. For a reader of every frame (the bus logger): one ``recvmmsg`` for them all
+        (``mmsg.BatchReceiver``) and no ``can.Message`` for the frames the nodes send."""
+        if self._held:
+            self._flush_or_raise()
+        if self._receiver is None:
+            self._receiver = BatchReceiver(self._sock)
+        if not self._receiver.available:  # (a libc without recvmmsg)
+            msg = self.recv(0.0)
+            return [] if msg is None else [(msg.timestamp, None, msg)]
+        own, got = self._own_ids, []
+        for data, stamp in self._receiver.receive():
+            if stamp is None:
+                stamp = time.time()
+            cob_id = _peek_id(data)
+            if cob_id is not None and cob_id <= 0x7FF:
+                if own and cob_id in own:
+                    continue
+                payload = self._template(cob_id).data(data)
+                if payload is not None:
+                    got.append((stamp, cob_id, payload))
+                    continue
+            msg = self._unpack(data, stamp)
+            if msg is not None:
+                got.append((stamp, None, msg))
+        return got
 
     def shutdown(self) -> None:
         try:

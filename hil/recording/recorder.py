@@ -14,8 +14,9 @@ appends to as they happen.
 If the node dies, even by SIGKILL, the recorder notices (its parent changes), sends what is
 in the ring and closes the file properly: the recording holds everything up to the end.
 
-Node data goes first: every ``DISK_CHECK_S`` the recorder checks the free space where it
-writes, and when it falls below ``DISK_RESERVE_BYTES``, it stops recording: an event in the
+Node data goes first: every ``DISK_CHECK_S`` from the first rows on (a recorder up before the
+loop has nothing to keep yet) the recorder checks the free space where it writes, and when it
+falls below ``DISK_RESERVE_BYTES``, it stops recording: an event in the
 recording and in ``NODE_events.jsonl`` (kind ``recording_stopped``), a line on stderr, the
 file closed. (The nodes' files are not merged after the run, so no room is kept for a copy.)
 """
@@ -23,6 +24,7 @@ file closed. (The nodes' files are not merged after the run, so no room is kept 
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -174,12 +176,13 @@ def _follow(cfg: dict, ring: RingReader, events: _EventTail, rec, blocks: _Block
     import rerun as rr
 
     node = cfg["node"]
-    next_disk_check = time.monotonic()
-    while True:
+    next_disk_check = math.inf  # from the first rows on: a recorder up before the loop (a
+    while True:                 # lockstep node waits for its writer) has nothing to keep yet
         closed = ring.closed or os.getppid() != cfg["parent"]  # before reading: none missed
         block = ring.read()
         if len(block):
             blocks.add(block)
+            next_disk_check = min(next_disk_check, time.monotonic())
         blocks.send_due(time.monotonic(), closed)
         for e in events.read():
             rec.set_time("sim_time", duration=e["t"])
@@ -213,6 +216,24 @@ def _log_stopped(cfg: dict, rec, last: tuple[float, int], why: str) -> None:
     log.close()
 
 
+def _finish(cfg: dict, rec, last: tuple[float, int]) -> None:
+    """Flushes and closes the file. A disk that refused Rerun's file writer (it filled faster
+    than the checks of the reserve saw, all at once) ends the recording where the writes
+    stopped: said as a stop for want of disk, not a failure (the recording gives way)."""
+    try:
+        rec.flush()
+        rec.disconnect()
+    except RuntimeError as exc:  # ("File-writer thread shut down prematurely")
+        free = _low_disk(cfg)
+        if free is None:
+            raise
+        why = f"{free}: the file ends at what was written before ({exc})"
+        print(f"crane-hil recorder ({cfg['node']}): {why}", file=sys.stderr, flush=True)
+        log = EventLog(Path(cfg["events"]), truncate=False)
+        log.append(last[0], last[1], "recording_stopped", why)
+        log.close()
+
+
 def _serve(cfg: dict) -> None:
     consumer_priority()
     ring = RingReader(cfg["ring_fd"])
@@ -240,8 +261,7 @@ def _serve(cfg: dict) -> None:
     if ring.lost:
         rec.log(f"events/{node}", rr.TextLog(f"[recorder] {ring.lost} rows lost (ring "
                                              "overrun)", level="ERROR"))
-    rec.flush()
-    rec.disconnect()
+    _finish(cfg, rec, blocks.last)
     if ring.lost:  # the run lost data: it must not end as if it had not (Recorder.close)
         log = EventLog(Path(cfg["events"]), truncate=False)
         log.append(blocks.last[0], blocks.last[1], "recording_lost",

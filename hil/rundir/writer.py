@@ -39,6 +39,7 @@ POLL_S = 0.05
 BLOCK_ROWS = 1000
 BLOCK_S = 0.5
 COUNTERS_S = 2.0
+READY_WAIT_S = 30.0  # how long lockstep waits for its writer's start (an emulated guest: s)
 COUNTERS_BYTES = 1 << 16  # the room held for the final NODE.json (about 2 kB today)
 EVENTS_BYTES = 1 << 18    # held past the events file's end: 2,500 events (a run: about 50)
 
@@ -81,6 +82,16 @@ class DataWriter:
     @property
     def pid(self) -> int:
         return self._proc.pid
+
+    def wait_ready(self, timeout_s: float = READY_WAIT_S) -> bool:
+        """Waits until the writer process has started (its imports done, the ring mapped),
+        at most ``timeout_s``; False if it did not say so by then, or ended (``close``
+        reports why). Lockstep waits for it (``hil.runs.assembly``): a writer that starts
+        while the loop runs takes the CPU from the nodes for its first half second."""
+        out = self._proc.stdout
+        if out is None or not select.select([out], [], [], timeout_s)[0]:
+            return False
+        return out.readline().strip() == "ready"
 
     def close(self, timeout_s: float = 60.0) -> dict:
         """Waits until the writer has written everything (the ring must be closed), then
@@ -226,6 +237,10 @@ def _serve(cfg: dict) -> None:
     n_pending = 0
     last_block, last_counters = time.monotonic(), -COUNTERS_S
     counters: dict = {}
+    try:
+        print("ready", flush=True)  # (DataWriter.wait_ready; close() reads the "{" line)
+    except OSError:  # the node is gone already: the loop below sees it
+        pass
     while True:
         closed = ring.closed or os.getppid() != parent  # before reading: nothing is missed
         events.drain()

@@ -37,6 +37,7 @@ from hil.recording.layout import plant_labels
 from hil.recording.recorder import Recorder
 from hil.rundir.files import write_json
 from hil.rundir.schema import CONTROLLER, DRIVE, RunDir
+from hil.rundir.ring import DEFAULT_CAPACITY
 from hil.rundir.sink import NodeSink
 
 ROLES = ("drive", "controller")
@@ -46,6 +47,9 @@ def new_recording_id() -> str:
     return str(uuid.uuid4())
 
 
+LOCKSTEP_RING_ROWS = 1 << 17  # 48 MB of shared memory for the controller's 46 columns
+
+
 def expected_rows(scenario: Scenario) -> int:
     """The rows a node's table will have: one per cycle of the scenario, and some margin
     (the disk reservation; a longer run still gets every row, the file just grows)."""
@@ -53,12 +57,26 @@ def expected_rows(scenario: Scenario) -> int:
     return n + n // 20 + 100
 
 
+def ring_rows(scenario: Scenario, mode: str) -> int:
+    """The rows a node's ring holds (``hil.rundir.ring``): how far its writer and recorder
+    may fall behind without a loss. Real time: ``DEFAULT_CAPACITY``, 16 s at 1 kHz.
+    Lockstep runs as fast as the nodes go (about 5,000 cycles/s over UDP), where that is
+    3 s, and its consumers get only what the nodes leave of the CPUs: there the ring holds
+    the whole run, up to ``LOCKSTEP_RING_ROWS`` (a longer run needs consumers that keep up,
+    and a loss fails it)."""
+    if mode != "lockstep":
+        return DEFAULT_CAPACITY
+    return max(DEFAULT_CAPACITY, min(expected_rows(scenario), LOCKSTEP_RING_ROWS))
+
+
 def open_sink(role: str, scenario: Scenario, out: Path, columns: tuple[str, ...], *,
-              recording_id: str | None = None, realtime: str = "") -> NodeSink:
+              recording_id: str | None = None, realtime: str = "",
+              mode: str = "realtime") -> NodeSink:
     """The sink of a node: ring, data writer (disk space reserved, or DiskSpaceError) and
     event log, and the Rerun recorder on the same ring when ``recording_id`` is given."""
     rd = RunDir(out)
-    sink = NodeSink(out, role, columns, expected_rows(scenario), realtime=realtime)
+    sink = NodeSink(out, role, columns, expected_rows(scenario), realtime=realtime,
+                    capacity=ring_rows(scenario, mode))
     if recording_id:
         try:
             labels = (plant_labels(fmu_names(dict(scenario.plant.variables)))
@@ -87,7 +105,7 @@ def assemble(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
     law = make_law(scenario.controller) if role == "controller" else None
     schema = DRIVE if law is None else CONTROLLER.extended(law.adaptive_names)
     sink = open_sink(role, scenario, out, schema.columns, recording_id=recording_id,
-                     realtime=realtime)
+                     realtime=realtime, mode=mode)
     time_of: dict = {"node": None}
     node_time, on_sync = run_clock(role, scenario, network, time_of)
 
@@ -111,6 +129,8 @@ def assemble(role: str, scenario: Scenario, bus, mode: str, out: Path, *,
         raise
     time_of["node"] = node
     sink.watch(node.report, counter_names(node.report))
+    if mode == "lockstep":  # its loop leaves the writer little CPU: it starts first
+        sink.writer.wait_ready()
     return node
 
 

@@ -35,7 +35,7 @@ from hil.runs.assembly import new_recording_id, node_session
 PARENT_ENV = "CRANE_HIL_PARENT"  # the orchestrator's pid, set for the processes it starts
 CUE_WAIT_S = 10.0  # lockstep: how long the controller waits for a process fault's signal
 
-# SCHED_FIFO priority and CPU of each node in real time: the controller owns the clock.
+# SCHED_FIFO priority and CPU of each node (both modes): the controller owns the clock.
 REALTIME = {"controller": (70, 1), "drive": (60, 0)}
 
 
@@ -84,12 +84,17 @@ def die_with_parent() -> None:
         raise SystemExit(1)
 
 
-def _realtime(role: str, mode: str) -> str:
-    """SCHED_FIFO and a CPU of its own for a node in real time. Lockstep runs as started:
-    at SCHED_FIFO on a CPU each its cycle was 1.3-1.5 times as fast, but its nodes then left
-    the logger, the table writers and the recorders too little CPU, and those lost frames and
-    rows (docs/design.md, "Lockstep's scheduling")."""
-    if mode != "realtime":
+def _realtime(role: str, mode: str, interface: str) -> str:
+    """SCHED_FIFO and a CPU of its own for a node: in real time, and in lockstep over UDP.
+    Lockstep needs no deadline, but its cycle is a ping-pong of the two nodes: with a CPU
+    each it runs as fast as the hop floor allows; at SCHED_OTHER, whatever else ran (the bus
+    logger, the table writers, a CPU hog at nice 19) pushed both nodes onto one CPU for the
+    time (docs/design.md, "Lockstep's scheduling"). A lockstep node never spins: it blocks
+    in its receive until the peer's frame comes, and its consumers run in those gaps, which
+    is enough where the logger drains its socket in batches (UDP). Over SocketCAN the logger
+    receives frame by frame through python-can: in an emulated guest it fell behind FIFO
+    nodes and lost half the frames, so lockstep there runs as started."""
+    if mode != "realtime" and interface != "udp_multicast":
         return "not requested (lockstep)"
     priority, cpu = REALTIME[role]
     return try_realtime(priority=priority, cpu=cpu)
@@ -99,7 +104,7 @@ def drive_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path,
                exit_on_disable: bool = True, recording_id: str | None = None,
                record: bool = True) -> int:
     die_with_parent()
-    rt = _realtime("drive", mode)
+    rt = _realtime("drive", mode, bus_cfg.interface)
     rid = (recording_id or new_recording_id()) if record else None
     with open_bus(bus_cfg) as bus, node_session("drive", scenario, bus, mode, out,
                                                realtime=rt, recording_id=rid,
@@ -131,7 +136,7 @@ def fault_cue(lockstep: bool) -> Callable[[int], None] | None:
 def controller_main(scenario: Scenario, bus_cfg: BusConfig, mode: str, out: Path,
                     recording_id: str | None = None, record: bool = True) -> int:
     die_with_parent()
-    rt = _realtime("controller", mode)
+    rt = _realtime("controller", mode, bus_cfg.interface)
     rid = (recording_id or new_recording_id()) if record else None
     with open_bus(bus_cfg) as bus, node_session("controller", scenario, bus, mode, out,
                                                realtime=rt, recording_id=rid,
