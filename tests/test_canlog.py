@@ -1,10 +1,16 @@
 """The bus logger (hil/bus/canlog.py): every frame it receives lands in the BLF file, in the
 order of the timestamps, whatever order the socket handed them over in."""
 
+import os
+import random
+import subprocess
+
 import can
 import pytest
+from can.io import blf
 
 from hil.bus.canlog import FrameLogger, read_log
+from hil.errors import DiskSpaceError
 
 
 class ScriptedBus:
@@ -118,3 +124,33 @@ def test_frames_handed_over_without_a_message_make_the_file_python_can_writes(tm
     got = read_log(tmp_path / "QueuedBus.blf")
     assert [(m.arbitration_id, round(m.timestamp - T0, 6)) for m in got] == [
         (m.arbitration_id, round(m.timestamp - T0, 6)) for m in frames]
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="mounting a tmpfs needs root")
+def test_a_disk_that_fills_mid_container_leaves_a_log_that_reads_to_its_last_container(
+        tmp_path):
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)], check=True)
+    try:
+        with open(mnt / "filler", "wb") as f:  # all but about 300 kB taken
+            f.write(b"\0" * (1024 - 300) * 1024)
+        # random data: zlib cannot shrink the containers, so one is cut by the disk
+        rng = random.Random(1)
+        batches = [(0.01 * k, [can.Message(arbitration_id=0x181, data=rng.randbytes(8),
+                                           is_extended_id=False, timestamp=T0 + k * 1e-3 + i * 1e-6)
+                               for i in range(400)]) for k in range(200)]
+        with pytest.raises(DiskSpaceError, match="the disk filled"):
+            logged(mnt, batches, hold_s=0.0)
+        data = (mnt / "frames.blf").read_bytes()  # whole containers, to the last byte
+        at = blf.FILE_HEADER_SIZE
+        while at < len(data):
+            signature, _, _, size, _ = blf.OBJ_HEADER_BASE_STRUCT.unpack_from(data, at)
+            assert signature == b"LOBJ", at
+            at += size + size % 4
+        assert at == len(data) > blf.FILE_HEADER_SIZE
+        frames = read_log(mnt / "frames.blf")
+        assert 0 < len(frames) < 80_000
+        assert [m.timestamp for m in frames] == sorted(m.timestamp for m in frames)
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=True)

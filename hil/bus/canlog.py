@@ -11,6 +11,7 @@ import errno
 import heapq
 import itertools
 import math
+import os
 import threading
 import time
 from pathlib import Path
@@ -23,6 +24,22 @@ from hil.errors import DiskSpaceError, internal
 # python-can's BLF writer, below ``on_message_received``: the object of a classical frame
 # and how it is added (``FrameLogger``: the frames a UDP bus hands over without a Message)
 _BLF_INTERNALS = ("CAN_MSG_STRUCT", "CAN_MESSAGE")
+
+
+class _BLFWriter(can.BLFWriter):
+    """python-can's BLF writer that knows where its last complete container ends
+    (``complete_at``): a disk that fills in the middle of a container's write leaves part
+    of it, which a BLF reader cannot read past; the logger cuts the file back to there."""
+
+    def __init__(self, path: str):
+        super().__init__(path)
+        self.file.flush()
+        self.complete_at = self.file.tell()  # (the file header)
+
+    def _flush(self) -> None:
+        super()._flush()
+        self.file.flush()
+        self.complete_at = self.file.tell()
 
 
 class FrameLogger:
@@ -123,7 +140,7 @@ class FrameLogger:
                 or not hasattr(can.BLFWriter, "_add_object")):
             raise internal("python-can", can.__version__,
                            "can.io.blf.CAN_MSG_STRUCT/CAN_MESSAGE/BLFWriter._add_object")
-        writer = can.BLFWriter(str(self.path))
+        writer = _BLFWriter(str(self.path))
         try:
             try:
                 while not self.stop.is_set():
@@ -141,6 +158,14 @@ class FrameLogger:
         except OSError as exc:
             if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
                 raise
+            try:  # closed first: nothing buffered may land after the cut
+                writer.file.close()
+            except OSError:
+                pass
+            try:
+                os.truncate(self.path, writer.complete_at)
+            except OSError:
+                pass  # (the file is what python-can left: the error below says so)
             raise DiskSpaceError(f"{self.path.name}: the disk filled after {self.count} "
                                  f"frames ({exc.strerror}): the log ends at its last "
                                  "complete container") from exc
