@@ -36,8 +36,11 @@ needs_root = pytest.mark.skipif(os.geteuid() != 0 or shutil.which("ip") is None,
 
 def _scenario(tmp_path: Path, duration_s: float):
     sc = load_scenario(ROOT / "configs" / "paper_fig3.yaml")
+    # the master's watchdog at 100 cycles (default 10): the foreign drive is a Python thread
+    # of canopen's LocalNode, and a stall of the host (0.56 % steal, 10-20 ms, in a CI run)
+    # kept it from answering for 10 cycles; what the test asks is the bring-up and the run
     sc = replace(sc, run=replace(sc.run, duration_s=duration_s, settle_time_s=1.0),
-                 network=str(BUS_FILE))
+                 network=str(BUS_FILE), master=replace(sc.master, watchdog_cycles=100))
     dump_yaml(sc, tmp_path / "scenario.yaml")
     return sc
 

@@ -234,7 +234,10 @@ def test_two_concurrent_runs_the_second_fails_the_first_completes(tmp_path):
     """Over the private-namespace UDP bus where possible: the first run's drive and
     controller are processes writing under its lock."""
     cfg = tmp_path / "sc.yaml"
-    cfg.write_text("name: twice\nrun: {duration_s: 3.0, settle_time_s: 1.0}\n")
+    # the drive's watchdog at 50 cycles (default 3): what the test asks is the lock, and a
+    # stall of the host (a 3.6 ms gap in the SYNCs, with 0.56 % steal, in a CI run) tripped it
+    cfg.write_text("name: twice\nrun: {duration_s: 3.0, settle_time_s: 1.0}\n"
+                   "drive: {watchdog_cycles: 50}\n")
     out = tmp_path / "run"
     bus = "udp_multicast" if _udp_usable() else "virtual"
     argv = [sys.executable, "-m", "hil.cli", "run", str(cfg), "--out", str(out), "--bus", bus,
