@@ -13,6 +13,7 @@ import os
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -33,16 +34,22 @@ BUSES = ["virtual", pytest.param("udp_multicast", marks=pytest.mark.skipif(
     not udp_usable(), reason="needs iproute2 for the private network namespace"))]
 
 
-@pytest.fixture
-def small_disk(tmp_path):
-    mnt = tmp_path / "disk"
-    mnt.mkdir()
-    subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={TMPFS_MIB}m", "tmpfs", str(mnt)],
+@contextmanager
+def tmpfs(path: Path, mib: int):
+    """A tmpfs of ``mib`` MiB mounted at ``path`` (made here) while the block runs."""
+    path.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={mib}m", "tmpfs", str(path)],
                    check=True)
     try:
-        yield mnt
+        yield path
     finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=True)
+        subprocess.run(["umount", "-l", str(path)], check=True)
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    with tmpfs(tmp_path / "disk", TMPFS_MIB) as mnt:
+        yield mnt
 
 
 def _fill(directory: Path) -> None:

@@ -19,7 +19,7 @@ from hil.recording.layout import CONTROLLER_LAYOUT, DRIVE_LAYOUT
 from hil.recording.recorder import DISK_RESERVE_BYTES
 from hil.recording.rrd import read_recording
 from hil.rundir.schema import RunDir
-from test_full_disk import ROOT, SCENARIO, _fill, needs_root, small_disk  # noqa: F401
+from test_full_disk import ROOT, SCENARIO, _fill, needs_root, tmpfs, small_disk  # noqa: F401
 
 
 # The recorder keeps DISK_RESERVE_BYTES (256 MiB) free: on small_disk (80 MiB) that is not
@@ -30,14 +30,8 @@ ROOMY_MIB = DISK_RESERVE_BYTES // 2**20 + 128
 
 @pytest.fixture
 def roomy_disk(tmp_path):
-    mnt = tmp_path / "roomy"
-    mnt.mkdir()
-    subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={ROOMY_MIB}m", "tmpfs", str(mnt)],
-                   check=True)
-    try:
+    with tmpfs(tmp_path / "roomy", ROOMY_MIB) as mnt:
         yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=True)
 
 
 def _run_and_fill(tmp_path, disk):

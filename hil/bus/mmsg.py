@@ -41,33 +41,20 @@ class _Mmsghdr(ctypes.Structure):
     _fields_ = [("msg_hdr", _Msghdr), ("msg_len", ctypes.c_uint)]
 
 
-def _libc_sendmmsg():
+def _libc(name: str, *argtypes):
+    """libc's function ``name`` returning an int, with errno kept; None where libc lacks it."""
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
-        fn = libc.sendmmsg
+        fn = getattr(ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True), name)
     except (OSError, AttributeError):
         return None
-    fn.argtypes = (ctypes.c_int, ctypes.POINTER(_Mmsghdr), ctypes.c_uint, ctypes.c_int)
-    fn.restype = ctypes.c_int
+    fn.argtypes, fn.restype = argtypes, ctypes.c_int
     return fn
 
 
-_SENDMMSG = _libc_sendmmsg()
-
-
-def _libc_recvmmsg():
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
-        fn = libc.recvmmsg
-    except (OSError, AttributeError):
-        return None
-    fn.argtypes = (ctypes.c_int, ctypes.POINTER(_Mmsghdr), ctypes.c_uint, ctypes.c_int,
-                   ctypes.c_void_p)
-    fn.restype = ctypes.c_int
-    return fn
-
-
-_RECVMMSG = _libc_recvmmsg()
+_SENDMMSG = _libc("sendmmsg", ctypes.c_int, ctypes.POINTER(_Mmsghdr), ctypes.c_uint,
+                  ctypes.c_int)
+_RECVMMSG = _libc("recvmmsg", ctypes.c_int, ctypes.POINTER(_Mmsghdr), ctypes.c_uint,
+                  ctypes.c_int, ctypes.c_void_p)
 
 
 def _sockaddr(family: int, dest: tuple) -> bytes:
