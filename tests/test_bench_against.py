@@ -1,16 +1,25 @@
 """``crane-hil bench hil --against REV``: how two commits' figures are compared (the runs
 themselves take minutes: docs/benchmarks.md has a full comparison)."""
 
+import numpy as np
 import pytest
 
-from hil.bench.against import compare, holds, per_floor
+from hil.bench.against import (compare, holds, per_floor, typical_p99,
+                               with_typical_lateness)
 from hil.cli import main
+from hil.rundir.files import write_node
+from hil.rundir.schema import CONTROLLER
+
+TYPICAL = "SYNC late p99 of 1 s [us]"
+WHOLE = "SYNC lateness p99 [us]"
 
 
-def rows(late, rtt, misses=0, cps=2500.0, floor=(1.0, 1.0)):
+def rows(late, rtt, misses=0, cps=2500.0, floor=(1.0, 1.0), typical=None):
     rt = {"bus": "udp_multicast", "mode": "realtime", "recording": True,
-          "deadline_misses": misses, "sync_lateness_p99_us": late, "rtt_p50_us": rtt / 2,
-          "rtt_p99_us": rtt, "stale_frames": 3, "loop_cycles_per_s": 1000.0}
+          "deadline_misses": misses, "sync_lateness_p99_us": late,
+          "sync_lateness_p99_typical_us": late if typical is None else typical,
+          "rtt_p50_us": rtt / 2, "rtt_p99_us": rtt, "stale_frames": 3,
+          "loop_cycles_per_s": 1000.0}
     ls = {"bus": "udp_multicast", "mode": "lockstep", "recording": True,
           "loop_cycles_per_s": cps}
     return per_floor([rt, ls], floor)
@@ -28,7 +37,7 @@ def test_medians_of_the_rounds_are_compared():
     current = [rows(2.0, 250.0), rows(30.0, 260.0), rows(2.1, 240.0)]  # one noisy round
     previous = [rows(2.0, 240.0), rows(2.2, 245.0), rows(2.4, 250.0)]
     by = {(f["row"], f["figure"]): f for f in compare(current, previous)}
-    late = by["udp_multicast realtime recorded", "SYNC lateness p99 [us]"]
+    late = by["udp_multicast realtime recorded", TYPICAL]
     assert (late["current_median"], late["previous_median"]) == (2.1, 2.2) and late["holds"]
     rtt = by["udp_multicast realtime recorded", "RTT p99 [us]"]
     assert rtt["ratio"] == pytest.approx(250.0 / 245.0) and rtt["holds"]
@@ -46,8 +55,8 @@ def test_against_is_for_the_hil_benchmark_and_a_known_commit(capsys):
 
 
 def test_the_floor_ratio_is_shown_and_p_worse_tells_a_difference_from_the_scatter():
-    """The lateness per floor around each run is a figure with no verdict; the raw p99 is
-    judged. ``p_worse`` is small only when every round of this checkout is worse than every
+    """The lateness per floor around each run is a figure with no verdict; the typical
+    second's p99 is judged. ``p_worse`` is small only when every round of this checkout is worse than every
     round of the other (5 against 5: p = 0.004), not when one noisy round moved a median."""
     current = [rows(16.0, 250.0, floor=(7.0, 9.0)), rows(17.0, 250.0, floor=(8.5, 8.5))]
     previous = [rows(8.0, 250.0, floor=(4.0, 4.0)), rows(9.0, 250.0, floor=(4.5, 4.5))]
@@ -55,18 +64,62 @@ def test_the_floor_ratio_is_shown_and_p_worse_tells_a_difference_from_the_scatte
     shown = by["udp_multicast realtime recorded", "SYNC lateness p99/floor"]
     assert shown["current"] == [2.0, 2.0] and shown["previous"] == [2.0, 2.0]
     assert shown["holds"] is None and shown["p_worse"] == 1.0
-    judged = by["udp_multicast realtime recorded", "SYNC lateness p99 [us]"]
+    judged = by["udp_multicast realtime recorded", TYPICAL]
     assert judged["ratio"] == pytest.approx(16.5 / 8.5) and judged["holds"] is False
     assert rows(8.0, 250.0, floor=(3.0, 5.0))[0]["floor_p99_us"] == [3.0, 5.0]
     worse = compare([rows(v, 300.0) for v in (11.0, 12.0, 13.0, 14.0, 15.0)],
                     [rows(v, 250.0) for v in (5.0, 6.0, 7.0, 8.0, 9.0)])
-    late = next(f for f in worse if f["figure"] == "SYNC lateness p99 [us]")
+    late = next(f for f in worse if f["figure"] == TYPICAL)
     assert not late["holds"] and late["p_worse"] == pytest.approx(1 / 252, rel=0.5)
     noisy = compare([rows(v, 250.0) for v in (2.0, 2.1, 30.0, 2.2, 2.0)],
                     [rows(v, 250.0) for v in (2.0, 2.2, 2.1, 1.9, 16.0)])
-    late = next(f for f in noisy if f["figure"] == "SYNC lateness p99 [us]")
+    late = next(f for f in noisy if f["figure"] == TYPICAL)
     assert late["p_worse"] > 0.2
     faster = compare([rows(2.0, 250.0, cps=c) for c in (4000.0, 4100.0, 4200.0)],
                      [rows(2.0, 250.0, cps=c) for c in (3000.0, 3100.0, 3200.0)])
     speed = next(f for f in faster if f["figure"] == "cycles/s")
     assert speed["holds"] and speed["p_worse"] > 0.9
+
+
+def test_a_burst_of_late_ticks_moves_the_whole_runs_p99_not_the_typical_seconds():
+    """60 s at 1 kHz, 1 us late, with the host's beat (2 s of ticks 12 us late): the whole
+    run's p99 is the burst's, the typical second's is not; a loop late by 2 us in every
+    second moves both. Windows count whole seconds only; NaN rows (no tick) are left out."""
+    quiet = np.full(60_000, 1.0)
+    burst = quiet.copy()
+    burst[30_000:32_000] = 12.0
+    assert np.percentile(burst, 99) == 12.0 and typical_p99(burst) == 1.0
+    assert typical_p99(quiet + 1.0) == 2.0
+    tail = np.concatenate([quiet[:5_000], np.full(999, 50.0)])  # 5 whole windows and a part
+    assert typical_p99(tail) == 1.0
+    gaps = quiet[:3_000].copy()
+    gaps[::7] = np.nan
+    assert typical_p99(gaps) == 1.0 and np.isnan(typical_p99(quiet[:999]))
+
+
+def test_the_typical_second_is_judged_and_the_whole_runs_p99_is_shown():
+    bursts = compare([rows(v, 250.0, typical=2.0) for v in (13.0, 21.0, 15.0)],
+                     [rows(v, 250.0, typical=2.0) for v in (2.8, 2.8, 13.2)])
+    by = {f["figure"]: f for f in bursts if f["row"] == "udp_multicast realtime recorded"}
+    assert by[WHOLE]["holds"] is None and by[WHOLE]["ratio"] > 4  # shown, with its p_worse
+    assert by[TYPICAL]["holds"] is True
+    later = compare([rows(3.0, 250.0, typical=t) for t in (2.4, 2.5, 2.6)],
+                    [rows(3.0, 250.0, typical=t) for t in (2.0, 2.1, 2.2)])
+    assert [f["figure"] for f in later if f["holds"] is False] == [TYPICAL]
+
+
+def test_the_typical_lateness_is_read_from_each_real_time_runs_controller_table(tmp_path):
+    """Run directories named as ``bench hil`` names them; a lockstep row gets no figure, and
+    a real-time row without its table is an error, not a figure left out."""
+    late = np.full(3_000, 1.5)
+    late[1_000:2_000] = 40.0
+    write_node(tmp_path / "udp_multicast-realtime-True", "controller",
+               CONTROLLER.from_columns({"sync_lateness_us": late}, len(late)), [], {})
+    rt, ls = rows(0.0, 250.0)
+    del rt["sync_lateness_p99_typical_us"]
+    with_typical_lateness([rt, ls], tmp_path)
+    assert rt["sync_lateness_p99_typical_us"] == 1.5
+    assert "sync_lateness_p99_typical_us" not in ls
+    missing = dict(rt, recording=False)
+    with pytest.raises(Exception, match="no controller table"):
+        with_typical_lateness([missing], tmp_path)

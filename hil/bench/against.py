@@ -16,6 +16,19 @@ p-value that this checkout's rounds are worse than the other's (small: the diffe
 more than the scatter of the rounds; 0.05 or more: the rounds cannot tell the two apart).
 The verdict (``holds``) stays the medians' 10 %; ``p_worse`` says what a verdict means.
 
+SYNC lateness is judged as the typical second's p99 (``SYNC late p99 of 1 s``: the median,
+over the run's 1 s windows, of each window's p99), read from the controller's table of each
+run; the whole run's p99 is shown beside it, not judged. The reason is a beat on this host:
+a timer loop alone (SCHED_FIFO, pinned, nothing else running) has, about once a minute per
+CPU, 2-3 s in which most ticks come 5-30 us late (a periodic preemption drifting through
+the spin's last microseconds), so a 60 s run's p99 is about 3 us without such a burst and
+13-21 us with one (1,100-1,500 late ticks are more than 1 % of 60,000), whichever commit
+runs. A change that makes the loop late in a typical second moves the median; deadline
+misses, stale TPDOs and the round trip's p99 are judged as before. To keep each run's table,
+the benchmark of either commit runs with its module's ``tempfile`` pointing at a directory
+this comparison keeps until it has read it (``KEEP_RUNS``: the same code, unchanged, in
+both trees).
+
 A floor is measured too: this checkout's floor loop (``floor.py``: the nodes' timer,
 priorities and CPUs, doing nothing else) runs ``FLOOR_S`` right before and right after each
 ``bench hil``, and ``SYNC lateness p99/floor`` divides a run's p99 by the mean of the two
@@ -29,20 +42,27 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from hil.errors import CraneHilError
 from hil.paths import REPO_ROOT
+from hil.rundir.files import read_node
+from hil.rundir.metrics import percentiles
 
 TOLERANCE = 0.10
 FLOOR_S = 10.0  # each floor's length, before and after a bench run
 # (row key, figure, better when: "lower" or "higher", judged: False for a figure only shown)
+WINDOW_CYCLES = 1000  # one window of the typical second's lateness: 1 s at 1 kHz
 FIGURES = (("deadline_misses", "misses", "lower", True),
-           ("sync_lateness_p99_us", "SYNC lateness p99 [us]", "lower", True),
+           ("sync_lateness_p99_typical_us", "SYNC late p99 of 1 s [us]", "lower", True),
+           ("sync_lateness_p99_us", "SYNC lateness p99 [us]", "lower", False),
            ("sync_lateness_p99_per_floor", "SYNC lateness p99/floor", "lower", False),
            ("rtt_p50_us", "RTT p50 [us]", "lower", True),
            ("rtt_p99_us", "RTT p99 [us]", "lower", True),
@@ -85,16 +105,58 @@ def per_floor(rows: list[dict], floor_us: tuple[float, float]) -> list[dict]:
     return rows
 
 
+# ``crane-hil bench hil`` of a tree, its run directories kept in argv[2] (its module's
+# ``tempfile.TemporaryDirectory`` gives that directory and removes nothing)
+KEEP_RUNS = """
+import contextlib, sys, types
+from pathlib import Path
+import hil.bench.hil as bench
+keep = sys.argv[2]
+bench.tempfile = types.SimpleNamespace(
+    TemporaryDirectory=lambda *args, **kwargs: contextlib.nullcontext(keep))
+bench.bench_hil(Path(sys.argv[1]))
+"""
+
+
+def typical_p99(values, window: int = WINDOW_CYCLES) -> float:
+    """The median over ``values``' whole windows of ``window`` samples of each window's p99
+    (finite values only; NaN when there is no whole window)."""
+    v = np.asarray(values, dtype=float)
+    p99 = [percentiles(v[i:i + window])["p99"] for i in range(0, len(v) - window + 1, window)]
+    p99 = [p for p in p99 if np.isfinite(p)]
+    return float(np.median(p99)) if p99 else float("nan")
+
+
+def with_typical_lateness(rows: list[dict], runs: Path) -> list[dict]:
+    """The real-time rows with ``sync_lateness_p99_typical_us``, from the controller's table
+    in each row's run directory under ``runs`` (named as ``bench hil`` names them)."""
+    for row in rows:
+        if row["mode"] == "realtime":
+            run = runs / f"{row['bus']}-{row['mode']}-{row['recording']}"
+            table = read_node(run, "controller", ("sync_lateness_us",)).table
+            if table is None:
+                raise CraneHilError(f"{run}: no controller table to read the lateness from")
+            row["sync_lateness_p99_typical_us"] = typical_p99(table["sync_lateness_us"])
+    return rows
+
+
 def _bench_once(tree: Path, out: Path, floor_s: float = FLOOR_S) -> list[dict]:
     env = dict(os.environ, PYTHONPATH=str(tree))
     before = _floor_p99_us(floor_s)
-    done = subprocess.run([sys.executable, "-m", "hil.cli", "bench", "hil", "--out", str(out)],
-                          cwd=tree, env=env, capture_output=True, text=True)
-    if done.returncode != 0 or not out.is_file():
-        raise CraneHilError(f"`crane-hil bench hil` of {tree} failed (exit {done.returncode}): "
-                            f"{(done.stderr or done.stdout).strip()[-800:]}")
+    keep = out.with_suffix(".runs")
+    keep.mkdir()
+    try:
+        done = subprocess.run([sys.executable, "-c", KEEP_RUNS, str(out), str(keep)],
+                              cwd=tree, env=env, capture_output=True, text=True)
+        if done.returncode != 0 or not out.is_file():
+            raise CraneHilError(f"`crane-hil bench hil` of {tree} failed (exit "
+                                f"{done.returncode}): "
+                                f"{(done.stderr or done.stdout).strip()[-800:]}")
+        rows = with_typical_lateness(json.loads(out.read_text())["rows"], keep)
+    finally:
+        shutil.rmtree(keep, ignore_errors=True)
     after = _floor_p99_us(floor_s)
-    return per_floor(json.loads(out.read_text())["rows"], (before, after))
+    return per_floor(rows, (before, after))
 
 
 def holds(current: float, previous: float, better: str) -> bool:
@@ -174,12 +236,12 @@ def bench_against(rev: str, out: Path, rounds: int = 3) -> dict:
 def print_against(result: dict) -> None:
     print(f"\n`crane-hil bench hil`: {result['current'][:8]} (this checkout) against "
           f"{result['previous'][:8]}, {result['rounds']} round(s) each, alternating; medians")
-    print(f"{'row':<34} {'figure':<24} {'this':>9} {'against':>9} {'ratio':>6} "
+    print(f"{'row':<34} {'figure':<26} {'this':>9} {'against':>9} {'ratio':>6} "
           f"{'p worse':>8}  holds")
     for f in result["figures"]:
         verdict = "(figure)" if f["holds"] is None else "yes" if f["holds"] else "NO"
         digits = 2 if f["figure"].endswith("/floor") else 1
-        print(f"{f['row']:<34} {f['figure']:<24} {f['current_median']:>9.{digits}f} "
+        print(f"{f['row']:<34} {f['figure']:<26} {f['current_median']:>9.{digits}f} "
               f"{f['previous_median']:>9.{digits}f} {f['ratio']:>6.2f} {f['p_worse']:>8.3f}  "
               f"{verdict}")
     print("within 10 % of the other commit (or better): "
