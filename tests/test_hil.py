@@ -360,7 +360,9 @@ def test_a_short_realtime_run_completes_on_vcan0(tmp_path):
     assert s["run"]["bus"] == "socketcan:vcan0" and s["run"]["mode"] == "realtime"
     events = {n: [(round(e["t"], 4), e["kind"], e["text"]) for e in read_node(r.out, n).events
                   if e["kind"] not in ("sdo", "state", "nmt", "identity")][:20] for n in NODES}
-    assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 100, (s["run"], events)
+    # (a string, the reason first: pytest cuts the repr of anything else at 240 characters)
+    assert s["run"]["cycles"] + s["timing"]["skipped_ticks"] == 100, \
+        f"{s['run']['reason']}\n{s['run']}\n{events}"
     assert s["timing"]["sync_lateness_us"]["n"] == s["run"]["cycles"]
     assert [p.name for p in RunDir(tmp_path / "run").recordings()] == ["drive.rrd",
                                                                        "controller.rrd"]

@@ -11,7 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from hil.runs.children import first_error
+from hil.errors import RunError
+from hil.rundir.writer import READY_WAIT_S
+from hil.runs.children import Child, first_error
+from hil.runs.lineup import NODE_READY_S, ready_timeout_s
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -55,3 +58,23 @@ def test_a_bad_multicast_group_is_reported_by_its_cause(tmp_path):
     assert last.endswith("): cannot open CAN bus udp_multicast:10.1.2.3: could not create or "
                          "configure socket"), last
     assert "not properly shut down" not in last
+
+
+def test_a_node_still_starting_is_told_apart_from_one_that_ended(tmp_path):
+    """A process that says nothing: "in N s (still running)"; one whose output ends: its exit
+    code, reaped (it read "exit code None" when the code was not reaped yet)."""
+    quiet = Child("drive", [sys.executable, "-c", "import time; time.sleep(30)"], tmp_path)
+    with pytest.raises(RunError, match=r"did not report 'ready' in 0.3 s \(still running\)"):
+        quiet.wait_for("ready", 0.3)
+    quiet.stop()
+    ended = Child("logger", [sys.executable, "-c", "import sys; sys.exit(3)"], tmp_path)
+    with pytest.raises(RunError, match=r"did not report 'ready' \(exit code 3\)"):
+        ended.wait_for("ready", 30.0)
+
+
+def test_a_lockstep_node_is_given_its_writers_wait_on_top_of_its_start():
+    """In lockstep a node waits up to READY_WAIT_S for its table writer before it says
+    "ready": the orchestrator waits that much longer (an emulated guest beside a CPU hog took
+    more than the 60 s left over, and four lockstep runs failed to start)."""
+    assert ready_timeout_s("realtime") == NODE_READY_S
+    assert ready_timeout_s("lockstep") == NODE_READY_S + READY_WAIT_S

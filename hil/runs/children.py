@@ -99,12 +99,18 @@ class Child:
                 item = self.lines.get(timeout=min(remaining, 0.05))
             except queue.Empty:
                 continue
-            if item is None:
+            if item is None:  # its output ended: it exits
+                try:
+                    how = f"(exit code {self.proc.wait(5.0)})"
+                except subprocess.TimeoutExpired:
+                    how = "(its output ended, the process did not)"
                 break
             if key in item:
                 return item
-        raise RunError(f"the {self.name} process did not report {key!r} "
-                       f"(exit code {self.proc.poll()}): {self.first_error()}")
+        else:
+            how = f"in {timeout_s:g} s (still running)"
+        raise RunError(f"the {self.name} process did not report {key!r} {how}: "
+                       f"{self.first_error()}")
 
     def tell(self, line: str) -> None:
         """One line to the process's stdin (a process that is gone misses it)."""

@@ -38,10 +38,22 @@ from hil.config.scenario import Scenario
 from hil.errors import CraneHilError
 from hil.plant.build import fmu_path
 from hil.rundir.schema import RunDir
+from hil.rundir.writer import READY_WAIT_S
 from hil.runs.assembly import node_session
 from hil.runs.children import Child, exit_text, node_command
 
 Progress = Callable[[int, int], None] | None
+
+
+# How long a node process may take to say "ready": its imports, its FMU, its bus (an emulated
+# guest beside a CPU hog: tens of seconds). In lockstep a node also waits for its table
+# writer before it says so (``hil.runs.assembly``), for up to READY_WAIT_S more.
+NODE_READY_S = 60.0
+
+
+def ready_timeout_s(mode: str) -> float:
+    """How long the orchestrator waits for a node's "ready" in ``mode``."""
+    return NODE_READY_S + (READY_WAIT_S if mode == "lockstep" else 0.0)
 
 
 def note(text: str) -> None:
@@ -128,6 +140,7 @@ class ProcessLineup:
         self.children: dict[str, list[Child]] = {}  # by name, in the order they started
         self.faults: ProcessFaults | None = None
         self.lockstep = mode == "lockstep"
+        self.ready_s = ready_timeout_s(mode)
         self.t0_wall: float | None = None  # the controller's time zero, when it says so
         self.prefix: list[str] = []
         self._stack = ExitStack()
@@ -143,8 +156,8 @@ class ProcessLineup:
     def __exit__(self, *exc) -> None:
         self._stack.close()
 
-    def _start(self, name: str, args: tuple, stopped: threading.Event, timeout_s: float = 60,
-               stdin: bool = False) -> dict:
+    def _start(self, name: str, args: tuple, stopped: threading.Event,
+               timeout_s: float = NODE_READY_S, stdin: bool = False) -> dict:
         child = Child(name, node_command(self.prefix, *args), self.out, stdin=stdin)
         self.children.setdefault(name, []).append(child)
         return child.wait_for("ready", timeout_s, stopped)
@@ -156,7 +169,8 @@ class ProcessLineup:
         self._start("logger", ("log", *self.bus_args, "--out", str(self.frames)), stopped, 30)
 
     def start_drive(self, stopped: threading.Event) -> None:
-        note(f"drive: {self._start('drive', ('drive', *self.node_args), stopped).get('realtime')}")
+        ready = self._start("drive", ("drive", *self.node_args), stopped, self.ready_s)
+        note(f"drive: {ready.get('realtime')}")
 
     def start_babbler(self, spec: Babble, stopped: threading.Event) -> None:
         self._start("babbler", ("babble", *self.bus_args, "--spec", json.dumps(to_data(spec))),
@@ -166,7 +180,7 @@ class ProcessLineup:
         sc = self.scenario
         signalled = any(isinstance(f, PROCESS_FAULTS) for f in sc.faults)
         ready = self._start("controller", ("controller", *self.node_args), stopped,
-                            stdin=signalled or bool(babbles(sc)))  # (its cues' answers)
+                            self.ready_s, stdin=signalled or bool(babbles(sc)))  # (cues)
         note(f"controller: {ready.get('realtime')}")
         if signalled:
             self.faults = ProcessFaults({n: self._one(n).proc for n in
