@@ -347,11 +347,13 @@ def test_the_vcan0_log_equals_the_udp_log(tmp_path_factory):
 def test_a_short_realtime_run_completes_on_vcan0(tmp_path):
     """The guest is emulated and slow: no timing thresholds, only that it completes and
     measures. Its round trip (about 1.3 ms) is longer than the receive deadline of a 1 kHz
-    cycle (0.6 ms), so every TPDO would be late: the run is at 200 Hz."""
+    cycle (0.6 ms), so every TPDO would be late: the run is at 100 Hz. (At 200 Hz, beside a
+    CPU hog on the host, the two SCHED_FIFO nodes left the guest's writer, recorder and
+    logger too little CPU: they were killed at closing and the logger lost frames.)"""
     # the emulated guest stalls for longer than the default 300 ms heartbeat consumer time,
     # and for longer than the watchdogs' 3 and 10 cycles
-    sc = scenario("paper_fig3", duration_s=0.5)
-    sc = replace(sc, controller=replace(sc.controller, period_s=0.005),
+    sc = scenario("paper_fig3", duration_s=1.0)
+    sc = replace(sc, controller=replace(sc.controller, period_s=0.01),
                  drive=replace(sc.drive, watchdog_cycles=1000),
                  master=replace(sc.master, watchdog_cycles=1000),
                  network=str(network_variant(tmp_path, heartbeat_ms=2000)))
