@@ -12,6 +12,7 @@ from __future__ import annotations
 import gc
 import os
 import time
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -80,8 +81,11 @@ class CycleTimer:
         self.next_index = 0
         self.skipped = 0
 
-    def wait(self) -> Tick:
-        """Sleeps until the next tick is due and returns it (skipping ticks already missed)."""
+    def wait(self, then: Callable[[int, float], None] | None = None) -> Tick:
+        """Sleeps until the next tick is due and returns it (skipping ticks already missed).
+        ``then(index, due)``: called the moment the tick is due, before anything is built
+        for it (a node's SYNC: after a sleep, each object made costs microseconds of cold
+        cache; docs/benchmarks.md, "When the SYNC leaves")."""
         if self.t0 is None:
             self.start()
         k = self.next_index
@@ -96,6 +100,8 @@ class CycleTimer:
             self.clock.sleep_until(due)
             now = self.clock.now()
         self.next_index = k + 1
+        if then is not None:
+            then(k, due)
         return Tick(k, due, now - due)
 
 

@@ -123,3 +123,29 @@ def test_the_typical_lateness_is_read_from_each_real_time_runs_controller_table(
     missing = dict(rt, recording=False)
     with pytest.raises(Exception, match="no controller table"):
         with_typical_lateness([missing], tmp_path)
+
+
+SENT = "SYNC sent p99 of 1 s [us]"
+
+
+def test_when_the_sync_was_handed_to_the_bus_is_judged_where_both_commits_record_it(tmp_path):
+    """``sync_sent_us`` (a column from 2026-12-24 on) gives ``SYNC sent p99 of 1 s``; a
+    commit before it has none, and the figure is then left out, not failed."""
+    late, sent = np.full(2_000, 1.0), np.full(2_000, 6.0)
+    write_node(tmp_path / "udp_multicast-realtime-True", "controller",
+               CONTROLLER.from_columns({"sync_lateness_us": late, "sync_sent_us": sent},
+                                       len(late)), [], {})
+    rt, ls = rows(1.0, 250.0)
+    with_typical_lateness([rt, ls], tmp_path)
+    assert rt["sync_sent_p99_typical_us"] == 6.0 and "sync_sent_p99_typical_us" not in ls
+
+    def with_sent(v):
+        r = rows(1.0, 250.0)
+        r[0]["sync_sent_p99_typical_us"] = v
+        return r
+    both = compare([with_sent(v) for v in (6.0, 7.0, 6.5)],
+                   [with_sent(v) for v in (5.0, 5.2, 5.1)])
+    assert [f["figure"] for f in both if f["holds"] is False] == [SENT]
+    one = compare([with_sent(v) for v in (6.0, 7.0, 6.5)], [rows(1.0, 250.0)] * 3)
+    assert SENT not in {f["figure"] for f in one}
+    assert all(f["holds"] is not False for f in one)

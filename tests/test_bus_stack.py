@@ -106,6 +106,39 @@ def test_more_holds_a_frame_until_the_next_then_sends_both_as_python_cans_datagr
     assert [unpack_message(d).arbitration_id for d in queued(bus.socket)] == [0x080]
 
 
+def test_a_frame_made_in_advance_is_the_datagram_send_frame_sends_and_follows_held_ones(udp):
+    """``frame(cob_id, data)``: the SYNC of each slot, packed before its tick; sent, it is
+    byte for byte what ``send_frame`` sends, after any frame held (``more``)."""
+    bus, _ = udp
+    sync = bus.frame(0x080, b"\x07")
+    sync()
+    bus.send_frame(0x080, b"\x07")
+    first, second = queued(bus.socket)
+    assert first == second == pack_message(frame(0x080, b"\x07"))
+    bus.send_frame(0x201, b"\x0f\0\0\0", True)
+    sync()
+    assert [unpack_message(d).arbitration_id for d in queued(bus.socket)] == [0x201, 0x080]
+
+
+def test_a_frame_made_in_advance_meets_the_faults_of_the_layer_it_was_made_on():
+    """On a layer over the transport (here the faults), ``frame`` sends through that layer's
+    ``send_frame``: a SYNC made in advance is dropped as any other."""
+    sent = []
+
+    class Bottom(NodeBus):
+        def send(self, msg, timeout=None):
+            sent.append(msg.arbitration_id)
+
+        def send_frame(self, cob_id, data, more=False):
+            sent.append(cob_id)
+
+    drop = Drop(node="controller", ids=(0x080,), direction="tx")
+    bus = FaultyBus(Bottom(), "controller", (drop,), now=lambda: 1.0)
+    bus.frame(0x080, b"\x01")()
+    bus.frame(0x201, b"\x0f\0\0\0")()
+    assert sent == [0x201] and bus.counts[("drop", 0x080)] == 1
+
+
 @pytest.mark.parametrize("then", ["send", "recv", "shutdown"])
 def test_a_held_frame_goes_out_before_a_message_a_receive_or_the_end(udp, then):
     bus, down = udp

@@ -180,6 +180,21 @@ def test_a_stall_in_the_last_cycle_skips_only_the_ticks_of_the_scenario(bench):
     assert rep.cycles + rep.skipped_ticks == node.sc.n_cycles
 
 
+def test_real_time_sends_each_cycles_sync_from_the_timer_and_records_when_it_went(bench):
+    """Real time: each cycle's SYNC goes from inside the timer at its tick, made before it
+    (``sync_sent_us``: how late it was handed to the bus; 0 on a fake clock that wakes on
+    time). The plant gets as many SYNCs as in lockstep (which sends each after its tick and
+    records no ``sync_sent_us``): none past the last cycle."""
+    node, rep, plant, bus, rows = bench("realtime")
+    sent = column(node, rows, "sync_sent_us")
+    assert rep.cycles == node.sc.n_cycles == 20
+    assert math.isnan(sent[0]) and sent[1:] == [0.0] * 19  # cycle 0: the enable's SYNC
+    syncs = plant.syncs
+    node, rep, plant, bus, rows = bench("lockstep")
+    assert all(math.isnan(v) for v in column(node, rows, "sync_sent_us"))
+    assert rep.cycles == 20 and plant.syncs == syncs
+
+
 def test_a_late_tpdo_is_stale_and_never_taken_for_the_next_cycles(bench):
     """Real time: the drive's TPDO of cycle K comes in cycle K + 1, received before that
     cycle's SYNC was sent: missing in K, stale and late in K + 1, where the law steps on the

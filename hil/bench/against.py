@@ -62,6 +62,7 @@ FLOOR_S = 10.0  # each floor's length, before and after a bench run
 WINDOW_CYCLES = 1000  # one window of the typical second's lateness: 1 s at 1 kHz
 FIGURES = (("deadline_misses", "misses", "lower", True),
            ("sync_lateness_p99_typical_us", "SYNC late p99 of 1 s [us]", "lower", True),
+           ("sync_sent_p99_typical_us", "SYNC sent p99 of 1 s [us]", "lower", True),
            ("sync_lateness_p99_us", "SYNC lateness p99 [us]", "lower", False),
            ("sync_lateness_p99_per_floor", "SYNC lateness p99/floor", "lower", False),
            ("rtt_p50_us", "RTT p50 [us]", "lower", True),
@@ -128,15 +129,19 @@ def typical_p99(values, window: int = WINDOW_CYCLES) -> float:
 
 
 def with_typical_lateness(rows: list[dict], runs: Path) -> list[dict]:
-    """The real-time rows with ``sync_lateness_p99_typical_us``, from the controller's table
-    in each row's run directory under ``runs`` (named as ``bench hil`` names them)."""
+    """The real-time rows with ``sync_lateness_p99_typical_us`` and, where the controller
+    records when its SYNC was handed to the bus (``sync_sent_us``, from 2026-12-24 on),
+    ``sync_sent_p99_typical_us``, from the controller's table in each row's run directory
+    under ``runs`` (named as ``bench hil`` names them)."""
     for row in rows:
         if row["mode"] == "realtime":
             run = runs / f"{row['bus']}-{row['mode']}-{row['recording']}"
-            table = read_node(run, "controller", ("sync_lateness_us",)).table
+            table = read_node(run, "controller", ("sync_lateness_us", "sync_sent_us")).table
             if table is None:
                 raise CraneHilError(f"{run}: no controller table to read the lateness from")
             row["sync_lateness_p99_typical_us"] = typical_p99(table["sync_lateness_us"])
+            if "sync_sent_us" in table.schema.columns:
+                row["sync_sent_p99_typical_us"] = typical_p99(table["sync_sent_us"])
     return rows
 
 
@@ -176,8 +181,9 @@ def compare(current: list[list[dict]], previous: list[list[dict]]) -> list[dict]
     for i, row in enumerate(current[0]):
         realtime = row["mode"] == "realtime"
         for key, label, better, judged in FIGURES:
-            if (key == "loop_cycles_per_s") == realtime or key not in row:
-                continue  # real time: timing figures; lockstep: speed
+            if (key == "loop_cycles_per_s") == realtime or any(
+                    key not in r[i] for r in (*current, *previous)):
+                continue  # real time: timing figures; lockstep: speed; a figure of both
             a = [r[i][key] for r in current]
             b = [r[i][key] for r in previous]
             ma, mb = statistics.median(a), statistics.median(b)

@@ -67,6 +67,7 @@ def _row(bus_name: str, mode: str, seconds: float, record: bool, summary: dict) 
         "deadline_miss_pct": 100.0 * t["deadline_misses"] / max(run["cycles"], 1),
         "sync_lateness_p99_us": t["sync_lateness_us"]["p99"],
         "sync_lateness_max_us": t["sync_lateness_us"]["max"],
+        "sync_sent_p99_us": t["sync_sent_us"]["p99"],  # NaN in lockstep
         "rtt_p50_us": t["rtt_us"]["p50"], "rtt_p99_us": t["rtt_us"]["p99"],
         "compute_p99_us": t["compute_us"]["p99"],
         "missing_tpdos": t["missing_tpdos"], "stale_frames": t["stale_frames"],
@@ -77,11 +78,13 @@ def _row(bus_name: str, mode: str, seconds: float, record: bool, summary: dict) 
 
 def _print_table(rows: list[dict]) -> None:
     head = (f"{'bus':<14} {'mode':<9} {'rec':<4} {'cycles':>7} {'cyc/s':>8} {'miss %':>7} "
-            f"{'late p99':>9} {'late max':>9} {'rtt p50':>8} {'rtt p99':>8} {'stale':>6}")
+            f"{'late p99':>9} {'late max':>9} {'sent p99':>9} {'rtt p50':>8} {'rtt p99':>8} "
+            f"{'stale':>6}")
     print(head)
     for r in rows:
         print(f"{r['bus']:<14} {r['mode']:<9} {'yes' if r['recording'] else 'no':<4} "
               f"{r['cycles']:>7} {r['loop_cycles_per_s']:>8.0f} "
               f"{r['deadline_miss_pct']:>7.3f} {r['sync_lateness_p99_us']:>9.1f} "
-              f"{r['sync_lateness_max_us']:>9.1f} {r['rtt_p50_us']:>8.1f} "
+              f"{r['sync_lateness_max_us']:>9.1f} {r['sync_sent_p99_us']:>9.1f} "
+              f"{r['rtt_p50_us']:>8.1f} "
               f"{r['rtt_p99_us']:>8.1f} {r['stale_frames']:>6}")

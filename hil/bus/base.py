@@ -27,7 +27,8 @@ at the bottom, for the clients that want one (canopen's master, the logger's ech
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from functools import partial
 
 
 class NodeBus:
@@ -56,6 +57,12 @@ class NodeBus:
 
     def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
         raise NotImplementedError
+
+    def frame(self, cob_id: int, data: bytes) -> Callable[[], None]:
+        """A sender of this one frame, made before it is due (the SYNC of each counter
+        slot): called, it sends the frame as ``send_frame`` does. A transport may pack it
+        here once (the UDP bus), so that nothing is built between a tick and its SYNC."""
+        return partial(self.send_frame, cob_id, data)
 
     def shutdown(self) -> None:
         raise NotImplementedError

@@ -18,6 +18,7 @@ import os
 import struct
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 from controller.params import rule
@@ -240,6 +241,15 @@ def _check_socketcan(channel: str) -> None:
     flags = int((iface / "flags").read_text(), 16) if (iface / "flags").exists() else 1
     if state == "down" or not flags & 1:
         raise BusError(f"CAN interface {channel} is down (ip link set up {channel})")
+
+
+def frame_maker(bus) -> Callable[[int, bytes], Callable[[], None]]:
+    """How a node makes a sender of one frame in advance (``NodeBus.frame``; a test's bus
+    with ``send`` alone: a message through it)."""
+    if isinstance(bus, NodeBus):
+        return bus.frame
+    send = message_sender(bus.send)
+    return lambda cob_id, data: partial(send, cob_id, data)
 
 
 def frame_sender(bus) -> Callable[[int, bytes], None]:

@@ -199,6 +199,22 @@ class UdpBus(NodeBus):
         except OSError as exc:
             raise can.CanOperationError("failed to send via socket") from exc
 
+    def frame(self, cob_id: int, data: bytes):
+        """A sender of this one frame, packed now (``NodeBus.frame``): called, one system
+        call (after the frames held, if any, in order)."""
+        packed, sendto, dest = self._template(cob_id).pack(0.0, bytes(data)), self._sendto, \
+            self._dest
+
+        def send() -> None:
+            if self._held:
+                self.send_frame(cob_id, data)
+                return
+            try:
+                sendto(packed, dest)
+            except OSError as exc:
+                raise can.CanOperationError("failed to send via socket") from exc
+        return send
+
     def _flush(self) -> None:
         held, self._held = self._held, []
         self._batch.send(held)

@@ -39,6 +39,7 @@ class ControlCycles:
             self.stop_requested.is_set
         receive, decide, record = self._receive_cycle, self._decide, self._record
         w.t0, w.k0, x.lateness_s = timer.t0, x.tick, 0.0
+        w.end_tick = x.tick + n_cycles  # no SYNC from this tick on
         x.got_pos = x.got_ang = True  # (the values enable() received)
         x.stale = x.late = 0
         x.u_n = 0.0
@@ -66,8 +67,8 @@ class ControlCycles:
         time, the timer more than a period behind): no SYNC then, and the law holds over
         them; a cycle past the last one sends nothing."""
         x, w, link = self.x, self.window, self.link
-        if w.realtime:
-            self._wait_tick(timer)
+        if w.realtime:  # the SYNC goes from inside the timer, at the tick: _sync_at_tick
+            self._wait_tick(timer, self._sync_at_tick)
         else:  # (no call per cycle for it)
             x.tick += 1
         k_now = x.tick - w.k0
@@ -78,10 +79,13 @@ class ControlCycles:
             return k_now
         if k_now > k:  # no sample at the ticks skipped either
             self.law.hold(k_now - k)
-        drained = self._drain() if w.drains else 0
-        sent_wall = w.wall()
-        data, counter = link.syncs[x.tick % link.slots]
-        x.t_sync = self._send(0x080, data)
+        counter = link.syncs[x.tick % link.slots][1]
+        if w.realtime:  # sent: no answer to it is older than now (a hop takes >= 20 us)
+            drained, sent_wall = 0, w.wall()
+        else:
+            drained = self._drain() if w.drains else 0
+            x.t_sync = self._send(0x080, link.syncs[x.tick % link.slots][0])
+            sent_wall = 0.0  # (lockstep: no frame's timestamp is judged)
         self._receive(counter, sent_wall)
         x.stale += drained
         x.t_rx = self.clock.now()
@@ -143,7 +147,8 @@ class ControlCycles:
         missing = x.missing
         slack = (w.t0 + (w.k0 + k + 1) * w.period_s - x.t_tx) if w.realtime else NAN
         row = (k, self.t, x.x_m, x.phi_m, *x.ref, x.u_n, *x.internals, x.statusword,
-               x.lateness_s * 1e6, (x.t_rx - x.t_sync) * 1e6 if not missing else NAN,
+               x.lateness_s * 1e6, x.sent_late_s * 1e6,
+               (x.t_rx - x.t_sync) * 1e6 if not missing else NAN,
                x.compute_s * 1e6, slack * 1e6, x.stale, missing, x.t_sync,
                *self.law.adaptive_values())
         self.report.cycles += 1

@@ -67,6 +67,12 @@ class PlantLink:
         # A table, so that the 1 kHz path builds no bytes object for its SYNC.
         self.slots = sync_overflow or 1
         self.syncs = tuple((bytes((c,)), c) for c in range(1, sync_overflow + 1)) or ((b"", 0),)
+        self.sync_senders: tuple = ()  # each slot's SYNC ready to go on one bus (ready_syncs)
+
+    def ready_syncs(self, make) -> None:
+        """Each slot's SYNC made ready to send, once (``make``: ``hil.bus.transport.
+        frame_maker`` of the bus): ``sync_senders[i % slots]()`` sends the SYNC of tick i."""
+        self.sync_senders = tuple(make(0x080, data) for data, _ in self.syncs)
 
     @property
     def checks_counter(self) -> bool:

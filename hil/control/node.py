@@ -35,7 +35,7 @@ from collections.abc import Callable
 
 from controller import make_law
 from hil.bus.rejected import count_rejected
-from hil.bus.transport import frame_sender
+from hil.bus.transport import frame_maker, frame_sender
 from hil.canopen.cia301 import NMT_PRE_OPERATIONAL
 from hil.canopen.cia402 import (DISABLE_VOLTAGE, MODE_CST, QUICK_STOP, State,
                                 next_controlword_towards_operation_enabled,
@@ -135,6 +135,7 @@ class ControllerNode(ControlCycles):
                             "with an SDO write of 0x6060 in the network file")
         m = self.network.master
         self.link = PlantLink(cfg, m.sync_overflow)
+        self.link.ready_syncs(frame_maker(self.bus))  # each slot's SYNC, ready at its tick
         self.beat = MasterHeartbeat(m.node_id, m.heartbeat_producer, self.clock.now())
         self.bus.own_ids = frozenset({0x000, 0x080, self.link.rpdo_id, self.beat.cob_id,
                                       *(0x600 + n for n in self.link.nodes)})
@@ -171,12 +172,28 @@ class ControllerNode(ControlCycles):
         self._send_frame(self.beat.cob_id, self.beat.data, not self.window.realtime)
         self.beat.sent_at(now)
 
-    def _wait_tick(self, timer: CycleTimer) -> None:
+    def _wait_tick(self, timer: CycleTimer, then=None) -> None:
         """Real time: waits for the next tick; sets ``x.tick``, its receive deadline and how
-        late the timer woke. (Lockstep: the next tick is ``x.tick + 1``, at once.)"""
-        x, tick = self.x, timer.wait()
+        late the timer woke. ``then``: the timer's call at the tick (``_sync_at_tick``).
+        (Lockstep: the next tick is ``x.tick + 1``, at once.)"""
+        x, tick = self.x, timer.wait(then)
         x.tick, x.deadline, x.lateness_s = (tick.index, tick.due + self.window.rx_deadline_s,
                                             tick.lateness_s)
+
+    def _sync_at_tick(self, tick: int, due: float) -> None:
+        """The SYNC of ``tick``, sent by the timer the moment the tick is due (real time,
+        the control cycles), made before it (``link.sync_senders``): before anything else
+        of the cycle, as nothing made after a sleep is quick (docs/benchmarks.md, "When the
+        SYNC leaves"). None past the scenario's last cycle. Sets ``x.tick`` first (the
+        run's clock of the faults and cues on the bus is the tick of the SYNC being sent),
+        ``x.sent_late_s``, how late the SYNC was handed to the bus after its tick was due,
+        and ``x.t_sync``, when the send returned."""
+        if tick < self.window.end_tick:
+            x, link, now = self.x, self.link, self.clock.now
+            x.tick = tick
+            x.sent_late_s = now() - due
+            link.sync_senders[tick % link.slots]()
+            x.t_sync = now()
 
     def _exchange(self, timer: CycleTimer) -> bool:
         """One tick outside the control cycles: SYNC and the TPDOs. True when the drive's

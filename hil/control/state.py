@@ -65,7 +65,7 @@ class Window:
     """The tick grid and how a cycle waits for its TPDOs (see ``hil.control.node``)."""
 
     __slots__ = ("realtime", "period_s", "rx_deadline_s", "lockstep_timeout_s", "drains",
-                 "poll_s", "poll_end", "wall", "t0", "k0", "lost_s", "lost_why")
+                 "poll_s", "poll_end", "wall", "t0", "k0", "end_tick", "lost_s", "lost_why")
 
     def __init__(self, realtime: bool, period_s: float, rx_deadline_s: float,
                  lockstep_timeout_s: float | None, drains: bool, poll_s: float = 0.0):
@@ -82,22 +82,28 @@ class Window:
         self.wall = time.time if realtime else float
         self.t0 = 0.0  # the timer's start and the tick of cycle 0: tick k0 + k is due at
         self.k0 = 0    # t0 + (k0 + k) * period_s (the slack of a cycle's RPDO)
+        self.end_tick = 0  # k0 + the scenario's cycles: the first tick with no SYNC
         # lockstep: no TPDO at all for this long ends the run node_lost, and why that long
         # (set at bring-up from the network file, ``hil.control.timing.lockstep_lost``)
         self.lost_s, self.lost_why = lockstep_lost(None)
 
 
 class Exchange:
-    """One SYNC's exchange: the tick and what its TPDOs said, then the command sent."""
+    """One SYNC's exchange: the tick and what its TPDOs said, then the command sent.
 
-    __slots__ = ("tick", "deadline", "lateness_s", "statusword", "x_m", "phi_m", "got_pos",
-                 "got_ang", "missing", "stale", "late", "heard", "t_sync", "t_rx", "ref", "u_n",
-                 "internals", "compute_s", "t_tx", "applied_n")
+    Many attributes because the three steps of a cycle hand their results on through these
+    21 slots, which nothing allocates per cycle; grouped into smaller objects they would
+    cost an attribute lookup more per use on the 1 kHz path."""
+
+    __slots__ = ("tick", "deadline", "lateness_s", "sent_late_s", "statusword", "x_m",
+                 "phi_m", "got_pos", "got_ang", "missing", "stale", "late", "heard", "t_sync",
+                 "t_rx", "ref", "u_n", "internals", "compute_s", "t_tx", "applied_n")
 
     def __init__(self):
         self.tick = -1           # the SYNC tick (k0 + k in the cycles)
         self.deadline: float | None = None  # when the receive gives up (None: lockstep)
         self.lateness_s = 0.0    # how late the timer woke for the tick
+        self.sent_late_s = math.nan  # how late the SYNC was handed to the bus (real time)
         self.statusword = 0      # the last values received
         self.x_m = self.phi_m = 0.0
         self.applied_n = math.nan  # the force the drive reports applying (NaN: not reported)

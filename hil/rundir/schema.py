@@ -104,12 +104,15 @@ DRIVE = Schema("drive", (
     "payload_mass", "statusword", "dt", "rpdo_on_time", "own_timer", "wall"))
 
 # x_meas, phi_meas: as received in the frames; *_est: the law's estimates; w, switching: the
-# terms of eq. (22); the timing columns in microseconds; stale, missing: TPDO counts of the
-# cycle; wall: the controller's clock when it sent the SYNC.
+# terms of eq. (22); the timing columns in microseconds (sync_lateness_us: the timer woke
+# after the tick's due time; sync_sent_us: the SYNC handed to the bus after it, NaN in
+# lockstep); stale, missing: TPDO counts of the cycle; wall: the controller's clock when it
+# sent the SYNC.
 CONTROLLER = Schema("controller", (
     "seq", "t", "x_meas", "phi_meas", "x_ref", "x_ref_dot", "x_ref_ddot", "force_cmd",
     "sigma", "sigma_dot", "x_dot_est", "phi_dot_est", "w", "switching", "statusword",
-    "sync_lateness_us", "rtt_us", "compute_us", "slack_us", "stale", "missing", "wall"))
+    "sync_lateness_us", "sync_sent_us", "rtt_us", "compute_us", "slack_us", "stale", "missing",
+    "wall"))
 
 # A sweep's results: (column, Arrow type name) of the fixed columns. key: the point's resolved
 # scenario hashed (hil.sweep.spec.point_key); outcome: completed, diverged or error (the
@@ -150,7 +153,7 @@ UNITS = {
     "payload_mass": "kg", "x_meas": "m", "phi_meas": "rad", "x_ref": "m", "x_ref_dot": "m/s",
     "x_ref_ddot": "m/s^2", "force_cmd": "N", "sigma_dot": "1/s", "x_dot_est": "m/s",
     "phi_dot_est": "rad/s", "w": "N", "switching": "N", "sync_lateness_us": "us",
-    "rtt_us": "us", "compute_us": "us", "slack_us": "us",
+    "sync_sent_us": "us", "rtt_us": "us", "compute_us": "us", "slack_us": "us",
 }
 
 

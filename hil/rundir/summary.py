@@ -26,7 +26,7 @@ _FROM_DRIVE = ("t", "x", "phi", "x_dot", "phi_dot", "force_applied", "eta_x", "e
 _FROM_CONTROLLER = ("x_ref", "force_cmd", "sigma")
 # What the summary reads of each table (of the controller's 46 columns, 9): the end of a long
 # run holds no more than that (tests/test_long_runs.py).
-_TIMING_COLUMNS = ("sync_lateness_us", "rtt_us", "compute_us", "slack_us")
+_TIMING_COLUMNS = ("sync_lateness_us", "sync_sent_us", "rtt_us", "compute_us", "slack_us")
 SUMMARY_COLUMNS = {
     "drive": ("seq", "wall", *_FROM_DRIVE, "dt", "own_timer"),
     "controller": ("seq", *_FROM_CONTROLLER, *_TIMING_COLUMNS, "missing"),
@@ -312,6 +312,7 @@ _ROWS = (
 )
 _TIMING = (
     ("SYNC lateness", "sync_lateness_us"),
+    ("SYNC sent", "sync_sent_us"),
     ("TPDO round trip", "rtt_us"),
     ("law compute time", "compute_us"),
 )
