@@ -135,9 +135,11 @@ def test_lockstep_reproduces_mil_and_logs_every_frame(transport, name, crane_fmu
     hil, tmp_path = lockstep_run(transport, tmp_path_factory, name)
     assert hil.signals.array.shape == mil.signals.array.shape
     assert hil.signals.columns == mil.signals.columns == SIGNALS.columns
-    for name in SIGNALS.columns:
-        assert np.array_equal(hil.signals[name], mil.signals[name]), name
     s = hil.summary
+    for name in SIGNALS.columns:  # a difference names its first row and the run's faults
+        bad = np.flatnonzero(hil.signals[name] != mil.signals[name])
+        assert not len(bad), (name, "first differing row", int(bad[0]), "of", len(bad),
+                              s["run"], s["timing"], s["faults"])
     assert s["run"]["mode"] == "lockstep" and s["run"]["bus"] == bus.name
     assert s["timing"]["deadline_misses"] == 0 and s["timing"]["stale_frames"] == 0
     assert s["faults"]["watchdog_trips"] == 0
