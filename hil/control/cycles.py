@@ -79,12 +79,12 @@ class ControlCycles:
             return k_now
         if k_now > k:  # no sample at the ticks skipped either
             self.law.hold(k_now - k)
-        counter = link.syncs[x.tick % link.slots][1]
+        data, counter = link.syncs[x.tick % link.slots]
         if w.realtime:  # sent: no answer to it is older than now (a hop takes >= 20 us)
             drained, sent_wall = 0, w.wall()
         else:
             drained = self._drain() if w.drains else 0
-            x.t_sync = self._send(0x080, link.syncs[x.tick % link.slots][0])
+            x.t_sync = self._send(0x080, data)
             sent_wall = 0.0  # (lockstep: no frame's timestamp is judged)
         self._receive(counter, sent_wall)
         x.stale += drained
