@@ -56,14 +56,18 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 
 def network_variant(directory: Path, heartbeat_ms: int | None = None,
+                    multiplier: float | None = None,
                     **sdo: list[tuple[int, int, int]]) -> Path:
     """A copy of the default network file with extra SDO writes per node name (e.g.
-    ``drive=[(0x6076, 0, 10000)]``) and, if given, another heartbeat producer time, written
-    into ``directory``; returns its path."""
+    ``drive=[(0x6076, 0, 10000)]``) and, if given, another heartbeat producer time or the
+    master's heartbeat multiplier (the consumer time: producer x multiplier), written into
+    ``directory``; returns its path."""
     import yaml
 
     root = Path(__file__).resolve().parents[1] / "configs" / "canopen"
     net = yaml.safe_load((root / "crane.yaml").read_text())
+    if multiplier is not None:
+        net["master"]["heartbeat_multiplier"] = multiplier
     for name, node in net["nodes"].items():
         node["dcf"] = str(root / node["dcf"])
         if heartbeat_ms is not None:

@@ -115,12 +115,33 @@ PAPER = ({"paper_fig3": 0.5, "paper_fig4": 2.0, "paper_fig5": 2.2} if in_guest()
          {"paper_fig3": 1.0, "paper_fig4": 2.0, "paper_fig5": 2.6})
 
 
+def guest_margins(sc, directory: Path):
+    """The scenario with the margins a lockstep run needs in the emulated guest, else as it
+    is. Lockstep judges no timing, but three limits guard it against a lost node in wall
+    time: the master's heartbeat consumer (300 ms: 3 x the nodes' 100 ms), the master's limit
+    without any TPDO (1 s, or that consumer time if longer: ``hil.control.timing``) and the
+    drive's no-SYNC watchdog (2 s, ``drive.lockstep_sync_timeout_s``). The guest runs 15 to
+    50 times slower than the host (a lockstep cycle about 50 ms, gaps up to 500 ms) and
+    stalls as a whole when the host is busy: vcan0 lockstep runs of fig. 4 ended node_lost,
+    "no TPDO from the plant for 1.2 s" (1 of 4 tier runs in CI) and "heartbeat of encoder
+    (node 2) lost: none for 304 ms", their rows up to then equal to MIL's. A stall of 10 s is
+    a hang: the consumer time becomes 10 s (multiplier 100), which the no-TPDO limit
+    follows, and the no-SYNC watchdog 30 s. None of these changes a frame on the bus (the
+    consumer's side only), so the vcan0 log still equals the host's."""
+    if not in_guest():
+        return sc
+    return replace(sc, network=str(network_variant(directory, multiplier=100)),
+                   drive=replace(sc.drive, lockstep_sync_timeout_s=30.0))
+
+
 def lockstep_run(transport: str, tmp_path_factory, name: str = "paper_fig4"):
     """The lockstep run of a paper scenario on a transport, made once per session (the guest
     is slow: the MIL check and the log comparison share the vcan0 run)."""
     if (transport, name) not in _LOCKSTEP:
         out = tmp_path_factory.mktemp(f"lockstep-{transport}-{name}")
-        run = run_hil(scenario(name, PAPER[name]), resolve_bus(transport), "lockstep", out)
+        sc = guest_margins(scenario(name, PAPER[name]),
+                           tmp_path_factory.mktemp(f"network-{transport}-{name}"))
+        run = run_hil(sc, resolve_bus(transport), "lockstep", out)
         _LOCKSTEP[transport, name] = (run, out)
     return _LOCKSTEP[transport, name]
 
