@@ -128,6 +128,25 @@ def test_a_blocking_read_takes_a_frame_sent_while_it_waits_and_one_queued_before
     assert _rcvtimeo_s(frames) == 0.0 and frames._sock.gettimeout() is None
 
 
+def test_a_frame_that_came_while_the_wait_was_stopped_past_its_deadline_is_received(
+        frames, monkeypatch):
+    """A process stopped inside its wait (a host that takes the CPU away) finds, when it runs
+    again, the frame that came meanwhile and its deadline past: the frame is what the wait
+    returns, not a timeout (the drive took such a timeout for "no SYNC" with the SYNCs waiting
+    in its socket, and tripped its watchdog)."""
+    import hil.bus.udp as udp
+    real_select = udp.select.select
+
+    def stopped(rlist, wlist, xlist, timeout):
+        frames.send_frame(0x080, b"")        # the master's SYNC comes while this one is stopped
+        time.sleep(timeout + 0.003)          # and it runs again past its deadline
+        return real_select(rlist, wlist, xlist, 0.0)
+
+    monkeypatch.setattr(udp.select, "select", stopped)
+    msg = frames.recv(0.002)
+    assert msg is not None and msg.arbitration_id == 0x080
+
+
 MIXED = [can.Message(arbitration_id=0x181, data=b"\x37\x02\x10\x00\x00\x00\x05\x00",
                      is_extended_id=False),
          can.Message(arbitration_id=0x080, data=b"", is_extended_id=False),

@@ -274,6 +274,9 @@ class UdpBus(NodeBus):
                 if got is None:
                     if left <= 0 or not select.select((sock,), (), (), left)[0]:
                         return None
+                    # readable: read it even if the wait ran past its deadline (a process
+                    # stopped in its wait finds the frame that came meanwhile)
+                    got = read(socket.MSG_DONTWAIT)
             if got is None:  # (a select's wake-up without a frame, or the timeout)
                 left = None if deadline is None else deadline - time.monotonic()
                 if left is not None and left <= 0:
