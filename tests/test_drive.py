@@ -402,6 +402,10 @@ def test_the_watchdog_re_arms_after_a_fault_reset_and_a_re_enable(make_drive):
     node.on_idle(clock.now())
     assert node.report.watchdog_trips == 2 and node.servo.sm.state is State.FAULT
     assert node.crane.applied_n == 0.0
+    # one event of kind watchdog per trip (what the bench and the summary count), the re-arm
+    # an event of its own
+    kinds = [e[2] for e in node.report.events]
+    assert kinds.count("watchdog") == 2 and kinds.count("watchdog_rearmed") == 1
 
 
 def test_an_old_or_second_masters_sync_steps_nothing(make_drive):

@@ -131,7 +131,7 @@ class DriveNode(BetweenFrames):
             self.event("state", f"transition {tr.number}: {source} -> {tr.target.name}")
             if tr.target is State.OPERATION_ENABLED:  # armed from now (again: after a reset)
                 if self.watchdog.tripped:
-                    self.event("watchdog", "re-armed: the drive is enabled again")
+                    self.event("watchdog_rearmed", "re-armed: the drive is enabled again")
                 self.watchdog.rearm(self.clock.now())
 
     def _switched_off(self) -> None:
