@@ -127,6 +127,13 @@ def test_realtime_rows_quote_their_floor_and_what_each_tick_ran_on(quick):
     assert "median of the pairs" in printed
     hogs = rows["1 kHz, 2 CPU hogs"]["hogs"]
     assert [h["nice"] for h in hogs] == [19, 19] and all(h["cpu_s"] > 0 for h in hogs)
+    hog_row = rows["1 kHz, 2 CPU hogs"]
+    trace, found = hog_row["trace"], [t for s in hog_row["segments"] for t in s["trips"]]
+    assert len(found) == hog_row["watchdog_trips"]  # one record per trip, none per re-arm
+    assert hog_row["watchdog_trips_own"] == sum(t["cause"] != "host" for t in found)
+    if "unavailable" not in trace:  # (root with tracefs: the CI machine)
+        assert trace["events"] > 0 and set(trace["loop_wait_us"]) == {"controller", "drive"}
+        assert "scheduler trace" in printed
     w = r["bus_load"]["wire_rtt"]
     assert close(w["model_rtt_us"], sum(w["model"]["steps_us"].values()))
     assert close(w["sum_model_rtt_us"], w["wire_us"] + w["unemulated_rtt_p50_us"])

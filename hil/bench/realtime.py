@@ -16,6 +16,7 @@ percentiles of all the segments' cycles together.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,8 @@ from hil.bench.floor import POINTS, floors
 from hil.bench.hogs import cpu_hogs, cpu_seconds, niceness
 from hil.bench.pairs import median_finite, merge_counts, merge_quality, paired
 from hil.bench.runs import scenario
+from hil.bench.schedtrace import SchedTrace
+from hil.bench.trips import attribute, trips
 from hil.bus.transport import resolve_bus
 from hil.rundir.files import read_node
 from hil.rundir.metrics import percentiles
@@ -39,9 +42,10 @@ def run_dir_name(bus_name: str, period_s: float, segment: int, tag: str = "") ->
 
 def _segment(out: Path, seconds: float, period_s: float, bus_name: str) -> tuple[dict, dict]:
     """One real-time run into ``out``: its figures, and its controller's columns."""
-    s = run_hil(scenario(seconds, period_s, "recover"), resolve_bus(bus_name), "realtime",
-                out).summary
+    sc = scenario(seconds, period_s, "recover")
+    s = run_hil(sc, resolve_bus(bus_name), "realtime", out).summary
     ctrl = read_node(out, "controller").table
+    drive = read_node(out, "drive", ("seq", "wall"))
     cols = {c: np.asarray(ctrl[c], dtype=float) if ctrl is not None else np.array([])
             for c in COLUMNS}
     fig = {"dir": out.name, "outcome": s["run"]["outcome"], "reason": s["run"]["reason"],
@@ -49,6 +53,7 @@ def _segment(out: Path, seconds: float, period_s: float, bus_name: str) -> tuple
            "scheduling": s["run"]["realtime"], "quality": s.get("realtime", {}),
            "skipped_ticks": s["timing"]["skipped_ticks"],
            "watchdog_trips": s["faults"]["watchdog_trips"],
+           "trips": trips(drive.events, drive.table, ctrl, period_s, sc.drive.watchdog_cycles),
            "drive_faults": s["faults"]["drive_faults"],
            "recoveries": s["faults"]["recoveries"],
            "downtime_cycles": round(s["faults"]["downtime_s"] / period_s),
@@ -111,15 +116,37 @@ def _floor_summary(floor_list: list[dict]) -> dict:
 
 def hog_row(tmp: Path, seconds: float, hogs: int = 2) -> dict:
     """1 kHz for ``seconds`` with ``hogs`` busy loops at nice 19 (``hogs.py``), started
-    before the run and killed after it, by an exception too. The row says what the hogs got:
-    their niceness, CPU and CPU seconds."""
-    with cpu_hogs(hogs) as procs:
+    before the run and killed after it, by an exception too. The row says what the hogs got
+    (their niceness, CPU and CPU seconds) and, from the scheduler's trace of the run
+    (``schedtrace.py``), what the host took from each CPU, how long each loop waited for
+    its CPU, and whose each watchdog trip was (``trips.py``)."""
+    period_s = 1e-3
+    with cpu_hogs(hogs) as procs, SchedTrace(seconds + 30.0) as trace:
         before = [cpu_seconds(p.pid) for p in procs]
         nice = [niceness(p.pid) for p in procs]
-        row = realtime_row(tmp, seconds, 1e-3, pairs=0, tag="-hogs")
+        row = realtime_row(tmp, seconds, period_s, pairs=0, tag="-hogs")
         used = [cpu_seconds(p.pid) - b for p, b in zip(procs, before)]
     row["hogs"] = [{"nice": n, "cpu_s": u} for n, u in zip(nice, used)]
+    cpus = pinned_cpus(row["scheduling"])
+    tl = trace.timeline
+    row["trace"] = {"unavailable": trace.unavailable} if tl is None else {
+        "events": tl.events, "lost": trace.lost,
+        "stopped_ms": {f"cpu{c}": round(v * 1e3, 3) for c, v in tl.total_stopped_s().items()},
+        "loop_wait_us": {node: percentiles(tl.loop_waits_us(cpu, 99 - REALTIME[node][0]),
+                                           POINTS) for node, cpu in cpus.items()}}
+    row["watchdog_trips_own"] = sum(attribute(seg["trips"], tl, cpus, period_s)
+                                    for seg in row["segments"])
     return row
+
+
+def pinned_cpus(scheduling: dict[str, str]) -> dict[str, int]:
+    """Each node's CPU, from what it got (``hil.cycle.try_realtime``'s words), if pinned."""
+    out = {}
+    for node, words in scheduling.items():
+        m = re.search(r"pinned to CPU (\d+)", words or "")
+        if m and node in REALTIME:
+            out[node] = int(m.group(1))
+    return out
 
 
 def realtime_section(tmp: Path, seconds_1k: float, pairs_1k: int, seconds_2k: float,

@@ -103,6 +103,40 @@ def print_realtime(s: dict) -> None:
         for key, e in q.get("control_effect", {}).items():
             print(f"  {key:<32} {e['realtime']:10.4g} vs lockstep {e['lockstep']:10.4g}  "
                   f"{e['ratio']:6.3f}x")
+        if "trace" in row:
+            _print_trace(row)
+        for seg in row.get("segments", []):
+            for trip in seg.get("trips", []):
+                _print_trip(seg["dir"], trip)
+
+
+def _print_trace(row: dict) -> None:
+    """What the scheduler's trace of the row says (``hil.bench.schedtrace``)."""
+    tr = row["trace"]
+    if "unavailable" in tr:
+        print(f"  no scheduler trace: {tr['unavailable']}; trips not attributed")
+        return
+    stopped = ", ".join(f"{cpu} {ms:.1f} ms" for cpu, ms in tr["stopped_ms"].items())
+    waits = "; ".join(f"{node} p99 {w['p99']:.0f} us, max {w['max']:.0f} us"
+                      for node, w in tr["loop_wait_us"].items())
+    print(f"  scheduler trace ({tr['events']} events, {tr['lost']} lost): the host stopped "
+          f"{stopped or 'no CPU'}; each loop's wait for its CPU: {waits}")
+
+
+def _print_trip(run: str, trip: dict) -> None:
+    """A watchdog trip: its cause and the controller's timing of the cycles up to it."""
+    start, end = trip["window_s"]
+    whose = {"host": "the host's", "guest": "the machine's own",
+             "not traced": "not attributed (no trace)"}.get(trip.get("cause"), "not attributed")
+    stopped = (f", its CPU stopped by the host {trip['stopped_ms']:.2f} ms of it"
+               if trip.get("stopped_ms") is not None else "")
+    print(f"  watchdog trip in {run} at cycle {trip['cycle']}: {trip['reason']}; window "
+          f"{(end - start) * 1e3:.2f} ms (limit {trip['limit_s'] * 1e3:.2f} ms){stopped}: "
+          f"{whose}; RPDO missed before slots {trip['deadline_misses'] or 'none'}")
+    for r in trip["controller"]:
+        print(f"    cycle {r.get('seq')}: SYNC late {r.get('sync_lateness_us')} us, sent "
+              f"{r.get('sync_sent_us')} us after, RTT {r.get('rtt_us')} us, law "
+              f"{r.get('compute_us')} us, stale {r.get('stale')}, missing {r.get('missing')}")
 
 
 def print_wire(w: dict) -> None:

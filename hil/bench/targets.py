@@ -68,9 +68,16 @@ def _realtime(row: dict) -> list[dict]:
         out.append(_target("1 kHz skipped ticks", "skipped (floor skipped)",
                            f"{skipped} ({floor_skipped})", "0 unless the floor skips",
                            skipped == 0 or floor_skipped > 0))
-    if row.get("hogs"):
-        trips = row["watchdog_trips"]
-        out.append(_target(f"{name} watchdog", "watchdog trips", trips, "0", trips == 0))
+    if row.get("hogs"):  # trips the host caused (hil.bench.trips) are shown, not judged
+        own, trips = row["watchdog_trips_own"], row["watchdog_trips"]
+        out.append(_target(f"{name} watchdog", "trips not the host's (of all trips)",
+                           f"{own} (of {trips})", "0", own == 0))
+        waits = row.get("trace", {}).get("loop_wait_us")
+        if waits:
+            worst = max(w["max"] for w in waits.values())
+            out.append(_target(f"{name} loop wait", "longest wait of a loop for its CPU, us "
+                               "(its CPU stopped left out)", round(worst, 1), "", None,
+                               info=True))
     return out
 
 

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from hil.canopen.cia301 import EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST
 
+SYNC_LOSS = "no SYNC for"  # how a SYNC loss's reason begins (the bench tells the causes apart)
+
 
 class Watchdog:
     """Trips when ``cycles`` SYNCs in a row came without a fresh RPDO, or when no SYNC came
@@ -56,7 +58,7 @@ class Watchdog:
         """Called when the drive wakes up without a SYNC; True when that trips it."""
         silent = now - max(last_sync, self.armed_s)
         if not self.tripped and silent >= self.sync_timeout_s:
-            return self._trip(EMCY_SYNC_LOST, f"no SYNC for {silent * 1e3:.1f} ms")
+            return self._trip(EMCY_SYNC_LOST, f"{SYNC_LOSS} {silent * 1e3:.1f} ms")
         return False
 
     def due(self, last_sync: float) -> float:
