@@ -162,7 +162,7 @@ def test_each_trip_has_its_window_and_limit_and_the_re_arm_is_none():
     sync, rpdo = found
     assert sync["kind"] == "sync_loss" and sync["window_s"] == [50.0, 50.0062]
     assert sync["limit_s"] == pytest.approx(3.5e-3) and sync["deadline_misses"] == [4000]
-    assert [r["seq"] for r in sync["controller"]] == list(range(3995, 4001))
+    assert [r["seq"] for r in sync["controller"]] == list(range(3995, 4003))  # 2 after
     assert rpdo["kind"] == "rpdo_timeout" and rpdo["limit_s"] == pytest.approx(3e-3)
     assert rpdo["window_s"] == [pytest.approx(50.1), 50.103]
 
@@ -177,6 +177,7 @@ def test_a_trip_is_the_host_s_only_when_without_its_take_the_silence_was_short()
     own = attribute(found, tl, {"controller": 1, "drive": 0}, 1e-3)
     assert [t["cause"] for t in found] == ["host", "guest"] and own == 1
     assert found[0]["stopped_ms"] == pytest.approx(5.5)
+    assert found[0]["stopped_ms_by_node"] == {"controller": pytest.approx(5.5), "drive": 0.0}
     # a take of 2 ms leaves 4.2 ms of silence, over the limit less a period: the machine's
     small = parse([switch(49.9990, 1, 1, 500), runtime(50.0060, 1, 500, 5_000_000)])
     again = trips(EVENTS[:2], drive, None, 1e-3, 3)

@@ -87,7 +87,8 @@ class Timeline:
         return float(np.sum(np.clip(overlap, 0.0, None)))
 
     def total_stopped_s(self) -> dict[int, float]:
-        return {cpu: float(np.sum(iv[:, 1] - iv[:, 0])) for cpu, iv in sorted(self.stopped.items())}
+        return {cpu: float(np.sum(iv[:, 1] - iv[:, 0]))
+                for cpu, iv in sorted(self.stopped.items())}
 
     def loop_waits_us(self, cpu: int, prio: int) -> np.ndarray:
         """Each wait of the real-time task of kernel ``prio`` on ``cpu`` for its CPU [us],

@@ -128,7 +128,9 @@ def _print_trip(run: str, trip: dict) -> None:
     start, end = trip["window_s"]
     whose = {"host": "the host's", "guest": "the machine's own",
              "not traced": "not attributed (no trace)"}.get(trip.get("cause"), "not attributed")
-    stopped = (f", its CPU stopped by the host {trip['stopped_ms']:.2f} ms of it"
+    by_node = ", ".join(f"{n}'s {ms:.2f} ms"
+                        for n, ms in trip.get("stopped_ms_by_node", {}).items())
+    stopped = (f", CPUs stopped by the host: {by_node}"
                if trip.get("stopped_ms") is not None else "")
     print(f"  watchdog trip in {run} at cycle {trip['cycle']}: {trip['reason']}; window "
           f"{(end - start) * 1e3:.2f} ms (limit {trip['limit_s'] * 1e3:.2f} ms){stopped}: "

@@ -1,5 +1,5 @@
 """The drive's watchdog trips in a real-time row: what each one was (from the drive's events
-and rows), what the controller did in the cycles up to it, and, with a scheduler trace of
+and rows), what the controller did in the cycles around it, and, with a scheduler trace of
 the run (``schedtrace.py``), whose it was.
 
 A trip's window is the silence that tripped it: for a SYNC loss, from the last SYNC the
@@ -8,9 +8,12 @@ limit is what the drive allows: (N + 1/2) periods without a SYNC, N SYNCs withou
 A trip is the host's (``cause`` "host") when the time the CPU that had to act in the window
 was stopped (the controller's for a SYNC loss, the controller's or the drive's for an RPDO
 timeout; ``schedtrace``: the hypervisor ran nothing of the machine on it) leaves a silence
-at least a period short of the limit: had the CPU run, the drive would not have tripped. Any other trip is the machine's own
-("guest"): a loop late inside it, which is what a CPU hog at nice 19 must never cause.
-Without a trace a trip is "not traced", and counts as the machine's.
+at least a period short of the limit: had the CPU run, the drive would not have tripped.
+Any other trip is the machine's own ("guest"): a loop late inside it, which is what a CPU
+hog at nice 19 must never cause. Without a trace a trip is "not traced", and counts as the
+machine's. A SYNC loss is not excused by the drive's CPU stopped: a drive that runs again
+finds the SYNCs that came meanwhile in its socket (``hil.bus.udp``), so its own stop does
+not make the master's SYNCs late; both CPUs' stops are kept beside, to read.
 """
 
 from __future__ import annotations
@@ -23,14 +26,16 @@ from hil.drive.watchdog import SYNC_LOSS
 # what a trip's record shows of the cycles up to it
 CONTROLLER_COLUMNS = ("seq", "sync_lateness_us", "sync_sent_us", "rtt_us", "compute_us",
                       "stale", "missing")
-CYCLES_SHOWN = 6
+CYCLES_SHOWN = 6  # up to the trip
+CYCLES_AFTER = 2  # and after it (the SYNC that came late, if it came)
 
 
 def trips(drive_events: list[dict], drive_table, ctrl_table, period_s: float,
           watchdog_cycles: int) -> list[dict]:
     """Each trip of the drive (an event of kind ``watchdog``): cycle, time, reason, window,
-    limit, the deadline misses the drive counted in the cycles shown, and the controller's
-    timing of those cycles (was the SYNC late, the TPDO missing, the law slow?)."""
+    limit, the deadline misses the drive counted in the ``CYCLES_SHOWN`` cycles up to it, and
+    the controller's timing of those and the ``CYCLES_AFTER`` after it (was the SYNC late,
+    the TPDO missing, the law slow?)."""
     out = []
     for e in drive_events:
         if e.get("kind") != "watchdog":
@@ -49,14 +54,16 @@ def trips(drive_events: list[dict], drive_table, ctrl_table, period_s: float,
                     "reason": e.get("text", ""),
                     "kind": "sync_loss" if sync_loss else "rpdo_timeout",
                     "window_s": [start, wall], "limit_s": limit, "deadline_misses": misses,
-                    "controller": _rows(ctrl_table, first, cycle)})
+                    "controller": _rows(ctrl_table, first, cycle + CYCLES_AFTER)})
     return out
 
 
 def attribute(trip_list: list[dict], timeline: Timeline | None, cpus: dict[str, int],
               period_s: float) -> int:
-    """Sets each trip's ``cause`` and ``stopped_ms``; returns how many are the machine's own
-    (not the host's). ``cpus``: each node's CPU (a node not pinned is left out)."""
+    """Sets each trip's ``cause``, ``stopped_ms`` (of the CPU that had to act) and
+    ``stopped_ms_by_node`` (each loop's CPU, to read: a SYNC loss is judged on the
+    controller's alone); returns how many are the machine's own (not the host's). ``cpus``:
+    each node's CPU (a node not pinned is left out)."""
     own = 0
     for trip in trip_list:
         start, end = trip["window_s"]
@@ -68,6 +75,8 @@ def attribute(trip_list: list[dict], timeline: Timeline | None, cpus: dict[str, 
             continue
         stopped = max(timeline.stopped_s(cpu, start, end) for cpu in watched)
         trip["stopped_ms"] = round(stopped * 1e3, 3)
+        trip["stopped_ms_by_node"] = {n: round(timeline.stopped_s(c, start, end) * 1e3, 3)
+                                      for n, c in sorted(cpus.items())}
         host = (end - start) - stopped <= trip["limit_s"] - period_s
         trip["cause"] = "host" if host else "guest"
         own += not host
