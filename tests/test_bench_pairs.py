@@ -130,6 +130,7 @@ def fake_row(pairs: int, hogs: bool = False, stale: int = 5) -> dict:
         row["floor_skipped_ticks"] = 0
     if hogs:
         row["hogs"] = [{"nice": 19, "cpu_s": 0.9}, {"nice": 19, "cpu_s": 0.8}]
+        row["watchdog_trips_own"] = 0
     return row
 
 
@@ -144,7 +145,7 @@ def test_the_paired_row_prints_each_pair_and_the_median(capsys):
 
 def test_the_targets_of_the_real_time_rows():
     rows = [fake_row(3), fake_row(0, hogs=True, stale=20)]
-    rows[1]["sim_s"], rows[1]["watchdog_trips"] = 1.0, 1
+    rows[1]["sim_s"], rows[1]["watchdog_trips"], rows[1]["watchdog_trips_own"] = 1.0, 1, 1
     got = {t["target"]: t for t in targets({"realtime": {"rows": rows}})}
     assert [row_name(r) for r in rows] == ["1 kHz", "1 kHz, 2 CPU hogs"]
     late_target = got["1 kHz SYNC lateness"]
@@ -156,6 +157,11 @@ def test_the_targets_of_the_real_time_rows():
     assert hog["holds"] is False and got["1 kHz, 2 CPU hogs watchdog"]["holds"] is False
     assert not_fresh_pct({**rows[1], "coverage": 0.5}) is None
     assert "MIL cost" not in got  # a section that did not run judges nothing
+    # a trip the host caused (hil.bench.trips) is shown, not judged
+    rows[1]["watchdog_trips_own"] = 0
+    hog_watchdog = {t["target"]: t for t in targets({"realtime": {"rows": rows}})}[
+        "1 kHz, 2 CPU hogs watchdog"]
+    assert hog_watchdog["value"] == "0 (of 1)" and hog_watchdog["holds"] is True
 
 
 def test_the_targets_table_holds_the_long_names(capsys):
