@@ -21,17 +21,22 @@ from hil.config.scenario import Scenario
 from hil.plant.fmu import CranePlant
 plant = CranePlant(sys.argv[1], Scenario().plant.fmu_start_values(), 2.24)
 print(plant._unzipdir, flush=True)
+sys.stdin.readline()  # (the parent has seen the directory: exit now, or wait to be killed)
 if sys.argv[2] == "wait":
     time.sleep(60)
 """
 
 
 def _open_in_a_child(crane_fmu: Path, how: str) -> tuple[subprocess.Popen, Path]:
+    """A child that opens a plant, says its directory and, once this process has seen it
+    there (before, an exiting child could remove it first), exits or waits (``how``)."""
     proc = subprocess.Popen([sys.executable, "-c", OPEN, str(crane_fmu), how], cwd=ROOT,
-                            stdout=subprocess.PIPE, text=True,
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
                             env=dict(os.environ, PYTHONPATH=str(ROOT)))
     unzip_dir = Path(proc.stdout.readline().strip())
     assert unzip_dir.name.startswith(f"{EXTRACT_PREFIX}{proc.pid}-") and unzip_dir.is_dir()
+    proc.stdin.write("\n")
+    proc.stdin.flush()
     return proc, unzip_dir
 
 
