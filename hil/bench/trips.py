@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from hil.bench.schedtrace import Timeline
-from hil.drive.watchdog import SYNC_LOSS
+from hil.drive.watchdog import SYNC_LOSS, sync_loss_s
 
 # what a trip's record shows of the cycles up to it
 CONTROLLER_COLUMNS = ("seq", "sync_lateness_us", "sync_sent_us", "rtt_us", "compute_us",
@@ -44,8 +44,8 @@ def trips(drive_events: list[dict], drive_table, ctrl_table, period_s: float,
         first = cycle - CYCLES_SHOWN + 1
         sync_loss = SYNC_LOSS in e.get("text", "")
         if sync_loss:
-            start = _wall_at(drive_table, cycle, wall - (watchdog_cycles + 0.5) * period_s)
-            limit = (watchdog_cycles + 0.5) * period_s
+            limit = sync_loss_s(watchdog_cycles, period_s)
+            start = _wall_at(drive_table, cycle, wall - limit)
         else:
             start, limit = wall - watchdog_cycles * period_s, watchdog_cycles * period_s
         misses = [int(m.get("cycle", 0)) for m in drive_events

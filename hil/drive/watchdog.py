@@ -19,6 +19,12 @@ from hil.canopen.cia301 import EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST
 SYNC_LOSS = "no SYNC for"  # how a SYNC loss's reason begins (the bench tells the causes apart)
 
 
+def sync_loss_s(cycles: int, period_s: float) -> float:
+    """The silence that is ``cycles`` SYNCs missed: none for N + 1/2 periods (a SYNC 2 ms
+    late is not 3 lost)."""
+    return (cycles + 0.5) * period_s
+
+
 class Watchdog:
     """Trips when ``cycles`` SYNCs in a row came without a fresh RPDO, or when no SYNC came
     for ``sync_timeout_s``; once tripped it stays so until ``rearm`` (the drive re-arms it
@@ -41,8 +47,7 @@ class Watchdog:
         if not sync_loss_cycles:
             self.sync_timeout_s = float("inf")
         elif period_s:
-            # N SYNCs missed: none for N + 1/2 periods (a SYNC 2 ms late is not 3 lost)
-            self.sync_timeout_s = (sync_loss_cycles + 0.5) * period_s
+            self.sync_timeout_s = sync_loss_s(sync_loss_cycles, period_s)
         else:
             self.sync_timeout_s = untimed_s
 
