@@ -220,6 +220,31 @@ def test_a_signal_during_the_start_up_ends_truthfully(tmp_path, when):
         assert (path.name in stdout) == (path in RunDir(out).recordings()), path.name
 
 
+def test_a_signal_that_lands_inside_generated_code_still_ends_the_run_with_130(tmp_path):
+    """As SIGTERM did 1 fresh-clone run in 3, when it came while a dataclass was being made
+    (its methods are generated source run by exec()): had the signal raised there, Python
+    run as ``python -m`` (as the tests and the orchestrator start it) would end by SIGINT
+    (exit -2) although the command returned 130. Here the signal comes inside an exec()
+    while the config is read, every time."""
+    cfg, out = tmp_path / "sc.yaml", tmp_path / "run"
+    cfg.write_text("name: interrupt\nrun: {duration_s: 2.0, settle_time_s: 1.0}\n")
+    (tmp_path / "signal_in_exec.py").write_text(
+        "import sys\nimport hil.cli.run as run\nread = run.load_scenario\n\n\n"
+        "def load_scenario(args):\n"
+        "    exec('import os, signal\\nos.kill(os.getpid(), signal.SIGTERM)\\n'\n"
+        "         'for _ in range(100000): pass\\n')\n"
+        "    return read(args)\n\n\n"
+        "run.load_scenario = load_scenario\n"
+        "from hil.cli import main\n"
+        f"sys.exit(main(['run', {str(cfg)!r}, '--out', {str(out)!r}, '--bus', 'virtual']))\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(ROOT)]))
+    proc = subprocess.run([sys.executable, "-m", "signal_in_exec"], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == "error: interrupted"
+    assert not out.exists()  # stopped before the run directory was touched
+
+
 def test_a_signal_that_comes_while_the_stop_events_lock_is_held_still_stops_the_node():
     """As when a burst of SIGTERMs comes (a logger orphaned by a SIGKILL of its run got four,
     nested): the handler runs inside the code it interrupted, here one that holds the stop

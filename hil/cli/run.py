@@ -36,20 +36,33 @@ def _stop_signals(handler) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    # SIGTERM stops a run as Ctrl-C does (exit 130), also before the run handles both
-    # itself (hil.runs.children.Interrupts: the summary then says interrupted); the handlers
-    # are given back at the end: a caller in the same process (a test) must not be left
-    # ignoring SIGINT, which every process it starts afterwards would inherit
+    # SIGTERM stops a run as Ctrl-C does (exit 130). Neither raises where it lands: it is
+    # noted (Interrupts) and acted on between the steps of the start-up, and by the run
+    # itself once it is on (its summary then says interrupted). A KeyboardInterrupt raised
+    # wherever the signal lands can land inside a library's exec() of generated source (a
+    # dataclass's methods are made so), which makes Python end by SIGINT whatever the
+    # command returns (exit -2, not 130), or inside an import, which then fails with
+    # another error. The handlers are given back at the end: a caller in the same process
+    # (a test) must not be left ignoring SIGINT, which every process it starts afterwards
+    # would inherit.
+    from hil.runs.children import Interrupts
+
     before = [signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)]
-    _stop_signals(signal.default_int_handler)
     try:
-        return _run(args)
+        with Interrupts() as interrupts:
+            return _run(args, interrupts)
     finally:
         for signum, handler in zip((signal.SIGINT, signal.SIGTERM), before):
             signal.signal(signum, handler)
 
 
-def _run(args: argparse.Namespace) -> int:
+def _unless_stopped(interrupts) -> None:
+    """Between two steps of the start-up: a stop requested so far ends the command here."""
+    if interrupts.requested.is_set():
+        raise KeyboardInterrupt
+
+
+def _run(args: argparse.Namespace, interrupts) -> int:
     from hil.bus.transport import resolve_bus
     from hil.rundir.prepare import prepare_run_dir
     from hil.rundir.schema import RunDir
@@ -57,9 +70,11 @@ def _run(args: argparse.Namespace) -> int:
     from hil.runs.orchestrator import check_run, run_hil
     from hil.sweep.point import scenario_warnings
 
+    _unless_stopped(interrupts)
     scenario = load_scenario(args)
     bus = resolve_bus(args.bus)
     check_run(scenario, bus)  # refused before --out is touched: a bitrate too low, ...
+    _unless_stopped(interrupts)
     prepare_run_dir(args.out)
     for line in scenario_warnings(scenario):  # after any error: that stays one line
         print(f"WARNING: {line}", file=sys.stderr)
@@ -67,7 +82,7 @@ def _run(args: argparse.Namespace) -> int:
           + f", mode: {args.mode}", file=sys.stderr)
     result = run_hil(scenario, bus, args.mode, args.out,
                      progress=ProgressBar(f"{args.mode} {scenario.name}"),
-                     record=not args.no_recording)
+                     record=not args.no_recording, interrupts=interrupts)
     _stop_signals(signal.SIG_IGN)  # the outcome is written: a signal now would belie it
     print(summary_table(result.summary))
     rd = RunDir(result.out)  # an interrupted run may not have got as far as some of them

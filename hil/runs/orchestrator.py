@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -152,11 +153,12 @@ def lockstep_reference(scenario: Scenario, control: dict) -> dict:
 
 def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
             progress: Callable[[int, int], None] | None = None,
-            record: bool = True) -> HilResult:
+            record: bool = True, interrupts: Interrupts | None = None) -> HilResult:
     """Runs the scenario over CAN and writes the run directory; ``summary["run"]["outcome"]``
     says how it ended (``completed`` only if nothing went wrong). Raises ``BusLoadError``,
     before anything runs, when ``bus.bitrate`` cannot carry a cycle, and ``RunError`` when
-    the run could not start."""
+    the run could not start. ``interrupts``: the caller's, entered already (a stop it noted
+    before the run stops the run's start-up); else the run handles the signals itself."""
     if mode not in MODES:
         raise RunError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
     check_scenario_plant(scenario)
@@ -177,8 +179,9 @@ def run_hil(scenario: Scenario, bus: BusConfig, mode: str, out: Path,
     wall0 = time.monotonic()
     lineup_of = ThreadLineup if bus.interface == "virtual" else ProcessLineup
     injected = Injected()
+    signals = Interrupts() if interrupts is None else nullcontext(interrupts)
     with Reservation(out, "results", results_bytes, "signals and summary",
-                     held=False) as results_room, Interrupts() as interrupts:
+                     held=False) as results_room, signals as interrupts:
         with MachineSampler() as machine, lineup_of(
                 scenario, bus, mode, out, new_recording_id() if record else None, progress,
                 injected) as lineup:
