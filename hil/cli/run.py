@@ -7,8 +7,12 @@ import argparse
 import signal
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from hil.cli.common import BUS_HELP, CONTROLLERS, MODES, NETWORK_HELP, ProgressBar, load_scenario
+
+if TYPE_CHECKING:
+    from hil.runs.children import Interrupts
 
 
 def add_parser(subparsers) -> None:
@@ -56,13 +60,13 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(signum, handler)
 
 
-def _unless_stopped(interrupts) -> None:
+def _unless_stopped(interrupts: Interrupts) -> None:
     """Between two steps of the start-up: a stop requested so far ends the command here."""
     if interrupts.requested.is_set():
         raise KeyboardInterrupt
 
 
-def _run(args: argparse.Namespace, interrupts) -> int:
+def _run(args: argparse.Namespace, interrupts: Interrupts) -> int:
     from hil.bus.transport import resolve_bus
     from hil.rundir.prepare import prepare_run_dir
     from hil.rundir.schema import RunDir

@@ -8,7 +8,7 @@ it (``processes.die_with_parent``).
 
 ``Interrupts``: while a run is on, SIGINT and SIGTERM do not raise in the orchestrator: they
 mark the run interrupted and call what was registered (forwarding the stop to the
-controller).
+controller). ``crane-hil run`` enters it before its start-up, which checks it between steps.
 """
 
 from __future__ import annotations
