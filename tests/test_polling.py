@@ -83,6 +83,16 @@ def _drive_run(crane_fmu, poll_s: float, cycles: int = 40):
     bus = ScheduledBus(clock, on_empty=lambda: holder["node"].stop_event.set())
     node = holder["node"] = DriveNode(sc, crane_fmu, load_network(), bus, "realtime",
                                       clock=clock, exit_on_disable=False)
+    _configure_and_sync(bus, cycles)
+    node.run(startup_timeout_s=5.0)
+    node.crane.plant.close()
+    return node, [tk for tk in bus.taken if tk[3] == 0x080]
+
+
+def _configure_and_sync(bus: ScheduledBus, cycles: int) -> None:
+    """The master's configuration and NMT start at 100.0001 s, then SYNCs every period from
+    100.01 s (counter 1..), each followed 300 us later by the RPDO (Shutdown, then Enable
+    operation)."""
     t = 100.0001
     for node_id, index, sub, value, size in ((1, 0x6060, 0, 10, 1), (1, 0x1019, 0, 240, 1),
                                              (1, 0x1006, 0, round(T * 1e6), 4),
@@ -94,9 +104,6 @@ def _drive_run(crane_fmu, poll_s: float, cycles: int = 40):
     for k in range(cycles):
         bus.at(t0 + k * T, sync(k % 240 + 1))
         bus.at(t0 + k * T + 300e-6, rpdo(SHUTDOWN if k == 0 else ENABLE_OPERATION, 0))
-    node.run(startup_timeout_s=5.0)
-    node.crane.plant.close()
-    return node, [tk for tk in bus.taken if tk[3] == 0x080]
 
 
 def test_the_drive_takes_each_sync_in_a_poll_the_moment_it_arrives(crane_fmu):
@@ -130,6 +137,38 @@ def test_a_late_sync_after_the_poll_is_waited_for_not_polled_for(crane_fmu):
         assert not node._polls(100.0 + T + poll)
     finally:
         node.crane.plant.close()
+
+
+def test_a_drive_stopped_after_its_wait_ends_takes_the_syncs_of_the_stop(crane_fmu):
+    """As the hog row's trips that were the machine's own: the host stopped the drive's CPU
+    for 3.8 ms just as its wait for the poll's start ended empty; the SYNCs came meanwhile,
+    and the drive, reading its clock after the stop, judged "no SYNC for 4.7 ms" without
+    looking at its bus again. It looks again: no trip, every SYNC taken."""
+
+    class StoppedAfterAWait(ScheduledBus):
+        stop_at, stop_s, stopped = 100.03, 3.8e-3, False
+
+        def recv(self, timeout=None):
+            msg = super().recv(timeout)
+            if msg is not None:
+                self.clock.advance(POLL_COST_S)  # (the queued SYNCs: one read each)
+            elif timeout and not self.stopped and self.clock.now() > self.stop_at:
+                self.stopped = True
+                self.clock.advance(self.stop_s)  # the CPU stopped between wait and clock
+            return msg
+
+    sc = Scenario(run=RunParams(duration_s=1.0, settle_time_s=0.0))
+    clock = FakeClock(100.0)
+    holder = {}
+    bus = StoppedAfterAWait(clock, on_empty=lambda: holder["node"].stop_event.set())
+    node = holder["node"] = DriveNode(sc, crane_fmu, load_network(), bus, "realtime",
+                                      clock=clock, exit_on_disable=False)
+    _configure_and_sync(bus, cycles=40)
+    node.run(startup_timeout_s=5.0)
+    node.crane.plant.close()
+    assert bus.stopped
+    assert node.report.watchdog_trips == 0, [e for e in node.report.events if e[2] == "watchdog"]
+    assert len([tk for tk in bus.taken if tk[3] == 0x080]) == 40
 
 
 # -- the controller -------------------------------------------------------------------------

@@ -324,6 +324,9 @@ class DriveNode(BetweenFrames):
                     if msg is None:
                         msg = self.bus.recv(self._timeout(now, self.devices.poll(now)))
                 now = clock.now()
+                if msg is None:  # the wait's "nothing" is older than ``now``: on_idle must
+                    msg = self.bus.recv(0.0)  # judge the bus as it is at ``now`` (a CPU
+                    # stopped between the two has the SYNCs of the stop queued)
                 if msg is not None:
                     self.on_frame(msg, now)
                     if self.devices.own_ids is not own:  # (rebuilt)
