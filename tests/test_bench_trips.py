@@ -128,6 +128,52 @@ def test_a_timer_that_fires_late_is_time_its_cpu_was_stopped_even_when_the_task_
     assert both.total_stopped_s() == {1: pytest.approx(2.8e-3)}
 
 
+def _spinning_loop_trace(tick_late_ns: int) -> list[str]:
+    """The controller's loop (kernel prio 29) is switched in on CPU 1 at 50.000 to spin to
+    its deadline, and CPU 1 records nothing more until 50.0056 (the task clock: 2.8 ms of it
+    run); the tick due at 50.002 fires ``tick_late_ns`` late, then the loop goes on."""
+    came = 50.002 + tick_late_ns * 1e-9
+    return [timer(49.999, 1, "hrtimer_start", "00ef", "expires", 7_002_000_000),
+            switch(50.000, 1, 500, 600, 29),
+            timer(came, 1, "hrtimer_expire_entry", "00ef", "now", 7_002_000_000 + tick_late_ns),
+            runtime(came + 1e-6, 1, 600, 2_800_000)]
+
+
+def test_a_loop_silent_on_its_cpu_with_a_late_timer_inside_was_stopped_a_period_after():
+    """As the trace of a trip the first two kinds of evidence put on the machine: the
+    silence began 2 ms before the late tick's due time, and neither the task clock (the
+    steal placed at the silence's end) nor the late tick covers its start."""
+    tl = parse(_spinning_loop_trace(3_600_000))  # (came at 50.0056)
+    assert tl.stopped_s(1, 50.0, 50.002) == pytest.approx(0.0, abs=1e-9)
+    tl.add_loop_silences({1: 29}, 1e-3, [(49.0, 51.0)])
+    assert tl.stopped[1] == pytest.approx(np.array([[50.001, 50.0056]]))
+
+
+def test_a_loop_silent_without_a_late_timer_or_outside_the_run_or_not_the_loop_is_no_stop():
+    """A loop that computes for long has its tick on time: its silence is its own. A silence
+    outside the run's span (the start-up, at the loop's priority) or of another task is not
+    judged."""
+    own = parse(_spinning_loop_trace(20_000))  # the tick 20 us late: ordinary
+    before = own.total_stopped_s()
+    own.add_loop_silences({1: 29}, 1e-3, [(49.0, 51.0)])
+    assert own.total_stopped_s() == before
+    for loops, spans in (({1: 29}, [(50.01, 51.0)]), ({1: 39}, [(49.0, 51.0)]),
+                         ({0: 29}, [(49.0, 51.0)])):
+        tl = parse(_spinning_loop_trace(3_600_000))
+        before = tl.total_stopped_s()
+        tl.add_loop_silences(loops, 1e-3, spans)
+        assert tl.total_stopped_s() == before, (loops, spans)
+
+
+def test_a_loop_s_waits_are_counted_within_the_run_s_spans_only():
+    trace = [switch(40.000, 0, 1, 500), wakeup(40.001, 0, 600, 39),
+             switch(40.001010, 0, 500, 600, 39), switch(40.0011, 0, 600, 500),
+             wakeup(45.001, 0, 600, 39), switch(45.001020, 0, 500, 600, 39)]
+    tl = parse(trace)
+    assert tl.loop_waits_us(0, 39) == pytest.approx([10.0, 20.0], abs=1e-3)
+    assert tl.loop_waits_us(0, 39, [(44.0, 46.0)]) == pytest.approx([20.0], abs=1e-3)
+
+
 def test_intervals_of_both_kinds_are_merged_into_one_cover():
     assert union([(3.0, 5.0), (0.0, 1.0), (4.0, 6.0), (6.0, 7.0)]).tolist() == [
         [0.0, 1.0], [3.0, 7.0]]

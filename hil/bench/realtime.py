@@ -58,8 +58,17 @@ def _segment(out: Path, seconds: float, period_s: float, bus_name: str) -> tuple
            "recoveries": s["faults"]["recoveries"],
            "downtime_cycles": round(s["faults"]["downtime_s"] / period_s),
            "steal_pct": s["machine"]["steal_pct"], "longest_gaps": s["machine"]["gaps"],
+           "span_s": _span(ctrl, period_s),
            "sync_lateness_us": percentiles(cols["sync_lateness_us"], POINTS)}
     return fig, cols
+
+
+def _span(ctrl, period_s: float) -> list[float] | None:
+    """[first SYNC, a period after the last] on the nodes' clock: the run's cycles."""
+    if ctrl is None or not len(ctrl):
+        return None
+    wall = np.asarray(ctrl["wall"], dtype=float)
+    return [float(wall[0]), float(wall[-1]) + period_s]
 
 
 def realtime_row(tmp: Path, seconds: float, period_s: float, pairs: int = 1,
@@ -128,12 +137,16 @@ def hog_row(tmp: Path, seconds: float, hogs: int = 2) -> dict:
         used = [cpu_seconds(p.pid) - b for p, b in zip(procs, before)]
     row["hogs"] = [{"nice": n, "cpu_s": u} for n, u in zip(nice, used)]
     cpus = pinned_cpus(row["scheduling"])
+    prios = {node: 99 - REALTIME[node][0] for node in cpus}  # (the kernel's prio)
+    spans = [seg["span_s"] for seg in row["segments"] if seg.get("span_s")] or None
     tl = trace.timeline
+    if tl is not None and spans:
+        tl.add_loop_silences({cpu: prios[node] for node, cpu in cpus.items()}, period_s, spans)
     row["trace"] = {"unavailable": trace.unavailable} if tl is None else {
         "events": tl.events, "lost": trace.lost,
         "stopped_ms": {f"cpu{c}": round(v * 1e3, 3) for c, v in tl.total_stopped_s().items()},
-        "loop_wait_us": {node: percentiles(tl.loop_waits_us(cpu, 99 - REALTIME[node][0]),
-                                           POINTS) for node, cpu in cpus.items()}}
+        "loop_wait_us": {node: percentiles(tl.loop_waits_us(cpu, prios[node], spans), POINTS)
+                         for node, cpu in cpus.items()}}
     row["watchdog_trips_own"] = sum(attribute(seg["trips"], tl, cpus, period_s)
                                     for seg in row["segments"])
     return row

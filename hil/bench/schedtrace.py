@@ -26,7 +26,17 @@ CPU stopped (``stopped``) by two kinds of evidence:
   not run. This catches what the task clock counts as runtime: the host's own work for the
   vCPU (measured here: a hog's span of 3.0 ms read 2.5 ms run by the task clock while a
   timer due in it came 2.8 ms late). A kernel keeping interrupts off for as long would read
-  as stopped too; that would be a kernel defect, and the machine's own.
+  as stopped too; that would be a kernel defect, and the machine's own;
+- a loop's silence (``Timeline.add_loop_silences``, given the loops and the run's span): a
+  silence of a loop's CPU while the loop was on it, longer than a period, in which a timer
+  came late, is its CPU stopped from a period after the silence began. A loop sleeps every
+  cycle, and sends and receives (the softirqs are traced, as the other interrupts:
+  ``local_timer_entry``, ``irq_handler_entry``, ``softirq_entry``); the late timer tells a
+  stop from a loop computing for long (whose tick comes on time). This catches the start of
+  a stop that both others miss: in one trace the controller was switched in to spin to its
+  deadline, and its CPU showed nothing for 5.6 ms; the task clock counted 2.8 ms of it as
+  run, and the tick due in it came 3.7 ms late, 2 ms after the silence began (its SYNC went
+  5.4 ms late).
 
 The loops' waits (from a real-time task's ``sched_wakeup``, or its ``sched_switch`` out while
 still runnable, to its switch-in) are counted
@@ -53,10 +63,12 @@ import numpy as np
 TRACEFS = Path("/sys/kernel/tracing")
 EVENTS = ("sched/sched_stat_runtime", "sched/sched_switch", "sched/sched_wakeup",
           "timer/hrtimer_start", "timer/hrtimer_expire_entry")
-OPTIONAL_EVENTS = ("irq_vectors/local_timer_entry",)
+OPTIONAL_EVENTS = ("irq_vectors/local_timer_entry", "irq/irq_handler_entry",
+                   "irq/softirq_entry")
 WAKEUP_FILTER = "prio < 100"  # real-time tasks only (kernel prio 0..99)
 MIN_STOLEN_S = 20e-6  # less, per span of the task clock, is the events' own cost
 LATE_TIMER_S = 100e-6  # a timer this late or later: its CPU was stopped (normal: < 80 us)
+SILENCE_S = 500e-6  # a real-time task's silences this long or longer are kept
 _LINE = re.compile(r"^\s*.+?-(\d+)\s+\[(\d+)\]\s+\S+\s+(\d+\.\d+): (\w+): (.*)$")
 _RUNTIME = re.compile(r"pid=(\d+) runtime=(\d+)")
 _SWITCH = re.compile(r"prev_pid=(\d+) prev_prio=(\d+) prev_state=(\S+) ==> .*"
@@ -71,12 +83,33 @@ class Timeline:
     """What a trace says. ``stopped[cpu]``: sorted, disjoint (start, end) intervals in which
     the CPU ran nothing of the machine; ``waits``: (cpu, kernel prio, woken, ran, remote) of
     each real-time wake-up (remote: woken from another CPU); ``times[cpu]``: when each of the
-    CPU's events came, sorted; ``events``: lines parsed."""
+    CPU's events came, sorted; ``events``: lines parsed; ``silences``: (cpu, kernel prio,
+    start, end) of each silence of a CPU of ``SILENCE_S`` or longer while a real-time task
+    was on it; ``late[cpu]``: (due, came) of each late timer."""
 
     stopped: dict[int, np.ndarray] = field(default_factory=dict)
     waits: list[tuple[int, int, float, float, bool]] = field(default_factory=list)
     times: dict[int, np.ndarray] = field(default_factory=dict)
     events: int = 0
+    silences: list[tuple[int, int, float, float]] = field(default_factory=list)
+    late: dict[int, np.ndarray] = field(default_factory=dict)
+
+    def add_loop_silences(self, loops: dict[int, int], period_s: float,
+                          spans: list[tuple[float, float]]) -> None:
+        """Adds to ``stopped`` the silences of each loop's CPU longer than ``period_s``
+        while the loop was on it, within ``spans`` (the run's, when the loop sleeps every
+        cycle), in which a timer was due that came late: from a period after each began to
+        its end. ``loops``: CPU -> the loop's kernel prio."""
+        added: dict[int, list[tuple[float, float]]] = {}
+        for cpu, prio, start, end in self.silences:
+            late = self.late.get(cpu, np.empty((0, 2)))
+            if (loops.get(cpu) == prio and end - start > period_s
+                    and any(a <= start and end <= b for a, b in spans)
+                    and np.any((late[:, 0] < end) & (late[:, 1] > start))):
+                added.setdefault(cpu, []).append((start + period_s, end))
+        for cpu, intervals in added.items():
+            old = [(float(a), float(b)) for a, b in self.stopped.get(cpu, np.empty((0, 2)))]
+            self.stopped[cpu] = union(old + intervals)
 
     def stopped_s(self, cpu: int, start: float, end: float) -> float:
         """Seconds ``cpu`` was stopped within [start, end]."""
@@ -90,14 +123,18 @@ class Timeline:
         return {cpu: float(np.sum(iv[:, 1] - iv[:, 0]))
                 for cpu, iv in sorted(self.stopped.items())}
 
-    def loop_waits_us(self, cpu: int, prio: int) -> np.ndarray:
-        """Each wait of the real-time task of kernel ``prio`` on ``cpu`` for its CPU [us],
-        less the time the CPU was stopped meanwhile, or, for a wake-up from another CPU, the
-        silence of ``cpu`` from the wake-up to its next event if longer."""
+    def loop_waits_us(self, cpu: int, prio: int,
+                      spans: list[tuple[float, float]] | None = None) -> np.ndarray:
+        """Each wait of the real-time task of kernel ``prio`` on ``cpu`` for its CPU [us]
+        (that began within ``spans``, if given), less the time the CPU was stopped
+        meanwhile, or, for a wake-up from another CPU, the silence of ``cpu`` from the
+        wake-up to its next event if longer."""
         ev = self.times.get(cpu, np.array([]))
         out = []
         for c, p, woken, ran, remote in self.waits:
             if c != cpu or p != prio:
+                continue
+            if spans is not None and not any(a <= woken <= b for a, b in spans):
                 continue
             k = np.searchsorted(ev, woken, "right")
             silence = min(float(ev[k]), ran) - woken if remote and k < len(ev) else 0.0
@@ -159,6 +196,8 @@ class _Reader:
         self.times: dict[int, list[float]] = {}
         self.woken: dict[int, tuple[int, int, float, bool]] = {}  # pid -> (cpu, prio, t, remote)
         self.waits: list[tuple[int, int, float, float, bool]] = []
+        self.on_cpu: dict[int, int] = {}  # cpu -> the kernel prio of the task on it
+        self.silences: list[tuple[int, int, float, float]] = []
         self.n = 0
         self.handlers = {"sched_switch": self.sched_switch,
                          "sched_stat_runtime": self.sched_stat_runtime,
@@ -167,7 +206,10 @@ class _Reader:
 
     def event(self, cpu: int, t: float, name: str, rest: str) -> None:
         self.n += 1
-        self.times.setdefault(cpu, []).append(t)
+        times = self.times.setdefault(cpu, [])
+        if times and t - times[-1] >= SILENCE_S and self.on_cpu.get(cpu, 120) < 100:
+            self.silences.append((cpu, self.on_cpu[cpu], times[-1], t))
+        times.append(t)
         if (handler := self.handlers.get(name)) is not None:
             handler(cpu, t, rest)
 
@@ -183,6 +225,7 @@ class _Reader:
             self.woken[prev] = (cpu, prev_prio, t, False)
         pid = int(sw.group(4))
         self.since[cpu] = (pid, t)
+        self.on_cpu[cpu] = int(sw.group(5))
         if pid in self.woken:
             wcpu, prio, when, remote = self.woken.pop(pid)
             if wcpu == cpu:
@@ -222,7 +265,8 @@ class _Reader:
             placed = [iv for a, b, lost in self.spans.get(cpu, [])
                       for iv in place(a, b, lost, events[cpu])]
             stopped[cpu] = union(placed + self.late.get(cpu, []))
-        return Timeline(stopped, self.waits, events, self.n)
+        late = {cpu: np.array(iv, dtype=float).reshape(-1, 2) for cpu, iv in self.late.items()}
+        return Timeline(stopped, self.waits, events, self.n, self.silences, late)
 
 
 def buffer_kb(seconds: float) -> int:

@@ -120,7 +120,7 @@ def _print_trace(row: dict) -> None:
     waits = "; ".join(f"{node} p99 {w['p99']:.0f} us, max {w['max']:.0f} us"
                       for node, w in tr["loop_wait_us"].items())
     print(f"  scheduler trace ({tr['events']} events, {tr['lost']} lost): the host stopped "
-          f"{stopped or 'no CPU'}; each loop's wait for its CPU: {waits}")
+          f"{stopped or 'no CPU'}; each loop's wait for its CPU in the run: {waits}")
 
 
 def _print_trip(run: str, trip: dict) -> None:

@@ -75,8 +75,8 @@ def _realtime(row: dict) -> list[dict]:
         waits = row.get("trace", {}).get("loop_wait_us")
         if waits:
             worst = max(w["max"] for w in waits.values())
-            out.append(_target(f"{name} loop wait", "longest wait of a loop for its CPU, us "
-                               "(its CPU stopped left out)", round(worst, 1), "", None,
+            out.append(_target(f"{name} loop wait", "longest wait of a loop for its CPU in the "
+                               "run, us (its CPU stopped left out)", round(worst, 1), "", None,
                                info=True))
     return out
 
