@@ -12,7 +12,7 @@ misses the host's own work. The trace tells.
 
 How. An ftrace instance of its own (tracefs, root; the global trace is left alone) records
 these events on every CPU, on the clock of the nodes' rows (CLOCK_MONOTONIC), and finds a
-CPU stopped (``stopped``) by two kinds of evidence:
+CPU stopped (``stopped``) by three kinds of evidence:
 
 - the task clock (``sched_stat_runtime``, with ``sched_switch``): with paravirtual time
   accounting (``CONFIG_PARAVIRT_TIME_ACCOUNTING``, steal time offered by the hypervisor) it
