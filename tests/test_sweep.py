@@ -1,11 +1,17 @@
 """Sweeps on a local Ray: the CI sweep (8 points of 2 s) gives bitwise the results of each
 point run alone with ``crane-hil mil``, with 1 worker as with 2; a rerun skips the points done;
-a failed point is a row; the code reaches the workers through Ray, not the checkout."""
+a failed point is a row; the code reaches the workers through Ray, not the checkout; Ctrl-C,
+a stop noted by a handler and SIGTERM keep the rows finished and end the command with 130."""
 
 from __future__ import annotations
 
 import json
 import math
+import signal
+import subprocess
+import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -178,3 +184,51 @@ def test_ctrl_c_keeps_every_finished_row_and_a_rerun_finishes(ray_local, tmp_pat
     rest = run_sweep(sweep, tmp_path, workers=2, progress=False)
     assert (rest.ran, rest.kept, rest.interrupted) == (6, 2, False)
     assert len(read_results(tmp_path / SWEEP_RESULTS)) == 8
+
+
+def test_a_stop_noted_by_a_handler_ends_the_sweep_as_ctrl_c_does(ray_local, tmp_path,
+                                                                  monkeypatch):
+    import hil.sweep.runner as runner
+
+    stop = threading.Event()
+
+    class StopAfterTwo(runner.Progress):
+        def __call__(self, done: int, errors: int) -> None:
+            if done == 2:
+                stop.set()  # as the handler of ``crane-hil sweep`` notes a SIGTERM
+
+    monkeypatch.setattr(runner, "Progress", StopAfterTwo)
+    stopped = run_sweep(load_sweep(SMOKE), tmp_path, workers=1, progress=False, stop=stop)
+    assert stopped.interrupted and stopped.ran == 2
+    rows = read_results(tmp_path / SWEEP_RESULTS)
+    assert len(rows) == 2 and all(r["outcome"] == "completed" for r in rows)
+
+
+def test_sigterm_ends_a_sweep_as_ctrl_c_does(tmp_path):
+    """Not Ray's own handler (exit 15, a stack printed by its core worker): the summary, the
+    rows finished kept, exit 130."""
+    sweep_file = tmp_path / "long.yaml"
+    sweep_file.write_text(
+        f"name: long\nbase: {ROOT / 'configs' / 'paper_fig4.yaml'}\n"
+        "set: {run.duration_s: 2.0, run.settle_time_s: 1.0}\n"
+        "random: {samples: 2000, seed: 3, axes: [{key: payload.mass_kg, uniform: [1.0, 2.0]}]}\n")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "sweep", str(sweep_file), "--out",
+                             str(out), "--workers", "1"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not (out / SWEEP_RESULTS).is_file():  # Ray is up and a row is written
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no row within 180 s"
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, (stdout, stderr[-2000:])
+    assert "interrupted: the rows finished are kept" in stdout
+    assert "SIGTERM received" not in stderr
+    ran = int(stdout.split(" points, ")[1].split(" run now")[0])
+    rows = read_results(out / SWEEP_RESULTS)
+    assert 1 <= ran == len(rows) < 2000 and all(r["outcome"] == "completed" for r in rows)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
 from pathlib import Path
 
 
@@ -25,18 +24,18 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hil.errors import CraneHilError
+    from hil.runs.children import Interrupts
     from hil.sweep.runner import run_sweep
     from hil.sweep.spec import load_sweep
 
     if args.workers is not None and args.workers < 1:
         raise CraneHilError(f"--workers (={args.workers}) must be >= 1")
     sweep = load_sweep(args.config)  # every point checked before Ray starts
-    # SIGTERM ends it as Ctrl-C does; given back at the end (a caller in the same process)
-    before = signal.signal(signal.SIGTERM, signal.default_int_handler)
-    try:
-        result = run_sweep(sweep, args.out, workers=args.workers, address=args.address)
-    finally:
-        signal.signal(signal.SIGTERM, before)
+    # SIGTERM ends it as Ctrl-C does, and neither raises where it lands (see ``run``): the
+    # sweep looks at the stop between its steps; the handlers are given back at the end
+    with Interrupts() as interrupts:
+        result = run_sweep(sweep, args.out, workers=args.workers, address=args.address,
+                           stop=interrupts.requested)
     print(f"sweep {sweep.name}: {len(sweep.points)} points, {result.ran} run now, "
           f"{result.kept} kept from before, {result.errors} failed, on {result.nodes} "
           f"node(s) in {result.wall_s:.1f} s")

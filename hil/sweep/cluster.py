@@ -62,19 +62,28 @@ def ray_session(address: str | None = None, workers: int | None = None) -> Itera
     if ray.is_initialized():
         yield _session(ray, owned=False)
         return
-    # ray.init installs SIGTERM (and SIGINT) handlers of its own and shutdown leaves them:
-    # given back, so that a caller in the same process (a test) stops as it did before
+    # ray.init installs a SIGTERM handler of its own (``sys.exit(15)`` wherever the signal
+    # lands, after its core worker's C handler has printed a stack) and shutdown leaves it:
+    # the caller's handlers are put back as soon as Ray is up, so that a SIGTERM during the
+    # points stops the sweep as the caller decided (``crane-hil sweep``: as Ctrl-C does),
+    # and again at the end
     handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    main = threading.current_thread() is threading.main_thread()
+
+    def give_back() -> None:
+        if main:
+            for signum, handler in handlers.items():
+                signal.signal(signum, handler)
+
     with tempfile.TemporaryDirectory(prefix="crane-hil-code-") as staged:
         try:
             _init(ray, address, workers, runtime_env(stage_code(Path(staged))))
+            give_back()
             yield _session(ray, owned=True)
         finally:
             if ray.is_initialized():
                 ray.shutdown()
-            if threading.current_thread() is threading.main_thread():
-                for signum, handler in handlers.items():
-                    signal.signal(signum, handler)
+            give_back()
 
 
 def _init(ray, address: str | None, workers: int | None, env: dict) -> None:

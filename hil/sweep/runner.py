@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -30,6 +31,7 @@ from hil.sweep.spec import Point, Sweep
 
 FLUSH_EVERY_S = 1.0
 FLUSH_SHARE = 0.02  # of the driver's wall time at most spent writing the table
+STOP_POLL_S = 0.1  # the driver's wait for a row is cut so often to look at ``stop``
 
 
 @dataclass
@@ -99,8 +101,10 @@ def _lost_row(point: Point, exc: BaseException) -> dict:
 
 def run_sweep(sweep: Sweep, out: Path, *, workers: int | None = None,
               address: str | None = None, fmu: Path | None = None,
-              progress: bool | None = None) -> SweepRun:
-    """Runs the points of ``sweep`` not done yet; returns what it did."""
+              progress: bool | None = None, stop: threading.Event | None = None) -> SweepRun:
+    """Runs the points of ``sweep`` not done yet; returns what it did. ``stop``: set (by a
+    signal handler that only notes the signal) to end the sweep as a ``KeyboardInterrupt``
+    in the driver's loop does: no point submitted after it, the rows finished kept."""
     from hil.plant.build import fmu_path
 
     out.mkdir(parents=True, exist_ok=True)
@@ -113,7 +117,7 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int | None = None,
     with ray_session(address, workers) as session:
         interrupted, errors, done, points_wall = _run_points(
             sweep, out, todo, rows, fmu_bytes, session, workers,
-            Progress(f"sweep {sweep.name}", len(todo), progress))
+            Progress(f"sweep {sweep.name}", len(todo), progress), stop or threading.Event())
     return SweepRun(out, done, len(sweep.points) - len(todo), errors, session.nodes,
                     time.perf_counter() - t0, interrupted, points_wall)
 
@@ -138,10 +142,11 @@ class _Table:
 
 
 def _run_points(sweep: Sweep, out: Path, todo: list[Point], rows: dict, fmu_bytes: bytes,
-                session: Session, workers: int | None,
-                progress: Progress) -> tuple[bool, int, int, float]:
+                session: Session, workers: int | None, progress: Progress,
+                stop: threading.Event) -> tuple[bool, int, int, float]:
     """(interrupted, errors, points run, their wall time [s]): the points of ``todo``, each
-    worker given its next one as soon as its row is there."""
+    worker given its next one as soon as its row is there, until ``stop`` is set or a
+    ``KeyboardInterrupt`` comes."""
     import ray
 
     task, fmu_ref = point_task(), ray.put(fmu_bytes)
@@ -155,14 +160,19 @@ def _run_points(sweep: Sweep, out: Path, todo: list[Point], rows: dict, fmu_byte
             pending[task.remote(asdict(p), fmu_ref)] = p
 
     try:
-        submit()
-        while pending:
-            (ref,), _ = ray.wait(list(pending), num_returns=1)
+        while not stop.is_set() and (queue or pending):
+            submit()
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=STOP_POLL_S)
+            if not ready:
+                continue
+            (ref,) = ready
             p = pending.pop(ref)
             submit()  # before the bookkeeping: the freed worker does not wait on the driver
             try:
                 row = ray.get(ref)
             except ray.exceptions.RayError as exc:
+                if stop.is_set():  # its worker ended with the stop (a Ctrl-C at the
+                    break  # terminal reaches Ray's processes too): it runs on a rerun
                 row = _lost_row(p, exc)
             rows[p.key] = row
             done += 1
@@ -171,8 +181,10 @@ def _run_points(sweep: Sweep, out: Path, todo: list[Point], rows: dict, fmu_byte
             table.flush(rows)
     except KeyboardInterrupt:
         interrupted = True
-        for ref in pending:
-            ray.cancel(ref, force=True)
     finally:
+        interrupted = interrupted or (stop.is_set() and bool(queue or pending))
+        if interrupted:
+            for ref in pending:
+                ray.cancel(ref, force=True)
         table.write(rows)
     return interrupted, errors, done, time.perf_counter() - t0
