@@ -149,3 +149,85 @@ def test_when_the_sync_was_handed_to_the_bus_is_judged_where_both_commits_record
     one = compare([with_sent(v) for v in (6.0, 7.0, 6.5)], [rows(1.0, 250.0)] * 3)
     assert SENT not in {f["figure"] for f in one}
     assert all(f["holds"] is not False for f in one)
+
+
+def test_a_round_whose_run_ended_early_is_left_out_of_its_rows_medians_and_listed(capsys):
+    """A watchdog trip ended one round's run after 857 of 60,000 cycles: its few-cycle figures
+    are not a measurement of the row (its typical second is NaN, its counts are small)."""
+    from hil.bench.against import left_out, print_against
+
+    def short(r):
+        r[0].update(outcome="drive_fault", reason="watchdog: no SYNC for 3.6 ms",
+                    coverage=857 / 60_000, expected_cycles=60_000, cycles=857,
+                    sync_lateness_p99_typical_us=float("nan"), stale_frames=0)
+        return r
+
+    current = [rows(2.0, 250.0), rows(2.2, 250.0), rows(2.4, 250.0)]
+    previous = [rows(2.0, 240.0), short(rows(2.2, 250.0)), rows(2.3, 250.0)]
+    by = {(f["row"], f["figure"]): f for f in compare(current, previous)}
+    late = by["udp_multicast realtime recorded", TYPICAL]
+    assert late["previous"] == [2.0, 2.3] and late["previous_median"] == pytest.approx(2.15)
+    assert late["left_out"] == {"current": [], "previous": [2]} and late["holds"]
+    speed = by["udp_multicast lockstep recorded", "cycles/s"]  # the other row keeps its rounds
+    assert len(speed["previous"]) == 3 and speed["left_out"]["previous"] == []
+    gone = left_out({"current": current, "previous": previous})
+    assert gone == [{"side": "previous", "round": 2, "row": "udp_multicast realtime recorded",
+                     "ended": "drive_fault: watchdog: no SYNC for 3.6 ms (857 of 60,000 "
+                              "cycles)"}]
+    none = compare([short(rows(2.0, 250.0))], [rows(2.0, 250.0)])
+    judged = [f for f in none if f["row"] == "udp_multicast realtime recorded"
+              and f["holds"] is not None]
+    assert judged and all(f["holds"] is False and np.isnan(f["current_median"])
+                          for f in judged)
+    result = {"current": "a" * 40, "previous": "b" * 40, "rounds": 3, "figures": none,
+              "left_out": gone, "holds": False}
+    print_against(result)
+    out = capsys.readouterr().out
+    assert "left out: previous round 2, udp_multicast realtime recorded: drive_fault" in out
+    assert "NOT every figure" in out
+
+
+def test_how_each_run_ended_is_read_from_its_own_summary(tmp_path):
+    """Every commit's run writes ``summary.json``: the outcome does not depend on what the
+    other commit's benchmark put in its rows; a run without one failed."""
+    import json
+
+    from hil.bench.against import with_outcomes
+
+    run = tmp_path / "udp_multicast-realtime-True"
+    run.mkdir()
+    (run / "summary.json").write_text(json.dumps({"run": {
+        "outcome": "node_lost", "reason": "no TPDO for 1.0 s", "coverage": 0.5,
+        "expected_cycles": 60_000, "cycles": 30_000}}))
+    rt, ls = rows(2.0, 250.0)
+    with_outcomes([rt, ls], tmp_path)
+    assert (rt["outcome"], rt["reason"], rt["coverage"]) == ("node_lost", "no TPDO for 1.0 s",
+                                                            0.5)
+    assert ls["outcome"] == "failed" and ls["coverage"] == 0.0
+
+
+def test_bench_hil_judges_no_target_on_a_run_that_ended_early_and_exits_1(tmp_path,
+                                                                          monkeypatch):
+    import hil.bench.hil as bench
+
+    def row(**ended):
+        return {"mode": "realtime", "deadline_miss_pct": 0.0, "sync_lateness_p99_us": 3.0,
+                "loop_cycles_per_s": 1000.0, "outcome": "completed", "coverage": 1.0,
+                **ended}
+    fine = bench.judge([row(), row(mode="lockstep", loop_cycles_per_s=6000.0)])
+    assert fine["runs_completed"] and all(fine["target_met"].values())
+    short = bench.judge([row(outcome="drive_fault", coverage=0.014),
+                         row(mode="lockstep", loop_cycles_per_s=6000.0)])
+    assert not short["runs_completed"]
+    assert not short["target_met"]["realtime_deadline_misses"]
+    assert not short["target_met"]["realtime_sync_lateness_p99"]
+    assert short["target_met"]["lockstep_cycles_per_s"]
+    cut = bench.judge([row(), row(mode="lockstep", loop_cycles_per_s=6000.0, coverage=0.5)])
+    assert not cut["runs_completed"] and not cut["target_met"]["lockstep_cycles_per_s"]
+    words = bench.ended(row(outcome="drive_fault", reason="watchdog", cycles=857,
+                            expected_cycles=60_000))
+    assert words == "drive_fault: watchdog (857 of 60,000 cycles)"
+    monkeypatch.setattr(bench, "bench_hil", lambda out: {"runs_completed": False})
+    assert main(["bench", "hil", "--out", str(tmp_path / "hil.json")]) == 1
+    monkeypatch.setattr(bench, "bench_hil", lambda out: {"runs_completed": True})
+    assert main(["bench", "hil", "--out", str(tmp_path / "hil.json")]) == 0

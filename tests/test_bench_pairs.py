@@ -230,3 +230,13 @@ def test_the_hogs_die_with_a_bench_killed_outright(tmp_path):
             with contextlib.suppress(OSError):
                 if b"hil.bench.hogs" in Path(f"/proc/{pid}/cmdline").read_bytes():
                     os.kill(pid, signal.SIGKILL)
+
+
+def test_the_lockstep_rate_is_not_met_by_a_run_that_ended_early():
+    def section(outcome):
+        rows = [{"bus": "udp_multicast", "recording": rec, "outcome": o, "equals_mil": True}
+                for rec, o in ((True, "completed"), (False, outcome))]
+        return {"lockstep": {"rows": rows, "udp_cycles_per_s": 6000.0}}
+    fine = {t["target"]: t for t in targets(section("completed"))}["lockstep over UDP"]
+    lost = {t["target"]: t for t in targets(section("node_lost"))}["lockstep over UDP"]
+    assert fine["holds"] is True and lost["holds"] is False and lost["value"] == 6000.0

@@ -9,6 +9,12 @@ worktree (its own FMU is built there) and run with this checkout's Python enviro
 at most ``TOLERANCE`` above REV's (for cycles per second: at most that much below); equal
 figures hold (0 misses against 0).
 
+A round whose run did not cover its scenario (it ended early: a watchdog trip on a stalled
+machine, say) is left out of that row's medians, each side's separately, and listed under
+the table with how it ended (read from the run's own ``summary.json``, which every commit
+writes): its figures are those of a shorter run. A row with no covered round on one side has
+no median there and does not hold.
+
 The rounds of one commit scatter: the same commit's SYNC lateness p99 moved between about 2
 and 20 us from one run to the next here, its stale TPDOs (a count of a few to a few tens)
 between 0 and 190. So each figure also gets ``p_worse``: the one-sided Mann-Whitney U test's
@@ -51,6 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hil.bench.hil import covered, ended
 from hil.errors import CraneHilError
 from hil.paths import REPO_ROOT
 from hil.rundir.files import read_node
@@ -145,6 +152,22 @@ def with_typical_lateness(rows: list[dict], runs: Path) -> list[dict]:
     return rows
 
 
+def with_outcomes(rows: list[dict], runs: Path) -> list[dict]:
+    """Every row with how its run ended (``outcome``, ``reason``, ``coverage``,
+    ``expected_cycles``), from the ``summary.json`` of its run directory under ``runs``; a
+    run with no summary ``failed``."""
+    for row in rows:
+        summary = runs / f"{row['bus']}-{row['mode']}-{row['recording']}" / "summary.json"
+        try:
+            run = json.loads(summary.read_text())["run"]
+        except (OSError, ValueError, KeyError) as exc:
+            run = {"outcome": "failed", "reason": f"no summary ({exc.__class__.__name__})",
+                   "coverage": 0.0}
+        row.update({k: run[k] for k in ("outcome", "reason", "coverage", "expected_cycles")
+                    if k in run})
+    return rows
+
+
 def _bench_once(tree: Path, out: Path, floor_s: float = FLOOR_S) -> list[dict]:
     env = dict(os.environ, PYTHONPATH=str(tree))
     before = _floor_p99_us(floor_s)
@@ -157,7 +180,8 @@ def _bench_once(tree: Path, out: Path, floor_s: float = FLOOR_S) -> list[dict]:
             raise CraneHilError(f"`crane-hil bench hil` of {tree} failed (exit "
                                 f"{done.returncode}): "
                                 f"{(done.stderr or done.stdout).strip()[-800:]}")
-        rows = with_typical_lateness(json.loads(out.read_text())["rows"], keep)
+        rows = with_outcomes(with_typical_lateness(json.loads(out.read_text())["rows"], keep),
+                             keep)
     finally:
         shutil.rmtree(keep, ignore_errors=True)
     after = _floor_p99_us(floor_s)
@@ -174,25 +198,44 @@ def holds(current: float, previous: float, better: str) -> bool:
 
 
 def compare(current: list[list[dict]], previous: list[list[dict]]) -> list[dict]:
-    """Per row and figure: each round's values, their medians, the ratio and whether it
-    holds (None: a figure shown, not judged). ``current``, ``previous``: the rows of each
-    round."""
+    """Per row and figure: each covered round's values, their medians, the ratio and whether
+    it holds (None: a figure shown, not judged), and the rounds left out (``left_out``: per
+    side, the round numbers from 1 whose run did not cover its scenario). ``current``,
+    ``previous``: the rows of each round."""
     out = []
     for i, row in enumerate(current[0]):
         realtime = row["mode"] == "realtime"
+        kept = {side: [r[i] for r in rounds if covered(r[i])]
+                for side, rounds in (("current", current), ("previous", previous))}
+        left = {side: [n for n, r in enumerate(rounds, 1) if not covered(r[i])]
+                for side, rounds in (("current", current), ("previous", previous))}
         for key, label, better, judged in FIGURES:
             if (key == "loop_cycles_per_s") == realtime or any(
                     key not in r[i] for r in (*current, *previous)):
                 continue  # real time: timing figures; lockstep: speed; a figure of both
-            a = [r[i][key] for r in current]
-            b = [r[i][key] for r in previous]
+            a = [r[key] for r in kept["current"]]
+            b = [r[key] for r in kept["previous"]]
+            figure = {"row": _row_name(row), "figure": label, "current": a, "previous": b,
+                      "left_out": left}
+            if not (a and b):  # no covered round on a side: nothing to compare
+                nan = float("nan")
+                out.append({**figure, "current_median": nan, "previous_median": nan,
+                            "ratio": nan, "holds": False if judged else None, "p_worse": nan})
+                continue
             ma, mb = statistics.median(a), statistics.median(b)
-            out.append({"row": _row_name(row), "figure": label, "current": a, "previous": b,
-                        "current_median": ma, "previous_median": mb,
+            out.append({**figure, "current_median": ma, "previous_median": mb,
                         "ratio": ma / mb if mb else (1.0 if ma == mb else float("inf")),
                         "holds": holds(ma, mb, better) if judged else None,
                         "p_worse": p_worse(a, b, better)})
     return out
+
+
+def left_out(results: dict[str, list[list[dict]]]) -> list[dict]:
+    """The rounds whose run did not cover its scenario: side, round (from 1), row and how
+    it ended."""
+    return [{"side": side, "round": n, "row": _row_name(row), "ended": ended(row)}
+            for side, rounds in results.items() for n, r in enumerate(rounds, 1)
+            for row in r if not covered(row)]
 
 
 def p_worse(current: list[float], previous: list[float], better: str) -> float:
@@ -231,7 +274,8 @@ def bench_against(rev: str, out: Path, rounds: int = 3) -> dict:
     figures = compare(results["current"], results["previous"])
     result = {"benchmark": "hil_against", "current": head + (" (modified)" if dirty else ""),
               "previous": sha, "rounds": rounds, "tolerance": TOLERANCE, "figures": figures,
-              "rows": results, "holds": all(f["holds"] is not False for f in figures)}
+              "rows": results, "left_out": left_out(results),
+              "holds": all(f["holds"] is not False for f in figures)}
     print_against(result)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
@@ -250,6 +294,8 @@ def print_against(result: dict) -> None:
         print(f"{f['row']:<34} {f['figure']:<26} {f['current_median']:>9.{digits}f} "
               f"{f['previous_median']:>9.{digits}f} {f['ratio']:>6.2f} {f['p_worse']:>8.3f}  "
               f"{verdict}")
+    for gone in result.get("left_out", []):
+        print(f"left out: {gone['side']} round {gone['round']}, {gone['row']}: {gone['ended']}")
     print("within 10 % of the other commit (or better): "
           + ("every figure" if result["holds"] else "NOT every figure")
           + "; p worse: the rounds' one-sided Mann-Whitney p-value that this checkout is worse "

@@ -38,12 +38,13 @@ def print_budget(b: dict) -> None:
 def print_lockstep(s: dict) -> None:
     print(f"MIL of the same scenario: {s['mil_us_per_cycle']:.1f} us/cycle")
     print(f"{'bus':<14} {'rec':<4} {'cycles/s':>9} {'us/cycle':>9} {'/ MIL':>7} "
-          f"{'rtt p50':>8} {'= MIL':>6} {'frames':>7}")
+          f"{'rtt p50':>8} {'= MIL':>6} {'frames':>7}  outcome")
     for row in s["rows"]:
         print(f"{row['bus']:<14} {'yes' if row['recording'] else 'no':<4} "
               f"{row['cycles_per_s']:9.0f} {row['us_per_cycle']:9.1f} "
               f"{row['ratio_to_mil']:6.1f}x {row['rtt_us']['p50']:8.0f} "
-              f"{'yes' if row['equals_mil'] else 'NO':>6} {row['frames_logged']:>7}")
+              f"{'yes' if row['equals_mil'] else 'NO':>6} {row['frames_logged']:>7}  "
+              f"{row['outcome']}")
     if "udp_recording_cost_ratio" in s:
         print(f"UDP with / without recording: {s['udp_recording_cost_ratio']:.2f}x per cycle")
     if "udp_ratio_to_hop_floor" in s:

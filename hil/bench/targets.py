@@ -41,8 +41,11 @@ def _lockstep(s: dict) -> list[dict]:
     rate = s.get("udp_cycles_per_s")
     floor = s.get("udp_hop_floor")
     equal = all(row["equals_mil"] for row in s["rows"])
+    # the rate of a run that ended early (node_lost, ...) is not the scenario's
+    completed = all(row["outcome"] == "completed" for row in s["rows"]
+                    if row["bus"] == "udp_multicast" and not row["recording"])
     return [_target("lockstep over UDP", "cycles/s (private namespace, no recording)",
-                    rate, ">= 5000", None if rate is None else rate >= 5000),
+                    rate, ">= 5000", None if rate is None else completed and rate >= 5000),
             _target("lockstep / hop floor", "UDP us/cycle / the same 4 hops alone (same run)",
                     s.get("udp_ratio_to_hop_floor"),
                     f"floor {floor['cycles_per_s']:.0f} cycles/s" if floor else "-",

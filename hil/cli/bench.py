@@ -63,5 +63,5 @@ def run(args: argparse.Namespace) -> int:
         return 0 if result["holds"] else 1
     out = args.out or Path("bench") / f"{args.which}.json"
     module = importlib.import_module(f"hil.bench.{args.which}")
-    getattr(module, f"bench_{args.which}")(out)
-    return 0
+    result = getattr(module, f"bench_{args.which}")(out)
+    return 1 if isinstance(result, dict) and result.get("runs_completed") is False else 0
