@@ -36,6 +36,14 @@ def crane_fmu() -> Path:
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
         "markers", "socketcan: runs on a real SocketCAN vcan0 (natively or in a QEMU guest)")
+    # Started as a background job (``make test &``, ``nohup``), the suite inherits SIGINT
+    # ignored, and Python then leaves it so: Ctrl-C's tests and every process they start
+    # would see another signal than in a terminal (the viewer takes an ignored SIGINT back,
+    # and ``signal_dispositions_kept`` failed its test). The suite runs as in a terminal.
+    import signal
+
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

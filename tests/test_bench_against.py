@@ -231,3 +231,30 @@ def test_bench_hil_judges_no_target_on_a_run_that_ended_early_and_exits_1(tmp_pa
     assert main(["bench", "hil", "--out", str(tmp_path / "hil.json")]) == 1
     monkeypatch.setattr(bench, "bench_hil", lambda out: {"runs_completed": True})
     assert main(["bench", "hil", "--out", str(tmp_path / "hil.json")]) == 0
+
+
+def test_both_commits_run_from_a_worktree_of_their_own_holding_their_code(tmp_path,
+                                                                          monkeypatch):
+    """This checkout's side runs from a temporary worktree too (its tracked changes
+    included), not from the checkout: the two sides differ in their code only."""
+    import subprocess
+
+    import hil.bench.against as against
+    from hil.paths import REPO_ROOT
+
+    seen = []
+
+    def once(tree, out, floor_s=0.0):
+        me = tree / "hil" / "bench" / "against.py"
+        seen.append((tree, me.read_bytes() == (REPO_ROOT / me.relative_to(tree)).read_bytes()))
+        return rows(2.0, 250.0)
+
+    monkeypatch.setattr(against, "_bench_once", once)
+    result = against.bench_against("HEAD", tmp_path / "against.json", rounds=2)
+    trees = {tree for tree, _ in seen}
+    assert len(seen) == 4 and len(trees) == 2 and REPO_ROOT not in trees
+    assert all(same for tree, same in seen if tree.name == "this")  # this checkout's code
+    assert result["holds"]
+    listed = subprocess.run(["git", "-C", str(REPO_ROOT), "worktree", "list"],
+                            capture_output=True, text=True, check=True).stdout
+    assert not any(str(tree) in listed for tree in trees)  # both removed

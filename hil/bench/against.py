@@ -5,7 +5,12 @@ Timing figures of a shared machine drift between runs by more than the differenc
 between two commits: so the two run alternately, ``rounds`` times (A B, B A, A B, ...), and
 each figure is compared as the median of its rounds. REV is checked out in a temporary git
 worktree (its own FMU is built there) and run with this checkout's Python environment
-(``PYTHONPATH``); the worktree is removed at the end. A figure holds when this checkout's is
+(``PYTHONPATH``); so is this checkout (HEAD, with its tracked changes when it has any, as
+``git stash create`` records them without touching the checkout), so that the two sides
+differ in their code only: in three comparisons of a commit with itself, the side run from
+the checkout read the not-recorded row's typical-second SYNC lateness higher than the side
+run from a worktree in most rounds (docs/benchmarks.md). Both worktrees are removed at the
+end. A figure holds when this checkout's is
 at most ``TOLERANCE`` above REV's (for cycles per second: at most that much below); equal
 figures hold (0 misses against 0).
 
@@ -250,6 +255,16 @@ def p_worse(current: list[float], previous: list[float], better: str) -> float:
     return float(mannwhitneyu(current, previous, alternative=alternative).pvalue)
 
 
+def _this_commit(head: str, dirty: bool) -> str:
+    """The commit this checkout's side runs: HEAD, or, with tracked changes, a commit of
+    them (``git stash create``: the checkout, the index and the stash list are left as they
+    are; an identity is given, since a fresh machine may have none)."""
+    if not dirty:
+        return head
+    return _git("-c", "user.name=crane-hil", "-c", "user.email=crane-hil@invalid",
+                "stash", "create") or head
+
+
 def bench_against(rev: str, out: Path, rounds: int = 3) -> dict:
     if rounds < 1:
         raise CraneHilError("--rounds must be at least 1")
@@ -258,10 +273,12 @@ def bench_against(rev: str, out: Path, rounds: int = 3) -> dict:
     dirty = bool(_git("status", "--porcelain", "--untracked-files=no"))
     results: dict[str, list[list[dict]]] = {"current": [], "previous": []}
     with tempfile.TemporaryDirectory(prefix="crane-hil-against-") as tmp:
-        tree = Path(tmp) / "tree"
-        _git("worktree", "add", "--detach", str(tree), sha)
+        trees = {"current": Path(tmp) / "this", "previous": Path(tmp) / "tree"}
+        made = []
         try:
-            trees = {"current": REPO_ROOT, "previous": tree}
+            for which, commit in (("current", _this_commit(head, dirty)), ("previous", sha)):
+                _git("worktree", "add", "--detach", str(trees[which]), commit)
+                made.append(trees[which])
             for r in range(rounds):
                 order = ("current", "previous") if r % 2 == 0 else ("previous", "current")
                 for which in order:
@@ -270,7 +287,8 @@ def bench_against(rev: str, out: Path, rounds: int = 3) -> dict:
                     results[which].append(_bench_once(trees[which],
                                                       Path(tmp) / f"{which}-{r}.json"))
         finally:
-            _git("worktree", "remove", "--force", str(tree))
+            for tree in made:
+                _git("worktree", "remove", "--force", str(tree))
     figures = compare(results["current"], results["previous"])
     result = {"benchmark": "hil_against", "current": head + (" (modified)" if dirty else ""),
               "previous": sha, "rounds": rounds, "tolerance": TOLERANCE, "figures": figures,
