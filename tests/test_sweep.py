@@ -231,4 +231,6 @@ def test_sigterm_ends_a_sweep_as_ctrl_c_does(tmp_path):
     assert "SIGTERM received" not in stderr
     ran = int(stdout.split(" points, ")[1].split(" run now")[0])
     rows = read_results(out / SWEEP_RESULTS)
-    assert 1 <= ran == len(rows) < 2000 and all(r["outcome"] == "completed" for r in rows)
+    assert ran == len(rows), (ran, len(rows))  # every row counted is in the table
+    assert 1 <= ran < 2000, ran  # stopped mid-sweep, after a row
+    assert [r["outcome"] for r in rows] == ["completed"] * ran
