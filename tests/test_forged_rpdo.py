@@ -88,3 +88,89 @@ def test_the_masters_quick_stop_after_the_last_cycle_is_no_forgery(make_drive):
     put(node, bus, clock, rpdo(QUICK_STOP, 0))
     tick(node, bus, clock, c + 1)
     assert forged(node) == 1
+
+
+def test_a_lockstep_run_whose_drive_had_a_forged_rpdo_is_failed_not_completed():
+    """In lockstep each SYNC window holds the master's one RPDO: a second one means a frame
+    out of the master's order or a second source's, and the drive acted on the last one
+    (a CI run's lockstep ended ``completed``, not bit-identical, with 2 counted). In real
+    time a late RPDO of the master's own lands in the next window: counted, reported, and
+    judged by the supervisor's force watch, not by the count."""
+    from hil.rundir.summary import run_outcome
+
+    def outcome(forged_at, lockstep):
+        faults = {"watchdog_trips": 0, "drive_faults": 0, "drive_events": [],
+                  "rejected_frames": {"drive": {"rpdo_forged": len(forged_at)},
+                                      "controller": {}},
+                  "rpdos_forged_at": forged_at}
+        return run_outcome({"outcome": "completed", "final": True}, faults, [], "", 2000,
+                           2000, {}, T, lockstep=lockstep)
+
+    assert outcome([], lockstep=True) == ("completed", "")
+    assert outcome([0.2514, 0.3], lockstep=False) == ("completed", "")
+    assert outcome([0.2514, 0.3], lockstep=True) == (
+        "failed", "the drive had 2 RPDO(s) beyond one per SYNC window, the first at "
+        "t = 0.251 s (out of the master's order, or a second source's): it acted on the last "
+        "one of each window, no reproduction of the scenario")
+
+
+def test_a_lockstep_run_with_a_second_source_s_rpdo_ends_failed_with_the_count(monkeypatch,
+                                                                               tmp_path):
+    """End to end on the virtual bus: a second source repeats the master's RPDO of a few
+    cycles at once (the drive's window then holds two); the run is failed, its summary has
+    the count and the first time."""
+    import threading
+
+    import can
+
+    from hil.bus.transport import BusConfig
+    from hil.runs.lineup import ThreadLineup
+    from hil.runs.orchestrator import run_hil
+    from test_hil import no_leaks, scenario  # noqa: F401 (autouse)
+
+    at, sent, tools, enter = (300, 301, 302), [], [], ThreadLineup.__enter__
+
+    def repeater(channel: str) -> threading.Thread:
+        bus, stop = can.Bus(interface="virtual", channel=channel), threading.Event()
+
+        def main():
+            syncs = 0
+            try:
+                while not stop.is_set():
+                    msg = bus.recv(0.05)
+                    if msg is None:
+                        continue
+                    if msg.arbitration_id == 0x080 and msg.dlc == 1:
+                        syncs += 1
+                    elif msg.arbitration_id == 0x201 and syncs in at and syncs not in sent:
+                        sent.append(syncs)
+                        bus.send(can.Message(arbitration_id=0x201, data=msg.data,
+                                             is_extended_id=False))
+            finally:
+                bus.shutdown()
+
+        thread = threading.Thread(target=main, daemon=True)
+        thread.start()
+        thread.stop = stop
+        return thread
+
+    def entered(lineup):
+        opened = enter(lineup)
+        tools.append(repeater(lineup.bus.channel))
+        return opened
+
+    monkeypatch.setattr(ThreadLineup, "__enter__", entered)
+    try:
+        run = run_hil(scenario("paper_fig4", 0.5), BusConfig(interface="virtual",
+                                                             channel="forged-rpdo"),
+                      "lockstep", tmp_path / "run", record=False)
+    finally:
+        for tool in tools:
+            tool.stop.set()
+            tool.join(10)
+    faults, r = run.summary["faults"], run.summary["run"]
+    assert sent == list(at)
+    assert faults["rejected_frames"]["drive"]["rpdo_forged"] == len(at)
+    assert len(faults["rpdos_forged_at"]) == len(at)
+    assert r["outcome"] == "failed" and r["reason"].startswith(
+        f"the drive had {len(at)} RPDO(s) beyond one per SYNC window, the first at t = "), r

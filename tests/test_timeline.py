@@ -143,6 +143,60 @@ def test_a_node_s_frames_go_on_the_wire_in_the_order_it_sends_them():
     assert master.recv(0.01) is heartbeat  # what the node drained while it waited is kept
 
 
+def _order(frames, senders):
+    """The delivery order of ``frames`` (arriving at their timestamps) on a timeline that
+    knows the sender of each (``senders``: one per frame, None: not known)."""
+    tl = BusTimeline(BITRATE)
+    for f, sender in zip(frames, senders):
+        tl.add(f.timestamp, f.arbitration_id, bits(f), f.arbitration_id, sender=sender)
+    tl.advance(T0 + 1.0)
+    order = []
+    while (done := tl.pop_delivered(T0 + 1.0)) is not None:
+        order.append(done[1])
+    return order
+
+
+def test_a_sender_s_frames_contend_one_at_a_time_in_the_order_they_arrived():
+    # What the drive's timeline held when a lockstep run lost its bit-identity (a CI run on
+    # a loaded host): a babbler's frame, which the master had not yet read when it decided
+    # that its RPDO had won an idle bus, holds the bus; the RPDO and the SYNC the master sent
+    # next both arrive while it does. By identifiers alone the SYNC wins, and the drive
+    # applies the force a cycle late; from one sender's transmit queue the RPDO goes first.
+    babble = frame(0x7FF, bytes(8), t=0.0)
+    rpdo, sync = frame(0x201, bytes(4), t=10 * US), frame(0x080, b"\x01", t=40 * US)
+    frames = [babble, rpdo, sync]
+    assert _order(frames, [None, None, None]) == [0x7FF, 0x080, 0x201]
+    assert _order(frames, [None, "master", "master"]) == [0x7FF, 0x201, 0x080]
+    # another sender's frames still win by identifier against each of them in turn
+    tpdo = frame(0x181, bytes(8), t=20 * US)
+    assert _order(frames + [tpdo], [None, "master", "master", "drive"]) == [
+        0x7FF, 0x181, 0x201, 0x080]
+    # one sender's frames go in the order they arrived, whatever their identifiers
+    heartbeat = frame(0x701, b"\x05", t=20 * US)
+    assert _order(frames + [heartbeat], [None, "master", "master", "master"]) == [
+        0x7FF, 0x201, 0x701, 0x080]
+
+
+def test_a_sender_s_frames_keep_their_order_on_a_wire_timed_bus_that_reads_senders():
+    # the same through WireTimedBus: the bus below says each frame's sender in ``sender``
+    babble = frame(0x7FF, bytes(8), t=0.0)
+    rpdo, sync = frame(0x201, bytes(4), t=10 * US), frame(0x080, b"\x01", t=40 * US)
+    senders = {id(babble): None, id(rpdo): -7.0, id(sync): -7.0}
+    clock = FakeClock(T0 + 300 * US)  # (the drive reads all three at once)
+
+    class Tagging(ScriptedBus):
+        sender = None
+
+        def recv(self, timeout):
+            got = super().recv(timeout)
+            self.sender = None if got is None else senders[id(got)]
+            return got
+
+    bus = WireTimedBus(Tagging(clock, [babble, rpdo, sync]), BITRATE, clock=clock)
+    assert [bus.recv(1.0) for _ in range(3)] == [babble, rpdo, sync]
+    assert bus.timeline.queued == 0
+
+
 def test_a_frame_whose_predecessor_never_echoes_waits_a_bounded_time_and_is_counted():
     clock = FakeClock(T0)
     silent = ScriptedBus(clock, [])

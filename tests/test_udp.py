@@ -67,6 +67,35 @@ def test_sent_frames_are_python_cans_bytes(frames):
     assert sock.recv(4096) == pack_message(msg)  # (timestamp 0.0, as a new Message has)
 
 
+def test_a_tagged_bus_names_its_frames_sender_and_python_can_reads_them_as_before(frames):
+    sock = frames._sock
+    multicast = SimpleNamespace(_socket=sock, _send_destination=sock.getsockname(),
+                                timestamp_nanosecond=True)
+    tagged = [UdpBus(SimpleNamespace(_multicast=multicast), tagged=True) for _ in range(2)]
+    tags = [bus._tag for bus in tagged]
+    assert tags[0] < 0 and tags[1] < 0 and tags[0] != tags[1]  # two buses of one process
+    msg = can.Message(arbitration_id=0x201, data=b"\x0f\x00\x10\x27", is_extended_id=False)
+    extended = can.Message(arbitration_id=0x123456, data=b"\1", is_extended_id=True)
+    tagged[0].send_frame(0x201, bytes(msg.data))
+    tagged[1].send(msg)
+    tagged[0].send(extended)
+    frames.send_frame(0x201, bytes(msg.data))  # an untagged sender
+    packed = [sock.recv(4096) for _ in range(4)]
+    # python-can reads each as the frame sent: the tag sits where its receive time goes
+    for data, sent in zip(packed, (msg, msg, extended, msg)):
+        assert same(unpack_message(data, replace={"timestamp": 1.0}), sent)
+    assert unpack_message(packed[2]).timestamp == tags[0]  # (a frame of no template too)
+    for data in packed:
+        sock.sendto(data, frames._dest)
+    senders = []
+    for _ in range(4):
+        got = tagged[1].recv(1.0)
+        assert got.timestamp > 0  # the kernel's receive time, not the tag
+        senders.append(tagged[1].sender)
+    assert senders == [tags[0], tags[1], tags[0], None]
+    assert msg.timestamp == 0.0  # the message sent is not changed
+
+
 @pytest.mark.parametrize("msg", [
     can.Message(arbitration_id=0x181, data=b"\x37\x02\x10\x00\x00\x00\x05\x00",
                 is_extended_id=False),

@@ -11,7 +11,9 @@ calls
   it until the next frame sent without ``more`` (or ``send``, or ``shutdown``) and sends
   them together, so that the peer wakes once for all of them; the others send it at once;
 - ``own_ids``: the identifiers the node sends (given at construction; a node whose object
-  dictionary changes sets them again); ``shutdown()``; ``with`` closes it.
+  dictionary changes sets them again); ``shutdown()``; ``with`` closes it;
+- ``sender``: who sent the frame ``recv`` returned last, for a transport that can say (the
+  UDP bus between wire-timed nodes, ``hil.bus.udp``), else None.
 
 The layers, each wrapping the next, are built by one function from the bus config and the
 faults (``hil.bus.transport.open_bus``):
@@ -37,6 +39,7 @@ class NodeBus:
 
     cfg = None
     python_can = None  # the python-can bus at the bottom (None: not a python-can bus)
+    sender = None  # who sent the frame ``recv`` returned last, where the transport says
 
     def __init__(self, own_ids: Iterable[int] = frozenset()):
         self._own_ids = frozenset(own_ids)

@@ -28,12 +28,20 @@ Limits of the model:
   frames differently (a real bus has one order);
 - no error frames, no retransmissions, no bit timing inside a frame;
 - a node's frames go on the wire in the order it sends them, as from a CAN controller's
-  transmit queue (SocketCAN's is first in, first out): a node's next frame is handed to
-  the transport only once its previous one has won arbitration on the node's own timeline
-  (``WireTimedBus.send_frame`` waits for that, at most ``ECHO_TIMEOUT_S``). Without it, a
-  lockstep master's RPDO and the next SYNC, sent back to back while a heartbeat held the
-  bus, both waited for it, and the SYNC (0x080) won over the RPDO (0x201): the drive
-  applied the force a cycle late;
+  transmit queue (SocketCAN's is first in, first out). Twice over:
+  - the sender: a node's next frame is handed to the transport only once its previous one
+    has won arbitration on the node's own timeline (``WireTimedBus.send_frame`` waits for
+    that, at most ``ECHO_TIMEOUT_S``). Without it, a lockstep master's RPDO and the next
+    SYNC, sent back to back while a heartbeat held the bus, both waited for it, and the
+    SYNC (0x080) won over the RPDO (0x201): the drive applied the force a cycle late;
+  - every receiver, where the transport names a frame's sender (the UDP bus: ``UdpBus``
+    tags a wire-timed node's datagrams): of one sender's frames only the first not yet
+    laid contends (``BusTimeline.add``'s ``sender``). The sender's wait alone does not
+    suffice: a frame stamped before the sender's decision but queued on the sender's socket
+    after it (a loaded host defers the kernel's delivery) can hold the bus on the drive's
+    timeline and not on the master's, so that the SYNC sent after the RPDO's slot still
+    meets the RPDO waiting there and wins (a CI run's lockstep left MIL with 2 RPDOs
+    counted forged);
 - classical frames only: anything else (a CAN FD frame on the virtual bus) takes the slot of
   the longest classical frame.
 
@@ -71,8 +79,9 @@ class BusTimeline:
             raise ValueError(f"bitrate (={bitrate}) must be > 0")
         self.bit_s = 1.0 / bitrate
         self.busy_until = -math.inf  # end of the last frame laid on the bus (intermission)
-        self._arrived: list = []  # heap (arrival, seq, id, bits, item, deliver): not yet ready
-        self._ready: list = []  # heap (id, arrival, seq, bits, item, deliver): contending
+        self._arrived: list = []  # heap (arrival, seq, id, bits, item, deliver, sender)
+        self._ready: list = []  # heap (id, arrival, seq, bits, item, deliver, sender): contend
+        self._behind: dict = {}  # sender -> deque of its arrived frames; the first contends
         self._delivered: deque = deque()  # (end of frame, item) in bus order, to deliver
         self._waiting = 0  # frames to deliver among _arrived and _ready
         self._seq = itertools.count()
@@ -80,11 +89,13 @@ class BusTimeline:
         self.laid_silent: deque = deque(maxlen=64)  # items of deliver=False frames laid
 
     def add(self, arrival_s: float, arbitration_id: int, bits: int, item, *,
-            deliver: bool = True) -> None:
+            deliver: bool = True, sender=None) -> None:
         """A frame that arrived at ``arrival_s`` and is ``bits`` bit times long (with the
-        intermission). ``deliver=False``: it takes its slot but is never delivered."""
+        intermission). ``deliver=False``: it takes its slot but is never delivered.
+        ``sender``: who sent it, where known (None: not known): a sender's frames contend one
+        at a time, in the order they arrived, as from a transmit queue."""
         heapq.heappush(self._arrived, (arrival_s, next(self._seq), arbitration_id, bits, item,
-                                       deliver))
+                                       deliver, sender))
         self._waiting += deliver
 
     def next_decision(self) -> float | None:
@@ -97,12 +108,24 @@ class BusTimeline:
 
     def advance(self, now: float) -> None:
         """Decides every arbitration due at or before ``now``, in bus order."""
-        arrived, ready, bit_s = self._arrived, self._ready, self.bit_s
+        arrived, ready, behind, bit_s = self._arrived, self._ready, self._behind, self.bit_s
         while (t := self.next_decision()) is not None and t <= now:
             while arrived and arrived[0][0] <= t:
-                arrival, seq, ident, bits, item, deliver = heapq.heappop(arrived)
-                heapq.heappush(ready, (ident, arrival, seq, bits, item, deliver))
-            _, _, _, bits, item, deliver = heapq.heappop(ready)  # lowest identifier wins
+                arrival, seq, ident, bits, item, deliver, sender = heapq.heappop(arrived)
+                entry = (ident, arrival, seq, bits, item, deliver, sender)
+                if sender is None:
+                    heapq.heappush(ready, entry)
+                elif (queue := behind.get(sender)) is not None:
+                    queue.append(entry)  # behind the sender's frame that contends
+                else:
+                    behind[sender] = deque()
+                    heapq.heappush(ready, entry)
+            _, _, _, bits, item, deliver, sender = heapq.heappop(ready)  # lowest ID wins
+            if sender is not None:  # the sender's next frame contends from now
+                if queue := behind[sender]:
+                    heapq.heappush(ready, queue.popleft())
+                else:
+                    del behind[sender]
             end = t + bits * bit_s
             self.busy_until = end
             self.frames += 1
@@ -132,7 +155,8 @@ class BusTimeline:
     @property
     def queued(self) -> int:
         """Frames that have arrived and wait for the bus."""
-        return len(self._arrived) + len(self._ready)
+        return (len(self._arrived) + len(self._ready)
+                + sum(len(queue) for queue in self._behind.values()))
 
 
 class WireTimedBus(NodeBus):
@@ -214,13 +238,16 @@ class WireTimedBus(NodeBus):
                                   else now + self.POLL_S))
 
     def _add(self, msg, now: float) -> None:
+        """The frame ``self.bus.recv`` returned last; its sender is the bus's ``sender``
+        (a transport that names none has no such attribute, or None)."""
         arrival = msg.timestamp or now
         try:
             bits = message_bits(msg).total
         except ValueError:  # not a classical frame (CAN FD, or DLC and data disagree)
             bits = frame_bits_max(MAX_DATA, extended=bool(msg.is_extended_id))
         self.timeline.add(arrival, msg.arbitration_id, bits, msg,
-                          deliver=msg.arbitration_id not in self._own_ids)
+                          deliver=msg.arbitration_id not in self._own_ids,
+                          sender=getattr(self.bus, "sender", None))
 
     def _drain(self) -> float:
         """Adds every frame already received; returns the time read before reading them, so

@@ -171,7 +171,7 @@ def open_bus(cfg: BusConfig, own_ids: Iterable[int] = frozenset(), *,
         from hil.bus.udp import UdpBus
 
         try:
-            bus: NodeBus = UdpBus(raw, transport_own, cfg)
+            bus: NodeBus = UdpBus(raw, transport_own, cfg, tagged=cfg.wire_timed)
         except BaseException:
             raw.shutdown()
             raise

@@ -16,6 +16,12 @@ interoperate frame for frame:
   data)`` the same for a classical data frame, without building a ``can.Message``;
   with ``more=True`` it is held and goes with the next frame sent without it, all in one
   ``sendmmsg`` (``mmsg.py``: the peer wakes once for all of them);
+- ``tagged=True`` (the wire-timed nodes, ``hil.bus.timeline``): every datagram's timestamp
+  field, where python-can puts the message's timestamp, carries the sender's tag (negative:
+  the process id and a count of its buses). Any python-can receiver replaces that field with
+  its receive time, so it reads the frame as before. ``recv`` says the tag of each frame it
+  returns in ``sender`` (None for one untagged: a python-can sender's timestamp is never
+  negative);
 - ``recv(timeout)``: the node's own frames are dropped by the kernel (``udp_filter.py``: a
   socket filter on ``own_ids``: never queued, never read). A wait of ``LONG_WAIT_S`` or more
   (lockstep's: the master waits up to a second for its TPDOs, the drive for the next SYNC
@@ -36,6 +42,9 @@ so with the installed version if they move (``hil.errors.internal``).
 
 from __future__ import annotations
 
+import copy
+import itertools
+import os
 import select
 import socket
 import struct
@@ -56,6 +65,7 @@ LONG_WAIT_S = 0.025  # a wait this long or longer blocks in the read (SO_RCVTIME
 TICK_MARGIN_S = 0.01  # what SO_RCVTIMEO may add to a wait: it rounds up to a kernel tick
 #   (CONFIG_HZ 100: 10 ms), so it is set at most the wait minus this
 _FLOAT = struct.Struct(">d")
+_BUSES = itertools.count()  # the UdpBus objects of this process (their tags)
 # python-can's pack_message: a map of 11 keys, in this order, the timestamp first
 _HEAD = b"\x8b\xa9timestamp\xcb"  # then the float64 timestamp (8 bytes)
 _ARB = b"\xaearbitration_id"  # at offset 20; the identifier's encoding at 35
@@ -79,6 +89,15 @@ def _peek_id(data: bytes) -> int | None:
     if b == 0xCE:
         return int.from_bytes(data[_ID_AT + 1:_ID_AT + 5], "big")
     return None
+
+
+def _sender_tag(data: bytes) -> float | None:
+    """The tag a ``tagged`` UdpBus puts in a datagram's timestamp field (negative), or None
+    (a python-can sender's: its message's timestamp, 0 or a time)."""
+    if data[:12] != _HEAD:
+        return None
+    tag = _FLOAT.unpack_from(data, 12)[0]
+    return tag if tag < 0 else None
 
 
 class _Template:
@@ -115,7 +134,8 @@ class UdpBus(NodeBus):
 
     MAX_DATAGRAM = 4096
 
-    def __init__(self, bus, own_ids: frozenset[int] = frozenset(), cfg=None):
+    def __init__(self, bus, own_ids: frozenset[int] = frozenset(), cfg=None, *,
+                 tagged: bool = False):
         super().__init__(own_ids)
         multicast = getattr(bus, "_multicast", None)
         sock = getattr(multicast, "_socket", None)
@@ -138,6 +158,9 @@ class UdpBus(NodeBus):
         self._receiver: BatchReceiver | None = None  # (queued(): made on its first call)
         self._held: list[bytes] = []  # datagrams sent with more=True, not yet out
         self._rcvtimeo = 0.0  # the socket's SO_RCVTIMEO [s] (0: none, a read waits for ever)
+        self.tagged = tagged
+        # in every datagram's timestamp: the process and the bus (a process may open two)
+        self._tag = -float(os.getpid() << 16 | next(_BUSES) & 0xFFFF) if tagged else 0.0
         self.own_ids = self._own_ids  # the kernel's filter too
 
     @property
@@ -162,11 +185,19 @@ class UdpBus(NodeBus):
         if (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame or msg.is_fd
                 or msg.channel is not None or msg.dlc != len(data) or len(data) > 8
                 or msg.bitrate_switch or msg.error_state_indicator):
-            return pack_message(msg)
+            return pack_message(self._tagged(msg))
         template = self._templates.get(msg.arbitration_id)
         if template is None:
             template = self._templates[msg.arbitration_id] = _Template(msg.arbitration_id)
-        return template.pack(msg.timestamp, bytes(data))
+        return template.pack(self._tag if self.tagged else msg.timestamp, bytes(data))
+
+    def _tagged(self, msg):
+        """``msg``, or (``tagged``) a copy of it with the tag as its timestamp."""
+        if not self.tagged:
+            return msg
+        msg = copy.copy(msg)
+        msg.timestamp = self._tag
+        return msg
 
     def send(self, msg, timeout: float | None = None) -> None:
         if self._held:
@@ -186,7 +217,7 @@ class UdpBus(NodeBus):
         """``send`` of ``can.Message(arbitration_id=cob_id, data=data, is_extended_id=False)``
         without the message (the nodes' cyclic frames: 5.1 instead of 8.1 us a frame);
         ``more``: held, to go with the next frame in one system call."""
-        packed = self._template(cob_id).pack(0.0, data)
+        packed = self._template(cob_id).pack(self._tag, data)
         if more:
             self._held.append(packed)
             return
@@ -202,8 +233,8 @@ class UdpBus(NodeBus):
     def frame(self, cob_id: int, data: bytes):
         """A sender of this one frame, packed now (``NodeBus.frame``): called, one system
         call (after the frames held, if any, in order)."""
-        packed, sendto, dest = self._template(cob_id).pack(0.0, bytes(data)), self._sendto, \
-            self._dest
+        packed, sendto, dest = self._template(cob_id).pack(self._tag, bytes(data)), \
+            self._sendto, self._dest
 
         def send() -> None:
             if self._held:
@@ -287,6 +318,8 @@ class UdpBus(NodeBus):
             if own and cob_id in own:
                 left = None if deadline is None else deadline - time.monotonic()
                 continue
+            if self.tagged:
+                self.sender = _sender_tag(data)
             if cob_id is not None and cob_id <= 0x7FF:  # a classical frame as the nodes send
                 payload = self._template(cob_id).data(data)
                 if payload is not None:

@@ -120,7 +120,7 @@ def hil_summary(out: Path, scenario: Scenario, *, mode: str, bus: str, wall_s: f
     control = summary_metrics(scenario, on_both, finite)
     del on_both
     outcome, reason = run_outcome(ctrl.counters, faults, failures, interrupted, cycles,
-                                  expected, control, period)
+                                  expected, control, period, lockstep=mode == "lockstep")
     summary = {
         **_scenario_part(scenario),
         "control": control,
@@ -186,6 +186,9 @@ def _faults(drive, ctrl, period_s: float) -> dict:
         "rejected_syncs": int(drive.counters.get("rejected_syncs", 0)),
         # lockstep slots a second source's SYNC took before the master's (hil.drive.sync)
         "sync_slots_taken": [e["t"] for e in drive.events if e["kind"] == "sync_slot_taken"],
+        # when the drive had an RPDO beyond one per SYNC window (the first ten: hil.drive.servo)
+        "rpdos_forged_at": [e["t"] for e in drive.events if e["kind"] == "frame_rejected"
+                            and e["text"].startswith("rpdo_forged:")],
         "rejected_frames": {n: dict(o.counters.get("rejected_frames", {}))
                             for n, o in (("drive", drive), ("controller", ctrl))},
         "injected": {n: dict(o.counters.get("injected_faults", {}))
@@ -249,10 +252,12 @@ def control_effect(control: dict, reference: dict) -> dict:
 
 
 def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
-                cycles: int, expected: int, control: dict, period: float) -> tuple[str, str]:
+                cycles: int, expected: int, control: dict, period: float, *,
+                lockstep: bool = False) -> tuple[str, str]:
     """How a HIL run ended (``hil.control.supervisor.OUTCOMES``) and why, from what the
     controller said of itself (its final counters), what the drive counted, and what the
-    orchestrator saw of the processes."""
+    orchestrator saw of the processes. In ``lockstep`` each SYNC window holds the master's
+    one RPDO: a window with more (the drive counts ``rpdo_forged``) is no reproduction."""
     said = ctrl.get("outcome") if ctrl.get("final", True) else None
     # a signal after the controller had ended its run on its own changed nothing of it
     if interrupted and said in (None, "", "interrupted"):
@@ -279,6 +284,13 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
         return "failed", (f"a second source's SYNC took {len(taken)} lockstep slot(s) of the "
                           f"master's, the first at t = {taken[0]:.3f} s: the plant stepped "
                           "them on the force before, no reproduction of the scenario")
+    forged = faults.get("rejected_frames", {}).get("drive", {}).get("rpdo_forged", 0)
+    if lockstep and forged:
+        at = faults.get("rpdos_forged_at") or [math.nan]
+        return "failed", (f"the drive had {forged} RPDO(s) beyond one per SYNC window, the "
+                          f"first at t = {at[0]:.3f} s (out of the master's order, or a "
+                          "second source's): it acted on the last one of each window, no "
+                          "reproduction of the scenario")
     # a tick the controller skipped (it was more than a period late) is counted, not run
     if cycles + int(ctrl.get("skipped_ticks", 0)) < expected:
         return "failed", f"the run stopped early: {cycles} of {expected} cycles"
