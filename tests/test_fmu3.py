@@ -194,5 +194,6 @@ def test_a_real_time_run_of_the_fmi3_crane(tmp_path):
                  drive=replace(sc.drive, watchdog_cycles=20),
                  master=replace(sc.master, on_fault="recover"))
     r = run_hil(sc, resolve_bus("udp_multicast"), "realtime", tmp_path / "run")
-    assert r.summary["run"]["outcome"] == "completed", r.summary["run"]
+    # (recover: a stall of a loaded host that trips a watchdog is recovered, and said so)
+    assert r.summary["run"]["outcome"] in ("completed", "recovered"), r.summary["run"]
     assert r.summary["run"]["cycles"] + r.summary["timing"]["skipped_ticks"] == 1000

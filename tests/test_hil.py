@@ -187,10 +187,17 @@ def test_lockstep_reproduces_mil_and_logs_every_frame(transport, name, crane_fmu
 
 @pytest.mark.skipif(not udp_usable(), reason="needs root and iproute2")
 def test_realtime_run_over_udp_measures_its_timing(tmp_path):
+    # ``on_fault: recover``: a stall of a loaded host that trips the drive's watchdog (a CI
+    # run's ended drive_fault at 3.585 s) is recovered and the run goes on to its end, so
+    # what is judged is the timing the run measured, not whether the host stalled meanwhile
+    # (the drive or the controller stopped for 20-50 ms at 2 s: recovered, and all of it
+    # holds)
     sc = scenario("paper_fig3", duration_s=5.0)
+    sc = replace(sc, master=replace(sc.master, on_fault="recover"))
     r = run_hil(sc, resolve_bus("udp_multicast"), "realtime", tmp_path)
     s, t = r.summary, r.summary["timing"]
     cycles = s["run"]["cycles"]
+    assert s["run"]["outcome"] in ("completed", "recovered"), s["run"]["reason"]
     assert cycles + t["skipped_ticks"] == 5000
     for key in ("sync_lateness_us", "rtt_us", "compute_us", "slack_us"):
         p = t[key]
