@@ -13,13 +13,14 @@ import can
 import numpy as np
 import pytest
 
+from bus_tool import on_bus
 from fakebus import rpdo
 from hil.bus.transport import BusConfig
 from hil.canopen.cia402 import ENABLE_OPERATION
 from hil.drive.sync import SyncGate
 from hil.rundir.files import read_node
 from hil.rundir.schema import SIGNALS
-from hil.rundir.summary import run_outcome
+from hil.rundir.outcome import run_outcome
 from hil.runs.lineup import ThreadLineup
 from hil.runs.mil import run_mil
 from hil.runs.orchestrator import run_hil
@@ -99,30 +100,19 @@ def _second_master(channel: str, out: dict) -> threading.Thread:
     of each count in ``ATTEMPTS``, it sends at once a SYNC with the master's next counter,
     racing the master's RPDO (the master sends it once both TPDOs are in and its law ran):
     seen winning 4 of 4 and 1 of 4 races in two runs here."""
-    bus = can.Bus(interface="virtual", channel=channel)
-    stop = threading.Event()
+    seen = {"syncs": 0, "last": 0}
+    sent = out["sent"] = []
 
-    def main():
-        syncs, last, sent = 0, 0, []
-        try:
-            while not stop.is_set():
-                msg = bus.recv(0.05)
-                if msg is None:
-                    continue
-                if msg.arbitration_id == 0x080 and msg.dlc == 1:
-                    syncs, last = syncs + 1, msg.data[0]
-                elif msg.arbitration_id == 0x181 and syncs in ATTEMPTS and syncs not in sent:
-                    sent.append(syncs)
-                    bus.send(can.Message(arbitration_id=0x080, data=[last % 240 + 1],
-                                         is_extended_id=False))
-        finally:
-            out["sent"] = sent
-            bus.shutdown()
+    def on_frame(bus, msg):
+        if msg.arbitration_id == 0x080 and msg.dlc == 1:
+            seen["syncs"], seen["last"] = seen["syncs"] + 1, msg.data[0]
+        elif msg.arbitration_id == 0x181 and seen["syncs"] in ATTEMPTS \
+                and seen["syncs"] not in sent:
+            sent.append(seen["syncs"])
+            bus.send(can.Message(arbitration_id=0x080, data=[seen["last"] % 240 + 1],
+                                 is_extended_id=False))
 
-    thread = threading.Thread(target=main, daemon=True)
-    thread.start()
-    thread.stop = stop
-    return thread
+    return on_bus(channel, on_frame)
 
 
 def test_a_lockstep_run_whose_slot_a_second_master_took_is_not_completed(monkeypatch, tmp_path,

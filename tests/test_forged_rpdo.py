@@ -96,7 +96,7 @@ def test_a_lockstep_run_whose_drive_had_a_forged_rpdo_is_failed_not_completed():
     (a CI run's lockstep ended ``completed``, not bit-identical, with 2 counted). In real
     time a late RPDO of the master's own lands in the next window: counted, reported, and
     judged by the supervisor's force watch, not by the count."""
-    from hil.rundir.summary import run_outcome
+    from hil.rundir.outcome import run_outcome
 
     def outcome(forged_at, lockstep):
         faults = {"watchdog_trips": 0, "drive_faults": 0, "drive_events": [],
@@ -119,44 +119,27 @@ def test_a_lockstep_run_with_a_second_source_s_rpdo_ends_failed_with_the_count(m
     """End to end on the virtual bus: a second source repeats the master's RPDO of a few
     cycles at once (the drive's window then holds two); the run is failed, its summary has
     the count and the first time."""
-    import threading
-
     import can
 
+    from bus_tool import on_bus
     from hil.bus.transport import BusConfig
     from hil.runs.lineup import ThreadLineup
     from hil.runs.orchestrator import run_hil
     from test_hil import no_leaks, scenario  # noqa: F401 (autouse)
 
     at, sent, tools, enter = (300, 301, 302), [], [], ThreadLineup.__enter__
+    syncs = [0]
 
-    def repeater(channel: str) -> threading.Thread:
-        bus, stop = can.Bus(interface="virtual", channel=channel), threading.Event()
-
-        def main():
-            syncs = 0
-            try:
-                while not stop.is_set():
-                    msg = bus.recv(0.05)
-                    if msg is None:
-                        continue
-                    if msg.arbitration_id == 0x080 and msg.dlc == 1:
-                        syncs += 1
-                    elif msg.arbitration_id == 0x201 and syncs in at and syncs not in sent:
-                        sent.append(syncs)
-                        bus.send(can.Message(arbitration_id=0x201, data=msg.data,
-                                             is_extended_id=False))
-            finally:
-                bus.shutdown()
-
-        thread = threading.Thread(target=main, daemon=True)
-        thread.start()
-        thread.stop = stop
-        return thread
+    def repeat(bus, msg):  # the master's RPDO of the cycles ``at``, once more at once
+        if msg.arbitration_id == 0x080 and msg.dlc == 1:
+            syncs[0] += 1
+        elif msg.arbitration_id == 0x201 and syncs[0] in at and syncs[0] not in sent:
+            sent.append(syncs[0])
+            bus.send(can.Message(arbitration_id=0x201, data=msg.data, is_extended_id=False))
 
     def entered(lineup):
         opened = enter(lineup)
-        tools.append(repeater(lineup.bus.channel))
+        tools.append(on_bus(lineup.bus.channel, repeat))
         return opened
 
     monkeypatch.setattr(ThreadLineup, "__enter__", entered)

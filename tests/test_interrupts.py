@@ -264,7 +264,7 @@ def test_a_signal_that_comes_while_the_stop_events_lock_is_held_still_stops_the_
 
 
 def test_the_outcome_is_interrupted_only_if_the_signal_cut_the_run_short():
-    from hil.rundir.summary import run_outcome
+    from hil.rundir.outcome import run_outcome
 
     faults = {"watchdog_trips": 0, "drive_events": []}
 

@@ -11,7 +11,8 @@ import pytest
 
 from hil.cli.run import _outcome_exit
 from hil.control.supervisor import EXIT_CODES, OUTCOMES, Supervisor
-from hil.rundir.summary import run_outcome, summary_table
+from hil.rundir.outcome import run_outcome
+from hil.rundir.summary import summary_table
 from test_control_node import bench  # noqa: F401 (the fixture)
 
 T = 1e-3

@@ -23,7 +23,7 @@ follows the last SYNC taken (it was a second source's). The held SYNC is not ans
 second source's SYNC with the master's next counter before that slot's RPDO takes the slot
 (nothing tells it from the master's SYNC after a lost RPDO); the master's SYNC that follows
 the RPDO repeats its counter: in lockstep that tells the slot was taken, which is reported
-(``sync_slot_taken``: the run that had it is no lockstep reproduction, ``hil.rundir.summary``).
+(``sync_slot_taken``: the run that had it is no lockstep reproduction, ``hil.rundir.outcome``).
 
 Without a counter nothing tells a second source's SYNC from the master's: each is taken, as a
 real drive does, the slots counted from the wall time since the last one (at least one). In
