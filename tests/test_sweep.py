@@ -222,6 +222,7 @@ def test_sigterm_ends_a_sweep_as_ctrl_c_does(tmp_path):
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline, "no row within 180 s"
             time.sleep(0.2)
+        before = len(read_results(out / SWEEP_RESULTS))  # (written whole, then renamed)
         proc.send_signal(signal.SIGTERM)
         stdout, stderr = proc.communicate(timeout=120)
     finally:
@@ -232,5 +233,8 @@ def test_sigterm_ends_a_sweep_as_ctrl_c_does(tmp_path):
     ran = int(stdout.split(" points, ")[1].split(" run now")[0])
     rows = read_results(out / SWEEP_RESULTS)
     assert ran == len(rows), (ran, len(rows))  # every row counted is in the table
-    assert 1 <= ran < 2000, ran  # stopped mid-sweep, after a row
+    # every row on disk when the signal came is kept, and the sweep stopped short of its end
+    assert before <= ran < 2000, (before, ran)
+    # one worker, one point at a time: the rows are the sweep's first points, none skipped
+    assert sorted(r["point"] for r in rows) == list(range(ran)), [r["point"] for r in rows]
     assert [r["outcome"] for r in rows] == ["completed"] * ran

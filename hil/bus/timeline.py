@@ -83,7 +83,7 @@ class BusTimeline:
         self._ready: list = []  # heap (id, arrival, seq, bits, item, deliver, sender): contend
         self._behind: dict = {}  # sender -> deque of its arrived frames; the first contends
         self._delivered: deque = deque()  # (end of frame, item) in bus order, to deliver
-        self._waiting = 0  # frames to deliver among _arrived and _ready
+        self._waiting = 0  # frames to deliver not yet laid (in _arrived, _ready, _behind)
         self._seq = itertools.count()
         self.frames = 0  # frames laid on the bus so far
         self.laid_silent: deque = deque(maxlen=64)  # items of deliver=False frames laid
