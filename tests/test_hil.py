@@ -159,6 +159,9 @@ def test_lockstep_reproduces_mil_and_logs_every_frame(transport, name, crane_fmu
     s = hil.summary
     for name in SIGNALS.columns:  # a difference names its first row and the run's faults
         bad = np.flatnonzero(hil.signals[name] != mil.signals[name])
+        if len(bad):  # in full (pytest cuts an assertion's message): captured, shown on failure
+            print(json.dumps({k: s[k] for k in ("run", "timing", "faults")}, indent=1,
+                             default=str))
         assert not len(bad), (name, "first differing row", int(bad[0]), "of", len(bad),
                               s["run"], s["timing"], s["faults"])
     assert s["run"]["mode"] == "lockstep" and s["run"]["bus"] == bus.name

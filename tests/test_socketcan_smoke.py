@@ -38,3 +38,24 @@ def test_unknown_channel_raises():
     """A wrong interface name is an error (fails the run), never a silent skip."""
     with pytest.raises((OSError, can.CanError)):
         can.Bus(interface="socketcan", channel="nosuchcan0").shutdown()
+
+
+def test_a_confirmed_frame_comes_back_to_its_own_socket_and_is_never_received():
+    """``SocketCanBus``: a frame sent with ``more=True`` returns once the kernel gave it back
+    (no echo given up); the echoes are dropped on receive, another node's frames come."""
+    from hil.bus.base import SocketCanBus
+
+    with can.Bus(interface="socketcan", channel=CHANNEL) as raw, \
+            can.Bus(interface="socketcan", channel=CHANNEL) as peer:
+        master = SocketCanBus(raw, {0x080, 0x201})
+        for k in range(50):
+            master.send_frame(0x201, bytes([k, 0, 0, 0]), more=True)
+            master.send_frame(0x080, b"")
+        assert master.unconfirmed == 0
+        got = [(m.arbitration_id, bytes(m.data)) for m in iter(lambda: peer.recv(1.0), None)]
+        assert got == [f for k in range(50) for f in ((0x201, bytes([k, 0, 0, 0])),
+                                                      (0x080, b""))]
+        peer.send(can.Message(arbitration_id=0x181, data=b"\x07", is_extended_id=False))
+        msg = master.recv(1.0)
+        assert (msg.arbitration_id, bytes(msg.data)) == (0x181, b"\x07")
+        assert master.recv(0.2) is None  # no echo of the master's own 100 frames

@@ -9,7 +9,9 @@ calls
   data frame; ``more=True`` says another frame follows at once (as ``MSG_MORE`` does for a
   socket): a transport that can send frames in one go (the UDP bus: one system call) holds
   it until the next frame sent without ``more`` (or ``send``, or ``shutdown``) and sends
-  them together, so that the peer wakes once for all of them; the others send it at once;
+  them together, so that the peer wakes once for all of them; SocketCAN sends it at once
+  and returns once it is on the bus, so the next frame cannot overtake it
+  (``SocketCanBus``); the virtual bus sends it at once;
 - ``own_ids``: the identifiers the node sends (given at construction; a node whose object
   dictionary changes sets them again); ``shutdown()``; ``with`` closes it;
 - ``sender``: who sent the frame ``recv`` returned last, for a transport that can say (the
@@ -19,6 +21,7 @@ The layers, each wrapping the next, are built by one function from the bus confi
 faults (``hil.bus.transport.open_bus``):
 
     FaultyBus (faults.py)  ->  WireTimedBus (timeline.py)  ->  UdpBus (udp.py) | CanBus (here)
+                                                             | SocketCanBus (here)
 
 Each class says what its ``recv`` does: no layer replaces a method on an instance, so a call
 site's ``bus.recv`` is the method of the class of ``bus``. ``CanBus`` is any python-can bus
@@ -28,7 +31,9 @@ at the bottom, for the clients that want one (canopen's master, the logger's ech
 
 from __future__ import annotations
 
+import sys
 import time
+from collections import deque
 from collections.abc import Callable, Iterable
 from functools import partial
 
@@ -137,3 +142,73 @@ class CanBus(NodeBus):
 
     def shutdown(self) -> None:
         self.python_can.shutdown()
+
+
+class SocketCanBus(CanBus):
+    """A SocketCAN bus: a frame sent with ``more=True`` (the lockstep master's RPDO, which its
+    next SYNC must not overtake) returns once it came back as the node's own frame.
+
+    Two frames sent one after the other by one process can reach another socket in the
+    opposite order: each goes through the receive backlog of the CPU that sent it, so when
+    the sender moves to the other CPU between them while the first CPU's backlog waits (a
+    loaded machine defers it to ``ksoftirqd``), the second is delivered first. It happened
+    in a lockstep run on vcan0 (an emulated guest, the nodes not pinned): the SYNC reached
+    the drive before the RPDO sent before it, the drive stepped that slot on the old force,
+    and the run left MIL. The kernel queues a frame at every socket of the host in one pass,
+    the sender's own included (``CAN_RAW_RECV_OWN_MSGS``; a real controller echoes a frame
+    once it is on the wire): once its echo is back, every other node has it, and the next
+    frame queues behind it. Echoes are asked for at the first such frame (not during the
+    bring-up, where canopen's master reads this bus) and dropped on receive from then on,
+    as the node's own identifiers are. An echo is known by its identifier and data:
+    python-can's ``is_rx`` is False for every frame sent on the host (``MSG_DONTROUTE``),
+    the other nodes' on vcan0 too. The frames of others read while waiting are kept for
+    ``recv``. An echo that does not come in ``ECHO_TIMEOUT_S`` is given up, counted in
+    ``unconfirmed`` and reported at ``shutdown``."""
+
+    ECHO_TIMEOUT_S = 0.1
+
+    def __init__(self, bus, own_ids: Iterable[int] = frozenset(), cfg=None):
+        super().__init__(bus, own_ids, cfg)
+        self._kept: deque = deque()  # frames of others read while waiting for an echo
+        self._echoes = False  # the socket receives the node's own frames
+        self.unconfirmed = 0
+
+    def recv(self, timeout: float | None = None):
+        if self._kept:
+            return self._kept.popleft()
+        return super().recv(timeout)  # (echoes: of the node's own identifiers, dropped)
+
+    def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
+        if not more:
+            self.python_can.send(classical_frame(cob_id, data))
+            return
+        if not self._echoes:
+            self._ask_for_echoes()
+        self.python_can.send(classical_frame(cob_id, data))
+        self._wait_for_echo(cob_id, bytes(data))
+
+    def _ask_for_echoes(self) -> None:
+        import socket
+
+        self.python_can.socket.setsockopt(socket.SOL_CAN_RAW, socket.CAN_RAW_RECV_OWN_MSGS, 1)
+        self._echoes = True
+
+    def _wait_for_echo(self, cob_id: int, data: bytes) -> None:
+        recv, own, kept = self.python_can.recv, self._own_ids, self._kept
+        deadline = time.monotonic() + self.ECHO_TIMEOUT_S
+        while (left := deadline - time.monotonic()) > 0.0:
+            msg = recv(left)
+            if msg is None:
+                break
+            if msg.arbitration_id == cob_id and msg.data == data:
+                return
+            if msg.arbitration_id not in own:  # (else an earlier own frame's echo)
+                kept.append(msg)
+        self.unconfirmed += 1
+
+    def shutdown(self) -> None:
+        if self.unconfirmed:
+            print(f"socketcan bus: {self.unconfirmed} frame(s) whose echo did not come in "
+                  f"{self.ECHO_TIMEOUT_S * 1e3:g} ms: the frame sent after each could reach "
+                  "another node first", file=sys.stderr)
+        super().shutdown()

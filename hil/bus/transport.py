@@ -22,7 +22,7 @@ from functools import partial
 from pathlib import Path
 
 from controller.params import rule
-from hil.bus.base import CanBus, NodeBus, classical_frame
+from hil.bus.base import CanBus, NodeBus, SocketCanBus, classical_frame
 from hil.bus.faults import with_faults
 from hil.bus.timeline import WireTimedBus
 from hil.config.loader import load_yaml
@@ -155,6 +155,7 @@ def open_bus(cfg: BusConfig, own_ids: Iterable[int] = frozenset(), *,
     """The bus of one node, every layer built here (``hil.bus.base``):
 
     - the transport: ``UdpBus`` (python-can's UDP multicast socket, its fast path), else
+      ``SocketCanBus`` on SocketCAN (its lockstep RPDO confirmed before the next frame), else
       ``CanBus`` (python-can's bus);
     - with ``cfg.wire_timed``, a ``WireTimedBus`` over it (the transport then keeps the
       node's own frames: they take their slots on the timeline); ``precise_delivery=False``
@@ -176,7 +177,8 @@ def open_bus(cfg: BusConfig, own_ids: Iterable[int] = frozenset(), *,
             raw.shutdown()
             raise
     else:
-        bus = CanBus(raw, transport_own, cfg)
+        transport = SocketCanBus if cfg.interface == "socketcan" else CanBus
+        bus = transport(raw, transport_own, cfg)
     if cfg.wire_timed:
         bus = WireTimedBus(bus, cfg.bitrate, own, spin_s=200e-6 if precise_delivery else 0.0)
     if node is not None and faults:
