@@ -151,13 +151,15 @@ class SocketCanBus(CanBus):
     Two frames sent one after the other by one process can reach another socket in the
     opposite order: each goes through the receive backlog of the CPU that sent it, so when
     the sender moves to the other CPU between them while the first CPU's backlog waits (a
-    loaded machine defers it to ``ksoftirqd``), the second is delivered first. It happened
-    in a lockstep run on vcan0 (an emulated guest, the nodes not pinned): the SYNC reached
-    the drive before the RPDO sent before it, the drive stepped that slot on the old force,
-    and the run left MIL. The kernel queues a frame at every socket of the host in one pass,
-    the sender's own included (``CAN_RAW_RECV_OWN_MSGS``; a real controller echoes a frame
-    once it is on the wire): once its echo is back, every other node has it, and the next
-    frame queues behind it. Echoes are asked for at the first such frame (not during the
+    loaded machine defers it to ``ksoftirqd``), the second is delivered first. A lockstep
+    run on vcan0 (an emulated guest, the nodes not pinned) left MIL with the RPDOs of two
+    slots in one of the drive's SYNC windows; read so, the SYNC reached the drive before the
+    RPDO sent before it, and the drive stepped that slot on the old force.
+
+    The kernel queues a frame at every socket of the host in one pass, the sender's own
+    included (``CAN_RAW_RECV_OWN_MSGS``; a real controller echoes a frame once it is on the
+    wire): once its echo is back, every other node has it, and the next frame queues behind
+    it. Echoes are asked for at the first such frame (not during the
     bring-up, where canopen's master reads this bus) and dropped on receive from then on,
     as the node's own identifiers are. An echo is known by its identifier and data:
     python-can's ``is_rx`` is False for every frame sent on the host (``MSG_DONTROUTE``),
