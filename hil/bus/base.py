@@ -159,13 +159,13 @@ class SocketCanBus(CanBus):
     The kernel queues a frame at every socket of the host in one pass, the sender's own
     included (``CAN_RAW_RECV_OWN_MSGS``; a real controller echoes a frame once it is on the
     wire): once its echo is back, every other node has it, and the next frame queues behind
-    it. Echoes are asked for at the first such frame (not during the
-    bring-up, where canopen's master reads this bus) and dropped on receive from then on,
-    as the node's own identifiers are. An echo is known by its identifier and data:
-    python-can's ``is_rx`` is False for every frame sent on the host (``MSG_DONTROUTE``),
-    the other nodes' on vcan0 too. The frames of others read while waiting are kept for
-    ``recv``. An echo that does not come in ``ECHO_TIMEOUT_S`` is given up, counted in
-    ``unconfirmed`` and reported at ``shutdown``."""
+    it. Echoes are asked for at the first such frame (not during the bring-up, where
+    canopen's master reads this bus) and dropped on receive from then on, as the node's own
+    identifiers are. An echo is known by its identifier and data: python-can's ``is_rx`` is
+    False for every frame sent on the host (``MSG_DONTROUTE``), the other nodes' on vcan0
+    too. The frames of others read while waiting are kept for ``recv``. An echo that does
+    not come in ``ECHO_TIMEOUT_S`` is given up, counted in ``unconfirmed`` and reported at
+    ``shutdown``."""
 
     ECHO_TIMEOUT_S = 0.1
 
