@@ -181,13 +181,11 @@ class SocketCanBus(CanBus):
         return super().recv(timeout)  # (echoes: of the node's own identifiers, dropped)
 
     def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
-        if not more:
-            self.python_can.send(classical_frame(cob_id, data))
-            return
-        if not self._echoes:
+        if more and not self._echoes:
             self._ask_for_echoes()
         self.python_can.send(classical_frame(cob_id, data))
-        self._wait_for_echo(cob_id, bytes(data))
+        if more:
+            self._wait_for_echo(cob_id, bytes(data))
 
     def _ask_for_echoes(self) -> None:
         import socket
