@@ -7,7 +7,8 @@ can pass each other (each waits in its CPU's backlog). ``Kernel`` models that on
 reads, and the kernel then delivers the newest waiting frame first, the worst order a
 deferred backlog gives. Plain python-can sending RPDO then SYNC lets the SYNC reach the drive
 first (the defect a lockstep run on vcan0 had); ``SocketCanBus`` sends the SYNC only once
-the RPDO's echo came, so the drive reads them in the order sent."""
+the RPDO's echo came, so the drive reads them in the order sent, also under the frame faults
+of the master (``FaultyBus``)."""
 
 import socket
 
@@ -15,6 +16,8 @@ import can
 import pytest
 
 from hil.bus.base import CanBus, SocketCanBus
+from hil.bus.faults import FaultyBus
+from hil.config.faults import Drop, Duplicate
 
 
 class Kernel:
@@ -88,6 +91,24 @@ def test_the_sync_after_a_confirmed_rpdo_reaches_the_drive_after_it(transport, o
     master.send_frame(0x080, b"")
     assert [drive.recv(0.0).arbitration_id for _ in range(2)] == order
     assert drive.recv(0.0) is None
+
+
+@pytest.mark.parametrize("faults, order", [
+    ([Drop(ids=(0x181,), node="controller", probability=0.5)], [0x201, 0x080]),
+    ([Duplicate(ids=(0x201,), direction="tx", node="controller")], [0x201, 0x201, 0x080]),
+], ids=["a fault on another frame", "the RPDO duplicated"])
+def test_a_confirmed_rpdo_stays_confirmed_under_the_controllers_frame_faults(faults, order):
+    """The faults hold no frame for the next one, so what they send now of an RPDO given
+    ``more`` goes out confirmed (``send_ordered``): a lockstep run with frame faults on the
+    controller keeps its order on SocketCAN too."""
+    kernel = Kernel()
+    master = FaultyBus(SocketCanBus(FakeSocketcan(kernel), {0x080, 0x201}), "controller",
+                       faults, now=lambda: 0.0)
+    drive = CanBus(FakeSocketcan(kernel), {0x181})
+    master.send_frame(0x201, b"\x0f\x00\x10\x00", more=True)
+    master.send_frame(0x080, b"")
+    assert [m.arbitration_id for m in iter(lambda: drive.recv(0.0), None)] == order
+    assert master.inner.unconfirmed == 0
 
 
 def test_echoes_are_asked_for_at_the_first_confirmed_frame_only():

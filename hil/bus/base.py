@@ -9,9 +9,12 @@ calls
   data frame; ``more=True`` says another frame follows at once (as ``MSG_MORE`` does for a
   socket): a transport that can send frames in one go (the UDP bus: one system call) holds
   it until the next frame sent without ``more`` (or ``send``, or ``shutdown``) and sends
-  them together, so that the peer wakes once for all of them; SocketCAN sends it at once
-  and returns once it is on the bus, so the next frame cannot overtake it
-  (``SocketCanBus``); the virtual bus sends it at once;
+  them together, so that the peer wakes once for all of them; SocketCAN sends it ordered
+  (below); the virtual bus sends it at once;
+- ``send_ordered(cob_id, data)``: a frame sent at once that the next frame must not
+  overtake: SocketCAN returns once it is on the bus (``SocketCanBus``), the others send it
+  as ``send_frame`` does; a layer that holds no frame for the next (the faults) sends a
+  frame given ``more`` this way;
 - ``own_ids``: the identifiers the node sends (given at construction; a node whose object
   dictionary changes sets them again); ``shutdown()``; ``with`` closes it;
 - ``sender``: who sent the frame ``recv`` returned last, for a transport that can say (the
@@ -65,6 +68,13 @@ class NodeBus:
 
     def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
         raise NotImplementedError
+
+    def send_ordered(self, cob_id: int, data: bytes) -> None:
+        """A classical data frame sent at once that the frame sent after it must not overtake:
+        a transport on which two frames of one sender can pass each other on the host
+        (SocketCAN: ``SocketCanBus``) returns once it is on the bus; the others send it as
+        ``send_frame`` does."""
+        self.send_frame(cob_id, data)
 
     def frame(self, cob_id: int, data: bytes) -> Callable[[], None]:
         """A sender of this one frame, made before it is due (the SYNC of each counter
@@ -181,11 +191,16 @@ class SocketCanBus(CanBus):
         return super().recv(timeout)  # (echoes: of the node's own identifiers, dropped)
 
     def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
-        if more and not self._echoes:
+        if more:
+            self.send_ordered(cob_id, data)
+        else:
+            self.python_can.send(classical_frame(cob_id, data))
+
+    def send_ordered(self, cob_id: int, data: bytes) -> None:
+        if not self._echoes:
             self._ask_for_echoes()
         self.python_can.send(classical_frame(cob_id, data))
-        if more:
-            self._wait_for_echo(cob_id, bytes(data))
+        self._wait_for_echo(cob_id, bytes(data))
 
     def _ask_for_echoes(self) -> None:
         import socket

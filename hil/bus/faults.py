@@ -270,6 +270,20 @@ class FaultyBus(WrapperBus):
     # -- sending ---------------------------------------------------------------------------
     def send(self, msg, timeout: float | None = None) -> None:
         """Sends ``msg`` through the faults: now, later, twice, or not at all."""
+        self._send(msg, self.inner.send)
+
+    def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
+        """``send`` of a classical data frame, at once (each frame meets the faults at its
+        own time, so none is held for the next). ``more``: what the faults send now goes out
+        ordered (``NodeBus.send_ordered``), so that the frame sent next cannot overtake it."""
+        self._send(classical_frame(cob_id, data), self._send_ordered if more else self.inner.send)
+
+    def _send_ordered(self, msg) -> None:
+        self.inner.send_ordered(msg.arbitration_id, msg.data)
+
+    def _send(self, msg, out: Callable) -> None:
+        """``msg`` through the faults; ``out`` sends what goes now (held copies go later by
+        ``inner.send``)."""
         chain = self._tx_chains.get(msg.arbitration_id)
         if chain is None:
             chain = self._chain("tx", msg.arbitration_id)
@@ -277,13 +291,13 @@ class FaultyBus(WrapperBus):
             if self._tx_heap:
                 self._release_tx_due()
             if not chain:
-                self.inner.send(msg)
+                out(msg)
                 if self._tx_reordered:
                     self._release_reordered_tx()
                 return
             n = self._enter(msg, "tx", chain, self._tx_heap, self._tx_reordered)
             if n:
-                self._sent(msg, n)
+                self._sent(msg, n, out)
             if self._tx_heap:
                 self._tx_cond.notify()
                 if self._tx_thread is None:
@@ -291,14 +305,10 @@ class FaultyBus(WrapperBus):
                                                        name=f"faults-tx-{self.node}")
                     self._tx_thread.start()
 
-    def send_frame(self, cob_id: int, data: bytes, more: bool = False) -> None:
-        """``send`` of a classical data frame, at once (each frame meets the faults at its
-        own time)."""
-        self.send(classical_frame(cob_id, data))
-
-    def _sent(self, msg, copies: int = 1) -> None:
+    def _sent(self, msg, copies: int = 1, out: Callable | None = None) -> None:
+        out = self.inner.send if out is None else out
         for _ in range(copies):
-            self.inner.send(msg)
+            out(msg)
         if self._tx_reordered:
             self._release_reordered_tx()
 
