@@ -486,7 +486,9 @@ def test_stop_never_leaves_a_process_stopped():
         pf.at_cycle(0)
         assert _seen(proc.pid, "T", until=lambda: False)  # (a stop takes effect when it runs)
         pf.stop()
-        assert _state(proc.pid) in "SR"
+        # not stopped: a SIGCONT resumes it before kill() returns; running, sleeping, or in an
+        # uninterruptible wait (D: a page read back on a loaded machine, seen once in CI)
+        assert _state(proc.pid) not in "Tt"
         assert [name for _, name, _, _ in pf.sent] == ["SIGSTOP", "SIGCONT"]
         assert not ProcessFaults({"drive": proc}, [Drop()], 0.001, 1000)
     finally:
