@@ -9,8 +9,8 @@ from a store of object values (the shipped EDS's defaults), a CiA 402 state mach
 the RPDO's controlword, and on each SYNC the TPDOs as the mappings the master wrote into the
 store say; the torque actual value 0x6077 is the last target, clipped to 0x6072, in
 OPERATION ENABLED with mode 0x6061 = 10, else 0. A test scripts what goes wrong:
-a TPDO ``dropped`` or ``held`` (sent after the next SYNC, stamped before it), an SDO
-``aborts``. ``ScriptedBus`` is the python-can bus both the master's canopen notifier thread and
+a TPDO ``dropped``, ``held`` (sent after the next SYNC, stamped before it) or ``late`` (it
+comes a given time after its SYNC, and the fake clock runs to it), an SDO ``aborts``. ``ScriptedBus`` is the python-can bus both the master's canopen notifier thread and
 the controller's loop read: on an empty inbox, the loop's own thread lets the ``FakeClock``
 run for the timeout (so a test never waits in wall time), any other thread waits briefly.
 """
@@ -49,7 +49,7 @@ class ScriptedBus(can.BusABC):
 
     def send(self, msg: can.Message, timeout=None) -> None:
         self.sent.append(msg)
-        self.put(self.plant.answer(msg))
+        self.put([*self.plant.due(), *self.plant.answer(msg)])
 
     def put(self, frames) -> None:
         with self._cond:
@@ -58,9 +58,13 @@ class ScriptedBus(can.BusABC):
 
     def recv(self, timeout=None):
         with self._cond:
+            self.inbox.extend(self.plant.due())
             if not self.inbox:
                 if threading.current_thread() is not self._loop:  # canopen's notifier
                     self._cond.wait(0.005)
+                elif timeout and self.plant.comes_within(timeout):
+                    self.clock.sleep_until(self.plant.later[0][0])
+                    self.inbox.extend(self.plant.due())
                 elif timeout:
                     self.clock.advance(timeout)
                     self.inbox.extend(self.plant.heartbeats())  # (the time that passed)
@@ -134,6 +138,8 @@ class ScriptedPlant:
         self.angle = lambda n: 3 * n          # measuring units
         self.dropped: set[tuple[int, str]] = set()   # (SYNC number, "drive" | "encoder")
         self.held: set[tuple[int, str]] = set()      # ... sent after the next SYNC instead
+        self.late: dict[tuple[int, str], float] = {}  # ... comes this long after its SYNC
+        self.later: list[tuple[float, can.Message]] = []  # (when, frame) of the late ones
         self.aborts: dict[tuple[int, int, int], int] = {}  # (node, index, sub) -> code
         self.sdo_log: list[tuple[int, str, int, int, int | None]] = []  # node, r/w, idx, sub, v
         self.nmt_log: list[tuple[int, int]] = []   # (command, node id)
@@ -218,9 +224,24 @@ class ScriptedPlant:
                 continue
             if (n, name) in self.held:  # comes after the next SYNC, stamped before it
                 self._late.append(_frame(cob & 0x7FF, node.pdo(mapping, values), 1.0))
+            elif (n, name) in self.late:
+                self.later.append((self.clock.now() + self.late[(n, name)],
+                                   _frame(cob & 0x7FF, node.pdo(mapping, values))))
+                self.later.sort(key=lambda e: e[0])
             else:
                 out.append(_frame(cob & 0x7FF, node.pdo(mapping, values)))
         return out + self.heartbeats()
+
+    def comes_within(self, timeout: float) -> bool:
+        """A late frame comes within ``timeout`` from now."""
+        return bool(self.later) and self.later[0][0] <= self.clock.now() + timeout
+
+    def due(self) -> list[can.Message]:
+        """The late frames whose time has come, taken."""
+        now, out = self.clock.now(), []
+        while self.later and self.later[0][0] <= now:
+            out.append(self.later.pop(0)[1])
+        return out
 
     def heartbeats(self) -> list[can.Message]:
         """The heartbeats due by now (one per node per period, however long it was)."""

@@ -106,6 +106,22 @@ def test_bring_up_resets_configures_starts_then_enables_and_time_zero_is_operati
                                 Phase.STOPPING, Phase.ENDED]
 
 
+def test_time_zero_is_the_drives_first_sync_enabled_even_when_its_answer_came_late(bench):
+    """Real time: the drive's TPDO of the SYNC at which it is first enabled comes 0.86 periods
+    after it, past the cycles' receive deadline (0.6) but before the next tick (a drive busy
+    with its own enable did so): that SYNC is still the master's time zero, as it is the
+    drive's, and its counter is recorded. (Before, the master took the next SYNC, and each of
+    its cycles was paired with the drive's row of the slot before.)"""
+    sc_period = 0.001
+    node, rep, plant, bus, rows = bench(
+        "realtime", script=lambda p: p.late.update({(ENABLE_SYNCS, "drive"): 0.86 * sc_period}))
+    assert node.sc.controller.period_s == sc_period and rep.outcome == "completed"
+    assert rep.enable_cycles == ENABLE_SYNCS
+    assert rep.zero_sync_counter == ENABLE_SYNCS  # the SYNC counter runs 1, 2, ... from tick 0
+    assert column(node, rows, "x_meas")[0] == plant.position(ENABLE_SYNCS) * node.link.m_per_inc
+    assert column(node, rows, "missing")[:3] == [0, 0, 0]
+
+
 def test_a_drive_whose_mode_is_not_cst_fails_the_bring_up_before_any_sync(bench):
     def script(plant):
         plant.aborts[(1, 0x6060, 0)] = 0x06090030  # value range exceeded

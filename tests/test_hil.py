@@ -213,6 +213,9 @@ def test_realtime_run_over_udp_measures_its_timing(tmp_path):
     assert t["sync_period_at_drive_us"]["p50"] == pytest.approx(1000.0, rel=0.1)
     assert 0 <= t["deadline_misses"] <= cycles
     assert "SCHED_" in s["run"]["realtime"]["controller"]
+    # one time zero: the drive's first SYNC enabled is the master's cycle 0
+    zero = s["faults"]["zero_sync_counters"]
+    assert zero["drive"] == zero["controller"] >= 1, zero
     sig = r.signals
     dt = np.diff(sig["t"])
     assert np.all(dt > 0)

@@ -195,12 +195,15 @@ class ControllerNode(ControlCycles):
             link.sync_senders[tick % link.slots]()
             x.t_sync = now()
 
-    def _exchange(self, timer: CycleTimer) -> bool:
+    def _exchange(self, timer: CycleTimer, whole_period: bool = False) -> bool:
         """One tick outside the control cycles: SYNC and the TPDOs. True when the drive's
-        TPDO came."""
+        TPDO came. ``whole_period`` (real time): the TPDOs are waited for until the next
+        tick is due, not only to the cycles' receive deadline."""
         x, link = self.x, self.link
         if self.window.realtime:
             self._wait_tick(timer)
+            if whole_period:
+                x.deadline += self.window.period_s - self.window.rx_deadline_s
         else:
             x.tick += 1
         sent_wall = self.window.wall()
@@ -214,7 +217,17 @@ class ControllerNode(ControlCycles):
 
     def enable(self, timer: CycleTimer) -> None:
         """CiA 402 enable at SYNCs, until a TPDO reports OPERATION ENABLED; that SYNC's
-        tick stays ``x.tick`` (time zero), its values the first cycle's."""
+        tick stays ``x.tick`` (time zero), its values the first cycle's.
+
+        The drive's time zero is the first SYNC at which it is enabled, and the master's
+        must be that SYNC too: else each of the master's cycles pairs with another slot's
+        row of the drive, and the drive ends its scenario a slot before the master. So in
+        real time each TPDO is waited for until the next tick is due (no SYNC goes out
+        meanwhile, so a late answer is still known as this SYNC's): a drive busy with its
+        own enable answered that SYNC 0.86 periods after its tick, past the cycles' receive
+        deadline, and the master took the next SYNC for time zero. Both nodes record the
+        counter of their time zero's SYNC (``zero_sync_counter``); a run whose two differ
+        fails (``hil.rundir.outcome``)."""
         x, controlword, state = self.x, DISABLE_VOLTAGE, None
         limit_ms = self.network.master.enable_time
         deadline = self.clock.now() + limit_ms / 1000
@@ -222,13 +235,14 @@ class ControllerNode(ControlCycles):
             if self.stop_requested.is_set():  # the drive is not enabled for a run not to be
                 raise StopRun("interrupted", "stopped by a signal before time zero")
             self.report.enable_cycles += 1
-            if self._exchange(timer):
+            if self._exchange(timer, whole_period=True):
                 new = state_from_statusword(x.statusword)
                 if new is not state:
                     state = new
                     self.event("state", f"drive reports {state.name} "
                                          f"(statusword 0x{x.statusword:04x})")
                 if state is State.OPERATION_ENABLED and x.got_ang:
+                    self.report.zero_sync_counter = self.link.syncs[x.tick % self.link.slots][1]
                     return
                 controlword = next_controlword_towards_operation_enabled(state, controlword)
             self._send(self.link.rpdo_id, self.link.rpdo_data(controlword, 0.0))

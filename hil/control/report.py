@@ -18,6 +18,9 @@ class ControllerReport:
     missing_tpdos: int = 0
     skipped_ticks: int = 0
     enable_cycles: int = 0
+    # the counter of the SYNC that was time zero (0: SYNCs without one; -1: none was): the
+    # drive's own must be the same, or the two nodes' rows are of different slots
+    zero_sync_counter: int = -1
     emcy: int = 0
     drive_faults: int = 0
     recoveries: int = 0

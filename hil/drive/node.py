@@ -238,6 +238,7 @@ class DriveNode(BetweenFrames):
         zero = self.phase is WAITING and self.servo.force_enabled
         if zero:
             self.seq, self.t = 0, 0.0
+            self.report.zero_sync_counter = self.sync.last_counter or 0
             self._move(RUNNING, "start", "enabled in cyclic synchronous torque: time zero")
         self.crane.take_inputs(self.t)
         if dt > 0.0 or zero:  # a SYNC that stepped the crane, or time zero

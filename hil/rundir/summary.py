@@ -184,6 +184,9 @@ def _faults(drive, ctrl, period_s: float) -> dict:
         "recoveries": int(ctrl.counters.get("recoveries", 0)),
         "downtime_s": int(ctrl.counters.get("downtime_cycles", 0)) * period_s,
         "lost_syncs": int(drive.counters.get("lost_syncs", 0)),
+        # the counter of the SYNC each node took for time zero (-1: not reached or not known)
+        "zero_sync_counters": {n: int(o.counters.get("zero_sync_counter", -1))
+                               for n, o in (("drive", drive), ("controller", ctrl))},
         "rejected_syncs": int(drive.counters.get("rejected_syncs", 0)),
         # lockstep slots a second source's SYNC took before the master's (hil.drive.sync)
         "sync_slots_taken": [e["t"] for e in drive.events if e["kind"] == "sync_slot_taken"],
