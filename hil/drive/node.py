@@ -37,7 +37,6 @@ if SYNCs have stopped, the crane runs on the drive's own timer to the scenario's
 
 from __future__ import annotations
 
-import math
 import threading
 from contextlib import closing
 
@@ -50,7 +49,7 @@ from hil.cycle import MonotonicClock, no_collection
 from hil.drive.answer import PendingAnswer
 from hil.drive.crane import Crane
 from hil.drive.devices import Devices
-from hil.drive.idle import BetweenFrames
+from hil.drive.idle import BetweenFrames, OwnTimer
 from hil.drive.phase import Phase, check_move
 from hil.drive.report import DriveReport
 from hil.drive.sync import SyncGate
@@ -92,7 +91,7 @@ class DriveNode(BetweenFrames):
         self.t, self.seq = 0.0, -1
         self.phase = WAITING
         self.answer = PendingAnswer()
-        self._next_own_tick = math.inf
+        self.own = OwnTimer()
         self.devices = Devices(network, bus, frame_sender(bus), self.event,
                                on_sync=self.on_sync, reject=self._reject,
                                transitions=self._transitions, switched_off=self._switched_off,
@@ -192,7 +191,7 @@ class DriveNode(BetweenFrames):
         if devices.dirty:
             devices.rebuild()
         if phase is OWN_TIMER:
-            self._sync_on_own_timer(counter)
+            self._sync_on_own_timer(counter, now)
             return
         slots, on_time, dt = verdict.slots, True, 0.0
         if phase is RUNNING:
@@ -222,12 +221,18 @@ class DriveNode(BetweenFrames):
         if not self.answer.deferred:
             self._finish_sync()
 
-    def _sync_on_own_timer(self, counter: int | None) -> None:
-        """The own timer steps the crane; a SYNC gets the state reported."""
+    def _sync_on_own_timer(self, counter: int | None, now: float) -> None:
+        """The own timer steps the crane; a SYNC gets the state reported. The SYNC that finds
+        the drive enabled again (after a fault reset) ends the own timer: the own ticks its
+        slot still lacks run first (``_own_ticks_to``), so that the SYNC after it steps the
+        next slot as the master counts it."""
         self.servo.take_rpdo()
+        back = self.phase is OWN_TIMER and self.servo.force_enabled
+        if back:
+            self._own_ticks_to(self._slot_of(counter, now), now)
         self._report_state(*self.crane.plant.outputs()[:3], counter)
         self._answer()
-        if self.phase is OWN_TIMER and self.servo.force_enabled:  # after a fault reset
+        if back and self.phase is OWN_TIMER:
             self._move(RUNNING, "own_timer", "SYNC back and the drive enabled: the own timer "
                                              "stops")
 

@@ -19,6 +19,8 @@ class DriveReport:
     # the counter of the SYNC that was time zero (0: a SYNC without one; -1: none was): the
     # master's own must be the same, or the two nodes' rows are of different slots
     zero_sync_counter: int = -1
+    # slots the own timer stepped past the SYNC that ended it (its rows after are ahead)
+    slots_off: int = 0
     rejected_syncs: int = 0   # repeated, old, or a second source's: they step nothing
     # how far the SYNCs taken in real time came from their slots (hil.drive.sync), whole us
     # (the node's counters are integers)

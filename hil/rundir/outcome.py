@@ -7,8 +7,9 @@ The order of the checks is the order of precedence: an interruption before the c
 ended its run, a controller's own outcome other than completed or recovered, a process that
 was killed or failed, a watchdog trip the controller did not recover, a lockstep slot taken
 by a second source's SYNC, a lockstep SYNC window with more than the master's RPDO, a time
-zero the two nodes took at different SYNCs, a run stopped early, a value that was not
-finite, a loop that diverged; else completed, or recovered.
+zero the two nodes took at different SYNCs, an own timer of the drive that ran past the
+SYNC that ended it, a run stopped early, a value that was not finite, a loop that diverged;
+else completed, or recovered.
 """
 
 from __future__ import annotations
@@ -56,13 +57,8 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
                           f"first at t = {at[0]:.3f} s (out of the master's order, or a "
                           "second source's): it acted on the last one of each window, no "
                           "reproduction of the scenario")
-    zero = faults.get("zero_sync_counters", {})
-    at_drive, at_master = zero.get("drive", -1), zero.get("controller", -1)
-    if min(at_drive, at_master) >= 0 and at_drive != at_master:
-        return "failed", (f"time zero was the SYNC with counter {at_drive} at the drive and "
-                          f"the one with counter {at_master} at the master: each cycle of the "
-                          "master is paired with another slot's row of the drive (the drive's "
-                          "answer to its first SYNC enabled did not reach the master in time)")
+    if apart := slots_apart(faults):
+        return "failed", apart
     # a tick the controller skipped (it was more than a period late) is counted, not run
     if cycles + int(ctrl.get("skipped_ticks", 0)) < expected:
         return "failed", f"the run stopped early: {cycles} of {expected} cycles"
@@ -73,3 +69,21 @@ def run_outcome(ctrl: dict, faults: dict, failures: list[str], interrupted: str,
     if said == "recovered":  # the scenario covered, every fault recovered
         return said, ctrl.get("reason", "")
     return "completed", ""
+
+
+def slots_apart(faults: dict) -> str:
+    """Why the drive's rows and the master's cycles are of different SYNC slots, which
+    signals.csv pairs by number, or "": a time zero taken at different SYNCs, or an own
+    timer of the drive that ran past the SYNC that ended it."""
+    zero = faults.get("zero_sync_counters", {})
+    at_drive, at_master = zero.get("drive", -1), zero.get("controller", -1)
+    if min(at_drive, at_master) >= 0 and at_drive != at_master:
+        return (f"time zero was the SYNC with counter {at_drive} at the drive and the one "
+                f"with counter {at_master} at the master: each cycle of the master is paired "
+                "with another slot's row of the drive (the drive's answer to its first SYNC "
+                "enabled did not reach the master in time)")
+    if off := faults.get("slots_off", 0):
+        return (f"the drive's own timer had stepped {off} slot(s) past the SYNC that ended "
+                "it: the drive's rows after it are paired with the master's cycles that many "
+                "slots before")
+    return ""

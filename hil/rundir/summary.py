@@ -187,6 +187,8 @@ def _faults(drive, ctrl, period_s: float) -> dict:
         # the counter of the SYNC each node took for time zero (-1: not reached or not known)
         "zero_sync_counters": {n: int(o.counters.get("zero_sync_counter", -1))
                                for n, o in (("drive", drive), ("controller", ctrl))},
+        # slots the drive's own timer stepped past the SYNC that ended it (hil.drive.node)
+        "slots_off": int(drive.counters.get("slots_off", 0)),
         "rejected_syncs": int(drive.counters.get("rejected_syncs", 0)),
         # lockstep slots a second source's SYNC took before the master's (hil.drive.sync)
         "sync_slots_taken": [e["t"] for e in drive.events if e["kind"] == "sync_slot_taken"],
