@@ -25,6 +25,12 @@ class OwnTimer:
     from_counter: int | None = None
     from_wall: float = 0.0
 
+    def begin(self, slot: int, counter: int | None, wall: float, period: float) -> None:
+        """From the last SYNC taken (its slot, counter and time): the first tick a period
+        after it."""
+        self.from_slot, self.from_counter, self.from_wall = slot, counter, wall
+        self.next_tick = wall + period
+
 
 class BetweenFrames:
     """``_timeout``, ``_polls``, ``on_idle``, the own timer's tick of ``DriveNode`` and its
@@ -77,11 +83,8 @@ class BetweenFrames:
         if self.watchdog.tripped or now - self.sync.last_wall >= self.watchdog.sync_timeout_s:
             self._move(OWN_TIMER, "own_timer", "SYNC lost: the drive runs the crane on its "
                                                "own timer")
-            own = self.own
-            own.from_slot, own.from_counter = self.seq, self.sync.last_counter
-            own.from_wall = self.sync.last_wall
+            self.own.begin(self.seq, self.sync.last_counter, self.sync.last_wall, self.period)
             self.sync.lost()
-            self.own.next_tick = self.sync.last_wall + self.period
             self.on_idle(now)
 
     def _own_tick(self, now: float) -> None:
